@@ -14,6 +14,7 @@ from pathlib import Path
 
 import fem_grains  # noqa: F401  (MPI before dolfinx)
 import dolfinx
+import dolfinx.graph
 import dolfinx.io
 import dolfinx.mesh
 import numpy as np
@@ -93,11 +94,14 @@ def from_arrays(
     cells: npt.ArrayLike,
     cell_body: npt.ArrayLike,
     root: int = 0,
+    partition: str = "graph",
 ) -> MultiBodyMesh:
     """Build the multi-body mesh from node coordinates, tetrahedra and the body id of each cell.
 
     Only ``root`` needs the data (other ranks may pass empty arrays); the mesh is partitioned
-    across ``comm`` by dolfinx's graph partitioner.
+    across ``comm`` by dolfinx's graph partitioner (``partition="graph"``), or whole bodies go
+    to ranks (``partition="body"``: bodies in id order, cut into ``comm.size`` blocks of about
+    equal cell counts; every contact between blocks then crosses a rank boundary).
 
     Parameters
     ----------
@@ -109,9 +113,14 @@ def from_arrays(
         (m, 4) node indices of each tetrahedron, positively oriented.
     cell_body
         (m,) body id of each cell.
+    partition
+        ``"graph"`` or ``"body"``.
     """
     import basix.ufl
     import ufl
+
+    if partition not in ("graph", "body"):
+        raise InputError(f"partition must be 'graph' or 'body', got {partition!r}")
 
     if comm.rank == root:
         x = np.asarray(x, dtype=np.float64).reshape(-1, 3)
@@ -124,7 +133,10 @@ def from_arrays(
     else:
         x, cells, cell_body = np.zeros((0, 3)), np.zeros((0, 4), np.int64), np.zeros(0, np.int32)
     domain = ufl.Mesh(basix.ufl.element("Lagrange", "tetrahedron", 1, shape=(3,)))
-    mesh = dolfinx.mesh.create_mesh(comm, cells, domain, x)
+    partitioner = None
+    if partition == "body" and comm.size > 1:
+        partitioner = _body_partitioner(cell_body if comm.rank == root else np.zeros(0, np.int32), comm.size)
+    mesh = dolfinx.mesh.create_mesh(comm, cells, domain, x, partitioner=partitioner)
     # The body id of each local cell, fetched from the root by the cells' original indices.
     original = mesh.topology.original_cell_index
     all_body = comm.bcast(cell_body if comm.rank == root else None, root=root)
@@ -132,6 +144,23 @@ def from_arrays(
     local = np.arange(n_local, dtype=np.int32)
     tags = dolfinx.mesh.meshtags(mesh, 3, local, all_body[original[:n_local]])
     return _finish(mesh, tags, "arrays")
+
+
+def _body_partitioner(cell_body: npt.NDArray, n_parts: int):
+    """A dolfinx cell partitioner that sends whole bodies to ranks (blocks of about equal size)."""
+    dest = np.zeros(len(cell_body), dtype=np.int32)
+    if len(cell_body):
+        ids, count = np.unique(cell_body, return_counts=True)
+        # rank of a body: where the middle of its cells falls in the cumulative count
+        mid = np.cumsum(count) - 0.5 * count
+        part = np.minimum((mid / count.sum() * n_parts).astype(np.int32), n_parts - 1)
+        dest = part[np.searchsorted(ids, cell_body)]
+
+    def graph_part(comm, nparts, graph, ghosting):
+        d = dest if graph.num_nodes == len(dest) else np.zeros(graph.num_nodes, dtype=np.int32)
+        return dolfinx.graph.adjacencylist(d, np.arange(len(d) + 1, dtype=np.int32))._cpp_object
+
+    return dolfinx.mesh.create_cell_partitioner(graph_part, dolfinx.mesh.GhostMode.none, 2)
 
 
 def from_gmsh_model(comm: MPI.Comm = MPI.COMM_WORLD, rank: int = 0, gdim: int = 3) -> MultiBodyMesh:

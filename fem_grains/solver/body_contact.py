@@ -15,14 +15,17 @@ predictor and return to the slip cone) and plugs it into the explicit solver:
   solver's energy balance reads E_K + E_U + stored + dissipated = W_ext (Eq. 3-6);
 * ``pressure`` holds the contact pressure (Pa) of each slave node after every step.
 
-MPI: remote surfaces are not exchanged yet (a slave whose master triangle lives on another rank
-would be missed), so :meth:`BodyContact.attach` refuses a communicator of more than one rank
-with an InputError rather than give rank-dependent results (see docs/contact_cases.md for what
-is missing). Rigid platens, cores and servos do run on several ranks.
+MPI: each rank treats the slave nodes it owns, against its own surface triangles and the
+remote ones near them (:class:`~fem_grains.solver.surface_exchange.SurfaceHalo`: bounding-box
+exchange at every rebuild, positions every step, master-side forces sent back to the owners);
+a contact between grains on different ranks is found once, by the owner of its slave node.
+The search runs on a compact array of the rank's surface nodes (slaves first), so its cost
+does not grow with the interior of the grains.
 """
 
 from __future__ import annotations
 
+import dolfinx.la
 import numpy as np
 import numpy.typing as npt
 from mpi4py import MPI
@@ -150,15 +153,15 @@ class BodyContact(Interaction):
 
     # ------------------------------------------------------------------ set-up
     def attach(self, solver) -> None:
-        """Build the surface arrays, the penalties and check the initial configuration."""
+        """Build the surface arrays, the penalties, the first halo, and check the initial
+        configuration (collective)."""
         from fem_grains.solver.contact import SurfaceContact
         from fem_grains.solver.platens import RigidPlane
+        from fem_grains.solver.surface_exchange import SurfaceHalo, canonical_triangles
 
         model = solver.model
         comm = model.comm
-        if comm.size > 1:
-            raise InputError(f"contact {self.name!r}: contact between deformable bodies across MPI ranks is not "
-                             "implemented yet (remote surfaces are not exchanged); run it on one rank")
+        self.comm = comm
         ids = sorted(int(b) for b in model.mbm.body_ids)
         if self.pairs is not None:
             missing = sorted({b for p in self.pairs for b in p} - set(ids))
@@ -167,54 +170,111 @@ class BodyContact(Interaction):
                                  f"(bodies: {ids})")
             if any(a == b for a, b in self.pairs):
                 raise InputError(f"contact {self.name!r}: a pair names the same body twice (no self-contact)")
-        self._x0 = model.x0.reshape(-1, 3)
-        n_local = len(self._x0)
+        x0 = model.x0.reshape(-1, 3)
+        n_local = len(x0)
         size = model.size()
         tris = oriented_surface_triangles(model)
-        tris = tris[~symmetry_plane_triangles(self._x0, tris, solver.symmetry, size)]
-        slaves = np.intersect1d(model.surface_nodes(), np.unique(tris)).astype(np.int64)
+        tris = tris[~symmetry_plane_triangles(x0, tris, solver.symmetry, size)]
+        # slaves: owned nodes on a contact triangle of any rank (a node's triangles may all
+        # lie in cells of another rank)
+        flag = model.new_vector()
+        f3 = flag.array.reshape(-1, 3)
+        f3[np.unique(tris), 0] = 1.0
+        flag.scatter_reverse(dolfinx.la.InsertMode.add)
+        slaves = np.flatnonzero(f3[: model.n_owned, 0] > 0).astype(np.int64)
+        others = np.setdiff1d(np.unique(tris), slaves)
+        surf = np.concatenate([slaves, others]).astype(np.int64)
+        lut = np.full(n_local, -1, dtype=np.int64)
+        lut[surf] = np.arange(len(surf))
+        gid_all = model.V.dofmap.index_map.local_to_global(np.arange(n_local, dtype=np.int32)).astype(np.int64)
+        gid = gid_all[surf]
+        tri_c = canonical_triangles(lut[tris], gid)
+        tri_body = model.node_body[tris[:, 0]].astype(np.int64)
         self.nodes = slaves.astype(np.int32)
-        node_body = model.node_body[slaves]
-        tri_body = model.node_body[tris[:, 0]]
-        k_n = self.penalty_scale * RigidPlane._segment_stiffness(model, self.nodes)
-        self.k_n = k_n
-        n_slaves = comm.allreduce(len(slaves))
-        if n_slaves == 0:
+        self._surf = surf
+        self._x0c = np.ascontiguousarray(x0[surf])
+        self.k_n = self.penalty_scale * RigidPlane._segment_stiffness(model, self.nodes)
+        if comm.allreduce(len(slaves)) == 0:
             raise InputError(f"contact {self.name!r}: the model has no contact surface")
-        edges = np.linalg.norm(self._x0[tris[:, [1, 2, 0]]] - self._x0[tris], axis=2).ravel()
-        n_e = comm.allreduce(edges.size)
-        mean_edge = comm.allreduce(float(edges.sum())) / max(n_e, 1)
+        edges = np.linalg.norm(x0[tris[:, [1, 2, 0]]] - x0[tris], axis=2).ravel()
+        all_edges = comm.gather(edges, root=0)
+        stats = None
+        if comm.rank == 0:
+            e = np.concatenate(all_edges)
+            stats = (float(e.mean()), float(np.percentile(e, 5))) if e.size else (0.0, 0.0)
+        mean_edge, fine = comm.bcast(stats, root=0)
         self.mean_edge = mean_edge
         # the search only needs to see penetrations (a few per cent of an element) and the list
         # is rebuilt whenever a node moved more than skin / 2: both are sized from the finest
         # surface edges (5th percentile), so a graded mesh does not flood the candidate list
-        fine = float(np.percentile(edges, 5)) if edges.size else mean_edge
-        radius = 0.25 * fine if self.search_radius is None else float(self.search_radius)
-        skin = 0.25 * fine if self.skin is None else float(self.skin)
+        self._radius = 0.25 * fine if self.search_radius is None else float(self.search_radius)
+        self._skin = 0.25 * fine if self.skin is None else float(self.skin)
         tol = 1e-3 * mean_edge if self.penetration_tol is None else float(self.penetration_tol)
-        self._has_local = len(slaves) > 0 and len(tris) > 0
-        if self._has_local:
+        self.halo = SurfaceHalo(comm, gid, tri_c, tri_body, len(slaves))
+        from fem_grains.solver.contact_geometry import SkinTracker
+
+        self._tracker = SkinTracker(self._skin)
+        self._xc = np.ascontiguousarray(self._x0c.copy())
+        self._duc = np.zeros_like(self._xc)
+        self._uc_prev = np.zeros((len(surf), 3))
+        self._rebuild(self._xc[: len(surf)].copy(), first=True)
+        self.contact = None
+        if len(slaves):
             self.contact = SurfaceContact(
-                self._x0, slaves, tris, node_body, tri_body, k_n, mu=self.mu,
-                k_t=self.tangential_scale * k_n, pairs=self.pairs, search_radius=radius, skin=skin)
+                self._xc, np.arange(len(slaves)), self._tri, model.node_body[slaves], self._tri_body,
+                self.k_n, mu=self.mu, k_t=self.tangential_scale * self.k_n, pairs=self.pairs,
+                search_radius=self._radius, skin=self._skin, body_ids=ids,
+                node_area=self._node_area(model, tris, slaves), tri_rank=self._tri_rank)
         err = None
-        if self._has_local:
+        if self.contact is not None:
             try:
-                self.contact.check_initial_penetration(self._x0, tol)
+                self.contact.check_initial_penetration(self._xc, tol)
             except InputError as e:
                 err = str(e)
         errs = [e for e in comm.allgather(err) if e]
         if errs:
             raise InputError(f"contact {self.name!r}: " + "; ".join(dict.fromkeys(errs)))
-        self._xbuf = np.empty((n_local, 3))
-        self._u_prev = np.zeros(3 * n_local)
-        self._du = np.empty((n_local, 3))
         self.pressure = np.zeros(len(slaves))
+        self._pending_hist = None
+        self._force_rebuild = False
         self._n_active = 0
         self._force = 0.0
         self._min_gap = np.inf
         first = self.pairs[0][0] if self.pairs else ids[0]
         self._report_body = first
+
+    @staticmethod
+    def _node_area(model, tris: npt.NDArray, nodes: npt.NDArray) -> npt.NDArray:
+        """Contact-surface area lumped to the given owned nodes, summed over ranks (m^2)."""
+        x0 = model.x0.reshape(-1, 3)
+        p = x0[tris]
+        area = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+        acc = model.new_vector()
+        a3 = acc.array.reshape(-1, 3)
+        a3[:, 0] = np.bincount(tris.ravel(), np.repeat(area / 3.0, 3), minlength=len(x0))
+        acc.scatter_reverse(dolfinx.la.InsertMode.add)
+        return a3[nodes, 0].copy()
+
+    def _rebuild(self, x_surf: npt.NDArray, first: bool = False) -> None:
+        """New halo and master triangles at the current surface positions (collective)."""
+        tri, tri_body, tri_rank, old_to_new = self.halo.rebuild(x_surf, self._radius + self._skin)
+        self._tri, self._tri_body, self._tri_rank = tri, tri_body, tri_rank
+        n_s = len(self._surf)
+        xc = np.empty((self.halo.n_ext, 3))
+        duc = np.empty((self.halo.n_ext, 3))
+        xc[:n_s] = x_surf
+        duc[:n_s] = self._duc[:n_s]
+        self.halo.update(xc, duc)
+        self._xc, self._duc = xc, duc
+        self._fc = np.zeros_like(xc)
+        self._tracker.mark_built(x_surf)
+        if not first and self.contact is not None:
+            pending = self._pending_hist
+            self.contact.set_masters(tri, tri_body, self.halo.n_ext,
+                                     node_map=None if pending is not None else old_to_new, tri_rank=tri_rank)
+            if pending is not None:
+                self._restore_hist(pending)
+                self._pending_hist = None
 
     def _k_bound(self) -> npt.NDArray[np.float64]:
         """4 max(k_n, k_t) per slave: where the two surfaces' nodes face each other (node to
@@ -235,15 +295,33 @@ class BodyContact(Interaction):
 
     # ------------------------------------------------------------------ stepping
     def apply(self, u: npt.NDArray, f: npt.NDArray, t: float, dt: float) -> None:
-        """Detect the contacts at x0 + u, add the forces to ``f``, update the energies."""
-        if not self._has_local:
-            return
-        u3 = u.reshape(-1, 3)
-        np.add(self._x0, u3, out=self._xbuf)
-        np.subtract(u3, self._u_prev.reshape(-1, 3), out=self._du)
-        self._u_prev[:] = u
-        st = self.contact.step(self._xbuf, self._du, f.reshape(-1, 3))
+        """Detect the contacts at x0 + u, add the forces to ``f``, update the energies
+        (collective: every rank takes part in the surface exchange)."""
+        n_s = len(self._surf)
+        uc = u.reshape(-1, 3)[self._surf]
+        xc, duc = self._xc, self._duc
+        np.add(self._x0c, uc, out=xc[:n_s])
+        np.subtract(uc, self._uc_prev, out=duc[:n_s])
+        self._uc_prev = uc
+        need = self._force_rebuild or self._tracker.needs_rebuild(xc[:n_s])
+        if self.comm.size > 1:
+            need = self.comm.allreduce(bool(need), op=MPI.LOR)
+        if need:
+            self._rebuild(xc[:n_s].copy())
+            self._force_rebuild = False
+            xc, duc = self._xc, self._duc
+        else:
+            self.halo.update(xc, duc)
+        fc = self._fc
+        fc[:] = 0.0
+        st = None
+        if self.contact is not None:
+            st = self.contact.step(xc, duc, fc, rebuild=bool(need))
+        self.halo.return_forces(fc)
+        f.reshape(-1, 3)[self._surf] += fc[:n_s]
         self.last = st
+        if st is None:
+            return
         self.stored = st.stored_energy
         self.dissipated += st.dissipation
         self._n_active = st.n_active
@@ -251,8 +329,7 @@ class BodyContact(Interaction):
         if st.n_active:
             body = self.contact.body_ids[self.contact._node_body]
             # force that the reported body receives from the others, along force_axis
-            sl = np.searchsorted(self.contact.surface_nodes, st.slave)
-            on_slave = body[sl] == self._report_body
+            on_slave = body[st.slave] == self._report_body
             on_master = st.master_body == self._report_body
             fa = st.force @ self.force_axis
             self._force = float(fa[on_slave].sum() - fa[on_master].sum())
@@ -275,9 +352,49 @@ class BodyContact(Interaction):
             f"{self.name}_min_gap": gap if np.isfinite(gap) else 0.0,
         }
 
-    def state(self) -> dict[str, npt.NDArray]:
-        if self.contact is None:
-            return {}
+    # ------------------------------------------------------------------ checkpoints
+    def state(self) -> dict[str, npt.NDArray | float]:
+        """This rank's contact state: accumulators, the displacement of the surface nodes at the
+        last call, and the friction history (its master nodes as global node ids)."""
+        out: dict[str, npt.NDArray | float] = {
+            "stored": self.stored, "dissipated": self.dissipated, "work": self.work,
+            "u_prev": self._uc_prev.copy()}
+        if self.contact is not None:
+            c = self.contact
+            out.update(hist_key=c.hist_key.copy(), hist_ft=c.hist_ft.copy(), hist_f=c.hist_f.copy(),
+                       hist_slave=c.hist_slave.copy(), hist_m_gid=self.halo.ext_gid[c.hist_m],
+                       hist_w=c.hist_w.copy(), pressure=self.pressure.copy())
+        return out
+
+    def load_state(self, d) -> None:
+        """Restore :meth:`state` (same mesh and rank count); the halo is rebuilt at the next
+        step and the history's master nodes are mapped back to it."""
+        self.stored, self.dissipated, self.work = float(d["stored"]), float(d["dissipated"]), float(d["work"])
+        u_prev = np.asarray(d["u_prev"], dtype=np.float64)
+        if u_prev.shape != self._uc_prev.shape:
+            raise InputError(f"contact {self.name!r}: checkpoint holds {u_prev.shape[0]} surface nodes on this "
+                             f"rank, the model has {self._uc_prev.shape[0]}")
+        self._uc_prev = u_prev.copy()
+        if self.contact is not None and "hist_key" in d:
+            self._pending_hist = {k: np.asarray(d[k]) for k in
+                                  ("hist_key", "hist_ft", "hist_f", "hist_slave", "hist_m_gid", "hist_w")}
+            self.pressure = np.asarray(d["pressure"], dtype=np.float64).copy()
+        self._force_rebuild = True
+
+    def _restore_hist(self, h: dict) -> None:
         c = self.contact
-        return {"hist_key": c.hist_key, "hist_ft": c.hist_ft, "hist_f": c.hist_f,
-                "hist_slave": c.hist_slave, "hist_m": c.hist_m, "hist_w": c.hist_w}
+        g = self.halo.ext_gid
+        order = np.argsort(g, kind="stable")
+        mg = h["hist_m_gid"].astype(np.int64).reshape(-1, 3)
+        j = np.minimum(np.searchsorted(g[order], mg), len(g) - 1)
+        rows = np.where(g[order][j] == mg, order[j], -1)
+        w = h["hist_w"].astype(np.float64).reshape(-1, 3).copy()
+        gone = np.any(rows < 0, axis=1)
+        rows[gone] = h["hist_slave"].astype(np.int64)[gone, None]
+        w[gone] = 0.0
+        c.hist_key = np.ascontiguousarray(h["hist_key"], dtype=np.int64)
+        c.hist_ft = np.ascontiguousarray(h["hist_ft"], dtype=np.float64).reshape(-1, 3)
+        c.hist_f = np.ascontiguousarray(h["hist_f"], dtype=np.float64).reshape(-1, 3)
+        c.hist_slave = np.ascontiguousarray(h["hist_slave"], dtype=np.int64)
+        c.hist_m = np.ascontiguousarray(rows)
+        c.hist_w = np.ascontiguousarray(w)

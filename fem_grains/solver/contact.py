@@ -368,6 +368,18 @@ class SurfaceContact:
         Extra search distance [m] that lets the candidate list live for several steps; the list
         is rebuilt when some surface node has moved more than ``skin / 2``.  Default
         ``search_radius``.
+    body_ids : (b,) int array, optional
+        Every body id that can ever take part (sorted).  Default: the bodies of ``node_body``
+        and ``tri_body``.  Give it when the master triangles are replaced later
+        (:meth:`set_masters`), so that body indices and history keys stay fixed.
+    node_area : (ns,) float array, optional
+        Lumped surface area of each slave node [m^2] for the contact pressure; default from
+        ``triangles`` (pass the area summed over all of a node's triangles when ``triangles``
+        holds only part of them, e.g. under MPI).
+    tri_rank : (nt,) int array, optional
+        A permutation of ``0..nt-1``: the order in which the narrow phase meets the candidate
+        triangles of a slave (ties between equally near triangles go to the first).  Default:
+        the row order.  Ranks from global node ids make the result partition-independent.
 
     Notes
     -----
@@ -379,7 +391,8 @@ class SurfaceContact:
     """
 
     def __init__(self, x_ref, surface_nodes, triangles, node_body, tri_body, k_n, *, mu=0.0,
-                 k_t=None, pairs=None, search_radius=None, skin=None):
+                 k_t=None, pairs=None, search_radius=None, skin=None, body_ids=None, node_area=None,
+                 tri_rank=None):
         x_ref = np.ascontiguousarray(x_ref, dtype=np.float64)
         if x_ref.ndim != 2 or x_ref.shape[1] != 3 or not np.all(np.isfinite(x_ref)):
             raise InputError(f"x_ref must be a finite (N, 3) array; got shape {x_ref.shape}")
@@ -404,10 +417,14 @@ class SurfaceContact:
         self.n_nodes = n_nodes
         self.surface_nodes = sn
         self.triangles = tri
-        self.body_ids, inv = np.unique(np.concatenate([nb_, tb_]).astype(np.int64), return_inverse=True)
+        self._tri_rank = self._check_rank(tri_rank, tri.shape[0])
+        if body_ids is None:
+            self.body_ids = np.unique(np.concatenate([nb_, tb_]).astype(np.int64))
+        else:
+            self.body_ids = np.unique(np.asarray(body_ids, dtype=np.int64))
         self.nbody = int(self.body_ids.size)
-        self._node_body = np.ascontiguousarray(inv[: sn.size], dtype=np.int64)
-        self._tri_body = np.ascontiguousarray(inv[sn.size:], dtype=np.int64)
+        self._node_body = self._dense_body(nb_, "node_body")
+        self._tri_body = self._dense_body(tb_, "tri_body")
         self.k_n = _per_node(k_n, sn.size, "k_n", positive=True)
         self.k_t = self.k_n.copy() if k_t is None else _per_node(k_t, sn.size, "k_t", positive=True)
         # body pairs and friction
@@ -449,13 +466,11 @@ class SurfaceContact:
             raise InputError(f"search_radius must be > 0; got {self.search_radius}")
         skin = self.search_radius if skin is None else float(skin)
         self.tracker = SkinTracker(skin)
-        self.node_area = node_areas(x_ref, tri, sn)
+        self.node_area = node_areas(x_ref, tri, sn) if node_area is None else _per_node(
+            node_area, sn.size, "node_area", positive=False)
         # state
         self._xs = np.empty((sn.size, 3))
-        # the skin rule must watch every node that moves a slave or a master triangle
-        track = np.union1d(sn, tri.ravel())
-        self._track_idx = None if track.size == sn.size else np.ascontiguousarray(track)
-        self._xt = None if self._track_idx is None else np.empty((track.size, 3))
+        self._set_tracking()
         self._pp = np.empty(0, dtype=np.int64)
         self._pt = np.empty(0, dtype=np.int64)
         self._near = _alloc_nearest(0)
@@ -470,6 +485,71 @@ class SurfaceContact:
         self.n_steps = 0
 
     # -----------------------------------------------------------------------------------------
+    def _dense_body(self, bodies, name: str) -> np.ndarray:
+        b = np.asarray(bodies, dtype=np.int64)
+        idx = np.searchsorted(self.body_ids, b)
+        if b.size and (idx.max() >= self.nbody or np.any(self.body_ids[np.minimum(idx, self.nbody - 1)] != b)):
+            raise InputError(f"{name} holds body ids that are not in body_ids")
+        return np.ascontiguousarray(idx, dtype=np.int64)
+
+    def _set_tracking(self) -> None:
+        # the skin rule must watch every node that moves a slave or a master triangle
+        track = np.union1d(self.surface_nodes, self.triangles.ravel())
+        same = track.size == self.surface_nodes.size
+        self._track_idx = None if same else np.ascontiguousarray(track)
+        self._xt = None if same else np.empty((track.size, 3))
+
+    @staticmethod
+    def _check_rank(rank, nt: int) -> np.ndarray:
+        if rank is None:
+            return np.arange(nt, dtype=np.int64)
+        r = np.ascontiguousarray(rank, dtype=np.int64)
+        if r.shape != (nt,) or (nt and not np.array_equal(np.sort(r), np.arange(nt))):
+            raise InputError(f"tri_rank must be a permutation of 0..{nt - 1}")
+        return r
+
+    def set_masters(self, triangles, tri_body, n_nodes: int, node_map=None, tri_rank=None) -> None:
+        """Replace the master triangles (and the size of the node array); the next step rebuilds.
+
+        Parameters
+        ----------
+        triangles : (nt, 3) int array
+            New master triangles as node ids into a node array of ``n_nodes`` rows (oriented
+            outward from their body).  Slave ids keep their meaning.
+        tri_body : (nt,) int array
+            Body id of each triangle (one of ``body_ids``).
+        n_nodes : int
+            Rows of the node arrays given to :meth:`step` from now on.
+        node_map : (n_old,) int array, optional
+            New id of every old node id (-1 where the node is gone): carries the master nodes
+            of the friction history over (the work of a contact released at the next step is
+            taken with the old contact point).  Default: ids unchanged.
+        tri_rank : (nt,) int array, optional
+            As in the constructor.
+        """
+        tri = np.ascontiguousarray(triangles, dtype=np.int64).reshape(-1, 3)
+        if tri.size and (tri.min() < 0 or tri.max() >= n_nodes):
+            raise InputError(f"triangles hold node ids outside [0, {n_nodes})")
+        if self.surface_nodes.max() >= n_nodes:
+            raise InputError("the node array must keep every slave node")
+        self.triangles = tri
+        self._tri_rank = self._check_rank(tri_rank, tri.shape[0])
+        self._tri_body = self._dense_body(tri_body, "tri_body")
+        if len(self._tri_body) != len(tri):
+            raise InputError("tri_body must have one entry per triangle")
+        self.n_nodes = int(n_nodes)
+        if node_map is not None and self.hist_m.size:
+            nm = np.asarray(node_map, dtype=np.int64)
+            m = nm[self.hist_m]
+            gone = np.any(m < 0, axis=1)
+            # a master node that left the node array: the released contact's work is taken
+            # with the slave alone (weights zero), the stick history itself is per slave
+            m[gone] = self.hist_slave[gone, None]
+            self.hist_w[gone] = 0.0
+            self.hist_m = np.ascontiguousarray(m)
+        self._set_tracking()
+        self.tracker = SkinTracker(self.tracker.skin)
+
     def _check_arrays(self, x, du, forces):
         shape = (self.n_nodes, 3)
         for name, arr in (("x", x), ("du", du), ("forces", forces)):
@@ -478,7 +558,7 @@ class SurfaceContact:
         if not forces.flags.c_contiguous:
             raise InputError("forces must be C-contiguous (it is written in place)")
 
-    def _broad_phase(self, x):
+    def _broad_phase(self, x, rebuild):
         _gather_rows(x, self.surface_nodes, self._xs)
         if self._track_idx is None:
             xt = self._xs
@@ -486,7 +566,9 @@ class SurfaceContact:
             _gather_rows(x, self._track_idx, self._xt)
             xt = self._xt
         rebuilt = False
-        if self.tracker.needs_rebuild(xt):
+        if rebuild is None:
+            rebuild = self.tracker.needs_rebuild(xt)
+        if rebuild or self.tracker.n_builds == 0:
             r = self.search_radius + self.tracker.skin
             self._pp, self._pt = _candidate_pairs_core(
                 self._xs, self._node_body, x, self.triangles, self._tri_body, self.nbody, r, None,
@@ -494,6 +576,12 @@ class SurfaceContact:
             # exact distance filter: the list then holds only pairs that can come within
             # search_radius before the next rebuild (about half the box candidates)
             self._pp, self._pt = _prune_pairs(self._xs, x, self.triangles, self._pp, self._pt, r)
+            # canonical order (by point, then by the triangles' rank): the narrow phase breaks
+            # ties by candidate order, so the result does not depend on when the list was
+            # built, on the hash grid, or (with ranks from global ids) on the MPI partition
+            nt = max(self.triangles.shape[0], 1)
+            order = np.argsort(self._pp * nt + self._tri_rank[self._pt], kind="stable")
+            self._pp, self._pt = self._pp[order], self._pt[order]
             self._near = _alloc_nearest(self._pp.shape[0])
             self.tracker.mark_built(xt)
             rebuilt = True
@@ -501,7 +589,7 @@ class SurfaceContact:
                              self._pp, self._pt, self.search_radius, *self._near)
         return nc, rebuilt
 
-    def step(self, x: np.ndarray, du: np.ndarray, forces: np.ndarray) -> ContactStep:
+    def step(self, x: np.ndarray, du: np.ndarray, forces: np.ndarray, rebuild: bool | None = None) -> ContactStep:
         """Detect contacts at ``x``, apply the law, add the contact forces into ``forces``.
 
         Parameters
@@ -513,6 +601,10 @@ class SurfaceContact:
             the friction slip increment.
         forces : (N, 3) float64 C-contiguous array
             Nodal force array [N]; the contact forces are added to it in place.
+        rebuild : bool, optional
+            Rebuild the candidate list (True) or keep it (False) regardless of the skin rule;
+            default: the skin rule decides (give it when a caller watches the motion of more
+            nodes than this object sees, e.g. every rank's under MPI).
 
         Returns
         -------
@@ -520,7 +612,7 @@ class SurfaceContact:
             Active contacts, pressures, energies of this step.
         """
         self._check_arrays(x, du, forces)
-        nc, rebuilt = self._broad_phase(x)
+        nc, rebuilt = self._broad_phase(x, rebuild)
         c_point, c_tri, c_body, c_bary, c_dist, c_region, c_normal = self._near
         k = nc
         if self._out is None or self._out[0].shape[0] < k:

@@ -58,15 +58,16 @@ def mirror_merge(x: npt.NDArray, cells: npt.NDArray, axis: int, tol: float) -> t
     return x_all, orient_positive(x_all, cells_all)
 
 
-def build_mesh(comm: MPI.Comm, make) -> object:
-    """Mesh on rank 0 with ``make() -> (x, cells, body)``, distributed by :func:`from_arrays`."""
+def build_mesh(comm: MPI.Comm, make, partition: str = "graph") -> object:
+    """Mesh on rank 0 with ``make() -> (x, cells, body)``, distributed by :func:`from_arrays`
+    (``partition``: see there)."""
     from fem_grains.meshing import assembly
 
     if comm.rank == 0:
         x, cells, body = make()
     else:
         x = cells = body = None
-    return assembly.from_arrays(comm, x, cells, body)
+    return assembly.from_arrays(comm, x, cells, body, partition=partition)
 
 
 def rms_rel(y: npt.NDArray, y_ref: npt.NDArray, scale: float) -> float:

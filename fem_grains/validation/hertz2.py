@@ -72,8 +72,11 @@ def sphere_pair_arrays(p: HertzParams, gap: float = 0.0):
 
 
 def run_hertz2(p: Hertz2Params, comm: MPI.Comm = MPI.COMM_WORLD, out_dir=None, progress: bool = True,
-               plate: bool = True) -> dict:
-    """Run the two-sphere case (and the ``hertz`` case on the same mesh); return the record."""
+               plate: bool = True, partition: str = "graph") -> dict:
+    """Run the two-sphere case (and the ``hertz`` case on the same mesh); return the record.
+
+    ``partition="body"`` puts each sphere on its own rank (under MPI: the contact crosses the
+    rank boundary); see :func:`fem_grains.meshing.assembly.from_arrays`."""
     from fem_grains import theory
     from fem_grains.solver.body_contact import BodyContact
     from fem_grains.solver.drivers import RigidCore
@@ -85,7 +88,7 @@ def run_hertz2(p: Hertz2Params, comm: MPI.Comm = MPI.COMM_WORLD, out_dir=None, p
     p.validate()
     t0 = time.perf_counter()
     g0 = 0.5 * p.delta_max
-    mbm = build_mesh(comm, lambda: sphere_pair_arrays(p, g0))
+    mbm = build_mesh(comm, lambda: sphere_pair_arrays(p, g0), partition=partition)
     mat = LinearElastic(p.E, p.nu, p.rho, name="sphere")
     model = build_model(mbm, {1: mat, 2: LinearElastic(p.E, p.nu, p.rho, name="sphere 2")})
     t_load = p.load_periods * 2.0 * p.R / mat.wave_speed

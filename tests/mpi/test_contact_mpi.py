@@ -5,19 +5,14 @@ platen motion with Coulomb friction, equator tied in x): each rank also runs it 
 COMM_SELF from the same mesh arrays; only the summation order of ghost accumulation and of the
 global reductions differs, i.e. round-off, far below the 1e-8 of issue 3.
 
-Deformable-deformable contact (``BodyContact``, ``hertz2``) does not exchange remote surfaces
-yet: on 2 ranks it must refuse to run with a clear InputError rather than give rank-dependent
-results.
+Deformable-deformable contact across ranks: tests/mpi/test_body_contact_mpi.py.
 """
 
 import fem_grains  # noqa: F401
 import numpy as np
-import pytest
 from mpi4py import MPI
 
-from fem_grains.errors import InputError
 from fem_grains.meshing import assembly
-from fem_grains.solver.body_contact import BodyContact
 from fem_grains.solver.drivers import RigidCore, ServoPlane
 from fem_grains.solver.explicit import ExplicitSolver, Settings, Symmetry
 from fem_grains.solver.materials import LinearElastic
@@ -60,21 +55,3 @@ def test_frictional_servo_two_ranks_match_serial():
         assert len(a) == len(b)
         assert np.max(np.abs(a - b)) <= 1e-8 * np.max(np.abs(b)), key
     assert np.max(np.abs(hs.array("friction"))) > 0  # the platen really slid
-
-
-def test_body_contact_refuses_several_ranks():
-    world = MPI.COMM_WORLD
-    arrays = None
-    if world.rank == 0:
-        from tests.conftest import box_arrays
-
-        x1, c1 = box_arrays(2, 1e-3)
-        x2 = x1 + np.array([0.0, 0.0, 1e-3])
-        arrays = (np.concatenate([x1, x2]), np.concatenate([c1, c1 + len(x1)]),
-                  np.repeat(np.array([1, 2], np.int32), len(c1)))
-    x, c, b = arrays if world.rank == 0 else (None, None, None)
-    mbm = assembly.from_arrays(world, x, c, b)
-    mat = LinearElastic(1e9, 0.3, 2000.0)
-    model = build_model(mbm, {1: mat, 2: mat})
-    with pytest.raises(InputError, match="across MPI ranks"):
-        ExplicitSolver(model, [BodyContact("contact", mu=0.2)])
