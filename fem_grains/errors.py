@@ -19,3 +19,14 @@ class InstabilityError(FemGrainsError, RuntimeError):
     def __init__(self, message: str, last_good: str | None = None):
         super().__init__(message if last_good is None else f"{message}\nlast good state: {last_good}")
         self.last_good = last_good
+
+
+class RunInterrupted(FemGrainsError, RuntimeError):
+    """A run stopped on request (SIGTERM, Ctrl-C) after writing a checkpoint.
+
+    ``path`` is the checkpoint written (``fem-grains run ... --resume`` continues from it).
+    """
+
+    def __init__(self, message: str, path: str | None = None):
+        super().__init__(message)
+        self.path = path

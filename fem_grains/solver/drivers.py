@@ -103,6 +103,8 @@ class RigidCore(Interaction):
         Symmetry multiplier of the reported force and moment.
     """
 
+    state_fields = ("_t_last", "_f_old", "_target_old", "_u_old", "_reaction", "_react_moment")
+
     def __init__(
         self,
         name: str,
@@ -276,6 +278,8 @@ class ServoPlane(RigidPlane):
         Tangential platen displacement (3,) in m as a function of time; default none.
     """
 
+    state_fields = RigidPlane.state_fields + ("_dn", "_last_force")
+
     def __init__(self, name, point, normal, approach: float, t_approach: float,
                  normal_force: float | Callable[[float], float], k_servo: float, tau: float,
                  tangential: Callable[[float], np.ndarray] | None = None, bodies=None,
@@ -326,6 +330,8 @@ class BodyForce(Interaction):
     bodies
         Bodies it acts on (default all).
     """
+
+    state_fields = ("_f_old", "_u_old")
 
     def __init__(self, name: str, acceleration, bodies: list[int] | None = None):
         super().__init__()
@@ -395,6 +401,8 @@ class RollingPlane(ServoPlane):
     ``<name>_moment`` (moment on the platen about ``center`` along ``axis``, full model) and
     ``<name>_moment_contact`` (the same about the current contact point).
     """
+
+    state_fields = ServoPlane.state_fields + ("normal", "tdir", "_roll_last", "_creep_last", "_dn_last", "_f_nodes")
 
     def __init__(self, name, point, normal, approach: float, t_approach: float,
                  normal_force: float | Callable[[float], float], k_servo: float, tau: float,

@@ -6,16 +6,21 @@ estimated globally and reduced for the contact penalty. Each step: internal forc
 kernel) and contact forces into one ghosted vector, reverse scatter (add) of the ghosts, update
 of the owned dofs, forward scatter of the new displacement. Energies are checked every few steps;
 a run that diverges stops with a message naming the cause and the stable value, after writing
-its last good state.
+its last good state. A run can write checkpoints (every N steps, after ``max_steps`` steps, on
+SIGTERM) from which :meth:`ExplicitSolver.load_checkpoint` continues bitwise on the same number
+of ranks (docs/checkpoint.md).
 """
 
 from __future__ import annotations
 
+import json
 import math
+import signal
 import sys
+import threading
 import time
-from collections.abc import Callable
-from dataclasses import dataclass, field
+from collections.abc import Callable, Mapping
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import dolfinx.la
@@ -23,7 +28,7 @@ import numpy as np
 import numpy.typing as npt
 from mpi4py import MPI
 
-from fem_grains.errors import InputError, InstabilityError
+from fem_grains.errors import InputError, InstabilityError, RunInterrupted
 from fem_grains.solver.kernels import (
     central_difference_update,
     internal_force_elastic,
@@ -32,7 +37,7 @@ from fem_grains.solver.kernels import (
 )
 from fem_grains.solver.model import DiscreteModel
 from fem_grains.solver.interaction import Interaction
-from fem_grains.solver.stability import StableStep, critical_time_step, selective_mass_scaling
+from fem_grains.solver.stability import MassScaling, StableStep, critical_time_step, selective_mass_scaling
 
 
 @dataclass(frozen=True)
@@ -148,6 +153,13 @@ class Progress:
             sys.stderr.write(f"\r{self.label}: done in {time.perf_counter() - self.t0:.1f} s" + " " * 40 + "\n")
 
 
+def _json_default(o):
+    """numpy scalars in JSON (checkpoint headers)."""
+    if isinstance(o, np.generic):
+        return o.item()
+    raise TypeError(f"{type(o).__name__} is not JSON serialisable")
+
+
 def _round_down(x: float, digits: int) -> float:
     e = math.floor(math.log10(x)) - digits + 1
     return math.floor(x / 10.0**e) * 10.0**e
@@ -225,6 +237,13 @@ class ExplicitSolver:
         self._inv_vol = 1.0 / model.vol
         self._good = None
         self._groups = self._material_groups()
+        self.stopped_early = False
+        # the run() call in progress, kept when it stops early (max_steps, signal) and restored
+        # from a checkpoint: {"start", "end", "record_every", "t_end"}, steps absolute
+        self._call: dict | None = None
+        self._w_damp = 0.0  # damping work of this rank since the last check (J)
+        self._stop_signal: str | None = None
+        self._mesh_id: dict | None = None
 
     # ------------------------------------------------------------------ set-up
     def _contact_stiffness(self, x: npt.NDArray, y: npt.NDArray) -> None:
@@ -360,6 +379,11 @@ class ExplicitSolver:
         label: str = "explicit",
         fields=None,
         field_times: list[float] = (),
+        *,
+        checkpoint: str | Path | None = None,
+        checkpoint_every: int | None = None,
+        max_steps: int | None = None,
+        checkpoint_meta: Mapping[str, str | float | int] | None = None,
     ) -> History:
         """Advance from the current time to ``t_end``.
 
@@ -368,7 +392,8 @@ class ExplicitSolver:
         t_end
             End time (s).
         n_records
-            Number of history records over the run.
+            Number of history records over the run (ignored when the call continues an
+            interrupted one: the interrupted call's record schedule is kept).
         on_record
             Called at every record with the solver and the record (a dict of global values).
         out_dir
@@ -378,65 +403,265 @@ class ExplicitSolver:
         fields
             A :class:`~fem_grains.solver.output.FieldWriter`: displacement, velocity, stress and
             von Mises stress are written at the first step at or after each of ``field_times``.
+        checkpoint
+            Path of the HDF5 checkpoint (:meth:`write_checkpoint`), written every
+            ``checkpoint_every`` steps (absolute step numbers), after ``max_steps`` steps and on
+            SIGTERM or Ctrl-C (then :class:`~fem_grains.errors.RunInterrupted` is raised).
+        checkpoint_every
+            Checkpoint interval (steps).
+        max_steps
+            Stop after this many steps of this call (``stopped_early`` becomes True); a later
+            ``run`` of this solver, or of one restored by :meth:`load_checkpoint`, continues it.
+        checkpoint_meta
+            Small dict of str/int/float stored in the checkpoint and compared on load.
+
+        Notes
+        -----
+        Checks (energies, stability, stop signals) happen every ``check_every`` steps and the
+        records every ``n_steps // n_records`` steps, both counted from the first step of the
+        call, plus at its last step; a call that continues an interrupted one (same ``t_end``)
+        keeps that schedule, so the history is the same as without the interruption. The stop
+        signal rides on the check's reduction: no extra communication per step.
         """
+        for name, val in (("checkpoint_every", checkpoint_every), ("max_steps", max_steps)):
+            if val is not None and not (isinstance(val, (int, np.integer)) and val >= 1):
+                raise InputError(f"{name} must be an integer >= 1, got {val!r}")
+        if checkpoint_every is not None and checkpoint is None:
+            raise InputError("checkpoint_every needs a checkpoint path")
+        self._scene_identity(checkpoint_meta)  # bad meta is refused before the first step
         if self.dt is None:
             self.prepare()
         dt, s, comm = self.dt, self.settings, self.comm
-        n_steps = int(math.ceil((t_end - self.t) / dt - 1e-9))
-        if n_steps <= 0:
+        self.stopped_early = False
+        self._stop_signal = None
+        call = self._call
+        if call is not None and self.step_count >= call["end"]:
+            call = None  # the interrupted call had reached its end: this is a new one
+        if call is not None and t_end != call["t_end"]:
+            call = dict(call, end=self.step_count + int(math.ceil((t_end - self.t) / dt - 1e-9)), t_end=float(t_end))
+        if call is None:
+            n_steps = int(math.ceil((t_end - self.t) / dt - 1e-9))
+            self._call = None
+            if n_steps <= 0:
+                return self.history
+            call = {"start": self.step_count, "end": self.step_count + n_steps,
+                    "record_every": max(1, n_steps // max(n_records, 1)), "t_end": float(t_end)}
+            # prescribed (constrained) dofs start with zero velocity: symmetry planes
+            self.v.array[self.free == 0] = 0.0
+            self.compute_forces(self.t)
+            self._w_damp = 0.0
+        # a continued call has the complete force at t in f already (restored or kept): computing
+        # it again would advance the interactions' and the materials' state a second time, and
+        # the velocity of driven dofs is the driver's
+        self._call = call
+        i0, n_steps, record_every = self.step_count - call["start"], call["end"] - call["start"], call["record_every"]
+        if i0 >= n_steps:
             return self.history
-        record_every = max(1, n_steps // max(n_records, 1))
         own = slice(0, 3 * self.model.n_owned)
         mass_own = self.mass[own]
         u, v = self.u.array, self.v.array
         free = self.free
-        # prescribed (constrained) dofs keep zero velocity: symmetry planes
-        v[free == 0] = 0.0
-        prog = Progress(comm, n_steps, label, enabled=progress)
-        e_int = self.compute_forces(self.t)
-        w_damp_local = 0.0
+        prog = Progress(comm, n_steps - i0, label, enabled=progress)
         pending = sorted(t for t in field_times if t >= self.t - 1e-15) if fields is not None else []
         acts = self.interactions
-        for i in range(1, n_steps + 1):
-            for p in acts:
-                p.prescribe(v, self.f.array, self.t, dt)
-            w_damp_local += central_difference_update(
-                u[own], v[own], self.f.array[own], self._inv_m[own], free[own], dt, s.damping
-            )
-            self.u.scatter_forward()
-            self.t += dt
-            self.step_count += 1
-            e_int = self.compute_forces(self.t)
-            check = i % s.check_every == 0 or i == n_steps
-            record = i % record_every == 0 or i == n_steps
-            if check or record:
-                en = self.energies
-                ke_local = kinetic_energy(mass_own, v[own])
-                local = np.array([ke_local, e_int, self._w_plastic_local, w_damp_local,
-                                  sum(p.stored for p in acts), sum(p.dissipated for p in acts),
-                                  sum(p.work for p in acts), sum(p.n_active() for p in acts)])
-                glob = np.empty_like(local)
-                comm.Allreduce(local, glob, op=MPI.SUM)
-                en.kinetic, en.internal, en.plastic, wd, en.penalty, en.friction, en.external, n_act = glob
-                en.damping += wd
-                w_damp_local = 0.0
-                self._check_stability(i, out_dir)
-                if record:
-                    rec = {"t": self.t, "step": self.step_count, "kinetic": en.kinetic, "internal": en.internal,
-                           "plastic": en.plastic, "recoverable": en.internal - en.plastic, "penalty": en.penalty,
-                           "friction": en.friction, "damping": en.damping, "external": en.external,
-                           "balance_residual": en.residual(), "n_contact": int(n_act)}
-                    for p in acts:
-                        rec.update(p.record(comm))
-                    self.history.append(**rec)
-                    if on_record is not None:
-                        on_record(self, rec)
-            while pending and self.t >= pending[0] - 0.5 * dt:
-                fields.write(self.t, u, v, self.cell_stress())
-                pending.pop(0)
-            prog.update(i, f"t={self.t:.3e} s")
-        prog.close()
+        previous = self._catch_stop_signals() if checkpoint is not None else {}
+        try:
+            for i in range(i0 + 1, n_steps + 1):
+                for p in acts:
+                    p.prescribe(v, self.f.array, self.t, dt)
+                self._w_damp += central_difference_update(
+                    u[own], v[own], self.f.array[own], self._inv_m[own], free[own], dt, s.damping
+                )
+                self.u.scatter_forward()
+                self.t += dt
+                self.step_count += 1
+                e_int = self.compute_forces(self.t)
+                check = i % s.check_every == 0 or i == n_steps
+                record = i % record_every == 0 or i == n_steps
+                stop = False
+                if check or record:
+                    en = self.energies
+                    ke_local = kinetic_energy(mass_own, v[own])
+                    local = np.array([ke_local, e_int, self._w_plastic_local, self._w_damp,
+                                      sum(p.stored for p in acts), sum(p.dissipated for p in acts),
+                                      sum(p.work for p in acts), sum(p.n_active() for p in acts),
+                                      float(self._stop_signal is not None)])
+                    glob = np.empty_like(local)
+                    comm.Allreduce(local, glob, op=MPI.SUM)
+                    en.kinetic, en.internal, en.plastic, wd, en.penalty, en.friction, en.external, n_act, stop = glob
+                    en.damping += wd
+                    self._w_damp = 0.0
+                    self._check_stability(i, out_dir)
+                    if record:
+                        rec = {"t": self.t, "step": self.step_count, "kinetic": en.kinetic, "internal": en.internal,
+                               "plastic": en.plastic, "recoverable": en.internal - en.plastic, "penalty": en.penalty,
+                               "friction": en.friction, "damping": en.damping, "external": en.external,
+                               "balance_residual": en.residual(), "n_contact": int(n_act)}
+                        for p in acts:
+                            rec.update(p.record(comm))
+                        self.history.append(**rec)
+                        if on_record is not None:
+                            on_record(self, rec)
+                while pending and self.t >= pending[0] - 0.5 * dt:
+                    fields.write(self.t, u, v, self.cell_stress())
+                    pending.pop(0)
+                prog.update(i - i0, f"t={self.t:.3e} s")
+                early = max_steps is not None and i - i0 >= max_steps and i < n_steps
+                if checkpoint is not None and (stop or early or (checkpoint_every is not None
+                                                                  and self.step_count % checkpoint_every == 0)):
+                    self.write_checkpoint(checkpoint, checkpoint_meta)
+                if stop:
+                    why = self._stop_signal or "a stop signal on another rank"
+                    raise RunInterrupted(f"run interrupted by {why} at step {self.step_count} (t = {self.t:.6e} s); "
+                                         f"checkpoint written to {checkpoint}", str(checkpoint))
+                if early:
+                    self.stopped_early = True
+                    break
+            else:
+                self._call = None
+        finally:
+            prog.close()
+            for sig, h in previous.items():
+                signal.signal(sig, signal.SIG_DFL if h is None else h)
+        if previous and self._stop_signal is not None:
+            # it came after the last check of this call: hand it to the previous handler
+            signal.raise_signal(signal.Signals[self._stop_signal])
         return self.history
+
+    def _catch_stop_signals(self) -> dict:
+        """Let SIGTERM and SIGINT only set a flag, read at the next check (main thread only; a
+        second Ctrl-C interrupts at once). Returns the previous handlers."""
+        if threading.current_thread() is not threading.main_thread():
+            return {}
+
+        def handler(signum, frame):
+            if signum == signal.SIGINT and self._stop_signal is not None:
+                raise KeyboardInterrupt
+            self._stop_signal = signal.Signals(signum).name
+
+        return {sig: signal.signal(sig, handler) for sig in (signal.SIGTERM, signal.SIGINT)}
+
+    # ------------------------------------------------------------------ checkpoint
+    def _mesh_identity(self) -> dict:
+        from fem_grains.solver.checkpoint import mesh_fingerprint
+
+        if self._mesh_id is None:
+            self._mesh_id = mesh_fingerprint(self.model)
+        return self._mesh_id
+
+    def _scene_identity(self, meta: Mapping[str, str | float | int] | None) -> dict:
+        """What must be the same to resume: interactions, symmetry, settings and the caller's meta."""
+        if meta is not None:
+            if not isinstance(meta, Mapping):
+                raise InputError(f"checkpoint_meta must be a dict, got {type(meta).__name__}")
+            bad = [k for k, v in meta.items() if not isinstance(v, (str, int, float, np.integer, np.floating))]
+            if bad:
+                raise InputError(f"checkpoint_meta values must be str, int or float; not so for {bad}")
+        ident = {"interactions": [[p.name, type(p).__name__] for p in self.interactions],
+                 "symmetry": [[sym.axis, sym.value, sym.tol] for sym in self.symmetry],
+                 "settings": asdict(self.settings),
+                 "meta": None if meta is None else dict(meta)}
+        return json.loads(json.dumps(ident, default=_json_default))  # as it reads back from the file
+
+    def write_checkpoint(self, path: str | Path, checkpoint_meta: Mapping[str, str | float | int] | None = None) -> Path:
+        """Write everything a bitwise continuation needs to an HDF5 checkpoint (collective; rank 0
+        writes ``PATH.tmp`` then renames it): time, step, time step, energies, history, u, v, the
+        complete force f at t, the (scaled) mass, stable-step figures, material states, every
+        interaction's :meth:`~fem_grains.solver.interaction.Interaction.state` and the run call
+        in progress."""
+        from fem_grains.solver.checkpoint import partition_hash, write_checkpoint
+
+        if self.dt is None:
+            raise InputError("nothing to checkpoint: the solver has not been prepared (no step taken)")
+        ms = self.mass_scaling
+        header = dict(self._scene_identity(checkpoint_meta), **self._mesh_identity())
+        header.update(
+            step=self.step_count, t=self.t, dt=self.dt, call=self._call,
+            energies=asdict(self.energies),
+            stable=None if self.stable is None else asdict(self.stable),
+            contact_added_mass=self.contact_added_mass, contact_scaled_nodes=self.contact_scaled_nodes,
+            mass_scaling=None if ms is None else {"dt_target": ms.dt_target, "n_scaled_cells": ms.n_scaled_cells,
+                                                   "added_mass_fraction": ms.added_mass_fraction},
+        )
+        header = json.loads(json.dumps(header, default=_json_default))
+        j2 = [g for g in self._groups if g["kind"] == "j2"]
+        rank = {"u": self.u.array, "v": self.v.array, "f": self.f.array, "mass": self.mass, "w_damp": self._w_damp,
+                "partition": partition_hash(self.model),
+                "materials": {f"{k:03d}": g["state"].to_dict() for k, g in enumerate(j2)},
+                "interactions": {f"{k:03d}": dict(p.state(), __name__=p.name) for k, p in enumerate(self.interactions)}}
+        if ms is not None:
+            rank["cell_factor"] = ms.cell_factor
+        return write_checkpoint(path, self.comm, header, self.history.columns, rank)
+
+    def load_checkpoint(self, path: str | Path, checkpoint_meta: Mapping[str, str | float | int] | None = None) -> None:
+        """Restore the state written by :meth:`write_checkpoint` (collective).
+
+        The solver must be set up as the one that wrote it (same mesh and partition, rank count,
+        interactions, symmetry, settings); ``run(t_end, ...)`` then continues, and with the
+        interrupted call's ``t_end`` ends bitwise as the uninterrupted run.
+
+        Raises
+        ------
+        InputError
+            The file is missing, unreadable or corrupt; it comes from another mesh, rank count
+            or scene (``checkpoint_meta`` differs); the message names every difference.
+        """
+        from fem_grains.solver.checkpoint import compare_header, read_checkpoint
+
+        header, history, mine = read_checkpoint(path, self.comm)
+        expected = dict(self._mesh_identity(), n_ranks=self.comm.size, **self._scene_identity(checkpoint_meta))
+        compare_header(header, expected, path)
+        err = None
+        try:
+            self._restore(header, history, mine)
+        except InputError as e:
+            err = str(e)
+        except (KeyError, TypeError, ValueError, AttributeError) as e:
+            err = f"checkpoint is incomplete or corrupt ({type(e).__name__}: {e})"
+        errs = [e for e in self.comm.allgather(err) if e]
+        if errs:
+            raise InputError(f"cannot resume from {path}: " + "; ".join(dict.fromkeys(errs)))
+
+    def _restore(self, header: dict, history: dict[str, list[float]], mine: dict) -> None:
+        from fem_grains.solver.checkpoint import check_array, partition_hash
+        from fem_grains.solver.materials import MaterialState
+
+        if mine["partition"] != partition_hash(self.model):
+            raise InputError(f"the mesh is distributed over the ranks differently from the run that wrote the "
+                             f"checkpoint (rank {self.comm.rank})")
+        u, v, f = (check_array(k, mine[k], vec.array) for k, vec in (("u", self.u), ("v", self.v), ("f", self.f)))
+        mass = check_array("mass", mine["mass"], self.mass)
+        j2 = [g for g in self._groups if g["kind"] == "j2"]
+        if len(mine["materials"]) != len(j2):
+            raise InputError(f"the checkpoint has {len(mine['materials'])} plastic material groups, this run {len(j2)}")
+        states = []
+        for k, g in enumerate(j2):
+            st = MaterialState.from_dict(mine["materials"][f"{k:03d}"], name=g["material"].name)
+            if st.n != g["state"].n:
+                raise InputError(f"material {g['material'].name!r}: the checkpoint has {st.n} cells, this run {g['state'].n}")
+            states.append(st)
+        for k, p in enumerate(self.interactions):
+            d = dict(mine["interactions"][f"{k:03d}"])
+            d.pop("__name__", None)
+            p.load_state(d)
+        ms = header["mass_scaling"]
+        if ms is not None:
+            cf = check_array("cell_factor", mine["cell_factor"], np.empty(len(self.model.cells)))
+            self.mass_scaling = MassScaling(mass=mass, cell_factor=cf, **ms)
+        for g, st in zip(j2, states):
+            g["state"] = st
+        self.u.array[:], self.v.array[:], self.f.array[:] = u, v, f
+        self.mass = mass
+        self._inv_m = np.where(mass > 0, 1.0 / mass, 0.0)
+        self.dt, self.t, self.step_count = float(header["dt"]), float(header["t"]), int(header["step"])
+        self.stable = None if header["stable"] is None else StableStep(**header["stable"])
+        self.contact_added_mass = float(header["contact_added_mass"])
+        self.contact_scaled_nodes = int(header["contact_scaled_nodes"])
+        self.energies = Energies(**header["energies"])
+        self.history = History({k: list(vals) for k, vals in history.items()})
+        self._call = header["call"]
+        self._w_damp = float(mine["w_damp"])
+        self._good = (self.t, self.step_count, u.copy(), v.copy())
 
     # ------------------------------------------------------------------ stability
     def _check_stability(self, step: int, out_dir: str | Path | None) -> None:

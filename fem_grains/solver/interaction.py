@@ -14,8 +14,12 @@ E_K + E_U + sum(stored) + sum(dissipated) + damping = sum(work).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 import numpy as np
 import numpy.typing as npt
+
+_ACCUMULATORS = ("stored", "dissipated", "work")
 
 
 class Interaction:
@@ -27,9 +31,14 @@ class Interaction:
         Unique label (prefix of its history columns).
     stored, dissipated, work
         Local energy accumulators described in the module docstring.
+    state_fields
+        Names of the other attributes that change during a run (set by :meth:`attach`, updated
+        by :meth:`apply` / :meth:`prescribe`); :meth:`state` and :meth:`load_state` save and
+        restore them with the accumulators, so that a resumed run continues bitwise.
     """
 
     name: str = "interaction"
+    state_fields: tuple[str, ...] = ()
 
     def __init__(self) -> None:
         self.stored = 0.0
@@ -62,9 +71,43 @@ class Interaction:
         """Local number of active contacts (nodes in contact)."""
         return 0
 
-    def state(self) -> dict[str, npt.NDArray]:
-        """Arrays to checkpoint (e.g. friction history)."""
-        return {}
+    def state(self) -> dict[str, npt.NDArray | float]:
+        """This rank's evolving state, for a checkpoint: the energy accumulators and copies of
+        the attributes named in ``state_fields`` (friction history, last positions, servo
+        integrators...)."""
+        out = {}
+        for key in _ACCUMULATORS + self.state_fields:
+            val = getattr(self, key)
+            out[key] = np.array(val) if isinstance(val, np.ndarray) else val
+        return out
+
+    def load_state(self, d: Mapping[str, npt.NDArray | float]) -> None:
+        """Restore what :meth:`state` returned, after :meth:`attach` of an identical set-up.
+
+        Raises
+        ------
+        InputError
+            A field missing, or an array whose shape differs from this run's (another mesh or
+            another node selection).
+        """
+        from fem_grains.errors import InputError
+
+        keys = _ACCUMULATORS + self.state_fields
+        missing = [k for k in keys if k not in d]
+        if missing:
+            raise InputError(f"interaction {self.name!r}: the checkpoint lacks its state {missing}")
+        for key in keys:
+            cur, val = getattr(self, key), np.asarray(d[key])
+            if isinstance(cur, np.ndarray):
+                if val.shape != cur.shape:
+                    raise InputError(f"interaction {self.name!r}: checkpoint state {key!r} has shape {val.shape}, "
+                                     f"this run has {cur.shape} (a different mesh or scene?)")
+                setattr(self, key, val.astype(cur.dtype, copy=True))
+            else:
+                if val.shape != ():
+                    raise InputError(f"interaction {self.name!r}: checkpoint state {key!r} should be a number, "
+                                     f"got shape {val.shape}")
+                setattr(self, key, type(cur)(val.item()))
 
 
 class PrescribedMotion(Interaction):
@@ -82,6 +125,8 @@ class PrescribedMotion(Interaction):
     components
         Which components are imposed (the others stay free).
     """
+
+    state_fields = ("_reaction", "_r_prev", "_du_prev", "_t")
 
     def __init__(self, name: str, select, displacement, components: tuple[int, ...] = (0, 1, 2)):
         super().__init__()

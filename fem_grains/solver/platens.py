@@ -77,6 +77,9 @@ class RigidPlane(Interaction):
         friction slip. Default: no spin.
     """
 
+    state_fields = ("history_ft", "gap", "pressure_area", "_x_last", "_p_last", "_t_last", "_reaction", "_moment",
+                    "_angle", "_n_active")
+
     def __init__(
         self,
         name: str,
@@ -143,7 +146,6 @@ class RigidPlane(Interaction):
         self.pressure_area = np.zeros(len(self.nodes))
         self._x0 = model.x0
         self._t_last = solver.t
-        self._p_last = self.position(solver.t)
         self._p_last = self.position(solver.t)
         self._reaction = np.zeros(3)
         self._moment = np.zeros(3)
