@@ -34,6 +34,7 @@ from fem_grains.solver.kernels import (
     internal_force_elastic,
     internal_force_j2,
     kinetic_energy,
+    min_jacobian,
 )
 from fem_grains.solver.model import DiscreteModel
 from fem_grains.solver.interaction import Interaction
@@ -674,9 +675,34 @@ class ExplicitSolver:
         floor = 1e-12 * max(abs(en.external), 1e-30)
         grew = stored > (1.0 + self.settings.balance_tol) * max(abs(en.external), 0.0) + floor and stored > 1e-30
         if finite and not (grew and step > 2 * self.settings.check_every):
+            self._check_inversion(out_dir)
             self._good = (self.t, self.step_count, self.u.array.copy(), self.v.array.copy())
             return
         raise InstabilityError(self._diagnose(finite, en), self._write_last_good(out_dir))
+
+    def _check_inversion(self, out_dir: str | Path | None) -> None:
+        """Stop, naming the step, the grain and the element, once a cell is inverted (det F <= 0).
+
+        The small-strain model cannot follow a loading path that turns an element inside out
+        (a grain crushed or indented far beyond its mesh size): the results would be meaningless.
+        """
+        m = self.model
+        jmin, cell = min_jacobian(m.cells, m.gv, self._inv_vol, self.u.array)
+        jglob = self.comm.allreduce(float(jmin), op=MPI.MIN)
+        if jglob > 0.0:
+            return
+        info = None
+        if jmin <= jglob and cell >= 0:
+            mesh = m.mbm.mesh
+            original = int(mesh.topology.original_cell_index[cell])
+            info = (self.comm.rank, original, int(m.cell_body[cell]))
+        found = [x for x in self.comm.allgather(info) if x is not None]
+        rank, original, body = min(found)
+        raise InstabilityError(
+            f"element inverted at step {self.step_count} (t = {self.t:.4e} s): cell {original} of the input mesh, "
+            f"grain {body}, has det F = {jglob:.3e} <= 0; the loading path goes beyond what the mesh can take "
+            "in the small-strain model (reduce the strain or the load, or refine the grain's mesh)",
+            self._write_last_good(out_dir))
 
     def _diagnose(self, finite: bool, en: Energies) -> str:
         st = self.stable

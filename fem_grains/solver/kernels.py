@@ -185,3 +185,44 @@ def kinetic_energy(mass, v):  # pragma: no cover - compiled
     for i in range(v.shape[0]):
         e += mass[i] * v[i] * v[i]
     return 0.5 * e
+
+
+@njit(cache=True, fastmath=True, nogil=True)
+def min_jacobian(cells, gv, inv_vol, u):  # pragma: no cover - compiled
+    """Smallest det(F) of the cells, F = I + grad u (P1, reference gradients), and its cell.
+
+    det F <= 0 means the cell is inverted in the current configuration x0 + u: the small-strain
+    model has been driven past what the mesh can take (or the step diverged).
+    """
+    jmin = np.inf
+    cmin = -1
+    for c in range(cells.shape[0]):
+        s = inv_vol[c]
+        f00 = 1.0
+        f01 = 0.0
+        f02 = 0.0
+        f10 = 0.0
+        f11 = 1.0
+        f12 = 0.0
+        f20 = 0.0
+        f21 = 0.0
+        f22 = 1.0
+        for a in range(4):
+            n = 3 * cells[c, a]
+            gx = gv[c, a, 0] * s
+            gy = gv[c, a, 1] * s
+            gz = gv[c, a, 2] * s
+            f00 += u[n] * gx
+            f01 += u[n] * gy
+            f02 += u[n] * gz
+            f10 += u[n + 1] * gx
+            f11 += u[n + 1] * gy
+            f12 += u[n + 1] * gz
+            f20 += u[n + 2] * gx
+            f21 += u[n + 2] * gy
+            f22 += u[n + 2] * gz
+        j = f00 * (f11 * f22 - f12 * f21) - f01 * (f10 * f22 - f12 * f20) + f02 * (f10 * f21 - f11 * f20)
+        if j < jmin:
+            jmin = j
+            cmin = c
+    return jmin, cmin

@@ -44,3 +44,21 @@ def test_prescribed_motion_selecting_nothing_is_an_error():
     model = build_model(mbm, {1: LinearElastic(E, NU, RHO)})
     with pytest.raises(InputError, match="selects no node"):
         ExplicitSolver(model, [PrescribedMotion("none", lambda x0: x0[:, 2] > 2 * L, lambda t: np.zeros(3))])
+
+
+def test_loading_path_that_inverts_an_element_stops_naming_it(tmp_path):
+    """The middle node of the top face driven two element heights into its block turns the cells
+    around it inside out (det F < 0): the run stops with the step, the grain and the element named, and the last
+    good state on disk, instead of going on with meaningless small-strain results."""
+    from fem_grains.errors import InstabilityError
+
+    x, c = box_arrays(4, size=L, seed=3)
+    mbm = assembly.from_arrays(MPI.COMM_WORLD, x, c, np.full(len(c), 7, np.int32))
+    model = build_model(mbm, {7: LinearElastic(E, NU, RHO)})
+    t_load = 20 * L / model.materials[0].wave_speed
+    corner = PrescribedMotion("poke", lambda x0: np.all(np.abs(x0 - [L / 2, L / 2, L]) < 1e-9 * L, axis=1),
+                              smooth_ramp((0, 0, -1), 0.5 * L, t_load))
+    s = ExplicitSolver(model, [corner], [Symmetry(2)], Settings())
+    with pytest.raises(InstabilityError, match=r"element inverted at step \d+ .*cell \d+ of the input mesh, grain 7"):
+        s.run(t_load, progress=False, out_dir=tmp_path)
+    assert (tmp_path / "last_good_state.h5").is_file()
