@@ -462,6 +462,8 @@ class ExplicitSolver:
         mass_own = self.mass[own]
         u, v = self.u.array, self.v.array
         free = self.free
+        if self._good is None:  # the state we start from is the first good one
+            self._good = (self.t, self.step_count, self.u.array.copy(), self.v.array.copy())
         prog = Progress(comm, n_steps - i0, label, enabled=progress)
         pending = sorted(t for t in field_times if t >= self.t - 1e-15) if fields is not None else []
         acts = self.interactions
@@ -675,16 +677,18 @@ class ExplicitSolver:
         floor = 1e-12 * max(abs(en.external), 1e-30)
         grew = stored > (1.0 + self.settings.balance_tol) * max(abs(en.external), 0.0) + floor and stored > 1e-30
         if finite and not (grew and step > 2 * self.settings.check_every):
-            self._check_inversion(out_dir)
+            self._check_inversion(out_dir, grew)
             self._good = (self.t, self.step_count, self.u.array.copy(), self.v.array.copy())
             return
         raise InstabilityError(self._diagnose(finite, en), self._write_last_good(out_dir))
 
-    def _check_inversion(self, out_dir: str | Path | None) -> None:
+    def _check_inversion(self, out_dir: str | Path | None, grew: bool) -> None:
         """Stop, naming the step, the grain and the element, once a cell is inverted (det F <= 0).
 
         The small-strain model cannot follow a loading path that turns an element inside out
         (a grain crushed or indented far beyond its mesh size): the results would be meaningless.
+        A diverging step inverts cells too: when the energy balance is already broken (``grew``)
+        the instability is reported as the cause.
         """
         m = self.model
         jmin, cell = min_jacobian(m.cells, m.gv, self._inv_vol, self.u.array)
@@ -698,6 +702,9 @@ class ExplicitSolver:
             info = (self.comm.rank, original, int(m.cell_body[cell]))
         found = [x for x in self.comm.allgather(info) if x is not None]
         rank, original, body = min(found)
+        if grew:
+            raise InstabilityError(f"{self._diagnose(True, self.energies)} (cell {original} of grain {body} is "
+                                   "already inverted)", self._write_last_good(out_dir))
         raise InstabilityError(
             f"element inverted at step {self.step_count} (t = {self.t:.4e} s): cell {original} of the input mesh, "
             f"grain {body}, has det F = {jglob:.3e} <= 0; the loading path goes beyond what the mesh can take "
