@@ -6,6 +6,9 @@ Options that keep a scene no larger than it needs to be:
 * ``refine`` adds a size field around contact points (contact needs elements of about a/10,
   a = contact radius, only there);
 * ``core_mr`` gives the hybrid mesh of ch. 4.3.1: fine surface shell, coarse core.
+
+:func:`mesh_block` meshes a box with the same local refinement (a deformable flat under a
+sphere, e.g. the ``mindlin`` validation case).
 """
 
 from __future__ import annotations
@@ -126,26 +129,39 @@ def _size_fields(model, spec: SphereSpec, sphere_surfaces: list[int]) -> None:
         model.mesh.field.setString(c, "F", repr(h))
         fields.append(c)
     if spec.refine is not None:
-        r = spec.refine
-        pts = []
-        for p in r.points:
-            pts.append(model.occ.addPoint(*p))
-        model.occ.synchronize()
-        d = model.mesh.field.add("Distance")
-        model.mesh.field.setNumbers(d, "PointsList", pts)
-        t = model.mesh.field.add("Threshold")
         h_far = h if spec.core_mr is None else 2.0 * spec.R * spec.core_mr
-        h_near = min(r.size, h)
-        model.mesh.field.setNumber(t, "InField", d)
-        model.mesh.field.setNumber(t, "SizeMin", h_near)
-        model.mesh.field.setNumber(t, "SizeMax", h_far)
-        model.mesh.field.setNumber(t, "DistMin", r.radius)
-        # linear growth (Threshold interpolates linearly between DistMin and DistMax)
-        model.mesh.field.setNumber(t, "DistMax", r.radius + (h_far - h_near) / r.grading)
-        fields.append(t)
+        fields.append(_refinement_field(model, spec.refine, min(spec.refine.size, h), h_far))
     m = model.mesh.field.add("Min")
     model.mesh.field.setNumbers(m, "FieldsList", fields)
     model.mesh.field.setAsBackgroundMesh(m)
+
+
+def _refinement_field(model, r: Refinement, h_near: float, h_far: float) -> int:
+    """gmsh Threshold field: size ``h_near`` within ``r.radius`` of ``r.points``, growing
+    linearly by ``r.grading`` per metre up to ``h_far``; returns the field tag."""
+    pts = [model.occ.addPoint(*p) for p in r.points]
+    model.occ.synchronize()
+    d = model.mesh.field.add("Distance")
+    model.mesh.field.setNumbers(d, "PointsList", pts)
+    t = model.mesh.field.add("Threshold")
+    model.mesh.field.setNumber(t, "InField", d)
+    model.mesh.field.setNumber(t, "SizeMin", h_near)
+    model.mesh.field.setNumber(t, "SizeMax", h_far)
+    model.mesh.field.setNumber(t, "DistMin", r.radius)
+    # linear growth (Threshold interpolates linearly between DistMin and DistMax)
+    model.mesh.field.setNumber(t, "DistMax", r.radius + (h_far - h_near) / r.grading)
+    return t
+
+
+def _set_mesh_options(gmsh, size_max: float, algorithm: str, optimize: bool) -> None:
+    """Sizes from the background field only, Delaunay 2D, HXT or Delaunay 3D, optional optimiser."""
+    gmsh.option.setNumber("Mesh.MeshSizeExtendFromBoundary", 0)
+    gmsh.option.setNumber("Mesh.MeshSizeFromPoints", 0)
+    gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", 0)
+    gmsh.option.setNumber("Mesh.Algorithm", 6)
+    gmsh.option.setNumber("Mesh.Algorithm3D", 10 if algorithm == "hxt" else 1)
+    gmsh.option.setNumber("Mesh.Optimize", 1 if optimize else 0)
+    gmsh.option.setNumber("Mesh.MeshSizeMax", size_max)
 
 
 def mesh_spheres(
@@ -194,13 +210,8 @@ def mesh_spheres(
             gmsh.model.occ.synchronize()
             boundary = gmsh.model.getBoundary([(3, vol)], oriented=False)
             curved = [t for (d, t) in boundary if gmsh.model.getType(d, t) == "Sphere"]
-            gmsh.option.setNumber("Mesh.MeshSizeExtendFromBoundary", 0)
-            gmsh.option.setNumber("Mesh.MeshSizeFromPoints", 0)
-            gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", 0)
-            gmsh.option.setNumber("Mesh.Algorithm", 6)
-            gmsh.option.setNumber("Mesh.Algorithm3D", 10 if algorithm == "hxt" else 1)
-            gmsh.option.setNumber("Mesh.Optimize", 1 if optimize else 0)
-            gmsh.option.setNumber("Mesh.MeshSizeMax", spec.size if spec.core_mr is None else 2 * spec.R * spec.core_mr)
+            _set_mesh_options(gmsh, spec.size if spec.core_mr is None else 2 * spec.R * spec.core_mr,
+                              algorithm, optimize)
             _size_fields(gmsh.model, spec, curved)
             gmsh.model.mesh.generate(3)
             if optimize:
@@ -215,6 +226,72 @@ def mesh_spheres(
         if not initialized:
             gmsh.finalize()
     return np.concatenate(xs), np.concatenate(cs), np.concatenate(bs)
+
+
+def mesh_block(
+    lower: npt.ArrayLike,
+    upper: npt.ArrayLike,
+    size: float,
+    refine: Refinement | None = None,
+    *,
+    algorithm: str = "hxt",
+    optimize: bool = True,
+    verbose: bool = False,
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
+    """Mesh the box ``lower <= x <= upper`` with gmsh (serially), graded around refinement points.
+
+    Parameters
+    ----------
+    lower, upper
+        Opposite corners (3,), m.
+    size
+        Element size away from the refinement, m.
+    refine
+        Optional local refinement (the same size field as :class:`SphereSpec`'s): size
+        ``refine.size`` within ``refine.radius`` of its points, growing linearly to ``size``.
+    algorithm, optimize, verbose
+        As for :func:`mesh_spheres`.
+
+    Returns
+    -------
+    x : (n, 3) node coordinates, m
+    cells : (m, 4) positively oriented tetrahedra
+    """
+    import gmsh
+
+    lo = np.asarray(lower, dtype=np.float64).reshape(-1)
+    hi = np.asarray(upper, dtype=np.float64).reshape(-1)
+    if lo.shape != (3,) or hi.shape != (3,) or not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+        raise InputError(f"block corners must be finite 3-vectors, got {lower} and {upper}")
+    if not np.all(hi > lo):
+        raise InputError(f"block needs upper > lower in every coordinate, got {lower} and {upper}")
+    if not (math.isfinite(size) and size > 0):
+        raise InputError(f"block element size must be > 0, got {size}")
+    initialized = gmsh.isInitialized()
+    if not initialized:
+        gmsh.initialize(interruptible=False)
+    try:
+        gmsh.model.add("block")
+        gmsh.option.setNumber("General.Verbosity", 2 if verbose else 0)
+        gmsh.model.occ.addBox(*lo, *(hi - lo))
+        gmsh.model.occ.synchronize()
+        _set_mesh_options(gmsh, size, algorithm, optimize)
+        fields = [gmsh.model.mesh.field.add("MathEval")]
+        gmsh.model.mesh.field.setString(fields[0], "F", repr(size))
+        if refine is not None:
+            fields.append(_refinement_field(gmsh.model, refine, min(refine.size, size), size))
+        m = gmsh.model.mesh.field.add("Min")
+        gmsh.model.mesh.field.setNumbers(m, "FieldsList", fields)
+        gmsh.model.mesh.field.setAsBackgroundMesh(m)
+        gmsh.model.mesh.generate(3)
+        if optimize:
+            gmsh.model.mesh.optimize("Netgen")
+        x, cells = _volume_arrays(gmsh)
+        gmsh.model.remove()
+    finally:
+        if not initialized:
+            gmsh.finalize()
+    return x, cells
 
 
 def _volume_arrays(gmsh) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:

@@ -1,24 +1,46 @@
 """Validation case ``mindlin``: tangential loading at constant normal force (ch. 4.2.3, Fig. 4-4).
 
-An elastic sphere is pressed by a rigid frictional platen (mu = 0.22) to F_N = 5 N (first by a
-prescribed approach, then held by a servo, :class:`~fem_grains.solver.drivers.ServoPlane`), then
-the platen is moved tangentially (x) by a smooth ramp to ``slide_ratio`` times the sliding
-displacement delta_t,max of Eq. 4-3. The tangential force-displacement curve is compared with
-Mindlin & Deresiewicz, Eq. 4-3.
+An elastic sphere is pressed against a flat to F_N = 5 N (mu = 0.22; first by a prescribed
+approach, then held by a servo, :class:`~fem_grains.solver.drivers.ServoPlane`), then the flat
+is moved tangentially (x) by a smooth ramp to ``slide_ratio`` times the sliding displacement
+delta_t,max of Eq. 4-3. The tangential force-displacement curve is compared with Mindlin &
+Deresiewicz, Eq. 4-3.
+
+Two flats (``flat``):
+
+* ``"deformable"`` (default): a block of the sphere's own material, the set-up of the thesis
+  (two identical bodies, ch. 4.2): the Dundurs constant beta is then exactly 0, i.e. the normal
+  and tangential problems uncouple as Mindlin-Deresiewicz assume. The block (``block_factor``
+  contact radii wide each side of the contact, deep and, in y, wide) is refined like the sphere
+  at the contact and graded away from it; sphere and block touch through
+  :class:`~fem_grains.solver.body_contact.BodyContact` (node-to-surface both ways, Coulomb
+  friction). The block's far face is tied in x to a rigid plate (RigidCore, plane mode) that
+  carries the tangential motion and pressed in z by a frictionless servo platen that holds F_N.
+  Hertz and Eq. 4-3 for two identical bodies: a from ``E* = E / (2 (1 - nu^2))`` and R* = R,
+  delta_n = a^2 / R the mutual approach, and delta_t,max = 0.5 mu delta_n (2 - nu)/(1 - nu)
+  with that delta_n (the same expression as for a rigid flat: it equals Mindlin's
+  3 mu F_N (2 - nu) / (8 G a), twice one body's compliance).
+* ``"rigid"``: a rigid frictional platen (the earlier model). An elastic sphere on a rigid flat
+  has beta = (1 - 2 nu) / (2 (1 - nu)) = 0.36 at nu = 0.22, a coupling that Eq. 4-3 leaves out
+  (the FE stick branch is about 7 % of mu F_N softer; see docs/contact_cases.md). Runs on
+  several MPI ranks.
 
 Model: a quarter sphere (y >= 0, z >= 0; the loading is symmetric about y = 0): symmetry plane
-y = 0, the equator z = 0 a symmetry plane in z (as in ``hertz``) and tied in x to a rigid base
-(:class:`~fem_grains.solver.drivers.RigidCore`, plane mode) that carries the tangential
-reaction.
+y = 0 (the block's too), the equator z = 0 a symmetry plane in z (as in ``hertz``) and tied in x
+to a rigid base (:class:`~fem_grains.solver.drivers.RigidCore`, plane mode) that carries the
+tangential reaction.
 
 Tangential displacement. Eq. 4-3's delta_t is the relative displacement of points far from the
-contact of a half-space. The platen's displacement relative to the equator also holds the
-bending/shear compliance of the finite hemisphere (about 15 % of delta_t here: about
-1 / (G R)). So the case measures delta_t as the platen displacement less the mean displacement
-u_x of the sphere's nodes on a shell of radius ``shell_factor * a`` about the contact point,
-plus Cerruti's half-space displacement (Johnson 1985, Eq. 2.19) for the measured tangential
-force at those nodes: the relative displacement of the half-space's distant points, up to
-O(shell / R). The raw platen-to-equator curve is recorded too (``tangential_displacement_raw``).
+contact of the two half-spaces. The displacement of the flat relative to the equator also holds
+the bending/shear compliance of the finite hemisphere (about 15 % of delta_t here: about
+1 / (G R)) and, for the block, its own finite-size compliance. So the case measures each body's
+distant-point displacement as the mean displacement u_x of its nodes on a shell of radius
+``shell_factor * a`` about the contact point, less Cerruti's half-space displacement (Johnson
+1985, Eq. 2.19) for the force that body receives from the contact (Q on the sphere, -Q on the
+block) at those nodes: delta_t = (u_block + Q g_block) - (u_sphere - Q g_sphere), up to
+O(shell / R) and O(shell / block size). For the rigid flat the platen's displacement replaces
+the block's term. The raw curve (flat's imposed displacement vs the equator) is recorded too
+(``tangential_displacement_raw``).
 
 Errors: the sliding plateau (mean tangential force where delta_t >= 1.5 delta_t,max) against
 mu F_N, relative; the stick branch (delta_t <= delta_t,max) RMS of (F - F_M&D) / (mu F_N).
@@ -58,8 +80,15 @@ class MindlinParams:
         Final tangential displacement / delta_t,max.
     shell_factor
         Radius of the reference shell in contact radii (see the module docstring).
+    flat
+        ``"deformable"`` (a block of the sphere's material; default) or ``"rigid"`` (a platen).
+    block_factor
+        Deformable flat: the block reaches ``block_factor * a`` from the contact point in x (both
+        sides), y and depth.
     penalty_scale, tangential_scale
-        Platen penalty scale and k_t / k_n.
+        Penalty scale of the rigid platen and k_t / k_n. The sphere-block contact uses
+        ``penalty_scale / 2`` (both passes of the node-to-surface contact act in parallel, so the
+        interface gets the platen's penalty stiffness).
     approach_periods, hold_periods, shear_periods
         Durations of the phases in wave transit times 2R/c_d.
     n_records
@@ -82,6 +111,8 @@ class MindlinParams:
     shear_periods: float = 24.0
     n_records: int = 120
     shell_factor: float = 4.0
+    flat: str = "deformable"
+    block_factor: float = 10.0
 
     def validate(self) -> None:
         from fem_grains.validation.contact_common import check_common
@@ -96,12 +127,22 @@ class MindlinParams:
         for k in ("approach_periods", "hold_periods", "shear_periods"):
             if not getattr(self, k) > 0:
                 raise InputError(f"{k} must be > 0")
+        if self.flat not in ("deformable", "rigid"):
+            raise InputError(f"flat must be 'deformable' or 'rigid', got {self.flat!r}")
+        if not (self.shell_factor > 0 and math.isfinite(self.shell_factor)):
+            raise InputError(f"shell_factor must be > 0, got {self.shell_factor}")
+        if self.flat == "deformable" and not (math.isfinite(self.block_factor)
+                                              and self.block_factor >= 1.5 * self.shell_factor):
+            raise InputError(f"block_factor ({self.block_factor}) must be >= 1.5 shell_factor "
+                             f"({self.shell_factor}): the block's reference shell must lie inside the block")
 
     def hertz(self) -> tuple[float, float]:
-        """(contact radius a, approach delta_n) of Hertz at Fn (Eq. 4-2, sphere on a rigid flat)."""
+        """(contact radius a, mutual approach delta_n) of Hertz at Fn (Eq. 4-2): sphere on a flat
+        of the same material (``flat="deformable"``, E* = E / (2 (1 - nu^2))) or on a rigid one."""
         from fem_grains import theory
 
-        a = float(theory.hertz_contact_radius(self.Fn, self.R, self.E, self.nu))
+        second = (self.E, self.nu) if self.flat == "deformable" else (None, None)
+        a = float(theory.hertz_contact_radius(self.Fn, self.R, self.E, self.nu, *second))
         return a, a * a / self.R
 
     @property
@@ -120,54 +161,125 @@ def quarter_sphere_arrays(R: float, mr: float, h_contact: float, a: float):
     return xq, cq, np.ones(len(cq), np.int32)
 
 
+def sphere_block_arrays(R: float, mr: float, h_contact: float, a: float, block_factor: float):
+    """Quarter sphere (body 1, pole at (0, 0, R)) under a block y >= 0 (body 2) touching it at
+    the pole: |x| <= L, 0 <= y <= L, R <= z <= R + L with L = block_factor * a, refined at the
+    pole like the sphere and graded to the sphere's MR size."""
+    from fem_grains.meshing.primitives import Refinement, mesh_block
+
+    xs, cs, bs = quarter_sphere_arrays(R, mr, h_contact, a)
+    L = block_factor * a
+    refine = Refinement(((0.0, 0.0, R),), h_contact, 1.5 * a)
+    xb, cb = mesh_block((-L, 0.0, R), (L, L, R + L), 2.0 * R * mr, refine)  # Eq. 4-1 size far away
+    x = np.concatenate([xs, xb])
+    cells = np.concatenate([cs, cb + len(xs)])
+    return x, cells, np.concatenate([bs, np.full(len(cb), 2, np.int32)])
+
+
 def run_mindlin(p: MindlinParams, comm: MPI.Comm = MPI.COMM_WORLD, out_dir=None, progress: bool = True) -> dict:
     """Run the case and return the validation record."""
     from fem_grains import theory
+    from fem_grains.solver.body_contact import BodyContact
     from fem_grains.solver.drivers import RigidCore, ServoPlane
     from fem_grains.solver.explicit import ExplicitSolver, Settings, Symmetry
     from fem_grains.solver.materials import LinearElastic
     from fem_grains.solver.model import build_model
-    from fem_grains.validation.contact_common import build_mesh, ke_ratio, rms_rel, smooth
+    from fem_grains.validation.contact_common import build_mesh, rms_rel, smooth
+    from fem_grains.validation.hertz2 import _ke_deformation_ratio
 
     p.validate()
     t0 = time.perf_counter()
     a, dn = p.hertz()
+    # Eq. 4-3's delta_t,max; for two identical bodies dn is the mutual approach (module docstring)
     dt_max = float(theory.mindlin_delta_t_max(dn, p.mu, p.nu))
-    mbm = build_mesh(comm, lambda: quarter_sphere_arrays(p.R, p.mr, p.contact_size, a))
+    deformable = p.flat == "deformable"
     mat = LinearElastic(p.E, p.nu, p.rho, name="sphere")
-    model = build_model(mbm, {1: mat})
+    if deformable:
+        mbm = build_mesh(comm, lambda: sphere_block_arrays(p.R, p.mr, p.contact_size, a, p.block_factor))
+        model = build_model(mbm, {1: mat, 2: LinearElastic(p.E, p.nu, p.rho, name="flat")})
+    else:
+        mbm = build_mesh(comm, lambda: quarter_sphere_arrays(p.R, p.mr, p.contact_size, a))
+        model = build_model(mbm, {1: mat})
     T = 2.0 * p.R / mat.wave_speed
     t_app, t_hold, t_shear = p.approach_periods * T, p.hold_periods * T, p.shear_periods * T
     t1 = t_app + t_hold
     d_end = p.slide_ratio * dt_max
-    top = ServoPlane("top", (0.0, 0.0, p.R), (0.0, 0.0, -1.0), approach=dn, t_approach=t_app,
-                     normal_force=p.Fn, k_servo=1.5 * p.Fn / dn, tau=2.0 * T,
-                     tangential=lambda t: np.array([d_end * smooth(t, t1, t1 + t_shear), 0.0, 0.0]),
-                     penalty_scale=p.penalty_scale, mu=p.mu, tangential_scale=p.tangential_scale)
+
+    def shear(t: float) -> np.ndarray:
+        return np.array([d_end * smooth(t, t1, t1 + t_shear), 0.0, 0.0])
+
     base = RigidCore("base", (0.0, 0.0, 0.0), plane=(2, 0.0), components=(0,),
                      force_factor=2.0)
-    solver = ExplicitSolver(model, [top, base], [Symmetry(1), Symmetry(2)], Settings(), travel=2 * dn)
+    if deformable:
+        z_top = p.R + p.block_factor * a
+        # frictionless servo platen on the block's far face (F_N), a rigid plate tied to it in x
+        # (the tangential motion); the sphere-block contact is Coulomb's
+        top = ServoPlane("top", (0.0, 0.0, z_top), (0.0, 0.0, -1.0), approach=dn, t_approach=t_app,
+                         normal_force=p.Fn, k_servo=1.5 * p.Fn / dn, tau=2.0 * T, bodies=[2],
+                         penalty_scale=p.penalty_scale)
+        grip = RigidCore("grip", (0.0, 0.0, z_top), plane=(2, z_top), body=2, components=(0,),
+                         translation=shear, force_factor=2.0)
+        # contact_force: the x force that the block exerts on the sphere, full model (the base's
+        # reaction also holds the hemisphere's rocking, +-8 % at MR 0.2)
+        contact = BodyContact("contact", mu=p.mu, pairs=[(1, 2)], penalty_scale=0.5 * p.penalty_scale,
+                              tangential_scale=p.tangential_scale, force_axis=(1.0, 0.0, 0.0), force_factor=2.0)
+        interactions = [top, grip, contact, base]
+    else:
+        top = ServoPlane("top", (0.0, 0.0, p.R), (0.0, 0.0, -1.0), approach=dn, t_approach=t_app,
+                         normal_force=p.Fn, k_servo=1.5 * p.Fn / dn, tau=2.0 * T, tangential=shear,
+                         penalty_scale=p.penalty_scale, mu=p.mu, tangential_scale=p.tangential_scale)
+        interactions = [top, base]
+    solver = ExplicitSolver(model, interactions, [Symmetry(1), Symmetry(2)], Settings(), travel=2 * dn)
     solver.prepare()
-    shell, cerruti = _reference_shell(model, p, a)
-    n_shell = comm.allreduce(len(shell))
-    if n_shell == 0:
-        raise InputError("no mesh node on the reference shell: raise shell_factor or refine the mesh")
-    g_mean = comm.allreduce(float(cerruti.sum())) / n_shell
-    ux_shell = []
+    G = p.E / (2 * (1 + p.nu))
+    c = np.array([0.0, 0.0, p.R])
+    shells = [_reference_shell(model, c, p.shell_factor * a, G, p.nu, body=1, inward_z=-1.0)]
+    if deformable:
+        shells.append(_reference_shell(model, c, p.shell_factor * a, G, p.nu, body=2, inward_z=1.0))
+    n_shell = [comm.allreduce(len(nodes)) for nodes, _ in shells]
+    if min(n_shell) == 0:
+        raise InputError("no mesh node on a reference shell: raise shell_factor or refine the mesh")
+    g_mean = [comm.allreduce(float(g.sum())) / n for (_, g), n in zip(shells, n_shell)]
+    ux_shell, ke_rigid, fn_contact = [], [], []
+    flat_nodes = np.flatnonzero(model.node_body[: model.n_owned] == 2)
+    m_flat = model.mass.reshape(-1, 3)[flat_nodes, 0]
+    m_flat_total = comm.allreduce(float(m_flat.sum()))
 
     def on_record(sol, rec):
-        ux_shell.append(comm.allreduce(float(sol.u.array.reshape(-1, 3)[shell, 0].sum())) / n_shell)
+        u3 = sol.u.array.reshape(-1, 3)
+        ux_shell.append([comm.allreduce(float(u3[nodes, 0].sum())) / n for (nodes, _), n in zip(shells, n_shell)])
+        # kinetic energy of the block's rigid translation (it follows the grip; not a dynamic load)
+        mom = comm.allreduce(m_flat @ sol.v.array.reshape(-1, 3)[flat_nodes])
+        ke_rigid.append(0.5 * float(mom @ mom) / m_flat_total if m_flat_total > 0 else 0.0)
+        if deformable:
+            # compressive normal force on the sphere from the contact itself, full model: the servo
+            # platen's own force rings with the block's undamped waves (+-30 % at MR 0.2), the
+            # same mean
+            st = contact.last  # this rank's active contacts; st.slave indexes contact.nodes
+            f_z = 0.0
+            if st is not None and st.n_active:
+                on_sphere = model.node_body[contact.nodes[st.slave]] == 1
+                f_z = float(st.force[on_sphere, 2].sum() - st.force[st.master_body == 1, 2].sum())
+            fn_contact.append(-2.0 * comm.allreduce(f_z))
 
     hist = solver.run(t1 + t_shear, n_records=p.n_records, on_record=on_record, out_dir=out_dir,
                       progress=progress, label="mindlin")
     t = hist.array("t")
-    dtan = hist.array("top_tdisp_x")
-    ft = -hist.array("top_tforce_x") * 2.0  # force of the platen on the sphere, full model (y-mirror)
-    fn = hist.array("top_force")
-    shear = t >= t1
-    dtan_raw, ft, fnn = dtan[shear], ft[shear], fn[shear]
-    # platen relative to the half-space's distant points: shell displacement less Cerruti's
-    dtan = dtan_raw - (np.asarray(ux_shell)[shear] - ft * g_mean)
+    if deformable:
+        dtan = hist.array("grip_disp_x")
+        ft = hist.array("contact_force")
+        fn = np.asarray(fn_contact)
+    else:
+        dtan = hist.array("top_tdisp_x")
+        ft = -hist.array("top_tforce_x") * 2.0  # force of the platen on the sphere, full model (y-mirror)
+        fn = hist.array("top_force")
+    sheared = t >= t1
+    dtan_raw, ft, fnn = dtan[sheared], ft[sheared], fn[sheared]
+    ux = np.asarray(ux_shell)[sheared]
+    # distant points: each body's shell displacement less Cerruti's for the force it receives
+    far_sphere = ux[:, 0] - ft * g_mean[0]
+    far_flat = ux[:, 1] + ft * g_mean[1] if deformable else dtan_raw
+    dtan = far_flat - far_sphere
     mfn = p.mu * p.Fn
     f_md = theory.mindlin_deresiewicz_force(dtan, p.Fn, dn, p.mu, p.nu)  # Eq. 4-3
     stick = dtan <= dt_max
@@ -200,11 +312,11 @@ def run_mindlin(p: MindlinParams, comm: MPI.Comm = MPI.COMM_WORLD, out_dir=None,
                                                                           p.mu, p.nu), mfn),
             "normal_force_rel_dev_max": float(np.max(np.abs(fnn / p.Fn - 1.0))),
             "contact_radius": a,
-            # normal-tangential coupling of an elastic sphere on a rigid flat (0 for identical
-            # bodies, the case of Eq. 4-3); see docs/contact_cases.md
-            "dundurs_beta": (1 - 2 * p.nu) / (2 * (1 - p.nu)),
+            # normal-tangential coupling: 0 for identical bodies (the case of Eq. 4-3), that of an
+            # elastic sphere on a rigid flat otherwise; see docs/contact_cases.md
+            "dundurs_beta": 0.0 if deformable else (1 - 2 * p.nu) / (2 * (1 - p.nu)),
             "frictional_dissipation": en.friction,
-            "max_kinetic_to_internal": ke_ratio(hist, loaded),
+            "max_kinetic_to_internal": _ke_deformation_ratio(hist, np.asarray(ke_rigid), loaded),
             "energy_balance_residual": abs(en.residual()) / en.scale(),
         },
         "solver": solver.report(),
@@ -212,26 +324,27 @@ def run_mindlin(p: MindlinParams, comm: MPI.Comm = MPI.COMM_WORLD, out_dir=None,
     return record
 
 
-def cerruti_ux(x: np.ndarray, contact: np.ndarray, G: float, nu: float) -> np.ndarray:
+def cerruti_ux(x: np.ndarray, contact: np.ndarray, G: float, nu: float, inward_z: float = -1.0) -> np.ndarray:
     """u_x per unit tangential force Q_x at ``contact`` on a half-space (m/N), Johnson Eq. 2.19.
 
-    The half-space lies below the contact (depth z' = contact_z - z >= 0).
+    ``inward_z`` is the sign of z inside the half-space: -1 when it lies below the contact (the
+    sphere, depth z' = contact_z - z >= 0), +1 when above (the deformable flat).
     """
     d = x - contact
-    dx, zp = d[:, 0], -d[:, 2]
+    dx, zp = d[:, 0], inward_z * d[:, 2]
     rho = np.linalg.norm(d, axis=1)
     return (1.0 + dx**2 / rho**2 + (1 - 2 * nu) * (rho / (rho + zp) - dx**2 / (rho + zp) ** 2)) / (4 * np.pi * G * rho)
 
 
-def _reference_shell(model, p: MindlinParams, a: float):
-    """Owned nodes within 15 % of shell_factor * a from the contact point, and their Cerruti u_x/Q."""
-    x = model.x0.reshape(-1, 3)[: model.n_owned]
-    c = np.array([0.0, 0.0, p.R])
-    r = np.linalg.norm(x - c, axis=1)
-    rho = p.shell_factor * a
-    nodes = np.flatnonzero(np.abs(r - rho) <= 0.15 * rho)
-    G = p.E / (2 * (1 + p.nu))
-    return nodes, cerruti_ux(x[nodes], c, G, p.nu)
+def _reference_shell(model, contact: np.ndarray, rho: float, G: float, nu: float, body: int, inward_z: float):
+    """Owned nodes of ``body`` within 15 % of ``rho`` from the contact point, and their Cerruti
+    u_x per unit force (:func:`cerruti_ux`)."""
+    own = np.arange(model.n_owned)
+    own = own[model.node_body[own] == body]
+    x = model.x0.reshape(-1, 3)[own]
+    r = np.linalg.norm(x - contact, axis=1)
+    sel = np.abs(r - rho) <= 0.15 * rho
+    return own[sel], cerruti_ux(x[sel], contact, G, nu, inward_z)
 
 
 def plot(record: dict, path) -> Path:
@@ -245,23 +358,27 @@ def plot(record: dict, path) -> Path:
     d = np.asarray(s["tangential_displacement"]) * 1e6
     fig, ax = plt.subplots(figsize=(6.5, 4.5))
     ax.plot(d, s["tangential_force_theory"], "k-", label="Mindlin & Deresiewicz, Eq. 4-3")
-    ax.plot(d, s["tangential_force"], "r.", ms=3, label=f"uFE, MR = {pr['mr']} (vs distant points)")
+    flat = pr.get("flat", "rigid")
+    ax.plot(d, s["tangential_force"], "r.", ms=3, label=f"uFE, MR = {pr['mr']}, {flat} flat (distant points)")
     if "tangential_displacement_raw" in s:
         ax.plot(np.asarray(s["tangential_displacement_raw"]) * 1e6, s["tangential_force"], "c-", lw=0.8,
-                label="uFE, platen vs equator (finite-sphere compliance included)")
+                label=f"uFE, {'far face of the block' if flat == 'deformable' else 'platen'} vs equator "
+                      "(finite-body compliance included)")
     ax.axvline(pr["delta_t_max"] * 1e6, color="0.6", lw=0.6, ls=":")
     ax.set_xlabel("tangential displacement delta_t (um)")
     ax.set_ylabel("tangential force F_T (N)")
-    ax.set_title(f"F_N = {pr['Fn']} N, mu = {pr['mu']}: plateau error {100 * sc['sliding_force_rel_error']:.2f} %, "
+    ax.set_title(f"F_N = {pr['Fn']} N, mu = {pr['mu']}, {flat} flat: plateau error "
+                 f"{100 * sc['sliding_force_rel_error']:.2f} %, "
                  f"stick RMS {100 * sc['stick_rms_rel']:.2f} %", fontsize=9)
-    ax.legend()
+    ax.legend(loc="lower right", fontsize=8)
     fig.tight_layout()
     return save_figure(fig, path, dpi=130)
 
 
 def summary_line(record: dict) -> str:
     sc = record["scalars"]
-    return (f"mindlin: sliding plateau {sc['sliding_force']:.4f} N vs mu F_N {sc['sliding_force_theory']:.4f} N "
+    return (f"mindlin ({record['params'].get('flat', 'rigid')} flat): sliding plateau {sc['sliding_force']:.4f} N "
+            f"vs mu F_N {sc['sliding_force_theory']:.4f} N "
             f"({100 * sc['sliding_force_rel_error']:.2f} %), stick RMS {100 * sc['stick_rms_rel']:.2f} % of mu F_N, "
             f"KE/IE {100 * sc['max_kinetic_to_internal']:.2f} %, energy residual "
             f"{100 * sc['energy_balance_residual']:.2f} %, wall {record['wall_s']:.1f} s")
@@ -279,7 +396,12 @@ def add_parser(cases) -> argparse.ArgumentParser:
     p.add_argument("--Fn", type=float, default=d.Fn, help="normal force (N)")
     mesh_arguments(p, d)
     p.add_argument("--slide-ratio", type=float, default=d.slide_ratio, help="final delta_t / delta_t,max")
-    p.add_argument("--penalty-scale", type=float, default=d.penalty_scale, help="platen penalty scale")
+    p.add_argument("--flat", choices=("deformable", "rigid"), default=d.flat,
+                   help="a block of the sphere's material (beta = 0, the thesis's identical bodies) or a rigid platen")
+    p.add_argument("--block-factor", type=float, default=d.block_factor,
+                   help="deformable flat: block size from the contact point, in contact radii")
+    p.add_argument("--penalty-scale", type=float, default=d.penalty_scale,
+                   help="platen penalty scale (sphere-block contact: half of it)")
     p.add_argument("--tangential-scale", type=float, default=d.tangential_scale, help="stick spring k_t / k_n")
     p.add_argument("--shear-periods", type=float, default=d.shear_periods, help="shear phase / (2R/c_d)")
     common_arguments(p)
@@ -291,5 +413,5 @@ def _from_args(args, comm) -> dict:
     params = MindlinParams(E=args.E, nu=args.nu, R=args.R, mu=args.mu, Fn=args.Fn, mr=args.mr,
                            h_contact=args.h_contact, slide_ratio=args.slide_ratio,
                            penalty_scale=args.penalty_scale, shear_periods=args.shear_periods,
-                           tangential_scale=args.tangential_scale)
+                           tangential_scale=args.tangential_scale, flat=args.flat, block_factor=args.block_factor)
     return run_mindlin(params, comm, out_dir=args.out, progress=not args.quiet)

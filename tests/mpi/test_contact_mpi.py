@@ -20,7 +20,7 @@ from fem_grains.solver.model import build_model
 from fem_grains.validation.contact_common import smooth
 from fem_grains.validation.mindlin import MindlinParams, quarter_sphere_arrays
 
-P = MindlinParams(mr=0.25, h_contact=20e-6)
+P = MindlinParams(mr=0.25, h_contact=20e-6, flat="rigid")  # the rigid-platen model (ServoPlane)
 
 
 def _run(comm, arrays):
