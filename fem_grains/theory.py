@@ -360,7 +360,9 @@ def mindlin_delta_t_max(delta_n: ArrayLike, mu: ArrayLike, nu: ArrayLike) -> np.
     """Tangential displacement at the onset of sliding, ``0.5 mu delta_n (2-nu)/(1-nu)`` (m).
 
     As defined under thesis Eq. 4-3 (sphere on a rigid flat, ``delta_n`` the Hertz approach);
-    equal to Mindlin's ``3 mu F_N (2-nu) / (16 G a)`` when ``F_N``, ``a`` follow Hertz.
+    equal to Mindlin's ``3 mu F_N (2-nu) / (16 G a)`` when ``F_N``, ``a`` follow Hertz. Also for
+    two identical elastic bodies with ``delta_n`` their mutual approach (then it is the relative
+    tangential displacement of their distant points, ``3 mu F_N (2-nu) / (8 G a)``).
     """
     dn = _arr(delta_n, "delta_n", nonneg=True)
     return 0.5 * _mu(mu) * dn * (2.0 - _nu(nu)) / (1.0 - _nu(nu))
