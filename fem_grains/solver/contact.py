@@ -45,7 +45,7 @@ from fem_grains.solver.contact_geometry import (
 from fem_grains.solver.friction import _coulomb_one, _transport_one
 
 __all__ = [
-    "SurfaceContact", "ContactStep", "RigidContactResult", "rigid_plane_contact",
+    "SurfaceContact", "ContactStep", "RigidContactResult", "rigid_plane_contact", "plane_contact_nodes",
     "rigid_cylinder_contact", "penalty_stiffness", "node_areas",
 ]
 
@@ -772,6 +772,72 @@ def _rigid_kernel(x, du, sdu, sdu_per_node, gap, normal, kn, kt, mu, history, fo
         moment[1] -= pz * f0 - px * f2
         moment[2] -= px * f1 - py * f0
     return diss, stored
+
+
+@njit(cache=True, nogil=True)
+def plane_contact_nodes(x0, u, nodes, x_last, p, n, sdu, d_angle, kn, kt, mu, history, f, gap, fn_out,
+                        reaction, moment):  # pragma: no cover - compiled
+    """The plane law on the solver's own arrays, fused (gather, geometry, law, scatter).
+
+    For the nodes ``nodes`` of the flat interleaved arrays ``x0`` (reference coordinates) and
+    ``u``: current position, increment since ``x_last`` (updated), gap ``(x - p) . n``, the
+    law of :func:`rigid_plane_contact` with the plane's material moving by
+    ``sdu + d_angle n x (x - p)`` (translation and linearised spin), forces added into ``f``.
+    ``reaction``/``moment`` receive the force on the plane and its moment about ``p``.
+    Returns (dissipation, stored energy, active contacts).
+    """
+    diss = 0.0
+    stored = 0.0
+    n_act = 0
+    n0, n1, n2 = n[0], n[1], n[2]
+    for d in range(3):
+        reaction[d] = 0.0
+        moment[d] = 0.0
+    for i in range(nodes.shape[0]):
+        j = 3 * nodes[i]
+        x_0 = x0[j] + u[j]
+        x_1 = x0[j + 1] + u[j + 1]
+        x_2 = x0[j + 2] + u[j + 2]
+        du0 = x_0 - x_last[i, 0]
+        du1 = x_1 - x_last[i, 1]
+        du2 = x_2 - x_last[i, 2]
+        x_last[i, 0] = x_0
+        x_last[i, 1] = x_1
+        x_last[i, 2] = x_2
+        px = x_0 - p[0]
+        py = x_1 - p[1]
+        pz = x_2 - p[2]
+        g = px * n0 + py * n1 + pz * n2
+        gap[i] = g
+        if not g < 0.0:
+            history[i, 0] = 0.0
+            history[i, 1] = 0.0
+            history[i, 2] = 0.0
+            fn_out[i] = 0.0
+            continue
+        # slip increment relative to the plane's material point (n x (x - p) for the spin)
+        r0 = du0 - sdu[0] - d_angle * (n1 * pz - n2 * py)
+        r1 = du1 - sdu[1] - d_angle * (n2 * px - n0 * pz)
+        r2 = du2 - sdu[2] - d_angle * (n0 * py - n1 * px)
+        f0, f1, f2, fn, ft0, ft1, ft2, dd, sl = _law_one(
+            g, n0, n1, n2, r0, r1, r2, kn[i], kt[i], mu, history[i, 0], history[i, 1], history[i, 2])
+        history[i, 0] = ft0
+        history[i, 1] = ft1
+        history[i, 2] = ft2
+        f[j] += f0
+        f[j + 1] += f1
+        f[j + 2] += f2
+        fn_out[i] = fn
+        n_act += 1
+        diss += dd
+        stored += 0.5 * kn[i] * g * g + (ft0 * ft0 + ft1 * ft1 + ft2 * ft2) / (2.0 * kt[i])
+        reaction[0] -= f0
+        reaction[1] -= f1
+        reaction[2] -= f2
+        moment[0] -= py * f2 - pz * f1
+        moment[1] -= pz * f0 - px * f2
+        moment[2] -= px * f1 - py * f0
+    return diss, stored, n_act
 
 
 @njit(cache=True)

@@ -22,7 +22,7 @@ import numpy.typing as npt
 
 from fem_grains.errors import InputError
 from fem_grains.solver.interaction import Interaction
-from fem_grains.solver.contact import rigid_plane_contact
+from fem_grains.solver.contact import plane_contact_nodes
 from fem_grains.solver.model import DiscreteModel
 
 
@@ -196,33 +196,26 @@ class RigidPlane(Interaction):
         p_old = self._p_last
         p = self.position(t)
         r_old = self._reaction
-        x = self._x0.reshape(-1, 3)[self.nodes] + u.reshape(-1, 3)[self.nodes]
-        du = x - self._x_last
-        forces = np.zeros_like(x)
-        plane_du = p - p_old
+        m_old = self._moment
         d_angle = 0.0
         if self.spin is not None:
             angle = float(self.spin(t))
             d_angle = angle - self._angle
             self._angle = angle
-            plane_du = plane_du + d_angle * np.cross(self.normal, x - p)
-        m_old = self._moment
-        res = rigid_plane_contact(x, du, p, self.normal, self.k, self.mu, self.history_ft,
-                                  plane_du=plane_du, k_t=self._kt, forces=forces, moment_point=p)
-        f3 = f.reshape(-1, 3)
-        f3[self.nodes] += forces
-        self.gap[:] = (x - p) @ self.normal if len(x) else 0.0
-        self.pressure_area[:] = res.fn
-        self._reaction = res.reaction
-        self._moment = res.reaction_moment
-        self.stored = res.stored_energy
-        self.dissipated += res.dissipation
-        self._n_active = int(np.count_nonzero(res.active))
+        reaction, moment = np.empty(3), np.empty(3)
+        # one compiled pass over the candidate nodes (no per-step input checks or temporaries)
+        diss, stored, n_act = plane_contact_nodes(
+            self._x0, u, self.nodes, self._x_last, p, self.normal, p - p_old, d_angle, self.k, self._kt,
+            self.mu, self.history_ft, f, self.gap, self.pressure_area, reaction, moment)
+        self._reaction = reaction
+        self._moment = moment
+        self.stored = stored
+        self.dissipated += diss
+        self._n_active = int(n_act)
         # work done by the platen on the system: minus the force on it along its displacement
         self.work += -0.5 * float((r_old + self._reaction) @ (p - p_old))
         if d_angle:
             self.work += -0.5 * float((m_old + self._moment) @ self.normal) * d_angle
-        self._x_last = x
         self._p_last = p
         self._t_last = t
 
