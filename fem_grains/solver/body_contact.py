@@ -29,6 +29,7 @@ import dolfinx.la
 import numpy as np
 import numpy.typing as npt
 from mpi4py import MPI
+from numba import njit
 
 from fem_grains.errors import InputError
 from fem_grains.solver.interaction import Interaction
@@ -84,6 +85,29 @@ def oriented_surface_triangles(model) -> npt.NDArray[np.int64]:
     flip = np.einsum("ij,ij->i", n, p.mean(axis=1) - centroid) < 0
     tris[flip] = tris[flip][:, [0, 2, 1]]
     return tris
+
+
+@njit(cache=True, nogil=True)
+def _gather_surface(x0c, u, surf, uc_prev, xc, duc):  # pragma: no cover - compiled
+    """Rows of the surface node array from the flat displacement ``u``: position x0 + u, the
+    increment since the previous call, and that call's displacement updated."""
+    for i in range(surf.shape[0]):
+        j = 3 * surf[i]
+        for k in range(3):
+            v = u[j + k]
+            xc[i, k] = x0c[i, k] + v
+            duc[i, k] = v - uc_prev[i, k]
+            uc_prev[i, k] = v
+
+
+@njit(cache=True, nogil=True)
+def _scatter_surface(f, surf, fc):  # pragma: no cover - compiled
+    """Add the forces of the local surface rows to the flat force vector and clear those rows."""
+    for i in range(surf.shape[0]):
+        j = 3 * surf[i]
+        for k in range(3):
+            f[j + k] += fc[i, k]
+            fc[i, k] = 0.0
 
 
 class BodyContact(Interaction):
@@ -298,11 +322,8 @@ class BodyContact(Interaction):
         """Detect the contacts at x0 + u, add the forces to ``f``, update the energies
         (collective: every rank takes part in the surface exchange)."""
         n_s = len(self._surf)
-        uc = u.reshape(-1, 3)[self._surf]
         xc, duc = self._xc, self._duc
-        np.add(self._x0c, uc, out=xc[:n_s])
-        np.subtract(uc, self._uc_prev, out=duc[:n_s])
-        self._uc_prev = uc
+        _gather_surface(self._x0c, u, self._surf, self._uc_prev, xc, duc)
         need = self._force_rebuild or self._tracker.needs_rebuild(xc[:n_s])
         if self.comm.size > 1:
             need = self.comm.allreduce(bool(need), op=MPI.LOR)
@@ -312,13 +333,13 @@ class BodyContact(Interaction):
             xc, duc = self._xc, self._duc
         else:
             self.halo.update(xc, duc)
-        fc = self._fc
-        fc[:] = 0.0
+        fc = self._fc  # zero here: _scatter_surface clears what it adds
         st = None
         if self.contact is not None:
             st = self.contact.step(xc, duc, fc, rebuild=bool(need))
         self.halo.return_forces(fc)
-        f.reshape(-1, 3)[self._surf] += fc[:n_s]
+        _scatter_surface(f, self._surf, fc)
+        fc[n_s:] = 0.0
         self.last = st
         if st is None:
             return
@@ -374,7 +395,7 @@ class BodyContact(Interaction):
         if u_prev.shape != self._uc_prev.shape:
             raise InputError(f"contact {self.name!r}: checkpoint holds {u_prev.shape[0]} surface nodes on this "
                              f"rank, the model has {self._uc_prev.shape[0]}")
-        self._uc_prev = u_prev.copy()
+        self._uc_prev = np.ascontiguousarray(u_prev)
         if self.contact is not None and "hist_key" in d:
             self._pending_hist = {k: np.asarray(d[k]) for k in
                                   ("hist_key", "hist_ft", "hist_f", "hist_slave", "hist_m_gid", "hist_w")}

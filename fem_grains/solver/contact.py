@@ -560,14 +560,16 @@ class SurfaceContact:
 
     def _broad_phase(self, x, rebuild):
         _gather_rows(x, self.surface_nodes, self._xs)
-        if self._track_idx is None:
-            xt = self._xs
-        else:
-            _gather_rows(x, self._track_idx, self._xt)
-            xt = self._xt
         rebuilt = False
-        if rebuild is None:
-            rebuild = self.tracker.needs_rebuild(xt)
+        if rebuild is None or rebuild or self.tracker.n_builds == 0:
+            # the tracked nodes' positions are only needed when the skin rule is ours to apply
+            if self._track_idx is None:
+                xt = self._xs
+            else:
+                _gather_rows(x, self._track_idx, self._xt)
+                xt = self._xt
+            if rebuild is None:
+                rebuild = self.tracker.needs_rebuild(xt)
         if rebuild or self.tracker.n_builds == 0:
             r = self.search_radius + self.tracker.skin
             self._pp, self._pt = _candidate_pairs_core(
