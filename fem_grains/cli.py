@@ -3,7 +3,8 @@
 Each subcommand lives beside the code it drives and exposes ``register(subparsers)``; this
 module only collects them, so importing it stays cheap (heavy imports happen inside the
 subcommand functions). Errors a user can fix (:class:`~fem_grains.errors.FemGrainsError`)
-print one clear message and exit with status 2; a numerical instability exits with 3.
+print one clear message and exit with status 2; a numerical instability exits with 3, a run
+interrupted by SIGTERM (after writing its checkpoint) with 4.
 """
 
 from __future__ import annotations
@@ -13,13 +14,14 @@ import importlib
 import signal
 import sys
 
-from fem_grains.errors import FemGrainsError, InputError, InstabilityError
+from fem_grains.errors import FemGrainsError, InputError, InstabilityError, RunInterrupted
 
 #: Modules that each provide ``register(subparsers)``, in the order ``--help`` lists them.
 SUBCOMMAND_MODULES = (
     "fem_grains.validation.cli",  # validate CASE
     "fem_grains.imaging.cli",  # image analyze VOLUME
     "fem_grains.meshing.cli",  # mesh LABELS
+    "fem_grains.workflow.cli",  # run SCENE, scene show/list
 )
 
 
@@ -52,6 +54,9 @@ def main(argv: list[str] | None = None) -> int:
     except InstabilityError as err:
         print(f"fem-grains: unstable: {err}", file=sys.stderr)
         return 3
+    except RunInterrupted as err:
+        print(f"fem-grains: interrupted: {err} (continue with --resume)", file=sys.stderr)
+        return 4
     except (InputError, FemGrainsError) as err:
         print(f"fem-grains: error: {err}", file=sys.stderr)
         return 2

@@ -1,0 +1,419 @@
+"""Scene files: one TOML file says everything a run needs (``fem-grains run SCENE --out DIR``).
+
+A scene is a TOML table whose top-level key ``type`` picks the module that checks and runs it
+(:data:`SCENE_TYPES`); each such module provides ``check_scene(scene) -> list[str]`` (every
+problem found, empty when valid) and ``run_scene(scene, out_dir, comm, resume=False,
+max_steps=None, progress=True) -> dict`` (the summary written to ``out_dir/summary.json``).
+The keys of the ``grains`` type are documented in ``docs/scenes.md``.
+
+This module holds what every type shares:
+
+* :func:`load_scene`: a TOML file, or the name of a scene shipped with the package
+  (``fem_grains/scenes/NAME.toml``, package data, so an installed CLI finds it);
+* :func:`apply_overrides`: ``--set key.sub=value`` edits, before validation;
+* :class:`Key` and :func:`check_table`: a schema checked before any work, which reports every
+  problem at once (an unknown key with a did-you-mean suggestion, a wrong unit, a value out of
+  range or NaN), units parsed only through :func:`fem_grains.units.to_si`;
+* :func:`scene_hash`: sha256 of the normalised scene (SI values, defaults filled), stored in
+  checkpoints so that ``--resume`` refuses a checkpoint of another scene;
+* :func:`prepare_output_dir`: the output folder of a finished or checkpointed run is never
+  silently overwritten.
+"""
+
+from __future__ import annotations
+
+import difflib
+import hashlib
+import importlib
+import json
+import math
+import tomllib
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from fem_grains.errors import InputError
+from fem_grains.units import to_si
+
+__all__ = [
+    "SCENE_TYPES",
+    "Key",
+    "REQUIRED",
+    "load_scene",
+    "list_scenes",
+    "scene_text",
+    "apply_overrides",
+    "check_table",
+    "suggest",
+    "scene_module",
+    "check_scene",
+    "scene_hash",
+    "prepare_output_dir",
+    "RUN_MARKERS",
+]
+
+#: Scene ``type`` -> module providing ``check_scene`` and ``run_scene``.
+SCENE_TYPES = {"grains": "fem_grains.workflow.grains", "fcc_triaxial": "fem_grains.validation.thornton"}
+
+#: Files whose presence marks an output folder as holding a previous run.
+RUN_MARKERS = ("summary.json", "checkpoint.h5")
+
+#: Key under which :func:`load_scene` records the file a scene came from (relative paths in
+#: the scene are relative to its folder); ignored by the schema and by :func:`scene_hash`.
+SOURCE_KEY = "_source"
+
+
+class _Required:
+    def __repr__(self) -> str:
+        return "REQUIRED"
+
+
+#: Marks a :class:`Key` without a default.
+REQUIRED = _Required()
+
+
+# --------------------------------------------------------------------------------------------
+# files
+# --------------------------------------------------------------------------------------------
+def _package_scenes() -> Path:
+    return Path(str(resources.files("fem_grains.scenes")))
+
+
+def list_scenes() -> list[str]:
+    """Names of the scenes shipped with the package (``fem-grains scene list``)."""
+    return sorted(p.stem for p in _package_scenes().glob("*.toml"))
+
+
+def _resolve(name_or_path: str | Path) -> Path:
+    path = Path(name_or_path)
+    if path.suffix == ".toml" or path.exists() or len(path.parts) > 1:
+        if not path.is_file():
+            raise InputError(f"scene file not found: {path}")
+        return path.resolve()
+    shipped = _package_scenes() / f"{path.name}.toml"
+    if shipped.is_file():
+        return shipped
+    names = list_scenes()
+    raise InputError(f"no scene file {str(path)!r} and no shipped scene of that name{suggest(str(path), names)}; "
+                     f"shipped scenes: {', '.join(names)}")
+
+
+def scene_text(name_or_path: str | Path) -> str:
+    """The TOML text of a scene file or shipped scene (``fem-grains scene show NAME``)."""
+    return _resolve(name_or_path).read_text()
+
+
+def load_scene(name_or_path: str | Path) -> dict:
+    """Read a scene: a TOML file, or the name of a shipped scene (``fem_grains/scenes/NAME.toml``).
+
+    Parameters
+    ----------
+    name_or_path
+        A path (anything ending in ``.toml``, existing, or with a folder part) or a bare name.
+
+    Returns
+    -------
+    dict
+        The parsed TOML; the key ``"_source"`` holds the absolute path of the file (paths in
+        the scene are relative to its folder).
+
+    Raises
+    ------
+    InputError
+        No such file or shipped scene (with the closest shipped names), or invalid TOML (with
+        the line and column).
+    """
+    path = _resolve(name_or_path)
+    try:
+        scene = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as err:
+        raise InputError(f"{path}: invalid TOML: {err}") from None
+    except UnicodeDecodeError:
+        raise InputError(f"{path}: not a text file") from None
+    scene[SOURCE_KEY] = str(path)
+    return scene
+
+
+def base_dir(scene: Mapping[str, Any]) -> Path:
+    """Folder against which the scene's relative file names are resolved (the scene file's
+    folder; the working directory for a scene built in memory)."""
+    src = scene.get(SOURCE_KEY)
+    return Path(src).parent if src else Path.cwd()
+
+
+# --------------------------------------------------------------------------------------------
+# overrides
+# --------------------------------------------------------------------------------------------
+def _override_value(text: str) -> Any:
+    """A TOML value (``0.05``, ``true``, ``[1, 2]``, ``"5um"``); anything else is a string."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def apply_overrides(scene: Mapping[str, Any], settings: Iterable[str]) -> dict:
+    """Apply ``key.sub=value`` edits (``fem-grains run --set``) to a copy of ``scene``.
+
+    ``value`` is read as a TOML value when it is one (``0.05``, ``true``, ``[0, 0.5, 1]``,
+    ``{value = 5, unit = "um"}``) and as a string otherwise (``5um``). Missing tables are
+    created; whether the key exists is checked with the rest of the scene afterwards.
+    """
+    out = json.loads(json.dumps(scene))
+    for item in settings:
+        key, sep, text = str(item).partition("=")
+        parts = [p.strip() for p in key.strip().split(".")]
+        if not sep or not all(parts):
+            raise InputError(f"--set {item!r}: expected KEY.SUB=VALUE, e.g. loading.vertical_strain=0.05")
+        table = out
+        for depth, p in enumerate(parts[:-1]):
+            nxt = table.setdefault(p, {})
+            if not isinstance(nxt, dict):
+                raise InputError(f"--set {item!r}: {'.'.join(parts[:depth + 1])} is a value, not a table")
+            table = nxt
+        table[parts[-1]] = _override_value(text.strip())
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# schema
+# --------------------------------------------------------------------------------------------
+def suggest(word: str, candidates: Sequence[str]) -> str:
+    """``"; did you mean 'x'?"`` for the closest candidate, or ``""``."""
+    close = difflib.get_close_matches(str(word), list(candidates), n=1, cutoff=0.6)
+    if not close:
+        close = [c for c in candidates if c.lower() == str(word).lower()]
+    return f"; did you mean {close[0]!r}?" if close else ""
+
+
+@dataclass(frozen=True)
+class Key:
+    """One scene key: its kind, default and allowed range.
+
+    Attributes
+    ----------
+    kind
+        ``"float"``, ``"int"``, ``"bool"``, ``"str"``, ``"length"`` or ``"pressure"`` (a number
+        in SI or a string with a unit, through :func:`~fem_grains.units.to_si`), ``"floats"``,
+        ``"ints"``, ``"lengths"``, ``"pressures"`` (lists), ``"points"`` (a list of
+        ``[x, y, z]`` lengths) or ``"any"`` (checked by the scene type itself).
+    default
+        Value when absent (:data:`REQUIRED`: must be given; ``None``: optional, no default).
+    lo, hi
+        Allowed range (inclusive unless ``open_lo`` / ``open_hi``).
+    choices
+        Allowed values of a ``"str"`` key.
+    size
+        Required length of a list.
+    doc
+        One line for the documentation.
+    """
+
+    kind: str
+    default: Any = None
+    lo: float | None = None
+    hi: float | None = None
+    open_lo: bool = False
+    open_hi: bool = False
+    choices: tuple = ()
+    size: int | None = None
+    doc: str = ""
+
+
+_LIST_OF = {"floats": "float", "ints": "int", "lengths": "length", "pressures": "pressure"}
+
+
+def _scalar(value: Any, kind: str, name: str) -> Any:
+    """Convert one value of a scalar kind; raises InputError with the reason."""
+    if kind in ("length", "pressure"):
+        if isinstance(value, bool):
+            example = "5um" if kind == "length" else "10MPa"
+            raise InputError(f"{name}: expected a {kind} (e.g. {example}), got {value!r}")
+        return to_si(value, kind, name)
+    if kind == "float":
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise InputError(f"{name}: expected a number, got {value!r}")
+        if not math.isfinite(value):
+            raise InputError(f"{name}: {value!r} is not finite")
+        return float(value)
+    if kind == "int":
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise InputError(f"{name}: expected an integer, got {value!r}")
+        return int(value)
+    if kind == "bool":
+        if not isinstance(value, bool):
+            raise InputError(f"{name}: expected true or false, got {value!r}")
+        return value
+    if kind == "str":
+        if not isinstance(value, str):
+            raise InputError(f"{name}: expected a string, got {value!r}")
+        return value
+    raise ValueError(f"unknown key kind {kind!r}")
+
+
+def _in_range(v: float, key: Key, name: str) -> None:
+    bad_lo = key.lo is not None and (v <= key.lo if key.open_lo else v < key.lo)
+    bad_hi = key.hi is not None and (v >= key.hi if key.open_hi else v > key.hi)
+    if bad_lo or bad_hi:
+        lo = "-inf" if key.lo is None else f"{key.lo:g}"
+        hi = "inf" if key.hi is None else f"{key.hi:g}"
+        interval = f"{'(' if key.open_lo else '['}{lo}, {hi}{')' if key.open_hi else ']'}"
+        raise InputError(f"{name} = {v:g} is outside {interval}")
+
+
+def _convert(value: Any, key: Key, name: str) -> Any:
+    if key.kind == "any":
+        return value
+    if key.kind in _LIST_OF or key.kind == "points":
+        if not isinstance(value, list):
+            raise InputError(f"{name}: expected a list, got {value!r}")
+        if key.size is not None and len(value) != key.size:
+            raise InputError(f"{name}: expected {key.size} values, got {len(value)}")
+        if key.kind == "points":
+            out = []
+            for i, p in enumerate(value):
+                if not isinstance(p, list) or len(p) != 3:
+                    raise InputError(f"{name}[{i}]: expected [x, y, z], got {p!r}")
+                out.append([_scalar(c, "length", f"{name}[{i}]") for c in p])
+            return out
+        out = [_scalar(v, _LIST_OF[key.kind], f"{name}[{i}]") for i, v in enumerate(value)]
+        for i, v in enumerate(out):
+            _in_range(v, key, f"{name}[{i}]")
+        return out
+    out = _scalar(value, key.kind, name)
+    if key.kind == "str" and key.choices and out not in key.choices:
+        raise InputError(f"{name} = {out!r}: use one of {', '.join(map(repr, key.choices))}{suggest(out, key.choices)}")
+    if key.kind in ("float", "int", "length", "pressure"):
+        _in_range(out, key, name)
+    return out
+
+
+def check_table(
+    table: Any, schema: Mapping[str, Key | Mapping], where: str, problems: list[str], fill: bool = True
+) -> dict:
+    """Check a scene table against a schema and return it normalised (SI, defaults filled).
+
+    Parameters
+    ----------
+    table
+        The table read from TOML (a dict; anything else is a problem).
+    schema
+        Key name -> :class:`Key`, or -> a nested schema (a sub-table).
+    where
+        Dotted name of the table, for the messages (``""`` at the top level).
+    problems
+        Every problem found is appended here (nothing is raised), each naming its key.
+    fill
+        Fill defaults of absent keys (the result then holds every key of the schema).
+
+    Returns
+    -------
+    dict
+        The normalised table; keys with a problem are left out.
+    """
+    prefix = f"{where}." if where else ""
+    if table is None:
+        table = {}
+    if not isinstance(table, dict):
+        problems.append(f"{where or 'scene'}: expected a table, got {table!r}")
+        table = {}
+    out: dict[str, Any] = {}
+    names = list(schema)
+    for k, v in table.items():
+        if k.startswith("_") and not where:
+            continue
+        if k not in schema:
+            problems.append(f"{prefix}{k}: unknown key{suggest(k, names)} (known: {', '.join(names)})")
+            continue
+        spec = schema[k]
+        if isinstance(spec, Mapping):
+            out[k] = check_table(v, spec, f"{prefix}{k}", problems, fill)
+            continue
+        try:
+            out[k] = _convert(v, spec, f"{prefix}{k}")
+        except InputError as err:
+            problems.append(str(err))
+    if fill:
+        for k, spec in schema.items():
+            if k in table:
+                continue
+            if isinstance(spec, Mapping):
+                out[k] = check_table({}, spec, f"{prefix}{k}", problems, fill)
+            elif spec.default is REQUIRED:
+                problems.append(f"{prefix}{k}: missing (required)")
+            else:
+                out[k] = spec.default
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# dispatch, hash, output folder
+# --------------------------------------------------------------------------------------------
+def scene_module(scene: Mapping[str, Any]):
+    """The module that checks and runs a scene of this ``type`` (:data:`SCENE_TYPES`)."""
+    kind = scene.get("type")
+    if kind is None:
+        raise InputError(f"scene has no 'type' (one of {', '.join(SCENE_TYPES)})")
+    if kind not in SCENE_TYPES:
+        raise InputError(f"type = {kind!r}: unknown scene type{suggest(str(kind), list(SCENE_TYPES))}; "
+                         f"use one of {', '.join(SCENE_TYPES)}")
+    try:
+        return importlib.import_module(SCENE_TYPES[kind])
+    except ModuleNotFoundError as err:
+        if err.name == SCENE_TYPES[kind]:
+            raise InputError(f"scene type {kind!r} is not available in this installation ({err.name})") from None
+        raise
+
+
+def check_scene(scene: Mapping[str, Any]) -> None:
+    """Validate a scene with its type's ``check_scene``; raise one InputError listing every problem."""
+    problems = scene_module(scene).check_scene(dict(scene))
+    if problems:
+        src = scene.get(SOURCE_KEY)
+        head = f"{len(problems)} problem(s) in the scene" + (f" {src}" if src else "")
+        raise InputError(head + ":\n  " + "\n  ".join(problems))
+
+
+def _canonical(v: Any) -> Any:
+    if isinstance(v, Mapping):
+        return {str(k): _canonical(x) for k, x in v.items() if not str(k).startswith("_")}
+    if isinstance(v, (list, tuple)):
+        return [_canonical(x) for x in v]
+    if isinstance(v, float):
+        return float(f"{v:.12g}")  # "20um" and "0.02mm" differ in the last bit of their SI value
+    return v
+
+
+def scene_hash(normalised: Mapping[str, Any]) -> str:
+    """sha256 (hex) of a normalised scene: canonical JSON (sorted keys, SI floats to 12 digits)."""
+    text = json.dumps(_canonical(normalised), sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def prepare_output_dir(out_dir: str | Path, resume: bool = False, overwrite: bool = False,
+                       outputs: Sequence[str] = ()) -> Path:
+    """Create ``out_dir``, refusing to clobber a previous run.
+
+    A folder holding ``summary.json`` or ``checkpoint.h5`` (:data:`RUN_MARKERS`) is a previous
+    run: without ``resume`` or ``overwrite`` that is an InputError. With ``overwrite`` the run
+    markers and the files named in ``outputs`` (relative names or glob patterns) are deleted
+    first, nothing else; with ``resume`` the folder is kept as it is.
+    """
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out}: exists and is not a folder")
+    found = [m for m in RUN_MARKERS if (out / m).exists()]
+    if found and resume and overwrite:
+        raise InputError("give --resume or --overwrite, not both")
+    if found and not (resume or overwrite):
+        raise InputError(f"{out} holds a previous run ({', '.join(found)}): give --resume to continue it or "
+                         "--overwrite to replace it, or choose another --out")
+    if overwrite:
+        for pattern in tuple(RUN_MARKERS) + tuple(outputs):
+            for p in out.glob(pattern):
+                if p.is_file():
+                    p.unlink()
+    out.mkdir(parents=True, exist_ok=True)
+    return out

@@ -1,0 +1,176 @@
+"""Scene files: loading, validation (every problem at once, suggestions, units), overrides,
+the output-folder guard and the pre-work input checks of the ``grains`` type (no solver runs)."""
+
+from __future__ import annotations
+
+import copy
+import json
+
+import fem_grains  # noqa: F401  (MPI before dolfinx)
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+from fem_grains import scene as sc
+from fem_grains.errors import InputError
+from fem_grains.workflow import grains as wg
+
+
+def _base(**input_) -> dict:
+    return {
+        "type": "grains",
+        "input": input_ or {"synthetic": {"n_grains": 4, "voxel_size": "20um"}},
+        "materials": {"default": {"model": "j2", "E": "100GPa", "nu": 0.15, "rho": 2650,
+                                  "hardening": {"eps_p": [0, 0.05], "sigma_y": ["10MPa", "110MPa"]}}},
+        "loading": {"vertical_strain": 0.05},
+    }
+
+
+def test_shipped_scenes_load_and_validate():
+    names = sc.list_scenes()
+    assert {"default", "oedometer"} <= set(names)
+    for name in ("default", "oedometer"):
+        scene = sc.load_scene(name)
+        assert scene["type"] == "grains"
+        assert wg.check_scene(scene) == []
+        assert sc.scene_text(name).startswith("#")
+
+
+def test_oedometer_scene_is_the_thesis_model():
+    cfg = wg.normalise(sc.load_scene("oedometer"))
+    m = cfg["materials"]["default"]
+    # ch. 3.3.1: E = 100 GPa, nu = 0.15, yield 10 MPa hardening to 110 MPa at 0.05, mu = 0.23, 0.1 strain
+    assert (m["E"], m["nu"]) == (100e9, 0.15)
+    assert m["hardening"] == {"eps_p": [0.0, 0.05], "sigma_y": [10e6, 110e6]}
+    assert cfg["contact"]["mu"] == 0.23 and cfg["loading"]["vertical_strain"] == 0.1
+    assert cfg["sweep"]["yield_stress"] == [10e6, 20e6, 30e6, 40e6]
+
+
+def test_unknown_name_suggests_a_shipped_scene():
+    with pytest.raises(InputError, match="did you mean 'oedometer'"):
+        sc.load_scene("oedometr")
+
+
+def test_typo_gives_a_suggestion():
+    s = _base()
+    s["loading"] = {"vertical_strian": 0.05}
+    problems = wg.check_scene(s)
+    assert any("loading.vertical_strian: unknown key; did you mean 'vertical_strain'?" in p for p in problems)
+    assert any("loading.vertical_strain: missing" in p for p in problems)
+
+
+def test_every_problem_reported_at_once():
+    s = _base()
+    s["contact"] = {"mu": -0.1, "penalty_scal": 1.0}
+    s["numerics"] = {"dt_safety": float("nan")}
+    s["materials"]["default"]["E"] = "100 GPascal"
+    s["walls"] = {"friction": {"top_platten": 0.1}}
+    with pytest.raises(InputError) as err:
+        sc.check_scene(s)
+    text = str(err.value)
+    for piece in ("contact.mu = -0.1 is outside [0, inf]", "contact.penalty_scal: unknown key; did you mean "
+                  "'penalty_scale'", "numerics.dt_safety: nan is not finite", "unknown pressure unit 'GPascal'",
+                  "walls.friction.top_platten: unknown wall; did you mean 'top_platen'"):
+        assert piece in text
+    assert text.startswith("5 problem(s)")
+
+
+def test_units_are_parsed_once_and_hash_is_unit_independent():
+    a, b = _base(), _base()
+    a["input"]["synthetic"]["voxel_size"] = "20um"
+    b["input"]["synthetic"]["voxel_size"] = "0.02mm"
+    b["materials"]["default"]["E"] = {"value": 100, "unit": "GPa"}
+    ca, cb = wg.normalise(a), wg.normalise(b)
+    assert ca["input"]["synthetic"]["voxel_size"] == pytest.approx(20e-6, rel=1e-15)
+    assert cb["materials"]["default"]["E"] == 100e9
+    assert wg._hash(ca) == wg._hash(cb)
+    b["loading"]["vertical_strain"] = 0.06
+    assert wg._hash(wg.normalise(b)) != wg._hash(ca)
+
+
+def test_overrides():
+    s = sc.apply_overrides(_base(), ["loading.vertical_strain=0.02", "materials.default.E=63GPa",
+                                     "output.field_times=[0, 1]", "walls.friction.top_platen=0.1"])
+    cfg = wg.normalise(s)
+    assert cfg["loading"]["vertical_strain"] == 0.02
+    assert cfg["materials"]["default"]["E"] == 63e9
+    assert cfg["output"]["field_times"] == [0.0, 1.0]
+    assert cfg["walls"]["friction"]["top_platen"] == 0.1 and cfg["walls"]["friction"]["bottom"] == 0.0
+    with pytest.raises(InputError, match="KEY.SUB=VALUE"):
+        sc.apply_overrides(_base(), ["loading.vertical_strain"])
+
+
+def test_missing_file_and_input_choice(tmp_path):
+    problems = wg.check_scene(_base(labels=str(tmp_path / "nope.npy"), voxel_size="5um"))
+    assert any("input.labels: file not found" in p for p in problems)
+    both = _base(labels=str(tmp_path / "nope.npy"), mesh=str(tmp_path / "m.msh"))
+    assert any("exactly one of image, labels, mesh or synthetic" in p for p in wg.check_scene(both))
+
+
+def test_sweep_keeps_the_hardening_modulus():
+    cfg = wg.normalise(sc.load_scene("oedometer"))
+    m = wg._with_yield(cfg, 40e6)["materials"]["default"]
+    # ch. 3.3.3: the yield stress changes, the hardening (slope 100 MPa / 0.05 = 2 GPa) is kept
+    assert m["hardening"]["sigma_y"] == [40e6, 140e6]
+    assert cfg["materials"]["default"]["hardening"]["sigma_y"] == [10e6, 110e6]  # the original is untouched
+
+
+def test_output_folder_is_never_silently_overwritten(tmp_path):
+    (tmp_path / "summary.json").write_text("{}")
+    (tmp_path / "history.csv").write_text("t\n")
+    (tmp_path / "mine.txt").write_text("keep")
+    with pytest.raises(InputError, match="--resume .* --overwrite"):
+        sc.prepare_output_dir(tmp_path)
+    sc.prepare_output_dir(tmp_path, resume=True)
+    assert (tmp_path / "summary.json").exists()
+    sc.prepare_output_dir(tmp_path, overwrite=True, outputs=wg.OUTPUTS)
+    assert not (tmp_path / "summary.json").exists() and not (tmp_path / "history.csv").exists()
+    assert (tmp_path / "mine.txt").read_text() == "keep"  # only the run's own files go
+
+
+@pytest.fixture
+def two_grain_labels(tmp_path):
+    lab = np.zeros((16, 16, 16), np.int32)
+    lab[2:8, 3:13, 3:13] = 1
+    lab[8:14, 3:13, 3:13] = 2
+    path = tmp_path / "labels.npy"
+    np.save(path, lab)
+    return path
+
+
+def _run_expect(scene: dict, tmp_path, match: str) -> None:
+    with pytest.raises(InputError, match=match):
+        wg.run_scene(scene, tmp_path / "out", MPI.COMM_WORLD, progress=False)
+    # refused before meshing: nothing was meshed
+    assert not (tmp_path / "out" / "mesh" / "grains.msh").exists()
+
+
+def test_walls_that_do_not_enclose_the_sample_are_refused(two_grain_labels, tmp_path):
+    s = _base(labels=str(two_grain_labels), voxel_size="10um")
+    s["walls"] = {"lo": ["0um", "0um", "0um"], "hi": ["160um", "160um", "100um"]}
+    # grains span z = 30..130 um (voxels 3..13 of 10 um): the top wall at 100 um cuts 30 um in
+    _run_expect(s, tmp_path, r"wall top_platen at z = 0.0001 m cuts 3e-05 m into the sample")
+
+
+def test_grain_absent_from_the_image_is_refused(two_grain_labels, tmp_path):
+    s = _base(labels=str(two_grain_labels), voxel_size="10um")
+    s["materials"]["grain"] = {"7": {"model": "elastic"}}
+    s["output"] = {"probe_grains": [2, 9]}
+    _run_expect(s, tmp_path, r"materials.grain: grain\(s\) \[7\] absent.*|output.probe_grains: grain\(s\) \[9\]")
+    try:
+        wg.run_scene(s, tmp_path / "out2", MPI.COMM_WORLD, progress=False)
+    except InputError as err:
+        assert "[7]" in str(err) and "[9]" in str(err)  # both in one message
+
+
+def test_per_grain_material_override_merges_with_the_default():
+    s = _base()
+    s["materials"]["grain"] = {"3": {"yield_stress": "40MPa"}, "4": {"model": "elastic"}}
+    cfg = wg.normalise(s)
+    g3, g4 = cfg["materials"]["grain"]["3"], cfg["materials"]["grain"]["4"]
+    assert g3["yield_stress"] == 40e6 and "hardening" not in g3 and g3["E"] == 100e9
+    assert g4["model"] == "elastic" and "hardening" not in g4
+    bad = copy.deepcopy(s)
+    bad["materials"]["grain"] = {"x": {"nu": 0.2}}
+    assert any("materials.grain.x" in p for p in wg.check_scene(bad))
+    assert json.dumps(cfg)  # the normalised scene is plain JSON (stored in scene.json)
