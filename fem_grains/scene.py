@@ -195,7 +195,7 @@ class Key:
     Attributes
     ----------
     kind
-        ``"float"``, ``"int"``, ``"bool"``, ``"str"``, ``"length"`` or ``"pressure"`` (a number
+        ``"float"``, ``"int"``, ``"bool"``, ``"str"``, ``"length"``, ``"pressure"`` or ``"time"`` (a number
         in SI or a string with a unit, through :func:`~fem_grains.units.to_si`), ``"floats"``,
         ``"ints"``, ``"lengths"``, ``"pressures"`` (lists), ``"points"`` (a list of
         ``[x, y, z]`` lengths) or ``"any"`` (checked by the scene type itself).
@@ -227,9 +227,9 @@ _LIST_OF = {"floats": "float", "ints": "int", "lengths": "length", "pressures": 
 
 def _scalar(value: Any, kind: str, name: str) -> Any:
     """Convert one value of a scalar kind; raises InputError with the reason."""
-    if kind in ("length", "pressure"):
+    if kind in ("length", "pressure", "time"):
         if isinstance(value, bool):
-            example = "5um" if kind == "length" else "10MPa"
+            example = {"length": "5um", "pressure": "10MPa", "time": "20us"}[kind]
             raise InputError(f"{name}: expected a {kind} (e.g. {example}), got {value!r}")
         return to_si(value, kind, name)
     if kind == "float":

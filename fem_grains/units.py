@@ -1,7 +1,8 @@
 """Explicit unit conversion: everything inside fem-grains is SI.
 
 A scene file or a command line may give a length as ``"5um"``, ``"1.1 mm"``, ``"3e-6"`` (metres)
-or ``{value = 300, unit = "um"}``; these helpers are the only place that converts.
+or ``{value = 300, unit = "um"}``, a pressure as ``"63GPa"``, a time as ``"20us"``; these helpers
+are the only place that converts.
 """
 
 from __future__ import annotations
@@ -14,7 +15,8 @@ from fem_grains.errors import InputError
 
 _LENGTH = {"m": 1.0, "mm": 1e-3, "um": 1e-6, "µm": 1e-6, "μm": 1e-6, "nm": 1e-9, "cm": 1e-2}
 _PRESSURE = {"Pa": 1.0, "kPa": 1e3, "MPa": 1e6, "GPa": 1e9}
-_TABLES = {"length": _LENGTH, "pressure": _PRESSURE}
+_TIME = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "µs": 1e-6, "μs": 1e-6, "ns": 1e-9}
+_TABLES = {"length": _LENGTH, "pressure": _PRESSURE, "time": _TIME}
 _NUM_UNIT = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*([A-Za-zµμ]*)\s*$")
 
 
@@ -27,14 +29,14 @@ def to_si(value: Any, kind: str = "length", name: str = "value") -> float:
         A number (already SI), a string such as ``"5um"`` or ``"63 GPa"``, or a mapping
         ``{"value": 300, "unit": "um"}``.
     kind
-        ``"length"`` or ``"pressure"``.
+        ``"length"``, ``"pressure"`` or ``"time"``.
     name
         Name of the quantity, used in error messages.
 
     Returns
     -------
     float
-        The value in metres or pascals.
+        The value in metres, pascals or seconds.
     """
     table = _TABLES[kind]
     if isinstance(value, dict):

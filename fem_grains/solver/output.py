@@ -17,8 +17,8 @@ import h5py
 import numpy as np
 import numpy.typing as npt
 
+from fem_grains.errors import InputError
 from fem_grains.solver.kernels import cell_strain
-from fem_grains.solver.materials import von_mises
 from fem_grains.solver.model import DiscreteModel
 
 
@@ -84,34 +84,57 @@ def elastic_cell_stress(model: DiscreteModel, u: npt.NDArray) -> npt.NDArray:
 
 
 class FieldWriter:
-    """Displacement, velocity (P1), stress and von Mises stress (cellwise) to one XDMF file."""
+    """Displacement, velocity (P1), stress, von Mises stress and the invariants I1, J2 (cellwise)
+    to one XDMF file (ParaView: open it with the Xdmf3 reader).
 
-    def __init__(self, path: str | Path, model: DiscreteModel):
+    Parameters
+    ----------
+    path
+        The ``.xdmf`` file (an ``.h5`` file of the same name holds the data).
+    model
+        The discrete model.
+    append
+        Add time steps to an existing file written by a previous writer of the same mesh (a
+        resumed run) instead of starting a new one.
+    """
+
+    def __init__(self, path: str | Path, model: DiscreteModel, append: bool = False):
         self.model = model
         mesh = model.mbm.mesh
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
-        self.file = dolfinx.io.XDMFFile(model.comm, str(path), "w")
-        self.file.write_mesh(mesh)
-        mesh.topology.create_connectivity(2, 3)
-        self.file.write_meshtags(model.mbm.cell_tags, mesh.geometry)
+        path = Path(path)
+        if append and not path.is_file():
+            raise InputError(f"cannot append fields to {path}: the file does not exist")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self.file = dolfinx.io.XDMFFile(model.comm, str(path), "a" if append else "w")
+        if not append:
+            self.file.write_mesh(mesh)
+            mesh.topology.create_connectivity(2, 3)
+            self.file.write_meshtags(model.mbm.cell_tags, mesh.geometry)
         self.u = dolfinx.fem.Function(model.V, name="displacement")
         self.v = dolfinx.fem.Function(model.V, name="velocity")
         T = dolfinx.fem.functionspace(mesh, ("DG", 0, (6,)))
         S = dolfinx.fem.functionspace(mesh, ("DG", 0))
         self.sigma = dolfinx.fem.Function(T, name="stress_voigt_xx_yy_zz_yz_xz_xy")
         self.vm = dolfinx.fem.Function(S, name="von_mises")
+        self.i1 = dolfinx.fem.Function(S, name="I1")
+        self.j2 = dolfinx.fem.Function(S, name="J2")
 
     def write(self, t: float, u: npt.NDArray, v: npt.NDArray, sigma: npt.NDArray) -> None:
-        """Write the fields at time t (u, v: local dof arrays; sigma: owned cell stresses)."""
+        """Write the fields at time t (u, v: local dof arrays; sigma: owned cell stresses, Pa)."""
+        from fem_grains.analysis.grains import stress_invariants
+
         m = self.model
         self.u.x.array[:] = u
         self.v.x.array[:] = v
         n = len(m.cells)
         self.sigma.x.array[: 6 * n] = sigma.ravel()
-        self.vm.x.array[:n] = von_mises(sigma)
-        self.sigma.x.scatter_forward()
-        self.vm.x.scatter_forward()
-        for fn in (self.u, self.v, self.sigma, self.vm):
+        i1, j2, vm = stress_invariants(sigma)
+        self.vm.x.array[:n] = vm
+        self.i1.x.array[:n] = i1
+        self.j2.x.array[:n] = j2
+        for fn in (self.sigma, self.vm, self.i1, self.j2):
+            fn.x.scatter_forward()
+        for fn in (self.u, self.v, self.sigma, self.vm, self.i1, self.j2):
             self.file.write_function(fn, t)
 
     def close(self) -> None:

@@ -120,14 +120,14 @@ SCHEMA: dict[str, Any] = {
         "vertical_strain": Key("float", REQUIRED, 0.0, 0.5, open_lo=True, doc="compressive vertical strain target"),
         "ramp": Key("str", "smooth", choices=("smooth", "linear"), doc="platen motion in time"),
         "transit_times": Key("float", lo=0.0, open_lo=True, doc="loading time / (H / c_d)"),
-        "time": Key("float", lo=0.0, open_lo=True, doc="loading time, s"),
+        "time": Key("time", lo=0.0, open_lo=True, doc="loading time (e.g. '50us')"),
         "unload_to_strain": Key("float", lo=0.0, doc="unload the platen back to this vertical strain"),
         "unload_transit_times": Key("float", lo=0.0, open_lo=True, doc="unloading time / (H / c_d)"),
-        "unload_time": Key("float", lo=0.0, open_lo=True, doc="unloading time, s"),
+        "unload_time": Key("time", lo=0.0, open_lo=True, doc="unloading time (e.g. '20us')"),
     },
     "numerics": {
         "dt_safety": Key("float", 0.9, 0.0, 1.0, open_lo=True, doc="fraction of the critical step"),
-        "mass_scaling_dt": Key("float", lo=0.0, open_lo=True, doc="selective mass scaling toward this step, s"),
+        "mass_scaling_dt": Key("time", lo=0.0, open_lo=True, doc="selective mass scaling toward this step (e.g. '2ns')"),
         "damping": Key("float", lo=0.0, doc="mass-proportional damping alpha, 1/s"),
         "damping_per_load_time": Key("float", lo=0.0, doc="alpha times the loading time"),
         "contact_mass_ratio": Key("float", 0.25, 0.0, doc="beta of the contact mass scaling (0: off)"),
@@ -873,8 +873,9 @@ def _run_one(cfg: dict, out: Path, comm, resume: bool, max_steps, progress: bool
     if cfg["output"]["fields"]:
         from fem_grains.solver.output import FieldWriter
 
-        name = "fields.xdmf" if status[0] != "resume" else f"fields_from_step{solver.step_count}.xdmf"
-        fields = FieldWriter(out / name, model)
+        # a resumed run appends its remaining field times to the interrupted run's file
+        append = status[0] == "resume" and (out / "fields.xdmf").is_file()
+        fields = FieldWriter(out / "fields.xdmf", model, append=append)
     monitor = _Monitor(solver, probe, names, height, t_end, cfg["output"]["progress_every"], progress)
     t_solve0 = time.perf_counter()
     try:
