@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # fem-grains launcher: creates the virtual environment on first use, then
-#   bash run.sh            runs the main job on the embedded default
+#   bash run.sh            runs the main job on the embedded default (fem-grains run default)
 #   bash run.sh test       runs the whole test suite (serial, then 2 MPI ranks)
 #   bash run.sh fem-grains ARGS...   runs the command line inside the environment
 set -euo pipefail
@@ -47,9 +47,13 @@ export NUMBA_CACHE_DIR="${NUMBA_CACHE_DIR:-$PWD/.numba_cache}"
 cmd="${1:-main}"
 case "$cmd" in
   main)
-    # The main job on the embedded default: the Hertz validation with its chart.
+    # The main job on the embedded default: the image-to-stress pipeline of the shipped scene
+    # `default` (synthetic sand image -> segmentation -> meshes -> oedometer -> stresses in every
+    # grain). Each run gets its own folder, so earlier results are never overwritten.
+    out="out/default-$(date +%Y%m%d-%H%M%S)"
     mkdir -p out
-    exec "$VENV/bin/fem-grains" validate hertz --json out/hertz.json --png out/hertz.png
+    echo "run.sh: fem-grains run default --out $out" >&2
+    exec "$VENV/bin/fem-grains" run default --out "$out"
     ;;
   test)
     shift || true
