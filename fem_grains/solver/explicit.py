@@ -74,6 +74,9 @@ class Settings:
         Mass-proportional damping coefficient alpha (1/s): force -alpha M v.
     check_every
         Energy/NaN check interval (steps).
+    inversion_check_every
+        Interval (steps, a multiple of ``check_every`` is best) of the inverted-element check
+        (det F <= 0 in any cell), which costs about one internal-force pass.
     balance_tol
         Relative energy-balance residual above which the run is declared unstable.
     """
@@ -85,6 +88,7 @@ class Settings:
     contact_mass_ratio: float | None = 0.25
     damping: float = 0.0
     check_every: int = 10
+    inversion_check_every: int = 100
     balance_tol: float = 0.2
     power_iterations: int = 300
 
@@ -210,6 +214,9 @@ class ExplicitSolver:
             raise InputError(f"dt_safety must be in (0, 1], got {s.dt_safety}")
         if s.damping < 0 or not math.isfinite(s.damping):
             raise InputError(f"damping must be >= 0, got {s.damping}")
+        if s.check_every < 1 or s.inversion_check_every < 1:
+            raise InputError(f"check_every and inversion_check_every must be >= 1 step, got {s.check_every} "
+                             f"and {s.inversion_check_every}")
         n_local = len(model.x0) // 3
         x0 = model.x0.reshape(-1, 3)
         size = model.size()
@@ -677,7 +684,8 @@ class ExplicitSolver:
         floor = 1e-12 * max(abs(en.external), 1e-30)
         grew = stored > (1.0 + self.settings.balance_tol) * max(abs(en.external), 0.0) + floor and stored > 1e-30
         if finite and not (grew and step > 2 * self.settings.check_every):
-            self._check_inversion(out_dir, grew)
+            if self.step_count % self.settings.inversion_check_every < self.settings.check_every:
+                self._check_inversion(out_dir, grew)
             self._good = (self.t, self.step_count, self.u.array.copy(), self.v.array.copy())
             return
         raise InstabilityError(self._diagnose(finite, en), self._write_last_good(out_dir))
