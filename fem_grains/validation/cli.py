@@ -20,7 +20,7 @@ from fem_grains.units import to_si
 CASE_MODULES = ("fem_grains.validation.hertz", "fem_grains.validation.hertz_plastic", "fem_grains.validation.hertz_cycle",
                 "fem_grains.validation.hertz2", "fem_grains.validation.mindlin", "fem_grains.validation.torsion",
                 "fem_grains.validation.torsion_appB", "fem_grains.validation.torsion_appB_plastic",
-                "fem_grains.validation.rolling")
+                "fem_grains.validation.rolling", "fem_grains.validation.thornton")
 
 
 def length(text: str) -> float:
