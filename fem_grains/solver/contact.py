@@ -197,7 +197,10 @@ class ContactStep:
     n_active : int
         Number of active (penetrating) contacts, one per (slave node, master body).
     slave : (c,) int array
-        Global node id of each active contact's slave node.
+        Node id (a row of the node array given to :meth:`SurfaceContact.step`) of each active
+        contact's slave node. Under :class:`~fem_grains.solver.body_contact.BodyContact` that
+        array is its compact surface array, whose first rows are the slaves: ``slave`` then
+        indexes ``BodyContact.nodes`` (local model node ids), not the model's nodes.
     master_tri : (c,) int array
         Index of the master triangle (row of the ``triangles`` array given to the class).
     master_body : (c,) int array

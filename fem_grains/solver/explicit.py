@@ -454,8 +454,10 @@ class ExplicitSolver:
                 return self.history
             call = {"start": self.step_count, "end": self.step_count + n_steps,
                     "record_every": max(1, n_steps // max(n_records, 1)), "t_end": float(t_end)}
-            # prescribed (constrained) dofs start with zero velocity: symmetry planes
-            self.v.array[self.free == 0] = 0.0
+            if self.step_count == 0:
+                # constrained dofs start at rest (symmetry planes); later calls keep the
+                # velocities that drivers (prescribed motions, moving planes) have set
+                self.v.array[self.free == 0] = 0.0
             self.compute_forces(self.t)
             self._w_damp = 0.0
         # a continued call has the complete force at t in f already (restored or kept): computing
