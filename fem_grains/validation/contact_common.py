@@ -11,8 +11,15 @@ from mpi4py import MPI
 from fem_grains.errors import InputError
 
 
-def check_common(E: float, nu: float, R: float, mr: float, mu: float | None = None) -> None:
-    """InputError for out-of-range material, size, meshing ratio (Eq. 4-1) or friction."""
+def check_common(E: float, nu: float, R: float, mr: float, mu: float | None = None, *, Fn: float | None = None,
+                 needs_friction: str | None = None, r_core: float | None = None) -> None:
+    """InputError for out-of-range material, size, meshing ratio (Eq. 4-1), friction, normal
+    force or rigid core.
+
+    ``needs_friction`` names what mu = 0 would leave nothing of (e.g. "no twisting moment"):
+    then mu must be > 0. ``Fn`` (N) must be > 0 when given; a given ``r_core`` (m) must lie in
+    (0, R).
+    """
     if not (E > 0 and math.isfinite(E)):
         raise InputError(f"E must be > 0, got {E}")
     if not (-1 < nu < 0.5):
@@ -23,6 +30,12 @@ def check_common(E: float, nu: float, R: float, mr: float, mu: float | None = No
         raise InputError(f"MR = s/2R (Eq. 4-1) must be in (0, 1), got {mr}")
     if mu is not None and not (math.isfinite(mu) and mu >= 0):
         raise InputError(f"friction coefficient mu must be >= 0, got {mu}")
+    if Fn is not None and not (Fn > 0 and math.isfinite(Fn)):
+        raise InputError(f"Fn must be > 0, got {Fn}")
+    if needs_friction is not None and not (mu is not None and mu > 0):
+        raise InputError(f"this case needs mu > 0 (with mu = 0 there is {needs_friction})")
+    if r_core is not None and not (0 < r_core < R):
+        raise InputError(f"the rigid core must be smaller than its sphere: r_core = {r_core} m, R = {R} m")
 
 
 def mirror_z(x: npt.NDArray, cells: npt.NDArray, z0: float = 0.0) -> tuple[npt.NDArray, npt.NDArray]:

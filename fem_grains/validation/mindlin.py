@@ -117,11 +117,7 @@ class MindlinParams:
     def validate(self) -> None:
         from fem_grains.validation.contact_common import check_common
 
-        check_common(self.E, self.nu, self.R, self.mr, self.mu)
-        if not (self.Fn > 0 and math.isfinite(self.Fn)):
-            raise InputError(f"Fn must be > 0, got {self.Fn}")
-        if self.mu <= 0:
-            raise InputError("mindlin needs mu > 0 (with mu = 0 there is no tangential force)")
+        check_common(self.E, self.nu, self.R, self.mr, self.mu, Fn=self.Fn, needs_friction="no tangential force")
         if not (self.slide_ratio > 1):
             raise InputError(f"slide_ratio must be > 1 to reach sliding, got {self.slide_ratio}")
         for k in ("approach_periods", "hold_periods", "shear_periods"):

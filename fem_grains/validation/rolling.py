@@ -105,13 +105,8 @@ class RollingParams:
     def validate(self) -> None:
         from fem_grains.validation.contact_common import check_common
 
-        check_common(self.E, self.nu, self.R, self.mr, self.mu)
-        if not (self.Fn > 0 and math.isfinite(self.Fn)):
-            raise InputError(f"Fn must be > 0, got {self.Fn}")
-        if self.mu <= 0:
-            raise InputError("rolling needs mu > 0 (with mu = 0 the contact transmits no traction)")
-        if self.r_core is not None and not (0 < self.r_core < self.R):
-            raise InputError(f"the rigid core must be smaller than its sphere: r_core = {self.r_core} m, R = {self.R} m")
+        check_common(self.E, self.nu, self.R, self.mr, self.mu, Fn=self.Fn,
+                     needs_friction="no traction", r_core=self.r_core)
         xi = np.asarray(self.creep_ratios, dtype=float)
         if xi.ndim != 1 or xi.size == 0 or not np.all(np.isfinite(xi)) or np.any(xi <= 0):
             raise InputError(f"creep_ratios must be a non-empty list of numbers > 0, got {self.creep_ratios}")

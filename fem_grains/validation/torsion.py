@@ -27,7 +27,6 @@ full-slip check: within 3 %); the RMS of (M - M_Lubkin) / (mu F_N a) where M_T/(
 from __future__ import annotations
 
 import argparse
-import math
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -84,13 +83,8 @@ class TorsionParams:
     def validate(self) -> None:
         from fem_grains.validation.contact_common import check_common
 
-        check_common(self.E, self.nu, self.R, self.mr, self.mu)
-        if not (self.Fn > 0 and math.isfinite(self.Fn)):
-            raise InputError(f"Fn must be > 0, got {self.Fn}")
-        if self.mu <= 0:
-            raise InputError("torsion needs mu > 0 (with mu = 0 there is no twisting moment)")
-        if self.r_core is not None and not (0 < self.r_core < self.R):
-            raise InputError(f"the rigid core must be smaller than its sphere: r_core = {self.r_core} m, R = {self.R} m")
+        check_common(self.E, self.nu, self.R, self.mr, self.mu, Fn=self.Fn,
+                     needs_friction="no twisting moment", r_core=self.r_core)
         if not self.twist_ratio > 0:
             raise InputError(f"twist_ratio must be > 0, got {self.twist_ratio}")
 
