@@ -89,13 +89,36 @@ def _pair_geometry(pos, box, i, j):
     return d, dist
 
 
-def _relax(pos, rad, box, iters, gap_min=0.0, bonds=None, overlap=None, step=0.5, tol=1e-3):
-    """Move spheres (periodic box, voxel units) until pair separations meet their targets.
+def relax_centres(pos: np.ndarray, rad: np.ndarray, box: np.ndarray, iters: int, gap_min: float = 0.0,
+                  bonds: np.ndarray | None = None, overlap: np.ndarray | None = None, step: float = 0.5,
+                  tol: float = 1e-3) -> tuple[np.ndarray, float]:
+    """Move spheres (periodic box) until pair separations meet their targets.
 
     Without ``bonds`` overlaps are removed (pairs pushed to ``rad_i + rad_j + gap_min``). With a
     fixed ``bonds`` array (K, 2) and their ``overlap`` range (K, 2), bonded pairs are pulled or
     pushed until their overlap is in range and every other pair is pushed ``gap_min`` apart.
-    Vectorised over pairs; returns the positions and the largest remaining violation.
+    Vectorised over pairs. Used by the synthetic images here and by
+    :func:`fem_grains.meshing.packings.random_dense_sites`.
+
+    Parameters
+    ----------
+    pos : (n, 3) float array
+        Centres, in any length unit (voxels here, metres in packings); moved in place.
+    rad : (n,) float array
+        Radii, same unit.
+    box : (3,) float array
+        Periodic box size, same unit.
+    iters : int
+        Largest number of relaxation sweeps.
+    gap_min, bonds, overlap, step, tol
+        Target gap, bonded pairs and their overlap range, relaxation factor, stop tolerance
+        (largest violation, same unit).
+
+    Returns
+    -------
+    pos : (n, 3) float array
+    worst : float
+        Largest remaining violation.
     """
     rmax = rad.max()
     bond_key = None
@@ -143,8 +166,8 @@ def _sphere_centres(shape, diameter_vox, polydispersity, solid_fraction, rng, ov
     pos = rng.uniform(0, 1, (n, 3)) * box
     # grow the radii in stages while removing overlaps (a Lubachevsky-Stillinger-like compression)
     for sc in np.linspace(0.6, 1.0, 9):
-        pos, _ = _relax(pos, rad * sc, box, 60)
-    pos, _ = _relax(pos, rad, box, 200)
+        pos, _ = relax_centres(pos, rad * sc, box, 60)
+    pos, _ = relax_centres(pos, rad, box, 200)
     # near-contacts (gap < gap_min) become contacts with a small overlap whose contact disc has
     # radius ~ overlap_frac * r_min (+-25 %); all other pairs are pushed at least gap_min apart. Pairs
     # that fall into the ambiguous range while the bonds tighten are bonded too (outer loop).
@@ -162,7 +185,7 @@ def _sphere_centres(shape, diameter_vox, polydispersity, solid_fraction, rng, ov
         a = overlap_frac * np.minimum(ri, rj)
         lens = a * a * (ri + rj) / (2 * ri * rj)  # small-overlap lens: a^2 = 2 R* delta
         overlap = np.stack([0.5 * lens, 1.5 * lens], 1)  # disc radius within ~ +-25 %
-        pos, _ = _relax(pos, rad, box, 300, gap_min=gap_min, bonds=bonds, overlap=overlap, tol=0.05)
+        pos, _ = relax_centres(pos, rad, box, 300, gap_min=gap_min, bonds=bonds, overlap=overlap, tol=0.05)
     return pos, rad
 
 

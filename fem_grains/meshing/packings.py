@@ -69,11 +69,11 @@ def random_dense_sites(n_spheres: int, R: float, solid_fraction: float = 0.55, g
     """A dense random packing of ``n_spheres`` uniform spheres in a periodic cube.
 
     Random centres, then the staged growth-and-overlap-removal relaxation of the synthetic image
-    generator (:func:`fem_grains.imaging.synthetic._relax`, Lubachevsky-Stillinger-like), with
+    generator (:func:`fem_grains.imaging.synthetic.relax_centres`, Lubachevsky-Stillinger-like), with
     the pairs pushed at least ``gap`` (m) apart. Returns the centres (m) and the box side (m);
     the packing is periodic in the box (a sphere near a face continues on the opposite one).
     """
-    from fem_grains.imaging.synthetic import _relax
+    from fem_grains.imaging.synthetic import relax_centres
 
     if int(n_spheres) != n_spheres or n_spheres < 2:
         raise InputError(f"need at least 2 spheres, got {n_spheres}")
@@ -87,8 +87,8 @@ def random_dense_sites(n_spheres: int, R: float, solid_fraction: float = 0.55, g
     rad = np.full(int(n_spheres), R)
     pos = rng.uniform(0.0, side, (int(n_spheres), 3))
     for sc in np.linspace(0.6, 1.0, 9):
-        pos, _ = _relax(pos, rad * sc, box, 60, gap_min=gap * sc)
-    pos, worst = _relax(pos, rad, box, 400, gap_min=gap, tol=1e-6 * R)
+        pos, _ = relax_centres(pos, rad * sc, box, 60, gap_min=gap * sc)
+    pos, worst = relax_centres(pos, rad, box, 400, gap_min=gap, tol=1e-6 * R)
     if worst > 1e-3 * R:
         raise InputError(f"could not relax {n_spheres} spheres to solid fraction {solid_fraction} "
                          f"(overlap {worst:.3e} m left); lower it")
@@ -309,7 +309,7 @@ def fcc_octant_sample(n: int, m: int, k: int, R: float = 1.1e-3, mr: float = 0.0
     Arguments as :func:`fcc_assembly`; ``box`` is the eighth (lower corner at the origin).
     """
     from fem_grains.meshing.primitives import orient_positive
-    from fem_grains.validation.contact_common import mirror_merge
+    from fem_grains.meshing.primitives import mirror_merge
 
     _cells(n, m, k)
     if min(n, m, k) < 2:

@@ -334,3 +334,25 @@ def translate_copies(
     cells_all = (cells[None, :, :] + (n * np.arange(k))[:, None, None]).reshape(-1, 4)
     body = np.repeat(ids, len(cells))
     return x_all, cells_all, body
+
+
+def mirror_merge(x: npt.NDArray, cells: npt.NDArray, axis: int, tol: float) -> tuple[npt.NDArray, npt.NDArray]:
+    """Join a mesh lying on the side x[axis] >= 0 with its mirror image across x[axis] = 0.
+
+    Nodes on the mirror plane (|x[axis]| <= tol) are shared; the result has positively oriented
+    cells. Used to make a quarter sphere (y >= 0, z >= 0) from an octant.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    n = len(x)
+    on = np.abs(x[:, axis]) <= tol
+    y = x.copy()
+    y[:, axis] = -y[:, axis]
+    # mirrored nodes off the plane get new ids; on-plane nodes map to themselves
+    new_id = np.arange(n)
+    off = np.flatnonzero(~on)
+    new_id[off] = n + np.arange(len(off))
+    x = x.copy()
+    x[on, axis] = 0.0
+    x_all = np.concatenate([x, y[off]])
+    cells_all = np.concatenate([np.asarray(cells), new_id[np.asarray(cells)]])
+    return x_all, orient_positive(x_all, cells_all)

@@ -47,30 +47,6 @@ def mirror_z(x: npt.NDArray, cells: npt.NDArray, z0: float = 0.0) -> tuple[npt.N
     return y, orient_positive(y, cells)
 
 
-def mirror_merge(x: npt.NDArray, cells: npt.NDArray, axis: int, tol: float) -> tuple[npt.NDArray, npt.NDArray]:
-    """Join a mesh lying on the side x[axis] >= 0 with its mirror image across x[axis] = 0.
-
-    Nodes on the mirror plane (|x[axis]| <= tol) are shared; the result has positively oriented
-    cells. Used to make a quarter sphere (y >= 0, z >= 0) from an octant.
-    """
-    from fem_grains.meshing.primitives import orient_positive
-
-    x = np.asarray(x, dtype=np.float64)
-    n = len(x)
-    on = np.abs(x[:, axis]) <= tol
-    y = x.copy()
-    y[:, axis] = -y[:, axis]
-    # mirrored nodes off the plane get new ids; on-plane nodes map to themselves
-    new_id = np.arange(n)
-    off = np.flatnonzero(~on)
-    new_id[off] = n + np.arange(len(off))
-    x = x.copy()
-    x[on, axis] = 0.0
-    x_all = np.concatenate([x, y[off]])
-    cells_all = np.concatenate([np.asarray(cells), new_id[np.asarray(cells)]])
-    return x_all, orient_positive(x_all, cells_all)
-
-
 def build_mesh(comm: MPI.Comm, make, partition: str = "graph") -> object:
     """Mesh on rank 0 with ``make() -> (x, cells, body)``, distributed by :func:`from_arrays`
     (``partition``: see there)."""

@@ -149,7 +149,7 @@ class MindlinParams:
 def quarter_sphere_arrays(R: float, mr: float, h_contact: float, a: float):
     """Quarter sphere y >= 0, z >= 0 (an octant joined with its x-mirror), refined at the pole."""
     from fem_grains.meshing.primitives import Refinement, SphereSpec, mesh_spheres
-    from fem_grains.validation.contact_common import mirror_merge
+    from fem_grains.meshing.primitives import mirror_merge
 
     refine = Refinement(((0.0, 0.0, R),), h_contact, 1.5 * a)
     x, cells, _ = mesh_spheres([SphereSpec(R, mr, part="octant", refine=refine)])
