@@ -47,6 +47,23 @@ def mirror_z(x: npt.NDArray, cells: npt.NDArray, z0: float = 0.0) -> tuple[npt.N
     return y, orient_positive(y, cells)
 
 
+class HertzContactMixin:
+    """``hertz()`` and ``contact_size`` of the sphere-on-flat friction cases (needs the fields
+    ``Fn``, ``R``, ``E``, ``nu``, ``h_contact``); a case with another contact overrides ``hertz``."""
+
+    def hertz(self) -> tuple[float, float]:
+        """(contact radius a, approach delta_n) of Hertz at Fn (Eq. 4-2), sphere on a rigid flat."""
+        from fem_grains import theory
+
+        a = float(theory.hertz_contact_radius(self.Fn, self.R, self.E, self.nu))
+        return a, a * a / self.R
+
+    @property
+    def contact_size(self) -> float:
+        """Element size at the contact: ``h_contact``, default a / 8."""
+        return self.h_contact if self.h_contact is not None else self.hertz()[0] / 8.0
+
+
 def build_mesh(comm: MPI.Comm, make, partition: str = "graph") -> object:
     """Mesh on rank 0 with ``make() -> (x, cells, body)``, distributed by :func:`from_arrays`
     (``partition``: see there)."""

@@ -60,10 +60,11 @@ from mpi4py import MPI
 
 from fem_grains.analysis.plots import save_figure
 from fem_grains.errors import InputError
+from fem_grains.validation.contact_common import HertzContactMixin
 
 
 @dataclass
-class MindlinParams:
+class MindlinParams(HertzContactMixin):
     """Inputs (SI units; Table 4-1 material).
 
     Attributes
@@ -140,10 +141,6 @@ class MindlinParams:
         second = (self.E, self.nu) if self.flat == "deformable" else (None, None)
         a = float(theory.hertz_contact_radius(self.Fn, self.R, self.E, self.nu, *second))
         return a, a * a / self.R
-
-    @property
-    def contact_size(self) -> float:
-        return self.h_contact if self.h_contact is not None else self.hertz()[0] / 8.0
 
 
 def quarter_sphere_arrays(R: float, mr: float, h_contact: float, a: float):

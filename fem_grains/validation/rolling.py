@@ -49,10 +49,11 @@ import numpy as np
 from mpi4py import MPI
 
 from fem_grains.errors import InputError
+from fem_grains.validation.contact_common import HertzContactMixin
 
 
 @dataclass
-class RollingParams:
+class RollingParams(HertzContactMixin):
     """Inputs (SI units; Table 4-1 material).
 
     Attributes
@@ -115,16 +116,6 @@ class RollingParams:
         a = self.hertz()[0]
         if self.roll_contacts * a / self.R > 1.0:
             raise InputError(f"roll_contacts = {self.roll_contacts} rolls the contact over more than 1 rad")
-
-    def hertz(self) -> tuple[float, float]:
-        from fem_grains import theory
-
-        a = float(theory.hertz_contact_radius(self.Fn, self.R, self.E, self.nu))
-        return a, a * a / self.R
-
-    @property
-    def contact_size(self) -> float:
-        return self.h_contact if self.h_contact is not None else self.hertz()[0] / 8.0
 
     @property
     def core(self) -> float:

@@ -36,10 +36,11 @@ from mpi4py import MPI
 
 from fem_grains.analysis.plots import save_figure
 from fem_grains.errors import InputError
+from fem_grains.validation.contact_common import HertzContactMixin
 
 
 @dataclass
-class TorsionParams:
+class TorsionParams(HertzContactMixin):
     """Inputs (SI units; Table 4-1 material).
 
     Attributes
@@ -87,16 +88,6 @@ class TorsionParams:
                      needs_friction="no twisting moment", r_core=self.r_core)
         if not self.twist_ratio > 0:
             raise InputError(f"twist_ratio must be > 0, got {self.twist_ratio}")
-
-    def hertz(self) -> tuple[float, float]:
-        from fem_grains import theory
-
-        a = float(theory.hertz_contact_radius(self.Fn, self.R, self.E, self.nu))
-        return a, a * a / self.R
-
-    @property
-    def contact_size(self) -> float:
-        return self.h_contact if self.h_contact is not None else self.hertz()[0] / 8.0
 
     @property
     def core(self) -> float:
