@@ -76,8 +76,8 @@ def _case(name: str, mr: float) -> dict:
 
 def step_cost(mr: float, repeats: int = 50) -> dict:
     """Per-step wall time of the internal force and of the contact on the hertz2 sphere pair."""
-    from fem_grains.solver.body_contact import BodyContact
-    from fem_grains.solver.explicit import ExplicitSolver, Settings, Symmetry
+    from fem_grains.solver.contact.body_contact import BodyContact
+    from fem_grains.solver.time.explicit import ExplicitSolver, Settings, Symmetry
     from fem_grains.solver.kernels import internal_force_elastic
     from fem_grains.solver.materials import LinearElastic
     from fem_grains.solver.model import build_model

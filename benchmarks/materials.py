@@ -8,8 +8,8 @@ Two measurements, one core, numba-compiled:
    plastic). Each plastic repeat starts from a fresh copy of the state (the copy is not timed).
 2. A fused explicit step, as the solver does it: for every P1 tetrahedron gather the nodal
    displacements, form the strain from precomputed shape-function gradients, call the point
-   function (:func:`~fem_grains.solver.return_mapping.elastic_point` or
-   :func:`~fem_grains.solver.return_mapping.j2_point`), scatter the internal force; then the
+   function (:func:`~fem_grains.solver.materials.return_mapping.elastic_point` or
+   :func:`~fem_grains.solver.materials.return_mapping.j2_point`), scatter the internal force; then the
    central-difference nodal update (Eqs. 3-2 to 3-4). Structured Kuhn mesh of ``6 nx^3``
    tetrahedra. Cases: elastic; J2 with every cell elastic; J2 with every cell loading
    plastically in every step (a homogeneous velocity gradient keeps straining the block).
@@ -39,9 +39,9 @@ from pathlib import Path
 import numpy as np
 
 import fem_grains  # noqa: F401  (before any dolfinx import, by project rule)
-from fem_grains.solver.hardening import bilinear_hardening, elastic_perfectly_plastic
+from fem_grains.solver.materials.hardening import bilinear_hardening, elastic_perfectly_plastic
 from fem_grains.solver.materials import J2Plastic, LinearElastic
-from fem_grains.solver.return_mapping import elastic_point, j2_point
+from fem_grains.solver.materials.return_mapping import elastic_point, j2_point
 from numba import njit
 
 RESULTS = Path(__file__).resolve().parent / "results"

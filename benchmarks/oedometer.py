@@ -8,10 +8,10 @@ step in it.
 Assemblies: translated copies of ``meshes/cluster10.msh`` (10 irregular grains in a 0.3 mm cube,
 813 tetrahedra per grain on average) on a grid with gaps of 1 % of the block between copies
 (``fem_grains.meshing.primitives.translate_copies``), inside a box of rigid planes
-(:class:`~fem_grains.solver.platens.RigidPlane`: four fixed frictionless lateral walls, a fixed
+(:class:`~fem_grains.solver.boundaries.platens.RigidPlane`: four fixed frictionless lateral walls, a fixed
 base, whose candidate nodes lie within 5 % of the sample's width, and a top platen moving down at
 the loading rate of the projection with the default reach), Coulomb contact between
-all grains (:class:`~fem_grains.solver.body_contact.BodyContact`, mu = 0.23), and the grain
+all grains (:class:`~fem_grains.solver.contact.body_contact.BodyContact`, mu = 0.23), and the grain
 material of ch. 3.3.1: J2 plasticity, E = 100 GPa, nu = 0.15, yield 10 MPa hardening to 110 MPa
 at 0.05 plastic strain, then perfectly plastic; rho = 2650 kg/m^3 (quartz; the thesis gives no
 density). Time step: the solver's own (0.9 of the power-iteration critical step with the
@@ -90,9 +90,9 @@ import fem_grains  # noqa: F401  (MPI before dolfinx)
 import numpy as np
 from mpi4py import MPI
 
-from fem_grains.solver.body_contact import BodyContact
-from fem_grains.solver.explicit import ExplicitSolver
-from fem_grains.solver.platens import RigidPlane, linear_ramp
+from fem_grains.solver.contact.body_contact import BodyContact
+from fem_grains.solver.time.explicit import ExplicitSolver
+from fem_grains.solver.boundaries.platens import RigidPlane, linear_ramp
 
 HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "results"
@@ -237,7 +237,7 @@ def split_timers(timers: dict, total: float) -> dict[str, float]:
 def measure(comm, n_grains: int, steps: int, warmup: int, loading_time: float) -> dict:
     """Rate, part shares and I/O cost of one assembly on ``comm`` (collective)."""
     from fem_grains.analysis.grains import MaterialPointProbe, grain_statistics, write_grains_csv
-    from fem_grains.solver.output import FieldWriter
+    from fem_grains.solver.io.fields import FieldWriter
 
     t0 = time.perf_counter()
     solver, geo = build_solver(comm, n_grains, loading_time)

@@ -61,7 +61,7 @@ import numpy as np
 if TYPE_CHECKING:
     from mpi4py import MPI
 
-    from fem_grains.solver.explicit import ExplicitSolver
+    from fem_grains.solver.time.explicit import ExplicitSolver
     from fem_grains.solver.model import DiscreteModel
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -129,8 +129,8 @@ def box_model(comm: "MPI.Comm", n_target: float) -> tuple["DiscreteModel", int]:
 
 def _solver(model: "DiscreteModel", n: int, total_steps: int) -> "ExplicitSolver":
     """Explicit solver with a fixed bottom platen and a top platen pressing down."""
-    from fem_grains.solver.explicit import ExplicitSolver, Settings
-    from fem_grains.solver.platens import RigidPlane, linear_ramp
+    from fem_grains.solver.time.explicit import ExplicitSolver, Settings
+    from fem_grains.solver.boundaries.platens import RigidPlane, linear_ramp
 
     E, nu, rho = MATERIAL["E"], MATERIAL["nu"], MATERIAL["rho"]
     c = np.sqrt(E * (1 - nu) / ((1 + nu) * (1 - 2 * nu)) / rho)  # dilatational wave speed

@@ -29,7 +29,7 @@ Without friction ``I_p = W_p / (W_e + W_p)``, the ratio of plastic to total cont
 Amini et al. (2015) that the thesis takes over; with friction the total contact energy includes
 the frictional part, so that ``I_p + I_f <= 1``.
 
-Every function takes a solver :class:`~fem_grains.solver.explicit.History` or a plain mapping
+Every function takes a solver :class:`~fem_grains.solver.time.explicit.History` or a plain mapping
 of column name to sequence (for example ``History.columns`` read back from a JSON record), so
 later scenes reuse them unchanged. A ``scale`` multiplies every energy: 4 turns the energies of
 a quarter model into those of the full contact, for example.

@@ -285,7 +285,7 @@ def grain_statistics(solver, contact_nodes: npt.ArrayLike, contact_pressure: npt
 
     Parameters
     ----------
-    solver : fem_grains.solver.explicit.ExplicitSolver
+    solver : fem_grains.solver.time.explicit.ExplicitSolver
         The solver (its model, displacement ``u`` and :meth:`cell_stress` are used).
     contact_nodes : (k,) int array
         Local ids of owned nodes with a contact pressure (e.g. ``BodyContact.nodes``).
@@ -442,7 +442,7 @@ class MaterialPointProbe:
 
     Parameters
     ----------
-    solver : fem_grains.solver.explicit.ExplicitSolver
+    solver : fem_grains.solver.time.explicit.ExplicitSolver
         The solver.
     points : (k, 3) array
         Points in the reference configuration, m; each must lie inside a grain.

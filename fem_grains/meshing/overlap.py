@@ -4,7 +4,7 @@ The image says which grains touch: two grains whose voxels share a face (:func:`
 After smoothing and remeshing the two surfaces at such a contact no longer coincide; for each
 image contact :func:`contact_gaps` measures, at every surface node of either grain near the
 shared voxel faces, the signed distance to the other grain's surface (closest point on its
-triangles, :func:`fem_grains.solver.contact_geometry.closest_points_on_triangles`; negative =
+triangles, :func:`fem_grains.solver.contact.geometry.closest_points_on_triangles`; negative =
 the node is inside the other grain, an overlap of that depth).
 """
 
@@ -66,7 +66,7 @@ def _signed_distance(points: npt.NDArray, x: npt.NDArray, tris: npt.NDArray, k: 
     The closest point is searched among the ``k`` triangles whose centroids are nearest
     (exact for the meshes here, where triangles are small against the search radius).
     """
-    from fem_grains.solver.contact_geometry import closest_points_on_triangles
+    from fem_grains.solver.contact.geometry import closest_points_on_triangles
 
     cent = x[tris].mean(axis=1)
     k = min(k, len(tris))

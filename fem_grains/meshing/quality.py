@@ -158,7 +158,7 @@ def element_stable_dt(
     """Element-by-element stable step 2 / omega_max^element of Eq. 3-5 (s), per cell.
 
     The minimum over cells is a conservative bound of the global stable step (on gmsh meshes
-    3-5x below the global value, see :func:`fem_grains.solver.stability.critical_time_step`).
+    3-5x below the global value, see :func:`fem_grains.solver.time.stability.critical_time_step`).
     """
     return 2.0 / element_max_frequency(x, cells, E, nu, rho)
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from fem_grains.solver.return_mapping import j2_point
+from fem_grains.solver.materials.return_mapping import j2_point
 
 
 
@@ -139,7 +139,7 @@ def central_difference_update(u, v, f, inv_m, free, dt, damp):  # pragma: no cov
 def internal_force_j2(cells, gv, inv_vol, vol, eps_p, alpha, w_plastic, lam, mu, curve_a, curve_y, curve_h, u, f):  # pragma: no cover
     """Subtract the internal force of J2-plastic cells from ``f``, updating their state.
 
-    Per cell: small strain from u, radial return (:func:`~fem_grains.solver.return_mapping.j2_point`,
+    Per cell: small strain from u, radial return (:func:`~fem_grains.solver.materials.return_mapping.j2_point`,
     exact on each linear segment of the hardening curve) from the trial strain eps - eps_p, state
     update, nodal forces sigma . V dN_a. Returns (recoverable strain energy sum V 1/2 eps_e:C:eps_e,
     plastic dissipation sum V w_plastic) in J.

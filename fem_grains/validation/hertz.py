@@ -130,10 +130,10 @@ def run_hertz(
         "force_theory", "force_reference"}, "scalars": {...}, "solver": {...}}``.
     """
     from fem_grains import theory
-    from fem_grains.solver.explicit import ExplicitSolver, Settings, Symmetry
+    from fem_grains.solver.time.explicit import ExplicitSolver, Settings, Symmetry
     from fem_grains.solver.materials import LinearElastic
     from fem_grains.solver.model import build_model
-    from fem_grains.solver.platens import RigidPlane, smooth_ramp
+    from fem_grains.solver.boundaries.platens import RigidPlane, smooth_ramp
 
     p.validate()
     t0 = time.perf_counter()
@@ -149,7 +149,7 @@ def run_hertz(
     t_mesh = time.perf_counter() - t0
     fields = None
     if out_dir is not None:
-        from fem_grains.solver.output import FieldWriter
+        from fem_grains.solver.io.fields import FieldWriter
 
         fields = FieldWriter(Path(out_dir) / "fields.xdmf", model)
     try:
@@ -160,7 +160,7 @@ def run_hertz(
             fields.close()
     wall = time.perf_counter() - t0
     if out_dir is not None:
-        from fem_grains.solver.output import write_history
+        from fem_grains.solver.io.fields import write_history
 
         write_history(Path(out_dir) / "history.h5", hist.columns, solver.report(), comm)
 

@@ -7,13 +7,13 @@ two-sphere formula (Eq. 4-2 with R* = R/2, E* = E / (2 (1 - nu^2))) gives the sa
 
 Model: one octant (x, y >= 0) of each sphere, meeting at the origin; the lower sphere's equator
 z = -R is a symmetry plane (fixed u_z), the upper sphere's equator z = +R is tied to a rigid
-plate (:class:`~fem_grains.solver.drivers.RigidCore` in plane mode, u_z only) that moves down by
+plate (:class:`~fem_grains.solver.boundaries.drivers.RigidCore` in plane mode, u_z only) that moves down by
 2 delta at constant speed. The spheres start a small gap g0 apart; the plate accelerates the upper
 sphere smoothly to that speed while the gap closes (a smooth ramp through the contact would
 accelerate the whole upper sphere as a rigid body during loading: its inertia force, about 20 %
 of the final contact force at the default load time, would load the contact dynamically).
 The kinetic energy ratio reported excludes the upper sphere's rigid translation. The spheres touch through
-:class:`~fem_grains.solver.body_contact.BodyContact` (node-to-surface both ways, mu = 0).
+:class:`~fem_grains.solver.contact.body_contact.BodyContact` (node-to-surface both ways, mu = 0).
 
 ``max_rel_error`` is the largest |F_two-sphere(2 delta) / F_hertz(delta) - 1| over
 [delta_min, delta_max], against the ``hertz`` case run on the same octant mesh (the acceptance
@@ -78,9 +78,9 @@ def run_hertz2(p: Hertz2Params, comm: MPI.Comm = MPI.COMM_WORLD, out_dir=None, p
     ``partition="body"`` puts each sphere on its own rank (under MPI: the contact crosses the
     rank boundary); see :func:`fem_grains.meshing.assembly.from_arrays`."""
     from fem_grains import theory
-    from fem_grains.solver.body_contact import BodyContact
-    from fem_grains.solver.drivers import RigidCore
-    from fem_grains.solver.explicit import ExplicitSolver, Settings, Symmetry
+    from fem_grains.solver.contact.body_contact import BodyContact
+    from fem_grains.solver.boundaries.drivers import RigidCore
+    from fem_grains.solver.time.explicit import ExplicitSolver, Settings, Symmetry
     from fem_grains.solver.materials import LinearElastic
     from fem_grains.solver.model import build_model
     from fem_grains.validation.contact_common import build_mesh

@@ -47,7 +47,7 @@ def load_unload_motion(
 ) -> Callable[[float], np.ndarray]:
     """Platen motion down to ``distance`` and back to ``-retract``, zero velocity at the ends of each leg.
 
-    Smoothstep ``3s^2 - 2s^3`` on each leg (like :func:`fem_grains.solver.platens.smooth_ramp`):
+    Smoothstep ``3s^2 - 2s^3`` on each leg (like :func:`fem_grains.solver.boundaries.platens.smooth_ramp`):
     ``distance * S(t / t_load)`` for ``t <= t_load``, then
     ``distance - (distance + retract) * S((t - t_load) / t_unload)``, then ``-retract``.
 
@@ -265,7 +265,7 @@ def run_hertz_cycle(
         ``max_rel_error`` is the elastic residual indentation over the peak approach (the
         quantity whose target is 1e-3).
     """
-    from fem_grains.solver.hardening import elastic_perfectly_plastic, linear_hardening
+    from fem_grains.solver.materials.hardening import elastic_perfectly_plastic, linear_hardening
     from fem_grains.solver.materials import J2Plastic, LinearElastic
     from fem_grains.validation.hertz_plastic import HertzPlasticParams, _mesh
 

@@ -1,7 +1,7 @@
 """Validation case ``mindlin``: tangential loading at constant normal force (ch. 4.2.3, Fig. 4-4).
 
 An elastic sphere is pressed against a flat to F_N = 5 N (mu = 0.22; first by a prescribed
-approach, then held by a servo, :class:`~fem_grains.solver.drivers.ServoPlane`), then the flat
+approach, then held by a servo, :class:`~fem_grains.solver.boundaries.drivers.ServoPlane`), then the flat
 is moved tangentially (x) by a smooth ramp to ``slide_ratio`` times the sliding displacement
 delta_t,max of Eq. 4-3. The tangential force-displacement curve is compared with Mindlin &
 Deresiewicz, Eq. 4-3.
@@ -13,7 +13,7 @@ Two flats (``flat``):
   and tangential problems uncouple as Mindlin-Deresiewicz assume. The block (``block_factor``
   contact radii wide each side of the contact, deep and, in y, wide) is refined like the sphere
   at the contact and graded away from it; sphere and block touch through
-  :class:`~fem_grains.solver.body_contact.BodyContact` (node-to-surface both ways, Coulomb
+  :class:`~fem_grains.solver.contact.body_contact.BodyContact` (node-to-surface both ways, Coulomb
   friction). The block's far face is tied in x to a rigid plate (RigidCore, plane mode) that
   carries the tangential motion and pressed in z by a frictionless servo platen that holds F_N.
   Hertz and Eq. 4-3 for two identical bodies: a from ``E* = E / (2 (1 - nu^2))`` and R* = R,
@@ -27,7 +27,7 @@ Two flats (``flat``):
 
 Model: a quarter sphere (y >= 0, z >= 0; the loading is symmetric about y = 0): symmetry plane
 y = 0 (the block's too), the equator z = 0 a symmetry plane in z (as in ``hertz``) and tied in x
-to a rigid base (:class:`~fem_grains.solver.drivers.RigidCore`, plane mode) that carries the
+to a rigid base (:class:`~fem_grains.solver.boundaries.drivers.RigidCore`, plane mode) that carries the
 tangential reaction.
 
 Tangential displacement. Eq. 4-3's delta_t is the relative displacement of points far from the
@@ -172,9 +172,9 @@ def sphere_block_arrays(R: float, mr: float, h_contact: float, a: float, block_f
 def run_mindlin(p: MindlinParams, comm: MPI.Comm = MPI.COMM_WORLD, out_dir=None, progress: bool = True) -> dict:
     """Run the case and return the validation record."""
     from fem_grains import theory
-    from fem_grains.solver.body_contact import BodyContact
-    from fem_grains.solver.drivers import RigidCore, ServoPlane
-    from fem_grains.solver.explicit import ExplicitSolver, Settings, Symmetry
+    from fem_grains.solver.contact.body_contact import BodyContact
+    from fem_grains.solver.boundaries.drivers import RigidCore, ServoPlane
+    from fem_grains.solver.time.explicit import ExplicitSolver, Settings, Symmetry
     from fem_grains.solver.materials import LinearElastic
     from fem_grains.solver.model import build_model
     from fem_grains.validation.contact_common import build_mesh, rms_rel, smooth

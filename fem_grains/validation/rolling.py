@@ -4,7 +4,7 @@ An elastic sphere, held by a fixed rigid core (App. B, Fig. B-3), is pressed by 
 frictional platen to F_N = 70 N (approach, then a servo) and the platen is then rolled over
 it: in the sphere's frame a flat rolling on a sphere is a plane that turns by the roll angle
 theta about an axis through the sphere's centre, its material turning about the current
-contact point (pure rolling), :class:`~fem_grains.solver.drivers.RollingPlane`. Rolling the
+contact point (pure rolling), :class:`~fem_grains.solver.boundaries.drivers.RollingPlane`. Rolling the
 sphere itself (rotating the core) would spin the whole sphere at finite angle, which the
 small-strain solver cannot do and whose inertia would load the contact dynamically; holding the
 sphere and rolling the massless platen is the same contact problem (as in ``torsion``).
@@ -165,8 +165,8 @@ def free_rolling_creep(creep: np.ndarray, traction: np.ndarray) -> float | None:
 
 def _one_roll(p: RollingParams, mbm, xi: float, a: float, dn: float, progress: bool, out_dir) -> dict:
     """One run at creep ratio ``xi`` (absolute): its series and energies."""
-    from fem_grains.solver.drivers import RigidCore, RollingPlane
-    from fem_grains.solver.explicit import ExplicitSolver, Settings, Symmetry
+    from fem_grains.solver.boundaries.drivers import RigidCore, RollingPlane
+    from fem_grains.solver.time.explicit import ExplicitSolver, Settings, Symmetry
     from fem_grains.solver.materials import LinearElastic
     from fem_grains.solver.model import build_model
     from fem_grains.validation.contact_common import ke_ratio, smooth

@@ -14,15 +14,15 @@ Three boundary treatments (``boundary``):
   and 6 half spheres at the face centres of a cube of side ``a = 2 sqrt(2) R``
   (:func:`fem_grains.meshing.packings.fcc_unit_cell`). The cube faces are mirror planes of the
   array; the three at x, y, z = 0 are fixed symmetry planes, the three at ``a`` are
-  :class:`~fem_grains.solver.servo_walls.MovingMirrorPlane` s: rigid plates loaded by sigma_3
+  :class:`~fem_grains.solver.boundaries.servo.MovingMirrorPlane` s: rigid plates loaded by sigma_3
   times their current area (the top one during the isotropic stage only, then
   strain-controlled). The stresses are the plates' forces over their areas: no wall effect.
 * ``"rigid"``: ``n x n x n`` cells of whole spheres between six frictionless rigid walls (the
   thesis's boundaries), as the eighth of the sample cut by its mid-planes (lattice planes, hence
   mirror planes: :func:`~fem_grains.meshing.packings.fcc_octant_sample`); the three outer walls
-  are :class:`~fem_grains.solver.servo_walls.ServoWall` s held at sigma_3 (the top one then
+  are :class:`~fem_grains.solver.boundaries.servo.ServoWall` s held at sigma_3 (the top one then
   strain-controlled), gain from the Hertz stiffness of the sample
-  (:func:`~fem_grains.solver.servo_walls.fcc_face_stiffness`).
+  (:func:`~fem_grains.solver.boundaries.servo.fcc_face_stiffness`).
 * ``"rigid_full"``: the same sample in full (walls at x, y, z = -R fixed), as the thesis ran it.
 
 Loading (ch. 4.3.1): isotropic compression to sigma_3 (the servo targets follow a smoothstep
@@ -171,7 +171,7 @@ class ThorntonParams:
 def contact_period(p: ThorntonParams) -> float:
     """T_c = 2 pi sqrt(m_s / (8 k_c)) (s): a sphere on 8 Hertz contacts at sigma_3."""
     from fem_grains import theory
-    from fem_grains.solver.servo_walls import fcc_contact_force
+    from fem_grains.solver.boundaries.servo import fcc_contact_force
 
     n = fcc_contact_force(p.sigma3, p.R)
     k_c = 1.5 * n / float(theory.hertz_approach(n, p.R, p.E, p.nu, p.E, p.nu, R2=p.R))
@@ -257,10 +257,10 @@ class ThorntonRun:
     # ------------------------------------------------------------------ set-up
     def build(self) -> "ThorntonRun":
         from fem_grains.meshing.packings import touching_pairs
-        from fem_grains.solver.body_contact import BodyContact
-        from fem_grains.solver.explicit import ExplicitSolver, Settings, Symmetry
+        from fem_grains.solver.contact.body_contact import BodyContact
+        from fem_grains.solver.time.explicit import ExplicitSolver, Settings, Symmetry
         from fem_grains.solver.model import build_model
-        from fem_grains.solver.servo_walls import MovingMirrorPlane, ServoControl, ServoWall, fcc_face_stiffness
+        from fem_grains.solver.boundaries.servo import MovingMirrorPlane, ServoControl, ServoWall, fcc_face_stiffness
         from fem_grains.validation.contact_common import build_mesh, smooth
 
         p, comm = self.p, self.comm
@@ -341,7 +341,7 @@ class ThorntonRun:
         self.faces = faces
         if p.boundary == "rigid_full":
             for axis in range(3):
-                from fem_grains.solver.platens import RigidPlane
+                from fem_grains.solver.boundaries.platens import RigidPlane
 
                 normal = np.zeros(3)
                 normal[axis] = 1.0

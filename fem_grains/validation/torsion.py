@@ -1,9 +1,9 @@
 """Validation case ``torsion``: twisting moment-angle at constant normal force (ch. 4.2.4, Fig. 4-5).
 
 An elastic sphere is pressed by a rigid frictional platen to F_N = 40 N (prescribed approach,
-then a servo, :class:`~fem_grains.solver.drivers.ServoPlane`); the sphere is held by a rigid
+then a servo, :class:`~fem_grains.solver.boundaries.drivers.ServoPlane`); the sphere is held by a rigid
 core tied to the nodes within ``r_core`` of its centre (App. B, Fig. B-3;
-:class:`~fem_grains.solver.drivers.RigidCore`) while the platen is twisted about the contact
+:class:`~fem_grains.solver.boundaries.drivers.RigidCore`) while the platen is twisted about the contact
 normal (twisting the core instead would spin the whole sphere: its rotational inertia, I alpha
 ~ 40 times the contact moment at the default twist rate, loads the contact dynamically). The
 twisting moment on the platen is compared with
@@ -107,8 +107,8 @@ def twist_setup(p, t_start: float, t_twist: float, beta_end: float, approach: fl
                 T: float, normal_force: float | None):
     """Platen (servo at ``normal_force``, or held after the approach when None) twisted by
     ``beta_end`` over [t_start, t_start + t_twist], and the fixed core."""
-    from fem_grains.solver.drivers import RigidCore, ServoPlane
-    from fem_grains.solver.platens import RigidPlane, smooth_ramp
+    from fem_grains.solver.boundaries.drivers import RigidCore, ServoPlane
+    from fem_grains.solver.boundaries.platens import RigidPlane, smooth_ramp
     from fem_grains.validation.contact_common import smooth
 
     def spin(t: float) -> float:
@@ -129,7 +129,7 @@ def twist_setup(p, t_start: float, t_twist: float, beta_end: float, approach: fl
 def run_torsion(p: TorsionParams, comm: MPI.Comm = MPI.COMM_WORLD, out_dir=None, progress: bool = True) -> dict:
     """Run the case and return the validation record."""
     from fem_grains import theory
-    from fem_grains.solver.explicit import ExplicitSolver, Settings, Symmetry
+    from fem_grains.solver.time.explicit import ExplicitSolver, Settings, Symmetry
     from fem_grains.solver.materials import LinearElastic
     from fem_grains.solver.model import build_model
     from fem_grains.validation.contact_common import build_mesh, ke_ratio, rms_rel

@@ -66,7 +66,7 @@ def simulate_appb(p: TorsionAppBParams, material, a_mesh: float, h_contact: floa
         Prescribed platen advance of the approach phase (m).
     normal_force
         None: the platen is held after the approach (displacement control, Sec. B.2); a force
-        (N): a servo holds it after the approach (:class:`~fem_grains.solver.drivers.ServoPlane`).
+        (N): a servo holds it after the approach (:class:`~fem_grains.solver.boundaries.drivers.ServoPlane`).
 
     Returns
     -------
@@ -74,7 +74,7 @@ def simulate_appb(p: TorsionAppBParams, material, a_mesh: float, h_contact: floa
         The run solver (its ``interactions[0]`` is the platen), its ``History``, the end of the
         approach and the start of the twist (s).
     """
-    from fem_grains.solver.explicit import ExplicitSolver, Settings, Symmetry
+    from fem_grains.solver.time.explicit import ExplicitSolver, Settings, Symmetry
     from fem_grains.solver.model import build_model
     from fem_grains.validation.contact_common import build_mesh
 

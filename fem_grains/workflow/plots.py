@@ -1,7 +1,7 @@
 """Charts of an oedometer run as the thesis draws them (ch. 3.3, Figs. 3-7 and 3-9 to 3-12, 3-15).
 
 Every function takes histories as mappings of column name -> sequence (a solver
-:class:`~fem_grains.solver.explicit.History`'s ``columns`` or :func:`read_history` of a
+:class:`~fem_grains.solver.time.explicit.History`'s ``columns`` or :func:`read_history` of a
 ``history.h5``), with the columns ``vertical_strain``, ``vertical_stress``, ``top_platen_disp``,
 ``top_platen_force``, the energies of :mod:`fem_grains.analysis.energy` and the walls'
 ``<name>_force``. A mapping ``{label: history}`` overlays several runs (the yield-stress sweep
@@ -23,7 +23,7 @@ _WALLS = ("bottom", "x_min", "x_max", "y_min", "y_max", "z_min", "z_max")
 
 
 def read_history(path: str | Path) -> dict[str, np.ndarray]:
-    """Columns of a ``history.h5`` written by :func:`fem_grains.solver.output.write_history`."""
+    """Columns of a ``history.h5`` written by :func:`fem_grains.solver.io.fields.write_history`."""
     import h5py
 
     with h5py.File(path, "r") as h:

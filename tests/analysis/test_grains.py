@@ -21,7 +21,7 @@ from fem_grains.analysis.grains import (
 )
 from fem_grains.errors import InputError
 from fem_grains.meshing import assembly
-from fem_grains.solver.explicit import ExplicitSolver
+from fem_grains.solver.time.explicit import ExplicitSolver
 from fem_grains.solver.materials import LinearElastic, von_mises
 from fem_grains.solver.model import build_model
 from tests.conftest import box_arrays

@@ -1,10 +1,10 @@
-"""Closest point on triangles, broad phase and narrow phase (fem_grains.solver.contact_geometry)."""
+"""Closest point on triangles, broad phase and narrow phase (fem_grains.solver.contact.geometry)."""
 
 import numpy as np
 import pytest
 
 from fem_grains.errors import InputError
-from fem_grains.solver import contact_geometry as cg
+from fem_grains.solver.contact import geometry as cg
 
 
 def _brute_closest(p, a, b, c):

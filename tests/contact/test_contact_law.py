@@ -1,10 +1,10 @@
-"""Penalty contact with friction: deformable bodies and rigid surfaces (fem_grains.solver.contact)."""
+"""Penalty contact with friction: deformable bodies and rigid surfaces (fem_grains.solver.contact.node_to_surface)."""
 
 import numpy as np
 import pytest
 
 from fem_grains.errors import InputError
-from fem_grains.solver.contact import (
+from fem_grains.solver.contact.node_to_surface import (
     SurfaceContact,
     node_areas,
     penalty_stiffness,

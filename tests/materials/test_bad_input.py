@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from fem_grains.errors import InputError
-from fem_grains.solver.hardening import (
+from fem_grains.solver.materials.hardening import (
     HardeningCurve,
     bilinear_hardening,
     elastic_perfectly_plastic,

@@ -14,7 +14,7 @@ import math
 import numpy as np
 import pytest
 
-from fem_grains.solver.hardening import (
+from fem_grains.solver.materials.hardening import (
     bilinear_hardening,
     elastic_perfectly_plastic,
     linear_hardening,

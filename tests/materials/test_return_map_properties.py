@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from fem_grains.solver.materials import J2Plastic, von_mises
-from fem_grains.solver.return_mapping import YIELD_TOL
+from fem_grains.solver.materials.return_mapping import YIELD_TOL
 from mat_paths import ddot, hooke, random_rotations, to_matrix, to_rows
 
 N = 4000
@@ -125,7 +125,7 @@ def test_point_function_in_a_user_loop():
     ``J2Plastic.kernel_args`` gives bitwise the same stress and state as ``stress()``."""
     from numba import njit
 
-    from fem_grains.solver.return_mapping import j2_point
+    from fem_grains.solver.materials.return_mapping import j2_point
 
     @njit
     def user_loop(eps, eps_p, alpha, w, lam, mu, ca, cy, ch, out):

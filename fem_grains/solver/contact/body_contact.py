@@ -7,7 +7,7 @@ predictor and return to the slip cone) and plugs it into the explicit solver:
 
 * the penalty of each slave node is scaled from the stiffness of the elements under it,
   ``k_i = s E A_i^2 / V_i`` (the same segment stiffness as the rigid platens,
-  :class:`~fem_grains.solver.platens.RigidPlane`), so that ``k_i / m_i ~ s c^2 / h^2``;
+  :class:`~fem_grains.solver.boundaries.platens.RigidPlane`), so that ``k_i / m_i ~ s c^2 / h^2``;
 * triangles that lie in a symmetry plane of the solver (cut faces of an octant or quarter mesh)
   are not contact surfaces and are left out of the master surface;
 * ``stored`` holds the penalty spring energy now, ``dissipated`` the cumulative frictional
@@ -16,7 +16,7 @@ predictor and return to the slip cone) and plugs it into the explicit solver:
 * ``pressure`` holds the contact pressure (Pa) of each slave node after every step.
 
 MPI: each rank treats the slave nodes it owns, against its own surface triangles and the
-remote ones near them (:class:`~fem_grains.solver.surface_exchange.SurfaceHalo`: bounding-box
+remote ones near them (:class:`~fem_grains.solver.contact.halo.SurfaceHalo`: bounding-box
 exchange at every rebuild, positions every step, master-side forces sent back to the owners);
 a contact between grains on different ranks is found once, by the owner of its slave node.
 The search runs on a compact array of the rank's surface nodes (slaves first), so its cost
@@ -48,7 +48,7 @@ def symmetry_plane_triangles(x: npt.NDArray, triangles: npt.NDArray, symmetry, s
         Triangles as node ids.
     symmetry
         Objects with ``axis``, ``value`` and ``tol`` (relative to ``size``), like
-        :class:`~fem_grains.solver.explicit.Symmetry`.
+        :class:`~fem_grains.solver.time.explicit.Symmetry`.
     size : float
         Model size, m.
     """
@@ -179,9 +179,9 @@ class BodyContact(Interaction):
     def attach(self, solver) -> None:
         """Build the surface arrays, the penalties, the first halo, and check the initial
         configuration (collective)."""
-        from fem_grains.solver.contact import SurfaceContact
-        from fem_grains.solver.platens import RigidPlane
-        from fem_grains.solver.surface_exchange import SurfaceHalo, canonical_triangles
+        from fem_grains.solver.contact.node_to_surface import SurfaceContact
+        from fem_grains.solver.boundaries.platens import RigidPlane
+        from fem_grains.solver.contact.halo import SurfaceHalo, canonical_triangles
 
         model = solver.model
         comm = model.comm
@@ -235,7 +235,7 @@ class BodyContact(Interaction):
         self._skin = 0.25 * fine if self.skin is None else float(self.skin)
         tol = 1e-3 * mean_edge if self.penetration_tol is None else float(self.penetration_tol)
         self.halo = SurfaceHalo(comm, gid, tri_c, tri_body, len(slaves))
-        from fem_grains.solver.contact_geometry import SkinTracker
+        from fem_grains.solver.contact.geometry import SkinTracker
 
         self._tracker = SkinTracker(self._skin)
         self._xc = np.ascontiguousarray(self._x0c.copy())

@@ -1,7 +1,7 @@
 """Remote contact surfaces under MPI: each rank receives the surface triangles of the other
 ranks that lie near its own slave nodes, and keeps them current every step.
 
-The contact search of :class:`~fem_grains.solver.body_contact.BodyContact` works on a compact
+The contact search of :class:`~fem_grains.solver.contact.body_contact.BodyContact` works on a compact
 *surface node array* per rank: first the rank's slave nodes (owned surface nodes), then the
 other nodes of its own surface triangles (ghosts), then the *halo*: nodes of remote triangles
 that this rank does not hold. :class:`SurfaceHalo` builds and refreshes the halo:

@@ -12,8 +12,8 @@ Models (thesis parameters in brackets):
   curve of yield stress against equivalent plastic strain, perfectly plastic beyond its last
   point, integrated by the radial return (ch. 3.3.1 grains: 10 MPa hardening to 110 MPa at
   0.05; ch. 3.3.3: yield 10, 20, 30, 40 MPa; ch. 4.3.3 and ch. 5: 100 MPa; App. B.3: 100 MPa
-  with a 20 GPa hardening modulus). See :mod:`fem_grains.solver.hardening` for the curves and
-  :mod:`fem_grains.solver.return_mapping` for the compiled kernels and the exactness argument.
+  with a 20 GPa hardening modulus). See :mod:`fem_grains.solver.materials.hardening` for the curves and
+  :mod:`fem_grains.solver.materials.return_mapping` for the compiled kernels and the exactness argument.
 
 The state of a J2 body (:class:`MaterialState`) holds, per quadrature point, the plastic strain
 tensor, the equivalent plastic strain ``alpha`` and the plastic dissipation per unit volume
@@ -30,8 +30,8 @@ from typing import Any, Mapping
 import numpy as np
 
 from fem_grains.errors import InputError
-from fem_grains.solver.hardening import HardeningCurve, as_hardening_curve
-from fem_grains.solver.return_mapping import (
+from fem_grains.solver.materials.hardening import HardeningCurve, as_hardening_curve
+from fem_grains.solver.materials.return_mapping import (
     elastic_energy_kernel,
     elastic_stress_kernel,
     j2_stress_kernel,
@@ -293,17 +293,17 @@ class J2Plastic(LinearElastic):
         Yield stress (Pa) against equivalent plastic strain: a pair ``(eps_p, sigma_y)`` with
         ``eps_p[0] = 0``, strictly increasing plastic strains and non-decreasing yield stresses,
         perfectly plastic beyond the last point (or a
-        :class:`~fem_grains.solver.hardening.HardeningCurve`, or a mapping with those keys).
-        Helpers: :func:`~fem_grains.solver.hardening.bilinear_hardening`,
-        :func:`~fem_grains.solver.hardening.linear_hardening`,
-        :func:`~fem_grains.solver.hardening.elastic_perfectly_plastic`.
+        :class:`~fem_grains.solver.materials.hardening.HardeningCurve`, or a mapping with those keys).
+        Helpers: :func:`~fem_grains.solver.materials.hardening.bilinear_hardening`,
+        :func:`~fem_grains.solver.materials.hardening.linear_hardening`,
+        :func:`~fem_grains.solver.materials.hardening.elastic_perfectly_plastic`.
     name
         Name of the body, used in error messages.
 
     Notes
     -----
     :meth:`stress` performs the radial return of
-    :func:`fem_grains.solver.return_mapping.j2_point`: exact on each linear segment of the
+    :func:`fem_grains.solver.materials.return_mapping.j2_point`: exact on each linear segment of the
     hardening curve (also across kinks within one increment) and exact for any increment of a
     proportional path under linear hardening.
     """
@@ -337,7 +337,7 @@ class J2Plastic(LinearElastic):
     @property
     def kernel_args(self) -> tuple:
         """``(lam, mu, curve_a, curve_y, curve_h)`` for a solver's own ``@njit`` loop calling
-        :func:`fem_grains.solver.return_mapping.j2_point` (the curve as tuples of floats)."""
+        :func:`fem_grains.solver.materials.return_mapping.j2_point` (the curve as tuples of floats)."""
         return (self.lam, self.mu) + self._curve
 
     def new_state(self, n: int) -> MaterialState:
@@ -422,13 +422,13 @@ def material_from_mapping(spec: Mapping[str, Any], name: str = "") -> LinearElas
 
         - ``hardening = {eps_p = [...], sigma_y = [...]}`` (Pa; a ``*PLASTIC``-style table),
         - ``yield_stress`` with ``tangent_modulus`` (elastic-plastic tangent E_t of the uniaxial
-          curve, see :func:`~fem_grains.solver.hardening.bilinear_hardening`) or with
+          curve, see :func:`~fem_grains.solver.materials.hardening.bilinear_hardening`) or with
           ``plastic_modulus`` (H = d sigma_y / d eps_p) or with neither (perfectly plastic);
           ``eps_p_max`` (default 1) ends the linear hardening.
     name
         Name of the body, used in error messages.
     """
-    from fem_grains.solver import hardening as hd
+    from fem_grains.solver.materials import hardening as hd
     from fem_grains.units import to_si
 
     where = _where(name)

@@ -3,7 +3,7 @@
 A triaxial test holds the lateral boundaries at the confining stress sigma_3 while the axial one
 moves at a prescribed strain rate (after an isotropic compression). Two kinds of boundary:
 
-* :class:`ServoWall` -- a frictionless rigid wall (a :class:`~fem_grains.solver.platens.RigidPlane`)
+* :class:`ServoWall` -- a frictionless rigid wall (a :class:`~fem_grains.solver.boundaries.platens.RigidPlane`)
   whose position is servo-controlled so that its compressive force follows ``stress(t) * area()``,
   the area following the sample (the other walls' positions); optionally switched to
   displacement control at ``switch_time`` (the axial wall after the isotropic stage);
@@ -39,7 +39,7 @@ import numpy.typing as npt
 
 from fem_grains.errors import InputError
 from fem_grains.solver.interaction import Interaction
-from fem_grains.solver.platens import RigidPlane
+from fem_grains.solver.boundaries.platens import RigidPlane
 
 __all__ = ["ServoControl", "ServoWall", "MovingMirrorPlane", "fcc_contact_force", "fcc_face_stiffness"]
 
@@ -128,7 +128,7 @@ class ServoWall(RigidPlane):
     Parameters
     ----------
     name, point, normal
-        As :class:`~fem_grains.solver.platens.RigidPlane` (``normal`` points into the sample).
+        As :class:`~fem_grains.solver.boundaries.platens.RigidPlane` (``normal`` points into the sample).
         A wall that starts inside a sphere is an InputError (from RigidPlane).
     servo
         :class:`ServoControl` (None: displacement control from the start).
@@ -213,8 +213,8 @@ class MovingMirrorPlane(Interaction):
       ``switch_time`` on if a stress is also given (the axial face after the isotropic stage).
 
     The cut faces in this plane are not contact surfaces: list the plane's reference position in
-    the solver's ``symmetry`` too (:class:`~fem_grains.solver.explicit.Symmetry` ``(axis, value)``:
-    :class:`~fem_grains.solver.body_contact.BodyContact` leaves out the triangles lying in a
+    the solver's ``symmetry`` too (:class:`~fem_grains.solver.time.explicit.Symmetry` ``(axis, value)``:
+    :class:`~fem_grains.solver.contact.body_contact.BodyContact` leaves out the triangles lying in a
     symmetry plane); this plane then drives those dofs.
 
     Parameters

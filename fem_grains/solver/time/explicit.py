@@ -38,7 +38,7 @@ from fem_grains.solver.kernels import (
 )
 from fem_grains.solver.model import DiscreteModel
 from fem_grains.solver.interaction import Interaction
-from fem_grains.solver.stability import MassScaling, StableStep, critical_time_step, selective_mass_scaling
+from fem_grains.solver.time.stability import MassScaling, StableStep, critical_time_step, selective_mass_scaling
 
 
 @dataclass(frozen=True)
@@ -330,7 +330,7 @@ class ExplicitSolver:
 
     def cell_stress(self) -> npt.NDArray:
         """Stress (m, 6) of every owned cell at the current displacement (no state update)."""
-        from fem_grains.solver.output import elastic_cell_stress
+        from fem_grains.solver.io.fields import elastic_cell_stress
 
         sigma = elastic_cell_stress(self.model, self.u.array)
         for g in self._groups:
@@ -409,7 +409,7 @@ class ExplicitSolver:
         progress
             Show a progress line (rank 0) for long runs.
         fields
-            A :class:`~fem_grains.solver.output.FieldWriter`: displacement, velocity, stress and
+            A :class:`~fem_grains.solver.io.fields.FieldWriter`: displacement, velocity, stress and
             von Mises stress are written at the first step at or after each of ``field_times``.
         checkpoint
             Path of the HDF5 checkpoint (:meth:`write_checkpoint`), written every
@@ -555,7 +555,7 @@ class ExplicitSolver:
 
     # ------------------------------------------------------------------ checkpoint
     def _mesh_identity(self) -> dict:
-        from fem_grains.solver.checkpoint import mesh_fingerprint
+        from fem_grains.solver.io.checkpoint import mesh_fingerprint
 
         if self._mesh_id is None:
             self._mesh_id = mesh_fingerprint(self.model)
@@ -581,7 +581,7 @@ class ExplicitSolver:
         complete force f at t, the (scaled) mass, stable-step figures, material states, every
         interaction's :meth:`~fem_grains.solver.interaction.Interaction.state` and the run call
         in progress."""
-        from fem_grains.solver.checkpoint import partition_hash, write_checkpoint
+        from fem_grains.solver.io.checkpoint import partition_hash, write_checkpoint
 
         if self.dt is None:
             raise InputError("nothing to checkpoint: the solver has not been prepared (no step taken)")
@@ -618,7 +618,7 @@ class ExplicitSolver:
             The file is missing, unreadable or corrupt; it comes from another mesh, rank count
             or scene (``checkpoint_meta`` differs); the message names every difference.
         """
-        from fem_grains.solver.checkpoint import compare_header, read_checkpoint
+        from fem_grains.solver.io.checkpoint import compare_header, read_checkpoint
 
         header, history, mine = read_checkpoint(path, self.comm)
         expected = dict(self._mesh_identity(), n_ranks=self.comm.size, **self._scene_identity(checkpoint_meta))
@@ -635,7 +635,7 @@ class ExplicitSolver:
             raise InputError(f"cannot resume from {path}: " + "; ".join(dict.fromkeys(errs)))
 
     def _restore(self, header: dict, history: dict[str, list[float]], mine: dict) -> None:
-        from fem_grains.solver.checkpoint import check_array, partition_hash
+        from fem_grains.solver.io.checkpoint import check_array, partition_hash
         from fem_grains.solver.materials import MaterialState
 
         if mine["partition"] != partition_hash(self.model):
@@ -745,7 +745,7 @@ class ExplicitSolver:
     def _write_last_good(self, out_dir: str | Path | None) -> str | None:
         if out_dir is None or self._good is None:
             return None
-        from fem_grains.solver.output import write_state
+        from fem_grains.solver.io.fields import write_state
 
         t, step, u, v = self._good
         return str(write_state(Path(out_dir) / "last_good_state.h5", self.model, t, step, u, v))

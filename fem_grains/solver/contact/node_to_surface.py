@@ -17,7 +17,7 @@ The law, per contact (slave node s, closest point q on the master, outward norma
 
 * gap ``g = (x_s - q) . n``; active when ``g < 0``;
 * normal force on the slave ``fn = k_n (-g)`` (penalty, ``k_n`` per slave node [N/m]);
-* tangential force from :mod:`fem_grains.solver.friction` (stick predictor with ``k_t``, return
+* tangential force from :mod:`fem_grains.solver.contact.friction` (stick predictor with ``k_t``, return
   to ``|ft| <= mu fn``) on the tangential part of the slip increment
   ``du_rel = du_s - sum_j w_j du_j`` (``w_j`` the closest point's barycentric weights);
 * the force ``f = fn n + ft`` acts on the slave; ``-w_j f`` on the master triangle's nodes, so
@@ -35,14 +35,14 @@ import numpy as np
 from numba import njit
 
 from fem_grains.errors import InputError
-from fem_grains.solver.contact_geometry import (
+from fem_grains.solver.contact.geometry import (
     SkinTracker,
     _alloc_nearest,
     _candidate_pairs_core,
     _nearest_kernel,
     _prune_pairs,
 )
-from fem_grains.solver.friction import _coulomb_one, _transport_one
+from fem_grains.solver.contact.friction import _coulomb_one, _transport_one
 
 __all__ = [
     "SurfaceContact", "ContactStep", "RigidContactResult", "rigid_plane_contact", "plane_contact_nodes",
@@ -198,7 +198,7 @@ class ContactStep:
         Number of active (penetrating) contacts, one per (slave node, master body).
     slave : (c,) int array
         Node id (a row of the node array given to :meth:`SurfaceContact.step`) of each active
-        contact's slave node. Under :class:`~fem_grains.solver.body_contact.BodyContact` that
+        contact's slave node. Under :class:`~fem_grains.solver.contact.body_contact.BodyContact` that
         array is its compact surface array, whose first rows are the slaves: ``slave`` then
         indexes ``BodyContact.nodes`` (local model node ids), not the model's nodes.
     master_tri : (c,) int array

@@ -25,8 +25,8 @@ from mpi4py import MPI
 
 from fem_grains.errors import InputError
 from fem_grains.solver.interaction import Interaction
-from fem_grains.solver.contact import rigid_plane_contact
-from fem_grains.solver.platens import RigidPlane
+from fem_grains.solver.contact.node_to_surface import rigid_plane_contact
+from fem_grains.solver.boundaries.platens import RigidPlane
 
 __all__ = ["RigidCore", "ServoPlane", "RollingPlane", "BodyForce", "rotation_matrix", "smoothstep"]
 
@@ -261,7 +261,7 @@ class ServoPlane(RigidPlane):
     Parameters
     ----------
     name, point, normal, bodies, penalty_scale, reach, mu, tangential_scale, spin
-        As for :class:`~fem_grains.solver.platens.RigidPlane` (``spin``: a twist of the platen
+        As for :class:`~fem_grains.solver.boundaries.platens.RigidPlane` (``spin``: a twist of the platen
         about its normal).
     approach
         Phase-1 advance toward the body, m (e.g. the Hertz approach of the target force).
