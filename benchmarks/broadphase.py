@@ -29,8 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
-from fem_grains.solver.contact.node_to_surface import SurfaceContact
-from fem_grains.solver.contact.geometry import candidate_pairs
+from fem_grains.solver.contact import SurfaceContact
+from fem_grains.solver.contact import candidate_pairs
 
 OUT = Path(__file__).parent / "results"
 

@@ -76,11 +76,12 @@ def _case(name: str, mr: float) -> dict:
 
 def step_cost(mr: float, repeats: int = 50) -> dict:
     """Per-step wall time of the internal force and of the contact on the hertz2 sphere pair."""
-    from fem_grains.solver.contact.body_contact import BodyContact
-    from fem_grains.solver.time.explicit import ExplicitSolver, Settings, Symmetry
+    from fem_grains.solver.contact import BodyContact
+    from fem_grains.solver.time import ExplicitSolver, Settings
+    from fem_grains.solver.boundaries import Symmetry
     from fem_grains.solver.kernels import internal_force_elastic
     from fem_grains.solver.materials import LinearElastic
-    from fem_grains.solver.model import build_model
+    from fem_grains.solver import build_model
     from fem_grains.validation.contact_common import build_mesh
     from fem_grains.validation.hertz2 import Hertz2Params, sphere_pair_arrays
 

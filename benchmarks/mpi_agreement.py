@@ -38,12 +38,12 @@ import numpy as np
 from mpi4py import MPI
 
 from fem_grains.meshing.assembly import read_msh
-from fem_grains.solver.contact.body_contact import BodyContact
-from fem_grains.solver.time.explicit import ExplicitSolver, Settings
+from fem_grains.solver.contact import BodyContact
+from fem_grains.solver.time import ExplicitSolver, Settings
 from fem_grains.solver.materials.hardening import bilinear_hardening
 from fem_grains.solver.materials import J2Plastic
-from fem_grains.solver.model import build_model
-from fem_grains.solver.boundaries.platens import RigidPlane, smooth_ramp
+from fem_grains.solver import build_model
+from fem_grains.solver.boundaries import RigidPlane, smooth_ramp
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "benchmarks" / "results"

@@ -90,9 +90,9 @@ import fem_grains  # noqa: F401  (MPI before dolfinx)
 import numpy as np
 from mpi4py import MPI
 
-from fem_grains.solver.contact.body_contact import BodyContact
-from fem_grains.solver.time.explicit import ExplicitSolver
-from fem_grains.solver.boundaries.platens import RigidPlane, linear_ramp
+from fem_grains.solver.contact import BodyContact
+from fem_grains.solver.time import ExplicitSolver
+from fem_grains.solver.boundaries import RigidPlane, linear_ramp
 
 HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "results"
@@ -161,7 +161,7 @@ def build_solver(comm, n_grains: int, loading_time: float):
     """The oedometer of ``n_grains`` grains: model, walls, contact, solver (time step fixed)."""
     from fem_grains.meshing.assembly import from_arrays
     from fem_grains.solver.materials import J2Plastic
-    from fem_grains.solver.model import build_model
+    from fem_grains.solver import build_model
 
     arrays = assembly_arrays(n_grains) if comm.rank == 0 else (None, None, None)
     # probe points: centroids of 8 cells spread over the assembly
@@ -237,7 +237,7 @@ def split_timers(timers: dict, total: float) -> dict[str, float]:
 def measure(comm, n_grains: int, steps: int, warmup: int, loading_time: float) -> dict:
     """Rate, part shares and I/O cost of one assembly on ``comm`` (collective)."""
     from fem_grains.analysis.grains import MaterialPointProbe, grain_statistics, write_grains_csv
-    from fem_grains.solver.io.fields import FieldWriter
+    from fem_grains.solver.io import FieldWriter
 
     t0 = time.perf_counter()
     solver, geo = build_solver(comm, n_grains, loading_time)

@@ -61,8 +61,8 @@ import numpy as np
 if TYPE_CHECKING:
     from mpi4py import MPI
 
-    from fem_grains.solver.time.explicit import ExplicitSolver
-    from fem_grains.solver.model import DiscreteModel
+    from fem_grains.solver.time import ExplicitSolver
+    from fem_grains.solver import DiscreteModel
 
 RESULTS = Path(__file__).resolve().parent / "results"
 # The Hertz validation's glass sphere (thesis ch. 4.2).
@@ -113,7 +113,7 @@ def box_model(comm: "MPI.Comm", n_target: float) -> tuple["DiscreteModel", int]:
 
     from fem_grains.meshing.assembly import MultiBodyMesh
     from fem_grains.solver.materials import LinearElastic
-    from fem_grains.solver.model import build_model
+    from fem_grains.solver import build_model
 
     n = max(1, int(round((n_target / 6.0) ** (1.0 / 3.0))))
     mesh = dolfinx.mesh.create_box(comm, [[0.0, 0.0, 0.0], [SIDE, SIDE, SIDE]], [n, n, n],
@@ -129,8 +129,8 @@ def box_model(comm: "MPI.Comm", n_target: float) -> tuple["DiscreteModel", int]:
 
 def _solver(model: "DiscreteModel", n: int, total_steps: int) -> "ExplicitSolver":
     """Explicit solver with a fixed bottom platen and a top platen pressing down."""
-    from fem_grains.solver.time.explicit import ExplicitSolver, Settings
-    from fem_grains.solver.boundaries.platens import RigidPlane, linear_ramp
+    from fem_grains.solver.time import ExplicitSolver, Settings
+    from fem_grains.solver.boundaries import RigidPlane, linear_ramp
 
     E, nu, rho = MATERIAL["E"], MATERIAL["nu"], MATERIAL["rho"]
     c = np.sqrt(E * (1 - nu) / ((1 + nu) * (1 - 2 * nu)) / rho)  # dilatational wave speed

@@ -21,6 +21,7 @@ Conventions (read this before comparing with a simulation)
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -57,6 +58,8 @@ __all__ = [
     "johnson_creep",
     "johnson_creep_force",
     "thornton_fcc_sigma1",
+    "fcc_contact_force",
+    "fcc_face_stiffness",
     "pastewka_robbins_area",
     "thornton_plastic_force",
     "jackson_green_force",
@@ -673,6 +676,32 @@ def thornton_fcc_sigma1(sigma3: ArrayLike, mu: ArrayLike, sigma2: ArrayLike | No
     if np.any(mu >= 1.0):
         raise InputError(f"mu must be < 1 in Eq. 4-7, got {mu!r}")
     return (s2 + s3) * (1.0 + mu) / (1.0 - mu)  # Eq. 4-7
+
+
+def fcc_contact_force(sigma: float, R: float) -> float:
+    """Normal force (N) of every contact of an FCC array of spheres under isotropic stress sigma (Pa).
+
+    Love-Weber average over one sphere (volume ``a^3 / 4 = 4 sqrt(2) R^3``, 12 contacts of branch
+    ``R n``): ``sigma V = sum N R n_x^2 = 4 N R`` gives ``N = sqrt(2) sigma R^2``.
+    """
+    return math.sqrt(2.0) * sigma * R * R
+
+
+def fcc_face_stiffness(sigma: float, R: float, E: float, nu: float, length: float) -> float:
+    """Stiffness dF/dd (N/m) of one face of an FCC sample of side ``length`` at isotropic stress sigma.
+
+    Moving one face by d strains the sample by d / L along its normal; the 8 contacts of a
+    sphere with a component along it close by ``R d / L`` each, so ``d sigma = k_c d / (sqrt(2) R L)``
+    and ``dF/dd = L k_c / (sqrt(2) R)`` (``F = sigma L^2``), with ``k_c = 3 N / (2 delta)`` the
+    Hertz stiffness (Eq. 4-2, two spheres) at the contact force :func:`fcc_contact_force`.
+    For the unit cell (L = 2 sqrt(2) R) this is ``2 k_c``.
+    """
+    if not sigma > 0:
+        raise InputError(f"FCC stress must be > 0 (compressive), got {sigma}")
+    n = fcc_contact_force(sigma, R)
+    delta = float(hertz_approach(n, R, E, nu, E, nu, R2=R))
+    k_c = 1.5 * n / delta
+    return length * k_c / (math.sqrt(2.0) * R)
 
 
 def pastewka_robbins_area(

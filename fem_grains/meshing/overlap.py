@@ -66,7 +66,7 @@ def _signed_distance(points: npt.NDArray, x: npt.NDArray, tris: npt.NDArray, k: 
     The closest point is searched among the ``k`` triangles whose centroids are nearest
     (exact for the meshes here, where triangles are small against the search radius).
     """
-    from fem_grains.solver.contact.geometry import closest_points_on_triangles
+    from fem_grains.solver.contact import closest_points_on_triangles
 
     cent = x[tris].mean(axis=1)
     k = min(k, len(tris))

@@ -130,10 +130,11 @@ def run_hertz(
         "force_theory", "force_reference"}, "scalars": {...}, "solver": {...}}``.
     """
     from fem_grains import theory
-    from fem_grains.solver.time.explicit import ExplicitSolver, Settings, Symmetry
+    from fem_grains.solver.time import ExplicitSolver, Settings
+    from fem_grains.solver.boundaries import Symmetry
     from fem_grains.solver.materials import LinearElastic
-    from fem_grains.solver.model import build_model
-    from fem_grains.solver.boundaries.platens import RigidPlane, smooth_ramp
+    from fem_grains.solver import build_model
+    from fem_grains.solver.boundaries import RigidPlane, smooth_ramp
 
     p.validate()
     t0 = time.perf_counter()
@@ -149,7 +150,7 @@ def run_hertz(
     t_mesh = time.perf_counter() - t0
     fields = None
     if out_dir is not None:
-        from fem_grains.solver.io.fields import FieldWriter
+        from fem_grains.solver.io import FieldWriter
 
         fields = FieldWriter(Path(out_dir) / "fields.xdmf", model)
     try:
@@ -160,7 +161,7 @@ def run_hertz(
             fields.close()
     wall = time.perf_counter() - t0
     if out_dir is not None:
-        from fem_grains.solver.io.fields import write_history
+        from fem_grains.solver.io import write_history
 
         write_history(Path(out_dir) / "history.h5", hist.columns, solver.report(), comm)
 

@@ -78,11 +78,12 @@ def run_hertz2(p: Hertz2Params, comm: MPI.Comm = MPI.COMM_WORLD, out_dir=None, p
     ``partition="body"`` puts each sphere on its own rank (under MPI: the contact crosses the
     rank boundary); see :func:`fem_grains.meshing.assembly.from_arrays`."""
     from fem_grains import theory
-    from fem_grains.solver.contact.body_contact import BodyContact
-    from fem_grains.solver.boundaries.drivers import RigidCore
-    from fem_grains.solver.time.explicit import ExplicitSolver, Settings, Symmetry
+    from fem_grains.solver.contact import BodyContact
+    from fem_grains.solver.boundaries import RigidCore
+    from fem_grains.solver.time import ExplicitSolver, Settings
+    from fem_grains.solver.boundaries import Symmetry
     from fem_grains.solver.materials import LinearElastic
-    from fem_grains.solver.model import build_model
+    from fem_grains.solver import build_model
     from fem_grains.validation.contact_common import build_mesh
 
     p.validate()

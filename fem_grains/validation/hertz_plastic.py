@@ -254,9 +254,10 @@ def run_sphere(
     check_every
         Steps between the solver's energy and stability checks.
     """
-    from fem_grains.solver.time.explicit import ExplicitSolver, Settings, Symmetry
-    from fem_grains.solver.model import build_model
-    from fem_grains.solver.boundaries.platens import RigidPlane
+    from fem_grains.solver.time import ExplicitSolver, Settings
+    from fem_grains.solver.boundaries import Symmetry
+    from fem_grains.solver import build_model
+    from fem_grains.solver.boundaries import RigidPlane
 
     t0 = time.perf_counter()
     model = build_model(mbm, {int(mbm.body_ids[0]): material})
@@ -330,7 +331,7 @@ def run_hertz_plastic(
     from fem_grains.analysis.energy import energy_summary
     from fem_grains.solver.materials.hardening import elastic_perfectly_plastic
     from fem_grains.solver.materials import J2Plastic
-    from fem_grains.solver.boundaries.platens import smooth_ramp
+    from fem_grains.solver.boundaries import smooth_ramp
 
     p.validate()
     t0 = time.perf_counter()
@@ -498,7 +499,7 @@ def first_yield(p: HertzPlasticParams, mbm, comm: MPI.Comm, progress: bool = Tru
     from fem_grains.analysis.energy import energy_summary
     from fem_grains.solver.materials.hardening import elastic_perfectly_plastic
     from fem_grains.solver.materials import J2Plastic
-    from fem_grains.solver.boundaries.platens import smooth_ramp
+    from fem_grains.solver.boundaries import smooth_ramp
 
     sy = first_yield_stress(p.first_yield_a_over_h, p.h_contact, p.R, p.E, p.nu)
     d_y = float(theory.hertz_first_yield_approach(sy, p.R, p.E, p.nu))

@@ -172,11 +172,12 @@ def sphere_block_arrays(R: float, mr: float, h_contact: float, a: float, block_f
 def run_mindlin(p: MindlinParams, comm: MPI.Comm = MPI.COMM_WORLD, out_dir=None, progress: bool = True) -> dict:
     """Run the case and return the validation record."""
     from fem_grains import theory
-    from fem_grains.solver.contact.body_contact import BodyContact
-    from fem_grains.solver.boundaries.drivers import RigidCore, ServoPlane
-    from fem_grains.solver.time.explicit import ExplicitSolver, Settings, Symmetry
+    from fem_grains.solver.contact import BodyContact
+    from fem_grains.solver.boundaries import RigidCore, ServoPlane
+    from fem_grains.solver.time import ExplicitSolver, Settings
+    from fem_grains.solver.boundaries import Symmetry
     from fem_grains.solver.materials import LinearElastic
-    from fem_grains.solver.model import build_model
+    from fem_grains.solver import build_model
     from fem_grains.validation.contact_common import build_mesh, rms_rel, smooth
     from fem_grains.validation.hertz2 import _ke_deformation_ratio
 

@@ -165,10 +165,11 @@ def free_rolling_creep(creep: np.ndarray, traction: np.ndarray) -> float | None:
 
 def _one_roll(p: RollingParams, mbm, xi: float, a: float, dn: float, progress: bool, out_dir) -> dict:
     """One run at creep ratio ``xi`` (absolute): its series and energies."""
-    from fem_grains.solver.boundaries.drivers import RigidCore, RollingPlane
-    from fem_grains.solver.time.explicit import ExplicitSolver, Settings, Symmetry
+    from fem_grains.solver.boundaries import RigidCore, RollingPlane
+    from fem_grains.solver.time import ExplicitSolver, Settings
+    from fem_grains.solver.boundaries import Symmetry
     from fem_grains.solver.materials import LinearElastic
-    from fem_grains.solver.model import build_model
+    from fem_grains.solver import build_model
     from fem_grains.validation.contact_common import ke_ratio, smooth
 
     mat = LinearElastic(p.E, p.nu, p.rho, name="sphere")

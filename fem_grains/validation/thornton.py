@@ -22,7 +22,7 @@ Three boundary treatments (``boundary``):
   mirror planes: :func:`~fem_grains.meshing.packings.fcc_octant_sample`); the three outer walls
   are :class:`~fem_grains.solver.boundaries.servo.ServoWall` s held at sigma_3 (the top one then
   strain-controlled), gain from the Hertz stiffness of the sample
-  (:func:`~fem_grains.solver.boundaries.servo.fcc_face_stiffness`).
+  (:func:`~fem_grains.theory.fcc_face_stiffness`).
 * ``"rigid_full"``: the same sample in full (walls at x, y, z = -R fixed), as the thesis ran it.
 
 Loading (ch. 4.3.1): isotropic compression to sigma_3 (the servo targets follow a smoothstep
@@ -52,7 +52,7 @@ from mpi4py import MPI
 
 from fem_grains.analysis.plots import save_figure
 from fem_grains.errors import InputError
-from fem_grains.solver.interaction import Interaction
+from fem_grains.solver import Interaction
 
 SWEEP_MU = (0.22, 0.3, 0.4, 0.5, 0.6)
 BOUNDARIES = ("symmetric", "rigid", "rigid_full")
@@ -171,7 +171,7 @@ class ThorntonParams:
 def contact_period(p: ThorntonParams) -> float:
     """T_c = 2 pi sqrt(m_s / (8 k_c)) (s): a sphere on 8 Hertz contacts at sigma_3."""
     from fem_grains import theory
-    from fem_grains.solver.boundaries.servo import fcc_contact_force
+    from fem_grains.theory import fcc_contact_force
 
     n = fcc_contact_force(p.sigma3, p.R)
     k_c = 1.5 * n / float(theory.hertz_approach(n, p.R, p.E, p.nu, p.E, p.nu, R2=p.R))
@@ -257,10 +257,12 @@ class ThorntonRun:
     # ------------------------------------------------------------------ set-up
     def build(self) -> "ThorntonRun":
         from fem_grains.meshing.packings import touching_pairs
-        from fem_grains.solver.contact.body_contact import BodyContact
-        from fem_grains.solver.time.explicit import ExplicitSolver, Settings, Symmetry
-        from fem_grains.solver.model import build_model
-        from fem_grains.solver.boundaries.servo import MovingMirrorPlane, ServoControl, ServoWall, fcc_face_stiffness
+        from fem_grains.solver.contact import BodyContact
+        from fem_grains.solver.time import ExplicitSolver, Settings
+        from fem_grains.solver.boundaries import Symmetry
+        from fem_grains.solver import build_model
+        from fem_grains.solver.boundaries import MovingMirrorPlane, ServoControl, ServoWall
+        from fem_grains.theory import fcc_face_stiffness
         from fem_grains.validation.contact_common import build_mesh, smooth
 
         p, comm = self.p, self.comm
@@ -341,7 +343,7 @@ class ThorntonRun:
         self.faces = faces
         if p.boundary == "rigid_full":
             for axis in range(3):
-                from fem_grains.solver.boundaries.platens import RigidPlane
+                from fem_grains.solver.boundaries import RigidPlane
 
                 normal = np.zeros(3)
                 normal[axis] = 1.0

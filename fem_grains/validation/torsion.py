@@ -107,8 +107,8 @@ def twist_setup(p, t_start: float, t_twist: float, beta_end: float, approach: fl
                 T: float, normal_force: float | None):
     """Platen (servo at ``normal_force``, or held after the approach when None) twisted by
     ``beta_end`` over [t_start, t_start + t_twist], and the fixed core."""
-    from fem_grains.solver.boundaries.drivers import RigidCore, ServoPlane
-    from fem_grains.solver.boundaries.platens import RigidPlane, smooth_ramp
+    from fem_grains.solver.boundaries import RigidCore, ServoPlane
+    from fem_grains.solver.boundaries import RigidPlane, smooth_ramp
     from fem_grains.validation.contact_common import smooth
 
     def spin(t: float) -> float:
@@ -129,9 +129,10 @@ def twist_setup(p, t_start: float, t_twist: float, beta_end: float, approach: fl
 def run_torsion(p: TorsionParams, comm: MPI.Comm = MPI.COMM_WORLD, out_dir=None, progress: bool = True) -> dict:
     """Run the case and return the validation record."""
     from fem_grains import theory
-    from fem_grains.solver.time.explicit import ExplicitSolver, Settings, Symmetry
+    from fem_grains.solver.time import ExplicitSolver, Settings
+    from fem_grains.solver.boundaries import Symmetry
     from fem_grains.solver.materials import LinearElastic
-    from fem_grains.solver.model import build_model
+    from fem_grains.solver import build_model
     from fem_grains.validation.contact_common import build_mesh, ke_ratio, rms_rel
 
     p.validate()

@@ -74,8 +74,9 @@ def simulate_appb(p: TorsionAppBParams, material, a_mesh: float, h_contact: floa
         The run solver (its ``interactions[0]`` is the platen), its ``History``, the end of the
         approach and the start of the twist (s).
     """
-    from fem_grains.solver.time.explicit import ExplicitSolver, Settings, Symmetry
-    from fem_grains.solver.model import build_model
+    from fem_grains.solver.time import ExplicitSolver, Settings
+    from fem_grains.solver.boundaries import Symmetry
+    from fem_grains.solver import build_model
     from fem_grains.validation.contact_common import build_mesh
 
     mbm = build_mesh(comm, lambda: half_sphere_arrays(p.R, p.mr, h_contact, a_mesh))

@@ -587,7 +587,7 @@ def _build_materials(cfg: dict, body_ids) -> dict:
 
 def _motion(cfg: dict, normal: np.ndarray, height: float, wave_speed: float):
     """Top platen motion (m) against time and the run's times (t_load, t_end)."""
-    from fem_grains.solver.boundaries.platens import linear_ramp, smooth_ramp
+    from fem_grains.solver.boundaries import linear_ramp, smooth_ramp
 
     ld = cfg["loading"]
     transit = height / wave_speed
@@ -771,10 +771,10 @@ def _run_sweep(cfg: dict, out: Path, comm, resume: bool, max_steps, progress: bo
 
 def _run_one(cfg: dict, out: Path, comm, resume: bool, max_steps, progress: bool) -> dict:
     from fem_grains.meshing import assembly
-    from fem_grains.solver.contact.body_contact import BodyContact
-    from fem_grains.solver.time.explicit import ExplicitSolver, Settings
-    from fem_grains.solver.model import build_model
-    from fem_grains.solver.boundaries.platens import RigidPlane
+    from fem_grains.solver.contact import BodyContact
+    from fem_grains.solver.time import ExplicitSolver, Settings
+    from fem_grains.solver import build_model
+    from fem_grains.solver.boundaries import RigidPlane
 
     t_start, cpu_start = time.perf_counter(), time.process_time()
     log = _log(comm, progress)
@@ -871,7 +871,7 @@ def _run_one(cfg: dict, out: Path, comm, resume: bool, max_steps, progress: bool
     fields = None
     field_times = [f * t_end for f in cfg["output"]["field_times"]]
     if cfg["output"]["fields"]:
-        from fem_grains.solver.io.fields import FieldWriter
+        from fem_grains.solver.io import FieldWriter
 
         # a resumed run appends its remaining field times to the interrupted run's file
         append = status[0] == "resume" and (out / "fields.xdmf").is_file()
@@ -924,8 +924,8 @@ def _resume_status(out: Path, ckpt: Path, h: str, resume: bool) -> tuple:
 
 def _active_nodes(acts) -> np.ndarray:
     """Owned nodes with a contact pressure > 0 against another grain or a wall (ch. 3.3.4)."""
-    from fem_grains.solver.contact.body_contact import BodyContact
-    from fem_grains.solver.boundaries.platens import RigidPlane
+    from fem_grains.solver.contact import BodyContact
+    from fem_grains.solver.boundaries import RigidPlane
 
     parts = [np.zeros(0, np.int64)]
     for p in acts:
@@ -940,7 +940,7 @@ def _finish(cfg: dict, out: Path, solver, acts, made: dict, run: dict) -> dict:
     """Per-grain table, histories, charts and ``summary.json`` (collective; rank 0 writes)."""
     from fem_grains.analysis.energy import energy_summary
     from fem_grains.analysis.grains import grain_statistics, write_grains_csv
-    from fem_grains.solver.io.fields import write_history
+    from fem_grains.solver.io import write_history
 
     comm = solver.comm
     model = solver.model

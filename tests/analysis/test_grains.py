@@ -21,9 +21,9 @@ from fem_grains.analysis.grains import (
 )
 from fem_grains.errors import InputError
 from fem_grains.meshing import assembly
-from fem_grains.solver.time.explicit import ExplicitSolver
+from fem_grains.solver.time import ExplicitSolver
 from fem_grains.solver.materials import LinearElastic, von_mises
-from fem_grains.solver.model import build_model
+from fem_grains.solver import build_model
 from tests.conftest import box_arrays
 
 MESHES = Path(__file__).resolve().parents[2] / "meshes"

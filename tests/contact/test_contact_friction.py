@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from fem_grains.errors import InputError
-from fem_grains.solver.contact.friction import coulomb_update, tangential_energy, transport_tangential
+from fem_grains.solver.contact import coulomb_update, tangential_energy, transport_tangential
 
 KT = 1e6   # N/m
 FN = 2.0   # N

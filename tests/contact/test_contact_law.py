@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from fem_grains.errors import InputError
-from fem_grains.solver.contact.node_to_surface import (
+from fem_grains.solver.contact import (
     SurfaceContact,
     node_areas,
     penalty_stiffness,

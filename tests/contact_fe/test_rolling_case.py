@@ -54,7 +54,7 @@ def test_servo_and_energy(full_slip_record):
 
 
 def test_bad_input():
-    from fem_grains.solver.boundaries.drivers import RollingPlane
+    from fem_grains.solver.boundaries import RollingPlane
     from fem_grains.validation.rolling import RollingParams
 
     with pytest.raises(InputError, match="mu > 0"):

@@ -16,12 +16,12 @@ from mpi4py import MPI
 
 from fem_grains.errors import InputError
 from fem_grains.meshing import assembly
-from fem_grains.solver.contact.body_contact import BodyContact
+from fem_grains.solver.contact import BodyContact
 from fem_grains.solver.boundaries.drivers import BodyForce, RigidCore, smoothstep
-from fem_grains.solver.time.explicit import ExplicitSolver, Settings
+from fem_grains.solver.time import ExplicitSolver, Settings
 from fem_grains.solver.materials import LinearElastic
-from fem_grains.solver.model import build_model
-from fem_grains.solver.boundaries.platens import RigidPlane
+from fem_grains.solver import build_model
+from fem_grains.solver.boundaries import RigidPlane
 from tests.conftest import box_arrays
 
 G, THETA, MU = 9.81, math.radians(40.0), 0.3

@@ -6,9 +6,9 @@ from mpi4py import MPI
 
 from fem_grains.meshing import assembly
 from fem_grains.solver.contact.body_contact import oriented_surface_triangles, symmetry_plane_triangles
-from fem_grains.solver.time.explicit import Symmetry
+from fem_grains.solver.boundaries import Symmetry
 from fem_grains.solver.materials import LinearElastic
-from fem_grains.solver.model import build_model
+from fem_grains.solver import build_model
 from tests.conftest import box_arrays
 
 

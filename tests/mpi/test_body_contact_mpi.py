@@ -13,11 +13,11 @@ import pytest
 from mpi4py import MPI
 
 from fem_grains.meshing import assembly
-from fem_grains.solver.contact.body_contact import BodyContact
-from fem_grains.solver.boundaries.drivers import BodyForce, RigidCore
-from fem_grains.solver.time.explicit import ExplicitSolver, Settings
+from fem_grains.solver.contact import BodyContact
+from fem_grains.solver.boundaries import BodyForce, RigidCore
+from fem_grains.solver.time import ExplicitSolver, Settings
 from fem_grains.solver.materials import LinearElastic
-from fem_grains.solver.model import build_model
+from fem_grains.solver import build_model
 from tests.contact_fe.test_sliding_friction import _gravity, _two_blocks
 
 E, NU, RHO, MU = 1e8, 0.3, 2000.0, 0.3

@@ -13,10 +13,11 @@ import numpy as np
 from mpi4py import MPI
 
 from fem_grains.meshing import assembly
-from fem_grains.solver.boundaries.drivers import RigidCore, ServoPlane
-from fem_grains.solver.time.explicit import ExplicitSolver, Settings, Symmetry
+from fem_grains.solver.boundaries import RigidCore, ServoPlane
+from fem_grains.solver.time import ExplicitSolver, Settings
+from fem_grains.solver.boundaries import Symmetry
 from fem_grains.solver.materials import LinearElastic
-from fem_grains.solver.model import build_model
+from fem_grains.solver import build_model
 from fem_grains.validation.contact_common import smooth
 from fem_grains.validation.mindlin import MindlinParams, quarter_sphere_arrays
 

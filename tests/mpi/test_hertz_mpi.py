@@ -12,10 +12,11 @@ from mpi4py import MPI
 
 from fem_grains.meshing import assembly
 from fem_grains.meshing.primitives import Refinement, SphereSpec, mesh_spheres
-from fem_grains.solver.time.explicit import ExplicitSolver, Settings, Symmetry
+from fem_grains.solver.time import ExplicitSolver, Settings
+from fem_grains.solver.boundaries import Symmetry
 from fem_grains.solver.materials import LinearElastic
-from fem_grains.solver.model import build_model
-from fem_grains.solver.boundaries.platens import RigidPlane, smooth_ramp
+from fem_grains.solver import build_model
+from fem_grains.solver.boundaries import RigidPlane, smooth_ramp
 
 R, E, NU, RHO, DELTA = 1.1e-3, 63e9, 0.22, 2500.0, 10e-6
 

@@ -9,7 +9,7 @@ import ufl
 
 from fem_grains.solver.kernels import cell_strain, internal_force_elastic
 from fem_grains.solver.materials import LinearElastic
-from fem_grains.solver.model import build_model
+from fem_grains.solver import build_model
 
 E, NU, RHO = 63e9, 0.22, 2500.0
 

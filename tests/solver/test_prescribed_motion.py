@@ -7,11 +7,12 @@ from mpi4py import MPI
 
 from fem_grains.errors import InputError
 from fem_grains.meshing import assembly
-from fem_grains.solver.time.explicit import ExplicitSolver, Settings, Symmetry
-from fem_grains.solver.interaction import PrescribedMotion
+from fem_grains.solver.time import ExplicitSolver, Settings
+from fem_grains.solver.boundaries import Symmetry
+from fem_grains.solver.boundaries import PrescribedMotion
 from fem_grains.solver.materials import LinearElastic
-from fem_grains.solver.model import build_model
-from fem_grains.solver.boundaries.platens import smooth_ramp
+from fem_grains.solver import build_model
+from fem_grains.solver.boundaries import smooth_ramp
 from tests.conftest import box_arrays
 
 L, E, NU, RHO, DELTA = 1e-3, 63e9, 0.22, 2500.0, 1e-6

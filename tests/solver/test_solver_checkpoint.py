@@ -23,13 +23,13 @@ from mpi4py import MPI
 
 from fem_grains.errors import InputError, RunInterrupted
 from fem_grains.meshing import assembly
-from fem_grains.solver.contact.body_contact import BodyContact
-from fem_grains.solver.boundaries.drivers import BodyForce, RigidCore, RollingPlane, ServoPlane
-from fem_grains.solver.time.explicit import ExplicitSolver, Settings
-from fem_grains.solver.interaction import PrescribedMotion
+from fem_grains.solver.contact import BodyContact
+from fem_grains.solver.boundaries import BodyForce, RigidCore, RollingPlane, ServoPlane
+from fem_grains.solver.time import ExplicitSolver, Settings
+from fem_grains.solver.boundaries import PrescribedMotion
 from fem_grains.solver.materials import J2Plastic, LinearElastic
-from fem_grains.solver.model import build_model
-from fem_grains.solver.boundaries.platens import RigidPlane
+from fem_grains.solver import build_model
+from fem_grains.solver.boundaries import RigidPlane
 from tests.conftest import box_arrays
 
 L, E, NU, RHO, MU = 1e-3, 1e8, 0.3, 2000.0, 0.3

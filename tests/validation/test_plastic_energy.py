@@ -6,7 +6,7 @@ import pytest
 import fem_grains  # noqa: F401  (MPI before dolfinx)
 from fem_grains.analysis import energy
 from fem_grains.errors import InputError
-from fem_grains.solver.time.explicit import History
+from fem_grains.solver.time import History
 from fem_grains.validation.hertz_cycle import load_unload_motion
 from fem_grains.validation.hertz_plastic import sweep_hardening_curve
 

@@ -13,7 +13,8 @@ from fem_grains.meshing.packings import (
     fcc_assembly, fcc_lattice_constant, fcc_sites, fcc_unit_cell, random_dense_sites, simple_cubic_sites,
     touching_pairs,
 )
-from fem_grains.solver.boundaries.servo import MovingMirrorPlane, ServoControl, fcc_contact_force, fcc_face_stiffness
+from fem_grains.solver.boundaries import MovingMirrorPlane, ServoControl
+from fem_grains.theory import fcc_contact_force, fcc_face_stiffness
 from fem_grains.validation.thornton import ThorntonParams, check_scene
 
 R = 1.1e-3

@@ -15,7 +15,7 @@ moves at a prescribed strain rate (after an isotropic compression). Two kinds of
   faces of the FCC unit cell as such planes the model is the infinite array.
 
 The wall servo: ``d(t + dt) = d(t) + (dt / tau) (F_target - F) / k_servo``, with ``k_servo`` the
-sample's stiffness dF/dd at the wall. :func:`fcc_face_stiffness` estimates it from the Hertz
+sample's stiffness dF/dd at the wall. :func:`fem_grains.theory.fcc_face_stiffness` estimates it from the Hertz
 contact stiffness of the FCC contacts at the target stress (the gain is reported in the history
 and the summary): with ``k_servo`` at or above the true stiffness the servo relaxes the force
 error with a time constant of at least ``tau`` and does not overshoot; a wall moving at speed v
@@ -41,35 +41,7 @@ from fem_grains.errors import InputError
 from fem_grains.solver.interaction import Interaction
 from fem_grains.solver.boundaries.platens import RigidPlane
 
-__all__ = ["ServoControl", "ServoWall", "MovingMirrorPlane", "fcc_contact_force", "fcc_face_stiffness"]
-
-
-def fcc_contact_force(sigma: float, R: float) -> float:
-    """Normal force (N) of every contact of an FCC array of spheres under isotropic stress sigma (Pa).
-
-    Love-Weber average over one sphere (volume ``a^3 / 4 = 4 sqrt(2) R^3``, 12 contacts of branch
-    ``R n``): ``sigma V = sum N R n_x^2 = 4 N R`` gives ``N = sqrt(2) sigma R^2``.
-    """
-    return math.sqrt(2.0) * sigma * R * R
-
-
-def fcc_face_stiffness(sigma: float, R: float, E: float, nu: float, length: float) -> float:
-    """Stiffness dF/dd (N/m) of one face of an FCC sample of side ``length`` at isotropic stress sigma.
-
-    Moving one face by d strains the sample by d / L along its normal; the 8 contacts of a
-    sphere with a component along it close by ``R d / L`` each, so ``d sigma = k_c d / (sqrt(2) R L)``
-    and ``dF/dd = L k_c / (sqrt(2) R)`` (``F = sigma L^2``), with ``k_c = 3 N / (2 delta)`` the
-    Hertz stiffness (Eq. 4-2, two spheres) at the contact force :func:`fcc_contact_force`.
-    For the unit cell (L = 2 sqrt(2) R) this is ``2 k_c``.
-    """
-    from fem_grains import theory
-
-    if not sigma > 0:
-        raise InputError(f"servo target stress must be > 0 (compressive), got {sigma}")
-    n = fcc_contact_force(sigma, R)
-    delta = float(theory.hertz_approach(n, R, E, nu, E, nu, R2=R))
-    k_c = 1.5 * n / delta
-    return length * k_c / (math.sqrt(2.0) * R)
+__all__ = ["ServoControl", "ServoWall", "MovingMirrorPlane"]
 
 
 class ServoControl:
@@ -83,7 +55,7 @@ class ServoControl:
     area
         ``area() -> float``: the current area (m^2) of the boundary (following the sample).
     k_servo
-        Gain: the boundary's stiffness dF/dd (N/m), e.g. :func:`fcc_face_stiffness`.
+        Gain: the boundary's stiffness dF/dd (N/m), e.g. :func:`fem_grains.theory.fcc_face_stiffness`.
     tau
         Time constant of the servo (s); a few periods of the sample's slowest mode.
     max_speed

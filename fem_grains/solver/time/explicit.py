@@ -38,16 +38,8 @@ from fem_grains.solver.kernels import (
 )
 from fem_grains.solver.model import DiscreteModel
 from fem_grains.solver.interaction import Interaction
+from fem_grains.solver.boundaries.symmetry import Symmetry
 from fem_grains.solver.time.stability import MassScaling, StableStep, critical_time_step, selective_mass_scaling
-
-
-@dataclass(frozen=True)
-class Symmetry:
-    """Symmetry plane x_axis = value: the normal displacement component is zero there."""
-
-    axis: int
-    value: float = 0.0
-    tol: float = 1e-9  # relative to the model size
 
 
 @dataclass
