@@ -30,3 +30,28 @@ class RunInterrupted(FemGrainsError, RuntimeError):
     def __init__(self, message: str, path: str | None = None):
         super().__init__(message)
         self.path = path
+
+
+def check_positive(value, what: str, where: str = "", *, allow_zero: bool = False) -> float:
+    """``value`` as a float, or an :class:`InputError` naming it unless it is finite and > 0.
+
+    Parameters
+    ----------
+    value
+        The number to check (anything ``float()`` accepts).
+    what
+        What it is, with its unit where it has one (``"Young's modulus E (Pa)"``).
+    where
+        The owner named first in the message (``"material 'sand'"``, ``"hertz"``); optional.
+    allow_zero
+        Accept 0 as well (>= 0).
+    """
+    prefix = f"{where}: " if where else ""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{prefix}{what} {value!r} is not a number") from None
+    if v != v or v in (float("inf"), float("-inf")) or v < 0.0 or (v == 0.0 and not allow_zero):
+        need = ">= 0" if allow_zero else "> 0"
+        raise InputError(f"{prefix}{what} must be finite and {need}, got {value!r}")
+    return v
