@@ -4,7 +4,7 @@ A cubic lattice of triangulated unit spheres (subdivided octahedra, 258 nodes an
 triangles each) at spacing 2R - overlap, so every sphere touches its six neighbours.  For each
 size it times
 
-* ``build+query``: :func:`fem_grains.solver.contact.geometry.candidate_pairs` from scratch
+* ``build+query``: :func:`fem_grains.solver.contact.broad_phase.candidate_pairs` from scratch
   (body boxes, spatial hash of the triangles, query of every surface node);
 * ``step``: one :meth:`fem_grains.solver.contact.SurfaceContact.step` with the candidate list
   already built (narrow phase, penalty and friction law, force scatter): the per-time-step
@@ -29,8 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fem_grains.solver.contact import SurfaceContact
-from fem_grains.solver.contact import candidate_pairs
+from fem_grains.solver.contact import SurfaceContact, candidate_pairs
 
 OUT = Path(__file__).parent / "results"
 

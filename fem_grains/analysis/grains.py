@@ -74,15 +74,6 @@ class RigidFit:
     residual: npt.NDArray[np.float64]
 
 
-def _points(x: npt.ArrayLike, what: str) -> npt.NDArray[np.float64]:
-    a = np.asarray(x, dtype=np.float64)
-    if a.ndim != 2 or a.shape[1] != 3:
-        raise InputError(f"{what} must have shape (n, 3), got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise InputError(f"{what} holds non-finite values")
-    return a
-
-
 def _kabsch(h: npt.NDArray) -> npt.NDArray[np.float64]:
     """Rotations R maximising tr(R^T H^T) for cross-covariances H = sum w p q^T, shape (..., 3, 3).
 
@@ -135,8 +126,8 @@ def rigid_fit(
     InputError
         Mismatched shapes, fewer than 3 points, non-finite values, negative or all-zero weights.
     """
-    p = _points(x_ref, "x_ref")
-    q = _points(x_cur, "x_cur")
+    p = validate_points(x_ref, "x_ref")
+    q = validate_points(x_cur, "x_cur")
     if p.shape != q.shape:
         raise InputError(f"x_ref {p.shape} and x_cur {q.shape} must have the same shape")
     if len(p) < 3:
@@ -195,7 +186,7 @@ def tet_inertia(
         ``I = int (|r|^2 1 - r r^T) dm`` with r measured from the centre of mass (moments of
         inertia on the diagonal, products of inertia, with their minus sign, off it).
     """
-    x = _points(x, "x")
+    x = validate_points(x, "x")
     cells = np.asarray(cells)
     if cells.ndim != 2 or cells.shape[1] != 4 or not np.issubdtype(cells.dtype, np.integer):
         raise InputError(f"cells must be an (m, 4) integer array, got {cells.shape} {cells.dtype}")
@@ -466,7 +457,7 @@ class MaterialPointProbe:
         self.solver = solver
         model = solver.model
         comm = model.comm
-        pts = _points(np.atleast_2d(np.asarray(points, dtype=np.float64)), "probe points")
+        pts = validate_points(np.atleast_2d(np.asarray(points, dtype=np.float64)), "probe points")
         self.points = pts
         tol = 1e-10 * model.size()  # bounding-box slack, m
         x = model.x0.reshape(-1, 3)

@@ -4,7 +4,7 @@ The image says which grains touch: two grains whose voxels share a face (:func:`
 After smoothing and remeshing the two surfaces at such a contact no longer coincide; for each
 image contact :func:`contact_gaps` measures, at every surface node of either grain near the
 shared voxel faces, the signed distance to the other grain's surface (closest point on its
-triangles, :func:`fem_grains.solver.contact.geometry.closest_points_on_triangles`; negative =
+triangles, :func:`fem_grains.geometry.closest_points_on_triangles`; negative =
 the node is inside the other grain, an overlap of that depth).
 """
 
@@ -15,6 +15,7 @@ import numpy.typing as npt
 from scipy.spatial import cKDTree
 
 from fem_grains.errors import InputError
+from fem_grains.geometry import closest_points_on_triangles
 
 
 def image_contacts(labels: npt.NDArray[np.integer], voxel_size: float) -> dict:
@@ -66,8 +67,6 @@ def _signed_distance(points: npt.NDArray, x: npt.NDArray, tris: npt.NDArray, k: 
     The closest point is searched among the ``k`` triangles whose centroids are nearest
     (exact for the meshes here, where triangles are small against the search radius).
     """
-    from fem_grains.solver.contact import closest_points_on_triangles
-
     cent = x[tris].mean(axis=1)
     k = min(k, len(tris))
     _, near = cKDTree(cent).query(points, k=k)

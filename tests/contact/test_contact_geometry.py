@@ -1,10 +1,12 @@
-"""Closest point on triangles, broad phase and narrow phase (fem_grains.solver.contact.geometry)."""
+"""Closest point on triangles (fem_grains.geometry), broad phase and narrow phase
+(fem_grains.solver.contact.broad_phase, .narrow_phase)."""
 
 import numpy as np
 import pytest
 
 from fem_grains.errors import InputError
-from fem_grains.solver.contact import geometry as cg
+from fem_grains import geometry as geom
+from fem_grains.solver import contact as cg
 
 
 def _brute_closest(p, a, b, c):
@@ -18,10 +20,10 @@ def _brute_closest(p, a, b, c):
     vw, *_ = np.linalg.lstsq(M, q - a, rcond=None)
     u = 1 - vw.sum()
     if u >= 0 and vw[0] >= 0 and vw[1] >= 0:
-        best = (np.linalg.norm(p - q), q, cg.REGION_FACE)
-    for (s, e, reg_e, reg_s, reg_t) in ((a, b, cg.REGION_EDGE01, cg.REGION_VERTEX0, cg.REGION_VERTEX1),
-                                        (b, c, cg.REGION_EDGE12, cg.REGION_VERTEX1, cg.REGION_VERTEX2),
-                                        (c, a, cg.REGION_EDGE20, cg.REGION_VERTEX2, cg.REGION_VERTEX0)):
+        best = (np.linalg.norm(p - q), q, geom.REGION_FACE)
+    for (s, e, reg_e, reg_s, reg_t) in ((a, b, geom.REGION_EDGE01, geom.REGION_VERTEX0, geom.REGION_VERTEX1),
+                                        (b, c, geom.REGION_EDGE12, geom.REGION_VERTEX1, geom.REGION_VERTEX2),
+                                        (c, a, geom.REGION_EDGE20, geom.REGION_VERTEX2, geom.REGION_VERTEX0)):
         t = np.dot(p - s, e - s) / np.dot(e - s, e - s)
         reg = reg_e if 0 < t < 1 else (reg_s if t <= 0 else reg_t)
         t = min(max(t, 0.0), 1.0)
@@ -62,7 +64,7 @@ def test_signed_distance_face_region_is_plane_distance():
     tri = np.broadcast_to(np.stack([a, b, c]), (4, 3, 3))
     _, bary, dist, region = cg.closest_points_on_triangles(pts, tri)
     assert np.allclose(dist[:2], [0.3, -0.4], atol=1e-15)
-    assert list(region) == [cg.REGION_FACE, cg.REGION_FACE, cg.REGION_EDGE12, cg.REGION_VERTEX0]
+    assert list(region) == [geom.REGION_FACE, geom.REGION_FACE, geom.REGION_EDGE12, geom.REGION_VERTEX0]
     assert dist[2] < 0 and dist[3] > 0
     assert np.isclose(dist[3], 1.5)  # sqrt(1 + 1 + 0.25)
     # index form gives the same answer
@@ -190,7 +192,7 @@ def test_nearest_one_contact_per_node_on_shared_edges_and_vertices():
     # the contact point is the projection, and its barycentrics reproduce it
     q = np.einsum("kj,kjd->kd", near["bary"], xm[tm[near["tri"]]])
     assert np.allclose(q[:, :2], pts[near["point"], :2], atol=1e-14)
-    assert np.any(near["region"] != cg.REGION_FACE)  # ties on edges/vertices really happened
+    assert np.any(near["region"] != geom.REGION_FACE)  # ties on edges/vertices really happened
 
 
 def test_nearest_at_convex_cube_corner_and_edge():
@@ -420,11 +422,11 @@ def test_nearest_sign_is_inside_outside_of_closed_nonconvex_surface():
     # tied triangles' own face normal gives the wrong sign (the former rule's failure)
     tied = np.abs(np.abs(dpair) - dmin[:, None]) < 1e-12
     wrong = np.any(tied & ((dpair < 0) != inside[:, None]), axis=1)
-    assert wrong.sum() > 20 and np.all(near["region"][wrong] != cg.REGION_FACE)
+    assert wrong.sum() > 20 and np.all(near["region"][wrong] != geom.REGION_FACE)
     assert np.any(inside & wrong) and np.any(~inside & wrong)  # reflex and convex features
     # normal of edge/vertex contacts: from the closest point to the node, outward
     q = np.einsum("kj,kjd->kd", near["bary"], x[tri[near["tri"]]])
-    ev = near["region"] != cg.REGION_FACE
+    ev = near["region"] != geom.REGION_FACE
     d = (pts - q)[ev] * np.sign(near["dist"][ev])[:, None]
     assert np.allclose(near["normal"][ev], d / np.linalg.norm(d, axis=1)[:, None], atol=1e-10)
 
@@ -446,6 +448,6 @@ def test_nearest_sharp_convex_edge_and_reflex_edge():
         for order in (np.arange(4), np.arange(4)[::-1]):
             near = cg.nearest_triangles(p[None], [0], (x, tris[order]), np.ones(4, int),
                                         np.zeros(4, int), np.arange(4))
-            assert near["region"][0] != cg.REGION_FACE
+            assert near["region"][0] != geom.REGION_FACE
             assert np.isclose(near["dist"][0], sign * np.linalg.norm(p), atol=1e-15)
             assert np.allclose(near["normal"][0], sign * p / np.linalg.norm(p), atol=1e-14)

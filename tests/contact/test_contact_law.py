@@ -1,4 +1,4 @@
-"""Penalty contact with friction: deformable bodies and rigid surfaces (fem_grains.solver.contact.node_to_surface)."""
+"""Penalty contact with friction: deformable bodies and rigid surfaces (fem_grains.solver.contact.node_to_surface, .rigid, .penalty)."""
 
 import numpy as np
 import pytest

@@ -25,7 +25,7 @@ from mpi4py import MPI
 
 from fem_grains.errors import InputError
 from fem_grains.solver.interaction import Interaction
-from fem_grains.solver.contact.node_to_surface import rigid_plane_contact
+from fem_grains.solver.contact.rigid import rigid_plane_contact
 from fem_grains.solver.boundaries.platens import RigidPlane
 
 __all__ = ["RigidCore", "ServoPlane", "RollingPlane", "BodyForce", "rotation_matrix", "smoothstep"]

@@ -22,7 +22,7 @@ import numpy.typing as npt
 
 from fem_grains.errors import InputError
 from fem_grains.solver.interaction import Interaction
-from fem_grains.solver.contact.node_to_surface import plane_contact_nodes
+from fem_grains.solver.contact.rigid import plane_contact_nodes
 from fem_grains.solver.model import DiscreteModel
 
 

@@ -31,7 +31,10 @@ import numpy.typing as npt
 from mpi4py import MPI
 from numba import njit
 
-from fem_grains.errors import InputError
+from fem_grains.errors import InputError, check_positive
+from fem_grains.solver.contact.broad_phase import SkinTracker
+from fem_grains.solver.contact.halo import SurfaceHalo, canonical_triangles
+from fem_grains.solver.contact.node_to_surface import SurfaceContact
 from fem_grains.solver.interaction import Interaction
 
 __all__ = ["BodyContact", "symmetry_plane_triangles", "oriented_surface_triangles"]
@@ -156,13 +159,10 @@ class BodyContact(Interaction):
     ):
         super().__init__()
         self.name = name
-        if not (np.isfinite(mu) and mu >= 0):
-            raise InputError(f"contact {name!r}: friction coefficient mu must be finite and >= 0, got {mu}")
-        if not (np.isfinite(penalty_scale) and penalty_scale > 0):
-            raise InputError(f"contact {name!r}: penalty_scale must be > 0, got {penalty_scale}")
-        if not (np.isfinite(tangential_scale) and tangential_scale > 0):
-            raise InputError(f"contact {name!r}: tangential_scale must be > 0, got {tangential_scale}")
-        self.mu = float(mu)
+        where = f"contact {name!r}"
+        self.mu = check_positive(mu, "friction coefficient mu", where, allow_zero=True)
+        check_positive(penalty_scale, "penalty_scale", where)
+        check_positive(tangential_scale, "tangential_scale", where)
         self.pairs = None if pairs is None else [tuple(int(b) for b in p) for p in pairs]
         if self.pairs is not None and any(len(p) != 2 for p in self.pairs):
             raise InputError(f"contact {name!r}: each pair must name two bodies, got {pairs}")
@@ -179,9 +179,7 @@ class BodyContact(Interaction):
     def attach(self, solver) -> None:
         """Build the surface arrays, the penalties, the first halo, and check the initial
         configuration (collective)."""
-        from fem_grains.solver.contact.node_to_surface import SurfaceContact
         from fem_grains.solver.boundaries.platens import RigidPlane
-        from fem_grains.solver.contact.halo import SurfaceHalo, canonical_triangles
 
         model = solver.model
         comm = model.comm
@@ -235,8 +233,6 @@ class BodyContact(Interaction):
         self._skin = 0.25 * fine if self.skin is None else float(self.skin)
         tol = 1e-3 * mean_edge if self.penetration_tol is None else float(self.penetration_tol)
         self.halo = SurfaceHalo(comm, gid, tri_c, tri_body, len(slaves))
-        from fem_grains.solver.contact.geometry import SkinTracker
-
         self._tracker = SkinTracker(self._skin)
         self._xc = np.ascontiguousarray(self._x0c.copy())
         self._duc = np.zeros_like(self._xc)

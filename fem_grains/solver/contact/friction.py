@@ -25,13 +25,19 @@ import numpy as np
 from numba import njit
 
 from fem_grains.errors import InputError
+from fem_grains.geometry import validate_points
 
-__all__ = ["coulomb_update", "transport_tangential", "tangential_energy"]
+__all__ = [
+    "coulomb_update", "transport_tangential", "tangential_energy", "per_contact", "coulomb_one",
+    "transport_one",
+]
 
 
 @njit(cache=True, inline="always")
-def _coulomb_one(f0, f1, f2, d0, d1, d2, fn, kt, mu):
-    """One contact: returns (ft0, ft1, ft2, dissipation, slipping)."""
+def coulomb_one(f0, f1, f2, d0, d1, d2, fn, kt, mu):
+    """The law on one contact (compiled, inlined into other kernels): old force f, tangential
+    increment d, normal force fn, stiffness kt, coefficient mu; returns (ft0, ft1, ft2,
+    dissipation, slipping)."""
     t0 = f0 - kt * d0
     t1 = f1 - kt * d1
     t2 = f2 - kt * d2
@@ -48,7 +54,7 @@ def _coulomb_one(f0, f1, f2, d0, d1, d2, fn, kt, mu):
 @njit(cache=True)
 def _coulomb_kernel(ft_old, du_t, fn, kt, mu, ft_new, diss, slip):
     for k in range(ft_old.shape[0]):
-        a, b, c, d, s = _coulomb_one(ft_old[k, 0], ft_old[k, 1], ft_old[k, 2],
+        a, b, c, d, s = coulomb_one(ft_old[k, 0], ft_old[k, 1], ft_old[k, 2],
                                      du_t[k, 0], du_t[k, 1], du_t[k, 2], fn[k], kt[k], mu[k])
         ft_new[k, 0] = a
         ft_new[k, 1] = b
@@ -58,8 +64,9 @@ def _coulomb_kernel(ft_old, du_t, fn, kt, mu, ft_new, diss, slip):
 
 
 @njit(cache=True, inline="always")
-def _transport_one(f0, f1, f2, n0, n1, n2):
-    """Rotate a tangential force into the plane of unit normal n, keeping its magnitude."""
+def transport_one(f0, f1, f2, n0, n1, n2):
+    """Rotate a tangential force into the plane of unit normal n, keeping its magnitude
+    (compiled, inlined into other kernels)."""
     mag2 = f0 * f0 + f1 * f1 + f2 * f2
     if mag2 == 0.0:
         return 0.0, 0.0, 0.0
@@ -77,13 +84,16 @@ def _transport_one(f0, f1, f2, n0, n1, n2):
 @njit(cache=True)
 def _transport_kernel(ft, normal, out):
     for k in range(ft.shape[0]):
-        a, b, c = _transport_one(ft[k, 0], ft[k, 1], ft[k, 2], normal[k, 0], normal[k, 1], normal[k, 2])
+        a, b, c = transport_one(ft[k, 0], ft[k, 1], ft[k, 2], normal[k, 0], normal[k, 1], normal[k, 2])
         out[k, 0] = a
         out[k, 1] = b
         out[k, 2] = c
 
 
-def _per_contact(value, k: int, name: str, allow_zero: bool) -> np.ndarray:
+def per_contact(value, k: int, name: str, allow_zero: bool) -> np.ndarray:
+    """A contact coefficient (``fn``, ``k_n``, ``k_t``, ``mu``...) as one finite float64 value per
+    contact: a scalar is broadcast to ``k`` values, an array must have shape (k,); all values
+    > 0 (or >= 0 with ``allow_zero``).  An InputError names ``name`` otherwise."""
     arr = np.asarray(value, dtype=np.float64)
     if arr.ndim == 0:
         arr = np.full(k, float(arr))
@@ -96,15 +106,6 @@ def _per_contact(value, k: int, name: str, allow_zero: bool) -> np.ndarray:
     if not allow_zero and np.any(arr <= 0):
         raise InputError(f"{name} must be > 0; min {arr.min()}")
     return np.ascontiguousarray(arr)
-
-
-def _vec3(a, name: str) -> np.ndarray:
-    arr = np.ascontiguousarray(a, dtype=np.float64)
-    if arr.ndim != 2 or arr.shape[1] != 3:
-        raise InputError(f"{name} must have shape (k, 3); got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise InputError(f"{name} contains NaN or infinite values")
-    return arr
 
 
 def coulomb_update(
@@ -140,14 +141,14 @@ def coulomb_update(
     slipping : (k,) bool array
         True where the contact slides (on the cone).
     """
-    f0 = _vec3(ft_old, "ft_old")
-    d = _vec3(du_t, "du_t")
+    f0 = validate_points(ft_old, "ft_old")
+    d = validate_points(du_t, "du_t")
     k = f0.shape[0]
     if d.shape[0] != k:
         raise InputError(f"du_t has {d.shape[0]} rows, ft_old has {k}")
-    fn_a = _per_contact(fn, k, "fn", allow_zero=True)
-    kt_a = _per_contact(k_t, k, "k_t", allow_zero=False)
-    mu_a = _per_contact(mu, k, "mu", allow_zero=True)
+    fn_a = per_contact(fn, k, "fn", allow_zero=True)
+    kt_a = per_contact(k_t, k, "k_t", allow_zero=False)
+    mu_a = per_contact(mu, k, "mu", allow_zero=True)
     ft = np.empty((k, 3))
     diss = np.empty(k)
     slip = np.empty(k, dtype=np.bool_)
@@ -173,8 +174,8 @@ def transport_tangential(ft: np.ndarray, normal: np.ndarray) -> np.ndarray:
     (k, 3) float array
         Transported force [N].
     """
-    f = _vec3(ft, "ft")
-    n = _vec3(normal, "normal")
+    f = validate_points(ft, "ft")
+    n = validate_points(normal, "normal")
     if n.shape != f.shape:
         raise InputError(f"normal has shape {n.shape}, ft has {f.shape}")
     out = np.empty_like(f)
@@ -197,6 +198,6 @@ def tangential_energy(ft: np.ndarray, k_t: np.ndarray | float) -> float:
     float
         Stored energy [J].
     """
-    f = _vec3(ft, "ft")
-    kt = _per_contact(k_t, f.shape[0], "k_t", allow_zero=False)
+    f = validate_points(ft, "ft")
+    kt = per_contact(k_t, f.shape[0], "k_t", allow_zero=False)
     return float(np.sum(np.einsum("ij,ij->i", f, f) / (2.0 * kt)))

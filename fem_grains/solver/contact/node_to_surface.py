@@ -1,21 +1,18 @@
-"""Penalty node-to-surface contact with Coulomb friction, on plain arrays (no dolfinx).
+"""Penalty node-to-surface contact with Coulomb friction between deformable bodies (no dolfinx).
 
-Two entry points for the explicit integrator:
+:class:`SurfaceContact` is the entry point for the explicit integrator.  It holds the surface
+topology (surface node ids into the global node array, surface triangles as node ids, body per
+node and triangle) and, each step, takes the current positions ``x`` and the displacement
+increment ``du`` of the global node array, adds the contact forces into a given force array and
+returns what happened (:class:`ContactStep`).  Every surface node is a slave against the
+triangles of every other body, so each pair of bodies is treated both ways (the thesis's
+symmetric "hard contact", ch. 3.2.3 and 4.2).
 
-* :class:`SurfaceContact` -- contact between deformable bodies.  It holds the surface topology
-  (surface node ids into the global node array, surface triangles as node ids, body per node
-  and triangle) and, each step, takes the current positions ``x`` and the displacement
-  increment ``du`` of the global node array, adds the contact forces into a given force array
-  and returns what happened (:class:`ContactStep`).  Every surface node is a slave against the
-  triangles of every other body, so each pair of bodies is treated both ways (the thesis's
-  symmetric "hard contact", ch. 3.2.3 and 4.2).
-* :func:`rigid_plane_contact` and :func:`rigid_cylinder_contact` -- the same law against
-  analytic rigid surfaces (platens, walls), which may move; they return the reaction on the
-  surface.
+Each step: broad phase (:mod:`~fem_grains.solver.contact.broad_phase`, rebuilt by the skin rule),
+narrow phase (:mod:`~fem_grains.solver.contact.narrow_phase`: closest master triangle per slave
+node and master body, gap ``g = (x_s - q) . n``), then the law of
+:mod:`~fem_grains.solver.contact.penalty` on every contact with ``g < 0``:
 
-The law, per contact (slave node s, closest point q on the master, outward normal n):
-
-* gap ``g = (x_s - q) . n``; active when ``g < 0``;
 * normal force on the slave ``fn = k_n (-g)`` (penalty, ``k_n`` per slave node [N/m]);
 * tangential force from :mod:`fem_grains.solver.contact.friction` (stick predictor with ``k_t``, return
   to ``|ft| <= mu fn``) on the tangential part of the slip increment
@@ -24,7 +21,8 @@ The law, per contact (slave node s, closest point q on the master, outward norma
   the contact forces sum to zero exactly (linear momentum is conserved).
 
 These forces enter Eq. 3-1 as F_c.  The stored penalty energy ``k_n g^2 / 2 + |ft|^2 / (2 k_t)``
-and the frictional dissipation are returned for the energy balance.
+and the frictional dissipation are returned for the energy balance.  Rigid analytic surfaces
+(platens, walls) use the same law in :mod:`~fem_grains.solver.contact.rigid`.
 """
 
 from __future__ import annotations
@@ -35,40 +33,13 @@ import numpy as np
 from numba import njit
 
 from fem_grains.errors import InputError
-from fem_grains.solver.contact.geometry import (
-    SkinTracker,
-    _alloc_nearest,
-    _candidate_pairs_core,
-    _nearest_kernel,
-    _prune_pairs,
-)
-from fem_grains.solver.contact.friction import _coulomb_one, _transport_one
+from fem_grains.geometry import validate_points
+from fem_grains.solver.contact.broad_phase import SkinTracker, candidate_pairs_dense, prune_pairs
+from fem_grains.solver.contact.friction import per_contact
+from fem_grains.solver.contact.narrow_phase import nearest_buffers, nearest_triangles_kernel
+from fem_grains.solver.contact.penalty import contact_law_one, node_areas, penalty_energy_one
 
-__all__ = [
-    "SurfaceContact", "ContactStep", "RigidContactResult", "rigid_plane_contact", "plane_contact_nodes",
-    "rigid_cylinder_contact", "penalty_stiffness", "node_areas",
-]
-
-
-# ---------------------------------------------------------------------------------------------
-# the contact law on one contact (shared by deformable and rigid contact)
-# ---------------------------------------------------------------------------------------------
-@njit(cache=True, inline="always")
-def _law_one(gap, n0, n1, n2, r0, r1, r2, kn, kt, mu, h0, h1, h2):
-    """Penalty normal force and Coulomb friction for one active contact.
-
-    gap < 0 is the penetration, n the unit outward normal of the master, r the slip increment
-    of the slave relative to the master, h the previous tangential force (any plane).
-    Returns (f0, f1, f2, fn, ft0, ft1, ft2, dissipation, slipping).
-    """
-    fn = -kn * gap
-    rn = r0 * n0 + r1 * n1 + r2 * n2
-    t0 = r0 - rn * n0
-    t1 = r1 - rn * n1
-    t2 = r2 - rn * n2
-    a0, a1, a2 = _transport_one(h0, h1, h2, n0, n1, n2)
-    ft0, ft1, ft2, d, s = _coulomb_one(a0, a1, a2, t0, t1, t2, fn, kt, mu)
-    return fn * n0 + ft0, fn * n1 + ft1, fn * n2 + ft2, fn, ft0, ft1, ft2, d, s
+__all__ = ["SurfaceContact", "ContactStep"]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -86,6 +57,15 @@ def _pair_mu(a, b, nbody, all_pairs, mu_all, keys, mus):
     if i < keys.shape[0] and keys[i] == key:
         return mus[i]
     return -1.0
+
+
+@njit(cache=True, inline="always")
+def _relative_increment(du, gs, m0, m1, m2, w0, w1, w2):
+    """Slip increment of slave node gs relative to the master point sum_j w_j x_mj over the step."""
+    r0 = du[gs, 0] - w0 * du[m0, 0] - w1 * du[m1, 0] - w2 * du[m2, 0]
+    r1 = du[gs, 1] - w0 * du[m0, 1] - w1 * du[m1, 1] - w2 * du[m2, 1]
+    r2 = du[gs, 2] - w0 * du[m0, 2] - w1 * du[m1, 2] - w2 * du[m2, 2]
+    return r0, r1, r2
 
 
 @njit(cache=True)
@@ -117,9 +97,7 @@ def _deformable_kernel(
         gs = surface_nodes[i]
         w0, w1, w2 = c_bary[c, 0], c_bary[c, 1], c_bary[c, 2]
         m0, m1, m2 = tri[t, 0], tri[t, 1], tri[t, 2]
-        r0 = du[gs, 0] - w0 * du[m0, 0] - w1 * du[m1, 0] - w2 * du[m2, 0]
-        r1 = du[gs, 1] - w0 * du[m0, 1] - w1 * du[m1, 1] - w2 * du[m2, 1]
-        r2 = du[gs, 2] - w0 * du[m0, 2] - w1 * du[m1, 2] - w2 * du[m2, 2]
+        r0, r1, r2 = _relative_increment(du, gs, m0, m1, m2, w0, w1, w2)
         key = i * nbody + mb
         h0 = 0.0
         h1 = 0.0
@@ -133,7 +111,7 @@ def _deformable_kernel(
             o0, o1, o2 = hist_f[j, 0], hist_f[j, 1], hist_f[j, 2]
             used[j] = True
         n0, n1, n2 = c_normal[c, 0], c_normal[c, 1], c_normal[c, 2]
-        f0, f1, f2, fn, ft0, ft1, ft2, d, sl = _law_one(
+        f0, f1, f2, fn, ft0, ft1, ft2, d, sl = contact_law_one(
             g, n0, n1, n2, r0, r1, r2, kn[i], kt[i], mu, h0, h1, h2)
         forces[gs, 0] += f0
         forces[gs, 1] += f1
@@ -148,7 +126,7 @@ def _deformable_kernel(
         forces[m2, 1] -= w2 * f1
         forces[m2, 2] -= w2 * f2
         diss += d
-        stored += 0.5 * kn[i] * g * g + (ft0 * ft0 + ft1 * ft1 + ft2 * ft2) / (2.0 * kt[i])
+        stored += penalty_energy_one(kn[i], kt[i], g, ft0, ft1, ft2)
         # work done on the interface over the step (trapezoid of old and new force)
         work -= 0.5 * ((f0 + o0) * r0 + (f1 + o1) * r1 + (f2 + o2) * r2)
         if node_area[i] > 0.0:
@@ -181,9 +159,7 @@ def _deformable_kernel(
         gs = hist_slave[j]
         m0, m1, m2 = hist_m[j, 0], hist_m[j, 1], hist_m[j, 2]
         w0, w1, w2 = hist_w[j, 0], hist_w[j, 1], hist_w[j, 2]
-        r0 = du[gs, 0] - w0 * du[m0, 0] - w1 * du[m1, 0] - w2 * du[m2, 0]
-        r1 = du[gs, 1] - w0 * du[m0, 1] - w1 * du[m1, 1] - w2 * du[m2, 1]
-        r2 = du[gs, 2] - w0 * du[m0, 2] - w1 * du[m1, 2] - w2 * du[m2, 2]
+        r0, r1, r2 = _relative_increment(du, gs, m0, m1, m2, w0, w1, w2)
         work -= 0.5 * (hist_f[j, 0] * r0 + hist_f[j, 1] * r1 + hist_f[j, 2] * r2)
     return na, diss, stored, work
 
@@ -264,84 +240,6 @@ def _gather_rows(x, idx, out):
         out[i, 2] = x[j, 2]
 
 
-def node_areas(x: np.ndarray, triangles: np.ndarray, nodes: np.ndarray) -> np.ndarray:
-    """Lumped surface area of each node: a third of the area of each triangle it belongs to.
-
-    Parameters
-    ----------
-    x : (N, 3) float array
-        Node coordinates [m].
-    triangles : (m, 3) int array
-        Surface triangles as node ids into ``x``.
-    nodes : (ns,) int array
-        The nodes whose area is wanted (global ids).
-
-    Returns
-    -------
-    (ns,) float array
-        Area [m^2]; 0 for a node in no triangle.
-    """
-    x = np.asarray(x, dtype=np.float64)
-    tri = np.asarray(triangles, dtype=np.int64)
-    a = x[tri[:, 1]] - x[tri[:, 0]]
-    b = x[tri[:, 2]] - x[tri[:, 0]]
-    area = 0.5 * np.linalg.norm(np.cross(a, b), axis=1)
-    acc = np.bincount(tri.ravel(), weights=np.repeat(area / 3.0, 3), minlength=x.shape[0])
-    return acc[np.asarray(nodes, dtype=np.int64)]
-
-
-def penalty_stiffness(E: float | np.ndarray, area: np.ndarray, h: float | np.ndarray,
-                      factor: float = 1.0) -> np.ndarray:
-    """Penalty normal stiffness per slave node, ``k_n = factor * E * area / h`` [N/m].
-
-    ``E * area / h`` is the axial stiffness of the column of material under the node (area of
-    the node's surface patch, depth one element size ``h``): a penalty of that order keeps the
-    penetration a fraction of the elastic approach and lowers the stable time step only by
-    ``1 / sqrt(1 + factor)`` or so.
-
-    Parameters
-    ----------
-    E : float or (ns,) array
-        Young's modulus [Pa] of the slave body.
-    area : (ns,) float array
-        Lumped surface area of each slave node [m^2] (:func:`node_areas`).
-    h : float or (ns,) array
-        Element size under the node [m].
-    factor : float
-        Scale (> 0).
-
-    Returns
-    -------
-    (ns,) float array
-        Stiffness [N/m].
-    """
-    area = np.asarray(area, dtype=np.float64)
-    if not (np.isfinite(factor) and factor > 0):
-        raise InputError(f"penalty factor must be > 0; got {factor}")
-    if np.any(~np.isfinite(area)) or np.any(area < 0):
-        raise InputError("node areas must be finite and >= 0")
-    E = np.asarray(E, dtype=np.float64)
-    h = np.asarray(h, dtype=np.float64)
-    if np.any(~(E > 0)) or np.any(~(h > 0)):
-        raise InputError("E and h must be > 0")
-    return factor * E * area / h
-
-
-def _per_node(value, n: int, name: str, positive: bool) -> np.ndarray:
-    arr = np.asarray(value, dtype=np.float64)
-    if arr.ndim == 0:
-        arr = np.full(n, float(arr))
-    if arr.shape != (n,):
-        raise InputError(f"{name} must be a scalar or have shape ({n},); got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise InputError(f"{name} contains NaN or infinite values")
-    if positive and np.any(arr <= 0):
-        raise InputError(f"{name} must be > 0; min {arr.min()}")
-    if not positive and np.any(arr < 0):
-        raise InputError(f"{name} must be >= 0; min {arr.min()}")
-    return np.ascontiguousarray(arr)
-
-
 class SurfaceContact:
     """Node-to-surface penalty contact with Coulomb friction between deformable bodies.
 
@@ -396,9 +294,7 @@ class SurfaceContact:
     def __init__(self, x_ref, surface_nodes, triangles, node_body, tri_body, k_n, *, mu=0.0,
                  k_t=None, pairs=None, search_radius=None, skin=None, body_ids=None, node_area=None,
                  tri_rank=None):
-        x_ref = np.ascontiguousarray(x_ref, dtype=np.float64)
-        if x_ref.ndim != 2 or x_ref.shape[1] != 3 or not np.all(np.isfinite(x_ref)):
-            raise InputError(f"x_ref must be a finite (N, 3) array; got shape {x_ref.shape}")
+        x_ref = validate_points(x_ref, "x_ref")
         n_nodes = x_ref.shape[0]
         sn = np.ascontiguousarray(surface_nodes, dtype=np.int64)
         tri = np.ascontiguousarray(triangles, dtype=np.int64)
@@ -428,8 +324,8 @@ class SurfaceContact:
         self.nbody = int(self.body_ids.size)
         self._node_body = self._dense_body(nb_, "node_body")
         self._tri_body = self._dense_body(tb_, "tri_body")
-        self.k_n = _per_node(k_n, sn.size, "k_n", positive=True)
-        self.k_t = self.k_n.copy() if k_t is None else _per_node(k_t, sn.size, "k_t", positive=True)
+        self.k_n = per_contact(k_n, sn.size, "k_n", allow_zero=False)
+        self.k_t = self.k_n.copy() if k_t is None else per_contact(k_t, sn.size, "k_t", allow_zero=False)
         # body pairs and friction
         mu_arr = np.asarray(mu, dtype=np.float64)
         if np.any(~np.isfinite(mu_arr)) or np.any(mu_arr < 0):
@@ -469,14 +365,14 @@ class SurfaceContact:
             raise InputError(f"search_radius must be > 0; got {self.search_radius}")
         skin = self.search_radius if skin is None else float(skin)
         self.tracker = SkinTracker(skin)
-        self.node_area = node_areas(x_ref, tri, sn) if node_area is None else _per_node(
-            node_area, sn.size, "node_area", positive=False)
+        self.node_area = node_areas(x_ref, tri, sn) if node_area is None else per_contact(
+            node_area, sn.size, "node_area", allow_zero=True)
         # state
         self._xs = np.empty((sn.size, 3))
         self._set_tracking()
         self._pp = np.empty(0, dtype=np.int64)
         self._pt = np.empty(0, dtype=np.int64)
-        self._near = _alloc_nearest(0)
+        self._near = nearest_buffers(0)
         self.hist_key = np.empty(0, dtype=np.int64)
         self.hist_ft = np.empty((0, 3))
         self.hist_f = np.empty((0, 3))
@@ -575,22 +471,22 @@ class SurfaceContact:
                 rebuild = self.tracker.needs_rebuild(xt)
         if rebuild or self.tracker.n_builds == 0:
             r = self.search_radius + self.tracker.skin
-            self._pp, self._pt = _candidate_pairs_core(
+            self._pp, self._pt = candidate_pairs_dense(
                 self._xs, self._node_body, x, self.triangles, self._tri_body, self.nbody, r, None,
                 False, np.empty(0, dtype=np.int64), np.empty((0, 3), dtype=np.int64))
             # exact distance filter: the list then holds only pairs that can come within
             # search_radius before the next rebuild (about half the box candidates)
-            self._pp, self._pt = _prune_pairs(self._xs, x, self.triangles, self._pp, self._pt, r)
+            self._pp, self._pt = prune_pairs(self._xs, x, self.triangles, self._pp, self._pt, r)
             # canonical order (by point, then by the triangles' rank): the narrow phase breaks
             # ties by candidate order, so the result does not depend on when the list was
             # built, on the hash grid, or (with ranks from global ids) on the MPI partition
             nt = max(self.triangles.shape[0], 1)
             order = np.argsort(self._pp * nt + self._tri_rank[self._pt], kind="stable")
             self._pp, self._pt = self._pp[order], self._pt[order]
-            self._near = _alloc_nearest(self._pp.shape[0])
+            self._near = nearest_buffers(self._pp.shape[0])
             self.tracker.mark_built(xt)
             rebuilt = True
-        nc = _nearest_kernel(self._xs, self._node_body, x, self.triangles, self._tri_body,
+        nc = nearest_triangles_kernel(self._xs, self._node_body, x, self.triangles, self._tri_body,
                              self._pp, self._pt, self.search_radius, *self._near)
         return nc, rebuilt
 
@@ -662,11 +558,11 @@ class SurfaceContact:
             raise InputError(f"x must be a finite array of shape ({self.n_nodes}, 3)")
         xs = x[self.surface_nodes]
         r = self.search_radius
-        pp, pt = _candidate_pairs_core(xs, self._node_body, x, self.triangles, self._tri_body,
+        pp, pt = candidate_pairs_dense(xs, self._node_body, x, self.triangles, self._tri_body,
                                        self.nbody, r, None, False, np.empty(0, dtype=np.int64),
                                        np.empty((0, 3), dtype=np.int64))
-        near = _alloc_nearest(pp.shape[0])
-        nc = _nearest_kernel(xs, self._node_body, x, self.triangles, self._tri_body, pp, pt, r, *near)
+        near = nearest_buffers(pp.shape[0])
+        nc = nearest_triangles_kernel(xs, self._node_body, x, self.triangles, self._tri_body, pp, pt, r, *near)
         point, _, body, _, dist = near[0][:nc], near[1][:nc], near[2][:nc], near[3][:nc], near[4][:nc]
         slave_body = self._node_body[point]
         if self._all_pairs:
@@ -687,374 +583,3 @@ class SurfaceContact:
                          f" overlap by {depth[sel].max():.3e} m")
         raise InputError("initial interpenetration beyond tolerance "
                          f"{tolerance:.3e} m: " + "; ".join(lines))
-
-    def max_stiffness(self) -> float:
-        """Largest normal or tangential penalty stiffness [N/m] (for the stable time step)."""
-        return float(max(self.k_n.max(), self.k_t.max()))
-
-
-# ---------------------------------------------------------------------------------------------
-# rigid analytic surfaces
-# ---------------------------------------------------------------------------------------------
-@dataclass
-class RigidContactResult:
-    """Result of a contact evaluation against a rigid surface.
-
-    Attributes
-    ----------
-    forces : (n, 3) float array
-        Contact forces on the nodes [N] (the array passed as ``forces``, if any).
-    reaction : (3,) float array
-        Force on the rigid surface [N] (minus the sum of the nodal forces).
-    reaction_moment : (3,) float array
-        Moment of the forces on the surface about ``moment_point`` [N m].
-    fn : (n,) float array
-        Normal force per node [N] (0 where separated).
-    active : (n,) bool array
-        Nodes in contact.
-    slipping : (n,) bool array
-        Nodes sliding.
-    dissipation : float
-        Frictional dissipation increment [J].
-    stored_energy : float
-        Elastic energy of the penalty springs now [J].
-    """
-
-    forces: np.ndarray
-    reaction: np.ndarray
-    reaction_moment: np.ndarray
-    fn: np.ndarray
-    active: np.ndarray
-    slipping: np.ndarray
-    dissipation: float
-    stored_energy: float
-
-
-@njit(cache=True)
-def _rigid_kernel(x, du, sdu, sdu_per_node, gap, normal, kn, kt, mu, history, forces, mpoint,
-                  fn_out, active, slipping, reaction, moment):
-    diss = 0.0
-    stored = 0.0
-    for d in range(3):
-        reaction[d] = 0.0
-        moment[d] = 0.0
-    for i in range(x.shape[0]):
-        g = gap[i]
-        if not g < 0.0:
-            history[i, 0] = 0.0
-            history[i, 1] = 0.0
-            history[i, 2] = 0.0
-            fn_out[i] = 0.0
-            active[i] = False
-            slipping[i] = False
-            continue
-        j = i if sdu_per_node else 0
-        r0 = du[i, 0] - sdu[j, 0]
-        r1 = du[i, 1] - sdu[j, 1]
-        r2 = du[i, 2] - sdu[j, 2]
-        f0, f1, f2, fn, ft0, ft1, ft2, dd, sl = _law_one(
-            g, normal[i, 0], normal[i, 1], normal[i, 2], r0, r1, r2, kn[i], kt[i], mu[i],
-            history[i, 0], history[i, 1], history[i, 2])
-        history[i, 0] = ft0
-        history[i, 1] = ft1
-        history[i, 2] = ft2
-        forces[i, 0] += f0
-        forces[i, 1] += f1
-        forces[i, 2] += f2
-        fn_out[i] = fn
-        active[i] = True
-        slipping[i] = sl
-        diss += dd
-        stored += 0.5 * kn[i] * g * g + (ft0 * ft0 + ft1 * ft1 + ft2 * ft2) / (2.0 * kt[i])
-        reaction[0] -= f0
-        reaction[1] -= f1
-        reaction[2] -= f2
-        # force -f acts on the surface at the node's position
-        px = x[i, 0] - mpoint[0]
-        py = x[i, 1] - mpoint[1]
-        pz = x[i, 2] - mpoint[2]
-        moment[0] -= py * f2 - pz * f1
-        moment[1] -= pz * f0 - px * f2
-        moment[2] -= px * f1 - py * f0
-    return diss, stored
-
-
-@njit(cache=True, nogil=True)
-def plane_contact_nodes(x0, u, nodes, x_last, p, n, sdu, d_angle, kn, kt, mu, history, f, gap, fn_out,
-                        reaction, moment):  # pragma: no cover - compiled
-    """The plane law on the solver's own arrays, fused (gather, geometry, law, scatter).
-
-    For the nodes ``nodes`` of the flat interleaved arrays ``x0`` (reference coordinates) and
-    ``u``: current position, increment since ``x_last`` (updated), gap ``(x - p) . n``, the
-    law of :func:`rigid_plane_contact` with the plane's material moving by
-    ``sdu + d_angle n x (x - p)`` (translation and linearised spin), forces added into ``f``.
-    ``reaction``/``moment`` receive the force on the plane and its moment about ``p``.
-    Returns (dissipation, stored energy, active contacts).
-    """
-    diss = 0.0
-    stored = 0.0
-    n_act = 0
-    n0, n1, n2 = n[0], n[1], n[2]
-    for d in range(3):
-        reaction[d] = 0.0
-        moment[d] = 0.0
-    for i in range(nodes.shape[0]):
-        j = 3 * nodes[i]
-        x_0 = x0[j] + u[j]
-        x_1 = x0[j + 1] + u[j + 1]
-        x_2 = x0[j + 2] + u[j + 2]
-        du0 = x_0 - x_last[i, 0]
-        du1 = x_1 - x_last[i, 1]
-        du2 = x_2 - x_last[i, 2]
-        x_last[i, 0] = x_0
-        x_last[i, 1] = x_1
-        x_last[i, 2] = x_2
-        px = x_0 - p[0]
-        py = x_1 - p[1]
-        pz = x_2 - p[2]
-        g = px * n0 + py * n1 + pz * n2
-        gap[i] = g
-        if not g < 0.0:
-            history[i, 0] = 0.0
-            history[i, 1] = 0.0
-            history[i, 2] = 0.0
-            fn_out[i] = 0.0
-            continue
-        # slip increment relative to the plane's material point (n x (x - p) for the spin)
-        r0 = du0 - sdu[0] - d_angle * (n1 * pz - n2 * py)
-        r1 = du1 - sdu[1] - d_angle * (n2 * px - n0 * pz)
-        r2 = du2 - sdu[2] - d_angle * (n0 * py - n1 * px)
-        f0, f1, f2, fn, ft0, ft1, ft2, dd, sl = _law_one(
-            g, n0, n1, n2, r0, r1, r2, kn[i], kt[i], mu, history[i, 0], history[i, 1], history[i, 2])
-        history[i, 0] = ft0
-        history[i, 1] = ft1
-        history[i, 2] = ft2
-        f[j] += f0
-        f[j + 1] += f1
-        f[j + 2] += f2
-        fn_out[i] = fn
-        n_act += 1
-        diss += dd
-        stored += 0.5 * kn[i] * g * g + (ft0 * ft0 + ft1 * ft1 + ft2 * ft2) / (2.0 * kt[i])
-        reaction[0] -= f0
-        reaction[1] -= f1
-        reaction[2] -= f2
-        moment[0] -= py * f2 - pz * f1
-        moment[1] -= pz * f0 - px * f2
-        moment[2] -= px * f1 - py * f0
-    return diss, stored, n_act
-
-
-@njit(cache=True)
-def _plane_geometry(x, p, n, gap, normal):
-    for i in range(x.shape[0]):
-        gap[i] = (x[i, 0] - p[0]) * n[0] + (x[i, 1] - p[1]) * n[1] + (x[i, 2] - p[2]) * n[2]
-        normal[i, 0] = n[0]
-        normal[i, 1] = n[1]
-        normal[i, 2] = n[2]
-
-
-@njit(cache=True)
-def _cylinder_geometry(x, p, a, radius, inside, gap, normal):
-    for i in range(x.shape[0]):
-        dx = x[i, 0] - p[0]
-        dy = x[i, 1] - p[1]
-        dz = x[i, 2] - p[2]
-        s = dx * a[0] + dy * a[1] + dz * a[2]
-        rx = dx - s * a[0]
-        ry = dy - s * a[1]
-        rz = dz - s * a[2]
-        r = np.sqrt(rx * rx + ry * ry + rz * rz)
-        if r > 0.0:
-            ex, ey, ez = rx / r, ry / r, rz / r
-        else:
-            ex, ey, ez = 0.0, 0.0, 0.0
-        if inside:
-            gap[i] = radius - r
-            normal[i, 0] = -ex
-            normal[i, 1] = -ey
-            normal[i, 2] = -ez
-        else:
-            gap[i] = r - radius
-            normal[i, 0] = ex
-            normal[i, 1] = ey
-            normal[i, 2] = ez
-        if r == 0.0 and not inside:
-            gap[i] = np.inf  # on the axis of a rod: undefined direction, treated as separated
-
-
-def _unit3(v, name: str) -> np.ndarray:
-    a = np.asarray(v, dtype=np.float64).reshape(-1)
-    if a.shape != (3,) or not np.all(np.isfinite(a)):
-        raise InputError(f"{name} must be a finite 3-vector; got {v!r}")
-    nrm = float(np.linalg.norm(a))
-    if nrm == 0.0:
-        raise InputError(f"{name} must not be the zero vector")
-    return a / nrm
-
-
-def _rigid_common(x, du, k_n, mu, history, surface_du, k_t, forces, moment_point):
-    x = np.ascontiguousarray(x, dtype=np.float64)
-    if x.ndim != 2 or x.shape[1] != 3 or not np.all(np.isfinite(x)):
-        raise InputError(f"x must be a finite (n, 3) array; got shape {x.shape}")
-    n = x.shape[0]
-    du = np.ascontiguousarray(du, dtype=np.float64)
-    if du.shape != x.shape or not np.all(np.isfinite(du)):
-        raise InputError(f"du must be a finite array of shape {x.shape}")
-    if not isinstance(history, np.ndarray) or history.shape != x.shape or history.dtype != np.float64 \
-            or not history.flags.c_contiguous:
-        raise InputError(f"history must be a C-contiguous float64 array of shape {x.shape} "
-                         "(zeros at the start; it is updated in place)")
-    kn = _per_node(k_n, n, "k_n", positive=True)
-    kt = kn if k_t is None else _per_node(k_t, n, "k_t", positive=True)
-    mu_a = _per_node(mu, n, "mu", positive=False)
-    if surface_du is None:
-        sdu = np.zeros((1, 3))
-        per_node = False
-    else:
-        sdu = np.ascontiguousarray(surface_du, dtype=np.float64)
-        if sdu.shape == (3,):
-            sdu = sdu.reshape(1, 3)
-            per_node = False
-        elif sdu.shape == x.shape:
-            per_node = True
-        else:
-            raise InputError(f"surface_du must be a 3-vector or have shape {x.shape}")
-        if not np.all(np.isfinite(sdu)):
-            raise InputError("surface_du contains NaN or infinite values")
-    if forces is None:
-        forces = np.zeros_like(x)
-    elif not isinstance(forces, np.ndarray) or forces.shape != x.shape or forces.dtype != np.float64 \
-            or not forces.flags.c_contiguous:
-        raise InputError(f"forces must be a C-contiguous float64 array of shape {x.shape}")
-    mp = np.zeros(3) if moment_point is None else np.asarray(moment_point, dtype=np.float64).reshape(3)
-    return x, du, kn, kt, mu_a, sdu, per_node, forces, mp
-
-
-def _run_rigid(x, du, sdu, per_node, gap, normal, kn, kt, mu_a, history, forces, mp):
-    n = x.shape[0]
-    fn = np.empty(n)
-    active = np.empty(n, dtype=np.bool_)
-    slipping = np.empty(n, dtype=np.bool_)
-    reaction = np.empty(3)
-    moment = np.empty(3)
-    diss, stored = _rigid_kernel(x, du, sdu, per_node, gap, normal, kn, kt, mu_a, history, forces,
-                                 mp, fn, active, slipping, reaction, moment)
-    return RigidContactResult(forces=forces, reaction=reaction, reaction_moment=moment, fn=fn,
-                              active=active, slipping=slipping, dissipation=float(diss),
-                              stored_energy=float(stored))
-
-
-def rigid_plane_contact(
-    x: np.ndarray,
-    du: np.ndarray,
-    plane_point,
-    plane_normal,
-    k_n,
-    mu,
-    history: np.ndarray,
-    *,
-    plane_du=None,
-    k_t=None,
-    forces: np.ndarray | None = None,
-    moment_point=None,
-) -> RigidContactResult:
-    """Penalty contact with Coulomb friction of nodes against a rigid plane (platen, wall).
-
-    Parameters
-    ----------
-    x : (n, 3) float array
-        Current coordinates of the nodes that may touch the plane [m].
-    du : (n, 3) float array
-        Their displacement increments since the previous call [m].
-    plane_point : 3-vector
-        A point of the plane now [m] (move it with the platen).
-    plane_normal : 3-vector
-        Outward normal of the plane (pointing to the side where the bodies are); normalised here.
-    k_n : float or (n,) array
-        Normal penalty stiffness [N/m].
-    mu : float or (n,) array
-        Friction coefficient (>= 0).
-    history : (n, 3) float64 array
-        Tangential force per node [N], zeros at the start; updated in place (zeroed where the
-        node separates).  Keep one array per (surface, node set).
-    plane_du : 3-vector or (n, 3) array, optional
-        Displacement increment of the plane's material point under each node over the step [m]
-        (a translating platen: its translation; a rotating one: per node); default at rest.
-    k_t : float or (n,) array, optional
-        Tangential penalty stiffness [N/m]; default ``k_n``.
-    forces : (n, 3) float64 array, optional
-        Array to add the nodal forces into; a new one by default.
-    moment_point : 3-vector, optional
-        Point about which ``reaction_moment`` is taken [m]; default the origin.
-
-    Returns
-    -------
-    RigidContactResult
-        Nodal forces, reaction force and moment on the plane, per-node normal force, active and
-        slipping flags, dissipation increment and stored energy.
-    """
-    xx, dd, kn, kt, mu_a, sdu, per_node, forces, mp = _rigid_common(
-        x, du, k_n, mu, history, plane_du, k_t, forces, moment_point)
-    p = np.asarray(plane_point, dtype=np.float64).reshape(-1)
-    if p.shape != (3,) or not np.all(np.isfinite(p)):
-        raise InputError(f"plane_point must be a finite 3-vector; got {plane_point!r}")
-    nrm = _unit3(plane_normal, "plane_normal")
-    gap = np.empty(xx.shape[0])
-    normal = np.empty_like(xx)
-    _plane_geometry(xx, p, nrm, gap, normal)
-    return _run_rigid(xx, dd, sdu, per_node, gap, normal, kn, kt, mu_a, history, forces, mp)
-
-
-def rigid_cylinder_contact(
-    x: np.ndarray,
-    du: np.ndarray,
-    axis_point,
-    axis_direction,
-    radius: float,
-    k_n,
-    mu,
-    history: np.ndarray,
-    *,
-    inside: bool = True,
-    surface_du=None,
-    k_t=None,
-    forces: np.ndarray | None = None,
-    moment_point=None,
-) -> RigidContactResult:
-    """Penalty contact with Coulomb friction of nodes against a rigid circular cylinder.
-
-    Parameters
-    ----------
-    x, du : (n, 3) float arrays
-        Node coordinates and displacement increments [m].
-    axis_point : 3-vector
-        A point on the cylinder's axis [m].
-    axis_direction : 3-vector
-        Direction of the axis (normalised here).
-    radius : float
-        Cylinder radius [m] (> 0).
-    k_n, mu, history, k_t, forces, moment_point
-        As for :func:`rigid_plane_contact`.
-    inside : bool
-        True: the bodies are inside the cylinder (a cell wall); False: outside (a rod).
-    surface_du : 3-vector or (n, 3) array, optional
-        Displacement increment of the cylinder's material point under each node [m].
-
-    Returns
-    -------
-    RigidContactResult
-        As for :func:`rigid_plane_contact`.
-    """
-    xx, dd, kn, kt, mu_a, sdu, per_node, forces, mp = _rigid_common(
-        x, du, k_n, mu, history, surface_du, k_t, forces, moment_point)
-    p = np.asarray(axis_point, dtype=np.float64).reshape(-1)
-    if p.shape != (3,) or not np.all(np.isfinite(p)):
-        raise InputError(f"axis_point must be a finite 3-vector; got {axis_point!r}")
-    a = _unit3(axis_direction, "axis_direction")
-    if not (np.isfinite(radius) and radius > 0):
-        raise InputError(f"cylinder radius must be > 0; got {radius}")
-    gap = np.empty(xx.shape[0])
-    normal = np.empty_like(xx)
-    _cylinder_geometry(xx, p, a, float(radius), bool(inside), gap, normal)
-    return _run_rigid(xx, dd, sdu, per_node, gap, normal, kn, kt, mu_a, history, forces, mp)

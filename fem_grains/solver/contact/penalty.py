@@ -1,0 +1,120 @@
+"""The penalty contact law: normal penalty force with Coulomb friction, and its stiffness.
+
+The law on one contact (slave node s, closest point q on the master, unit outward normal n of
+the master; the thesis's "hard contact" regularised by a penalty, with "Coulomb friction in the
+tangential direction", ch. 3.2.3 and 4.2):
+
+* gap ``g = (x_s - q) . n``; the contact is active when ``g < 0``;
+* normal force on the slave ``fn = k_n (-g)`` (penalty, ``k_n`` per slave node [N/m]);
+* tangential force from :mod:`fem_grains.solver.contact.friction` (stick predictor with ``k_t``,
+  return to ``|ft| <= mu fn``, the sliding limit mu F_N of Eq. 4-3) on the tangential part of the
+  slip increment of the slave relative to the master, with the previous tangential force first
+  transported into the current tangent plane;
+* the force ``f = fn n + ft`` acts on the slave (the master takes ``-f``); these forces enter
+  Eq. 3-1 as F_c.  The stored penalty energy is ``k_n g^2 / 2 + |ft|^2 / (2 k_t)``.
+
+:func:`contact_law_one` and :func:`penalty_energy_one` are the compiled law on one contact,
+inlined into the deformable (:mod:`~fem_grains.solver.contact.node_to_surface`) and rigid
+(:mod:`~fem_grains.solver.contact.rigid`) contact kernels, so both use one law.
+:func:`penalty_stiffness` sizes ``k_n`` from the material under a node and :func:`node_areas`
+gives the lumped surface area it needs.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from fem_grains.errors import InputError
+from fem_grains.solver.contact.friction import coulomb_one, transport_one
+
+__all__ = ["contact_law_one", "penalty_energy_one", "node_areas", "penalty_stiffness"]
+
+
+@njit(cache=True, inline="always")
+def contact_law_one(gap, n0, n1, n2, r0, r1, r2, kn, kt, mu, h0, h1, h2):
+    """Penalty normal force and Coulomb friction for one active contact (compiled, inlined).
+
+    gap < 0 is the penetration [m], n the unit outward normal of the master, r the slip
+    increment of the slave relative to the master [m], kn and kt the penalties [N/m], mu the
+    friction coefficient, h the previous tangential force [N] (any plane).
+    Returns (f0, f1, f2, fn, ft0, ft1, ft2, dissipation, slipping).
+    """
+    fn = -kn * gap
+    rn = r0 * n0 + r1 * n1 + r2 * n2
+    t0 = r0 - rn * n0
+    t1 = r1 - rn * n1
+    t2 = r2 - rn * n2
+    a0, a1, a2 = transport_one(h0, h1, h2, n0, n1, n2)
+    ft0, ft1, ft2, d, s = coulomb_one(a0, a1, a2, t0, t1, t2, fn, kt, mu)
+    return fn * n0 + ft0, fn * n1 + ft1, fn * n2 + ft2, fn, ft0, ft1, ft2, d, s
+
+
+@njit(cache=True, inline="always")
+def penalty_energy_one(kn, kt, gap, ft0, ft1, ft2):
+    """Energy [J] stored in the penalty springs of one contact, ``k_n g^2 / 2 + |ft|^2 / (2 k_t)``
+    (compiled, inlined)."""
+    return 0.5 * kn * gap * gap + (ft0 * ft0 + ft1 * ft1 + ft2 * ft2) / (2.0 * kt)
+
+
+def node_areas(x: np.ndarray, triangles: np.ndarray, nodes: np.ndarray) -> np.ndarray:
+    """Lumped surface area of each node: a third of the area of each triangle it belongs to.
+
+    Parameters
+    ----------
+    x : (N, 3) float array
+        Node coordinates [m].
+    triangles : (m, 3) int array
+        Surface triangles as node ids into ``x``.
+    nodes : (ns,) int array
+        The nodes whose area is wanted (global ids).
+
+    Returns
+    -------
+    (ns,) float array
+        Area [m^2]; 0 for a node in no triangle.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    tri = np.asarray(triangles, dtype=np.int64)
+    a = x[tri[:, 1]] - x[tri[:, 0]]
+    b = x[tri[:, 2]] - x[tri[:, 0]]
+    area = 0.5 * np.linalg.norm(np.cross(a, b), axis=1)
+    acc = np.bincount(tri.ravel(), weights=np.repeat(area / 3.0, 3), minlength=x.shape[0])
+    return acc[np.asarray(nodes, dtype=np.int64)]
+
+
+def penalty_stiffness(E: float | np.ndarray, area: np.ndarray, h: float | np.ndarray,
+                      factor: float = 1.0) -> np.ndarray:
+    """Penalty normal stiffness per slave node, ``k_n = factor * E * area / h`` [N/m].
+
+    ``E * area / h`` is the axial stiffness of the column of material under the node (area of
+    the node's surface patch, depth one element size ``h``): a penalty of that order keeps the
+    penetration a fraction of the elastic approach and lowers the stable time step only by
+    ``1 / sqrt(1 + factor)`` or so.
+
+    Parameters
+    ----------
+    E : float or (ns,) array
+        Young's modulus [Pa] of the slave body.
+    area : (ns,) float array
+        Lumped surface area of each slave node [m^2] (:func:`node_areas`).
+    h : float or (ns,) array
+        Element size under the node [m].
+    factor : float
+        Scale (> 0).
+
+    Returns
+    -------
+    (ns,) float array
+        Stiffness [N/m].
+    """
+    area = np.asarray(area, dtype=np.float64)
+    if not (np.isfinite(factor) and factor > 0):
+        raise InputError(f"penalty factor must be > 0; got {factor}")
+    if np.any(~np.isfinite(area)) or np.any(area < 0):
+        raise InputError("node areas must be finite and >= 0")
+    E = np.asarray(E, dtype=np.float64)
+    h = np.asarray(h, dtype=np.float64)
+    if np.any(~(E > 0)) or np.any(~(h > 0)):
+        raise InputError("E and h must be > 0")
+    return factor * E * area / h
