@@ -162,6 +162,12 @@ def closest_on_segment(px, py, pz, ax, ay, az, bx, by, bz):
     return t
 
 
+@njit(cache=True, inline="always")
+def _edge_dots(abx, aby, abz, acx, acy, acz, rx, ry, rz):
+    """(ab . r, ac . r): the two edge projections of the Voronoi-region tests."""
+    return dot3(abx, aby, abz, rx, ry, rz), dot3(acx, acy, acz, rx, ry, rz)
+
+
 @njit(cache=True)
 def closest_point_triangle(px, py, pz, ax, ay, az, bx, by, bz, cx, cy, cz):
     """Closest point of p on triangle abc.
@@ -212,23 +218,17 @@ def closest_point_triangle(px, py, pz, ax, ay, az, bx, by, bz, cx, cy, cz):
     nx *= inv
     ny *= inv
     nz *= inv
-    apx, apy, apz = px - ax, py - ay, pz - az
-    d1 = dot3(abx, aby, abz, apx, apy, apz)
-    d2 = dot3(acx, acy, acz, apx, apy, apz)
+    d1, d2 = _edge_dots(abx, aby, abz, acx, acy, acz, px - ax, py - ay, pz - az)
     if d1 <= 0.0 and d2 <= 0.0:
         return 1.0, 0.0, 0.0, REGION_VERTEX0, nx, ny, nz, area2
-    bpx, bpy, bpz = px - bx, py - by, pz - bz
-    d3 = dot3(abx, aby, abz, bpx, bpy, bpz)
-    d4 = dot3(acx, acy, acz, bpx, bpy, bpz)
+    d3, d4 = _edge_dots(abx, aby, abz, acx, acy, acz, px - bx, py - by, pz - bz)
     if d3 >= 0.0 and d4 <= d3:
         return 0.0, 1.0, 0.0, REGION_VERTEX1, nx, ny, nz, area2
     vc = d1 * d4 - d3 * d2
     if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
         t = d1 / (d1 - d3)
         return 1.0 - t, t, 0.0, REGION_EDGE01, nx, ny, nz, area2
-    cpx, cpy, cpz = px - cx, py - cy, pz - cz
-    d5 = dot3(abx, aby, abz, cpx, cpy, cpz)
-    d6 = dot3(acx, acy, acz, cpx, cpy, cpz)
+    d5, d6 = _edge_dots(abx, aby, abz, acx, acy, acz, px - cx, py - cy, pz - cz)
     if d6 >= 0.0 and d5 <= d6:
         return 0.0, 0.0, 1.0, REGION_VERTEX2, nx, ny, nz, area2
     vb = d5 * d2 - d1 * d6
@@ -283,12 +283,8 @@ def _closest_pairs_kernel(points, x, tri, pair_point, pair_tri, closest, bary, d
         i = pair_point[k]
         px, py, pz = points[i, 0], points[i, 1], points[i, 2]
         u, v, w, reg, nx, ny, nz, qx, qy, qz = closest_point_indexed(px, py, pz, x, tri, pair_tri[k])
-        closest[k, 0] = qx
-        closest[k, 1] = qy
-        closest[k, 2] = qz
-        bary[k, 0] = u
-        bary[k, 1] = v
-        bary[k, 2] = w
+        closest[k, 0], closest[k, 1], closest[k, 2] = qx, qy, qz
+        bary[k, 0], bary[k, 1], bary[k, 2] = u, v, w
         region[k] = reg
         dist[k] = signed_distance(px, py, pz, qx, qy, qz, nx, ny, nz, reg)
 

@@ -142,9 +142,7 @@ def nearest_triangles_kernel(points, point_body, x, tri, tri_body, pair_point, p
             o_point[slot] = i
             o_tri[slot] = t
             o_body[slot] = body
-            o_bary[slot, 0] = u
-            o_bary[slot, 1] = v
-            o_bary[slot, 2] = w
+            o_bary[slot, 0], o_bary[slot, 1], o_bary[slot, 2] = u, v, w
             o_dist[slot] = d  # unsigned until pass 2
             o_region[slot] = reg
             o_normal[slot, 0] = float(j)  # scratch row of the winner until pass 2
@@ -191,9 +189,7 @@ def nearest_triangles_kernel(points, point_body, x, tri, tri_body, pair_point, p
                     nx, ny, nz = sgn * dx / d, sgn * dy / d, sgn * dz / d
                 elif sn > 0.0:
                     nx, ny, nz = sx / sn, sy / sn, sz / sn
-            o_normal[s, 0] = nx
-            o_normal[s, 1] = ny
-            o_normal[s, 2] = nz
+            o_normal[s, 0], o_normal[s, 1], o_normal[s, 2] = nx, ny, nz
         start = stop
     return nout
 
@@ -274,14 +270,9 @@ def body_pair_gaps(
 
     Parameters
     ----------
-    points : (n, 3) float array
-        Surface nodes [m].
-    point_body : (n,) int array
-        Body id of each point.
-    triangles : (m, 3, 3) float array, or tuple (x, tri)
-        Surface triangles [m], oriented outward.
-    tri_body : (m,) int array
-        Body id of each triangle.
+    points, point_body, triangles, tri_body
+        Surface nodes [m] with their body ids, and the surface triangles [m] (oriented outward)
+        with theirs, as for :func:`nearest_triangles`.
     radius : float
         Largest gap of interest [m] (> 0); pairs farther apart are not listed.
 

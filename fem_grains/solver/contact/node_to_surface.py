@@ -136,18 +136,10 @@ def _deformable_kernel(
         a_body[na] = mb
         a_gap[na] = g
         a_fn[na] = fn
-        a_ft[na, 0] = ft0
-        a_ft[na, 1] = ft1
-        a_ft[na, 2] = ft2
-        a_f[na, 0] = f0
-        a_f[na, 1] = f1
-        a_f[na, 2] = f2
-        a_normal[na, 0] = n0
-        a_normal[na, 1] = n1
-        a_normal[na, 2] = n2
-        a_bary[na, 0] = w0
-        a_bary[na, 1] = w1
-        a_bary[na, 2] = w2
+        a_ft[na, 0], a_ft[na, 1], a_ft[na, 2] = ft0, ft1, ft2
+        a_f[na, 0], a_f[na, 1], a_f[na, 2] = f0, f1, f2
+        a_normal[na, 0], a_normal[na, 1], a_normal[na, 2] = n0, n1, n2
+        a_bary[na, 0], a_bary[na, 1], a_bary[na, 2] = w0, w1, w2
         a_slip[na] = sl
         a_key[na] = key
         na += 1
@@ -235,9 +227,7 @@ class ContactStep:
 def _gather_rows(x, idx, out):
     for i in range(idx.shape[0]):
         j = idx[i]
-        out[i, 0] = x[j, 0]
-        out[i, 1] = x[j, 1]
-        out[i, 2] = x[j, 2]
+        out[i, 0], out[i, 1], out[i, 2] = x[j, 0], x[j, 1], x[j, 2]
 
 
 class SurfaceContact:
@@ -382,6 +372,11 @@ class SurfaceContact:
         self._out = None
         self._pressure = np.zeros(sn.size)
         self.n_steps = 0
+
+    @property
+    def node_body(self) -> np.ndarray:
+        """(ns,) int array: body id of each slave node (in the order of ``surface_nodes``)."""
+        return self.body_ids[self._node_body]
 
     # -----------------------------------------------------------------------------------------
     def _dense_body(self, bodies, name: str) -> np.ndarray:

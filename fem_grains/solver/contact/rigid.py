@@ -333,22 +333,10 @@ def rigid_plane_contact(
     return _run_rigid(common, history, _plane_geometry, p, nrm)
 
 
-def rigid_cylinder_contact(
-    x: np.ndarray,
-    du: np.ndarray,
-    axis_point,
-    axis_direction,
-    radius: float,
-    k_n,
-    mu,
-    history: np.ndarray,
-    *,
-    inside: bool = True,
-    surface_du=None,
-    k_t=None,
-    forces: np.ndarray | None = None,
-    moment_point=None,
-) -> RigidContactResult:
+def rigid_cylinder_contact(x: np.ndarray, du: np.ndarray, axis_point, axis_direction, radius: float,
+                           k_n, mu, history: np.ndarray, *, inside: bool = True, surface_du=None,
+                           k_t=None, forces: np.ndarray | None = None,
+                           moment_point=None) -> RigidContactResult:
     """Penalty contact with Coulomb friction of nodes against a rigid circular cylinder.
 
     Parameters
