@@ -32,6 +32,7 @@ import numpy.typing as npt
 from mpi4py import MPI
 
 from fem_grains.errors import InputError
+from fem_grains.geometry import validate_points
 from fem_grains.solver.materials import von_mises
 
 __all__ = [
