@@ -8,6 +8,8 @@ numpy, numba and :mod:`fem_grains.errors` only.  Coordinates are in metres.
   :func:`validate_points` ((n, 3) finite coordinates), :func:`validate_index` (integer indices
   in range), :func:`validate_triangles` (triangles as coordinates or as ``(x, tri)``),
   :func:`validate_vector3` and :func:`validate_unit_vector` (one finite 3-vector, normalised).
+* :func:`triangle_areas` and :func:`vertex_areas` -- triangle areas and their lumping to the
+  vertices (a third of each triangle to each corner).
 * :func:`closest_points_on_triangles` -- vectorised closest point of points on triangles, with
   the Voronoi region of the closest point, its barycentric coordinates and the signed distance
   with respect to the triangle's outward normal (triangles oriented outward from their body,
@@ -43,7 +45,7 @@ __all__ = [
     "REGION_FACE", "REGION_VERTEX0", "REGION_VERTEX1", "REGION_VERTEX2",
     "REGION_EDGE01", "REGION_EDGE12", "REGION_EDGE20",
     "validate_points", "validate_index", "validate_triangles", "validate_vector3",
-    "validate_unit_vector", "closest_points_on_triangles",
+    "validate_unit_vector", "triangle_areas", "vertex_areas", "closest_points_on_triangles",
     "dot3", "closest_on_segment", "closest_point_triangle", "closest_point_indexed",
     "signed_distance",
 ]
@@ -136,6 +138,20 @@ def validate_unit_vector(v, name: str) -> np.ndarray:
     if nrm == 0.0:
         raise InputError(f"{name} must not be the zero vector")
     return a / nrm
+
+
+# ---------------------------------------------------------------------------------------------
+# triangle areas
+# ---------------------------------------------------------------------------------------------
+def triangle_areas(x, tris) -> np.ndarray:
+    """Area (m^2) of every triangle ``tris`` (m, 3) of the vertices ``x`` (N, 3) [m]."""
+    a, b, c = x[tris[:, 0]], x[tris[:, 1]], x[tris[:, 2]]
+    return 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
+
+
+def vertex_areas(x, tris) -> np.ndarray:
+    """A third of the area of the triangles around each vertex (m^2), shape (N,)."""
+    return np.bincount(tris.ravel(), np.repeat(triangle_areas(x, tris) / 3.0, 3), minlength=len(x))
 
 
 # ---------------------------------------------------------------------------------------------

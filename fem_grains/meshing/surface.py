@@ -32,6 +32,7 @@ import numpy.typing as npt
 from scipy import ndimage as ndi
 
 from fem_grains.errors import InputError
+from fem_grains.geometry import triangle_areas, vertex_areas
 
 
 @dataclass
@@ -205,17 +206,6 @@ def enclosed_volume(x: npt.NDArray, tris: npt.NDArray) -> float:
     """Signed volume (m^3) enclosed by a closed triangulation (divergence theorem)."""
     a, b, c = x[tris[:, 0]], x[tris[:, 1]], x[tris[:, 2]]
     return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
-
-
-def triangle_areas(x: npt.NDArray, tris: npt.NDArray) -> npt.NDArray[np.float64]:
-    """Area (m^2) of every triangle."""
-    a, b, c = x[tris[:, 0]], x[tris[:, 1]], x[tris[:, 2]]
-    return 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
-
-
-def vertex_areas(x: npt.NDArray, tris: npt.NDArray) -> npt.NDArray[np.float64]:
-    """A third of the area of the triangles around each vertex (m^2)."""
-    return np.bincount(tris.ravel(), np.repeat(triangle_areas(x, tris) / 3.0, 3), minlength=len(x))
 
 
 def _derivatives_at(field: npt.NDArray, idx: npt.NDArray, order: int = 1) -> tuple[npt.NDArray, npt.NDArray]:

@@ -32,6 +32,7 @@ from mpi4py import MPI
 from numba import njit
 
 from fem_grains.errors import InputError, check_positive
+from fem_grains.geometry import vertex_areas
 from fem_grains.solver.contact.broad_phase import SkinTracker
 from fem_grains.solver.contact.halo import SurfaceHalo, canonical_triangles
 from fem_grains.solver.contact.node_to_surface import SurfaceContact
@@ -266,12 +267,9 @@ class BodyContact(Interaction):
     @staticmethod
     def _node_area(model, tris: npt.NDArray, nodes: npt.NDArray) -> npt.NDArray:
         """Contact-surface area lumped to the given owned nodes, summed over ranks (m^2)."""
-        x0 = model.x0.reshape(-1, 3)
-        p = x0[tris]
-        area = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
         acc = model.new_vector()
         a3 = acc.array.reshape(-1, 3)
-        a3[:, 0] = np.bincount(tris.ravel(), np.repeat(area / 3.0, 3), minlength=len(x0))
+        a3[:, 0] = vertex_areas(model.x0.reshape(-1, 3), tris)
         acc.scatter_reverse(dolfinx.la.InsertMode.add)
         return a3[nodes, 0].copy()
 

@@ -26,6 +26,7 @@ import numpy as np
 from numba import njit
 
 from fem_grains.errors import InputError
+from fem_grains.geometry import vertex_areas
 from fem_grains.solver.contact.friction import coulomb_one, transport_one
 
 __all__ = ["contact_law_one", "penalty_energy_one", "node_areas", "penalty_stiffness"]
@@ -58,7 +59,8 @@ def penalty_energy_one(kn, kt, gap, ft0, ft1, ft2):
 
 
 def node_areas(x: np.ndarray, triangles: np.ndarray, nodes: np.ndarray) -> np.ndarray:
-    """Lumped surface area of each node: a third of the area of each triangle it belongs to.
+    """Lumped surface area of each node: a third of the area of each triangle it belongs to
+    (:func:`fem_grains.geometry.vertex_areas` at ``nodes``).
 
     Parameters
     ----------
@@ -76,11 +78,7 @@ def node_areas(x: np.ndarray, triangles: np.ndarray, nodes: np.ndarray) -> np.nd
     """
     x = np.asarray(x, dtype=np.float64)
     tri = np.asarray(triangles, dtype=np.int64)
-    a = x[tri[:, 1]] - x[tri[:, 0]]
-    b = x[tri[:, 2]] - x[tri[:, 0]]
-    area = 0.5 * np.linalg.norm(np.cross(a, b), axis=1)
-    acc = np.bincount(tri.ravel(), weights=np.repeat(area / 3.0, 3), minlength=x.shape[0])
-    return acc[np.asarray(nodes, dtype=np.int64)]
+    return vertex_areas(x, tri)[np.asarray(nodes, dtype=np.int64)]
 
 
 def penalty_stiffness(E: float | np.ndarray, area: np.ndarray, h: float | np.ndarray,
