@@ -17,6 +17,11 @@ tangential direction", ch. 3.2.3 and 4.2; the sliding limit is the mu F_N of Eq.
 
 The return mapping is exact (for any increment size) in one tangential direction: the
 elastic-to-slip transition inside a step is resolved exactly.
+
+:func:`coulomb_one` and :func:`transport_one` are the compiled law on one contact, inlined into
+the contact kernels (:func:`fem_grains.solver.contact.penalty.contact_law_one`);
+:func:`per_contact` is the check of a per-contact coefficient that every contact entry point
+uses.
 """
 
 from __future__ import annotations
