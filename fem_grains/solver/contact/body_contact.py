@@ -31,7 +31,11 @@ import numpy.typing as npt
 from mpi4py import MPI
 from numba import njit
 
-from fem_grains.errors import InputError
+from fem_grains.errors import InputError, check_positive
+from fem_grains.geometry import vertex_areas
+from fem_grains.solver.contact.broad_phase import SkinTracker
+from fem_grains.solver.contact.halo import SurfaceHalo, canonical_triangles
+from fem_grains.solver.contact.node_to_surface import SurfaceContact
 from fem_grains.solver.interaction import Interaction
 
 __all__ = ["BodyContact", "symmetry_plane_triangles", "oriented_surface_triangles"]
@@ -156,13 +160,10 @@ class BodyContact(Interaction):
     ):
         super().__init__()
         self.name = name
-        if not (np.isfinite(mu) and mu >= 0):
-            raise InputError(f"contact {name!r}: friction coefficient mu must be finite and >= 0, got {mu}")
-        if not (np.isfinite(penalty_scale) and penalty_scale > 0):
-            raise InputError(f"contact {name!r}: penalty_scale must be > 0, got {penalty_scale}")
-        if not (np.isfinite(tangential_scale) and tangential_scale > 0):
-            raise InputError(f"contact {name!r}: tangential_scale must be > 0, got {tangential_scale}")
-        self.mu = float(mu)
+        where = f"contact {name!r}"
+        self.mu = check_positive(mu, "friction coefficient mu", where, allow_zero=True)
+        check_positive(penalty_scale, "penalty_scale", where)
+        check_positive(tangential_scale, "tangential_scale", where)
         self.pairs = None if pairs is None else [tuple(int(b) for b in p) for p in pairs]
         if self.pairs is not None and any(len(p) != 2 for p in self.pairs):
             raise InputError(f"contact {name!r}: each pair must name two bodies, got {pairs}")
@@ -179,9 +180,7 @@ class BodyContact(Interaction):
     def attach(self, solver) -> None:
         """Build the surface arrays, the penalties, the first halo, and check the initial
         configuration (collective)."""
-        from fem_grains.solver.contact.node_to_surface import SurfaceContact
         from fem_grains.solver.boundaries.platens import RigidPlane
-        from fem_grains.solver.contact.halo import SurfaceHalo, canonical_triangles
 
         model = solver.model
         comm = model.comm
@@ -235,8 +234,6 @@ class BodyContact(Interaction):
         self._skin = 0.25 * fine if self.skin is None else float(self.skin)
         tol = 1e-3 * mean_edge if self.penetration_tol is None else float(self.penetration_tol)
         self.halo = SurfaceHalo(comm, gid, tri_c, tri_body, len(slaves))
-        from fem_grains.solver.contact.geometry import SkinTracker
-
         self._tracker = SkinTracker(self._skin)
         self._xc = np.ascontiguousarray(self._x0c.copy())
         self._duc = np.zeros_like(self._xc)
@@ -270,12 +267,9 @@ class BodyContact(Interaction):
     @staticmethod
     def _node_area(model, tris: npt.NDArray, nodes: npt.NDArray) -> npt.NDArray:
         """Contact-surface area lumped to the given owned nodes, summed over ranks (m^2)."""
-        x0 = model.x0.reshape(-1, 3)
-        p = x0[tris]
-        area = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
         acc = model.new_vector()
         a3 = acc.array.reshape(-1, 3)
-        a3[:, 0] = np.bincount(tris.ravel(), np.repeat(area / 3.0, 3), minlength=len(x0))
+        a3[:, 0] = vertex_areas(model.x0.reshape(-1, 3), tris)
         acc.scatter_reverse(dolfinx.la.InsertMode.add)
         return a3[nodes, 0].copy()
 
