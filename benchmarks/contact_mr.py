@@ -79,8 +79,7 @@ def step_cost(mr: float, repeats: int = 50) -> dict:
     from fem_grains.solver.contact import BodyContact
     from fem_grains.solver.time import ExplicitSolver, Settings
     from fem_grains.solver.boundaries import Symmetry
-    from fem_grains.solver.kernels import internal_force_elastic
-    from fem_grains.solver.materials import LinearElastic
+    from fem_grains.solver.materials import LinearElastic, group_cells
     from fem_grains.solver import build_model
     from fem_grains.validation.contact_common import build_mesh
     from fem_grains.validation.hertz2 import Hertz2Params, sphere_pair_arrays
@@ -98,12 +97,12 @@ def step_cost(mr: float, repeats: int = 50) -> dict:
     u[model.node_body == 1, 2] = -2e-6
     u = u.ravel()
     f = np.zeros_like(u)
-    g = s._groups[0]
-    lam, mu_ = model.lam_mu
+    # the cells as the solver groups them: one elastic group, the material protocol's kernel call
+    (g,) = group_cells(model.materials, model.mat, model.cells, model.gv, 1.0 / model.vol, model.vol)
 
     def t_int():
         f[:] = 0.0
-        internal_force_elastic(g["cells"], g["gv"], g["inv_vol"], g["mat"], lam, mu_, u, f)
+        g.internal_force(u, f)
 
     def t_con():
         contact.apply(u, f, 0.0, 1e-9)

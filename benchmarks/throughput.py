@@ -344,7 +344,7 @@ def worker(cells: int, steps: int, out: Path, chunks: int = 3, run_only: bool = 
     import dolfinx.la
     from mpi4py import MPI
 
-    from fem_grains.solver.kernels import internal_force_elastic
+    from fem_grains.solver.materials import group_cells
 
     comm = MPI.COMM_WORLD
     rss_imports = comm.allreduce(_rss_kib("VmRSS"))
@@ -396,11 +396,12 @@ def worker(cells: int, steps: int, out: Path, chunks: int = 3, run_only: bool = 
         rec["cprofile_run"] = _cprofile(solver, max(steps // 2, 20))
 
     # 2. per-part breakdown of the numba step (the same step, solver's own vectors)
-    lam, mu = model.lam_mu
-    inv_vol = 1.0 / model.vol
+    # the internal force through the material protocol, with the cells grouped as the solver does
+    groups = group_cells(model.materials, model.mat, model.cells, model.gv, 1.0 / model.vol, model.vol)
 
     def numba_force(u, f):
-        internal_force_elastic(model.cells, model.gv, inv_vol, model.mat, lam, mu, u, f)
+        for g in groups:
+            g.internal_force(u, f)
 
     rec["breakdown"] = _timed_loop(solver, solver.u, solver.f, solver.v.array, numba_force, 2 * steps, barrier=False)
     if comm.size > 1:

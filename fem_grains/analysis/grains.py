@@ -6,7 +6,8 @@ Array-level tools (SI units, serial):
   rotation by the Kabsch/Umeyama construction without scaling) and the deformation left over;
 * :func:`tet_inertia`: the exact inertia tensor (Eq. 3-8) of a body of P1 tetrahedra about its
   centre of mass; :func:`principal_axes`: its principal moments and axes;
-* :func:`stress_invariants`: I1, J2 and the von Mises stress of Voigt stress rows.
+* :func:`stress_invariants`: I1, J2 and the von Mises stress of Voigt stress rows (defined in
+  :mod:`fem_grains.solver.materials.invariants`, re-exported here).
 
 Solver-level tools (collective under MPI: every rank calls them, each contributes only its
 owned nodes and owned cells, the sums are reduced so that 1 and n ranks agree to round-off):
@@ -32,7 +33,7 @@ import numpy.typing as npt
 from mpi4py import MPI
 
 from fem_grains.errors import InputError
-from fem_grains.solver.materials import von_mises
+from fem_grains.solver.materials import stress_invariants, von_mises
 
 __all__ = [
     "RigidFit",
@@ -238,30 +239,6 @@ def principal_axes(tensor: npt.ArrayLike) -> tuple[npt.NDArray[np.float64], npt.
     w, v = np.linalg.eigh(0.5 * (t + t.T))
     big = v[np.argmax(np.abs(v), axis=0), np.arange(3)]
     return w, v * np.where(big < 0, -1.0, 1.0)
-
-
-def stress_invariants(sigma: npt.ArrayLike) -> tuple[npt.NDArray, npt.NDArray, npt.NDArray]:
-    """First stress invariant, second deviatoric invariant and von Mises stress.
-
-    Parameters
-    ----------
-    sigma : (m, 6) array
-        Stress rows ``[xx, yy, zz, yz, xz, xy]`` (tensor shear components), Pa.
-
-    Returns
-    -------
-    I1 : (m,) array
-        ``tr sigma``, Pa.
-    J2 : (m,) array
-        ``s : s / 2`` with s the deviator, Pa^2.
-    von_mises : (m,) array
-        ``sqrt(3 J2)``, Pa.
-    """
-    s = np.asarray(sigma, dtype=np.float64)
-    if s.ndim != 2 or s.shape[1] != 6:
-        raise InputError(f"stress must have shape (m, 6), got {s.shape}")
-    vm = von_mises(s)
-    return s[:, :3].sum(axis=1), vm * vm / 3.0, vm
 
 
 # ================================================================== solver level (collective)

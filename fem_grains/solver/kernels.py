@@ -1,4 +1,11 @@
-"""Compiled (numba) kernels of the explicit time step on P1 tetrahedra.
+"""Compiled (numba) P1-tetrahedron primitives of the explicit time step.
+
+- :func:`volume_strain` and :func:`subtract_divergence` (inlined into the materials'
+  internal-force kernels, :mod:`fem_grains.solver.materials`): V_e eps of one cell from the
+  nodal displacements, and the nodal forces sigma . V_e dN_a of one cell's stress;
+- :func:`cell_strain` (the strain of every cell, for output) and :func:`min_jacobian` (the
+  inverted-element check);
+- :func:`central_difference_update` (Eqs. 3-2 to 3-4) and :func:`kinetic_energy`.
 
 Node arrays are flat, interleaved (x0, y0, z0, x1, ...), the layout of a blocked dolfinx vector
 of a vector P1 space; ``cells`` holds local node (block) indices of the owned cells; ``gv`` holds
@@ -12,12 +19,12 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from fem_grains.solver.materials.return_mapping import j2_point
-
+__all__ = ["cell_strain", "central_difference_update", "kinetic_energy", "min_jacobian", "subtract_divergence",
+           "volume_strain"]
 
 
 @njit(cache=True, fastmath=True, nogil=True, inline="always")
-def _volume_strain(cells, gv, c, u):  # pragma: no cover - compiled
+def volume_strain(cells, gv, c, u):  # pragma: no cover - compiled
     """V_e times the strain of cell c: (xx, yy, zz) and the engineering shears (xy, xz, yz)."""
     e00 = 0.0
     e11 = 0.0
@@ -43,7 +50,7 @@ def _volume_strain(cells, gv, c, u):  # pragma: no cover - compiled
 
 
 @njit(cache=True, fastmath=True, nogil=True, inline="always")
-def _subtract_divergence(cells, gv, c, s00, s11, s22, s12, s02, s01, f):  # pragma: no cover - compiled
+def subtract_divergence(cells, gv, c, s00, s11, s22, s12, s02, s01, f):  # pragma: no cover - compiled
     """f_a -= sigma . (V dN_a) for the four nodes of cell c."""
     for a in range(4):
         n = 3 * cells[c, a]
@@ -54,40 +61,12 @@ def _subtract_divergence(cells, gv, c, s00, s11, s22, s12, s02, s01, f):  # prag
         f[n + 1] -= s01 * gx + s11 * gy + s12 * gz
         f[n + 2] -= s02 * gx + s12 * gy + s22 * gz
 
-@njit(cache=True, fastmath=True, nogil=True)
-def internal_force_elastic(cells, gv, inv_vol, mat, lam_tab, mu_tab, u, f):  # pragma: no cover - compiled
-    """Subtract the internal force of linear-elastic cells from ``f`` and return the strain energy.
-
-    f_a -= int_e sigma . dN_a dV, with eps = sym(grad u) of the P1 field and
-    sigma = lam tr(eps) I + 2 mu eps; ``mat[c]`` indexes the Lame constants ``lam_tab``/``mu_tab``.
-    Since ``gv`` carries the factor V_e, sum_a u_a (x) gv_a = V_e eps, and the nodal force is
-    sigma . gv_a. The returned value is sum_e 1/2 V_e sigma : eps (J).
-    """
-    energy = 0.0
-    for c in range(cells.shape[0]):
-        e00, e11, e22, g01, g02, g12 = _volume_strain(cells, gv, c, u)
-        k = mat[c]
-        lam = lam_tab[k]
-        mu = mu_tab[k]
-        s = inv_vol[c]
-        tr = lam * (e00 + e11 + e22)
-        s00 = (tr + 2.0 * mu * e00) * s
-        s11 = (tr + 2.0 * mu * e11) * s
-        s22 = (tr + 2.0 * mu * e22) * s
-        s01 = mu * g01 * s
-        s02 = mu * g02 * s
-        s12 = mu * g12 * s
-        # (V eps) : sigma / 2 with engineering shears g = 2 V eps_ij
-        energy += 0.5 * (s00 * e00 + s11 * e11 + s22 * e22 + s01 * g01 + s02 * g02 + s12 * g12)
-        _subtract_divergence(cells, gv, c, s00, s11, s22, s12, s02, s01, f)
-    return energy
-
 
 @njit(cache=True, fastmath=True, nogil=True)
 def cell_strain(cells, gv, inv_vol, u, eps):  # pragma: no cover - compiled
     """Small strain of every cell into ``eps`` (m, 6), Voigt order xx, yy, zz, yz, xz, xy."""
     for c in range(cells.shape[0]):
-        e00, e11, e22, g01, g02, g12 = _volume_strain(cells, gv, c, u)
+        e00, e11, e22, g01, g02, g12 = volume_strain(cells, gv, c, u)
         s = inv_vol[c]
         eps[c, 0] = e00 * s
         eps[c, 1] = e11 * s
@@ -95,19 +74,6 @@ def cell_strain(cells, gv, inv_vol, u, eps):  # pragma: no cover - compiled
         eps[c, 3] = 0.5 * g12 * s
         eps[c, 4] = 0.5 * g02 * s
         eps[c, 5] = 0.5 * g01 * s
-
-
-@njit(cache=True, fastmath=True, nogil=True)
-def stress_divergence(cells, gv, sigma, f):  # pragma: no cover - compiled
-    """Subtract the internal force of a given cell stress (m, 6) from ``f``: f_a -= V sigma . dN_a."""
-    for c in range(cells.shape[0]):
-        s00 = sigma[c, 0]
-        s11 = sigma[c, 1]
-        s22 = sigma[c, 2]
-        s12 = sigma[c, 3]
-        s02 = sigma[c, 4]
-        s01 = sigma[c, 5]
-        _subtract_divergence(cells, gv, c, s00, s11, s22, s12, s02, s01, f)
 
 
 @njit(cache=True, fastmath=True, nogil=True)
@@ -133,49 +99,6 @@ def central_difference_update(u, v, f, inv_m, free, dt, damp):  # pragma: no cov
             v[i] = v_new
         u[i] += dt * v[i]
     return w_damp
-
-
-@njit(cache=True, fastmath=False, nogil=True)
-def internal_force_j2(cells, gv, inv_vol, vol, eps_p, alpha, w_plastic, lam, mu, curve_a, curve_y, curve_h, u, f):  # pragma: no cover
-    """Subtract the internal force of J2-plastic cells from ``f``, updating their state.
-
-    Per cell: small strain from u, radial return (:func:`~fem_grains.solver.materials.return_mapping.j2_point`,
-    exact on each linear segment of the hardening curve) from the trial strain eps - eps_p, state
-    update, nodal forces sigma . V dN_a. Returns (recoverable strain energy sum V 1/2 eps_e:C:eps_e,
-    plastic dissipation sum V w_plastic) in J.
-    """
-    e_rec = 0.0
-    w_pl = 0.0
-    for c in range(cells.shape[0]):
-        e00, e11, e22, g01, g02, g12 = _volume_strain(cells, gv, c, u)
-        s = inv_vol[c]
-        x0 = e00 * s - eps_p[c, 0]
-        x1 = e11 * s - eps_p[c, 1]
-        x2 = e22 * s - eps_p[c, 2]
-        x3 = 0.5 * g12 * s - eps_p[c, 3]
-        x4 = 0.5 * g02 * s - eps_p[c, 4]
-        x5 = 0.5 * g01 * s - eps_p[c, 5]
-        r = j2_point(x0, x1, x2, x3, x4, x5, alpha[c], lam, mu, curve_a, curve_y, curve_h)
-        if r[12] > 0.0:
-            eps_p[c, 0] += r[6]
-            eps_p[c, 1] += r[7]
-            eps_p[c, 2] += r[8]
-            eps_p[c, 3] += r[9]
-            eps_p[c, 4] += r[10]
-            eps_p[c, 5] += r[11]
-            alpha[c] += r[12]
-            w_plastic[c] += r[13]
-            x0 -= r[6]
-            x1 -= r[7]
-            x2 -= r[8]
-            x3 -= r[9]
-            x4 -= r[10]
-            x5 -= r[11]
-        s00, s11, s22, s12, s02, s01 = r[0], r[1], r[2], r[3], r[4], r[5]
-        e_rec += 0.5 * vol[c] * (s00 * x0 + s11 * x1 + s22 * x2 + 2.0 * (s12 * x3 + s02 * x4 + s01 * x5))
-        w_pl += vol[c] * w_plastic[c]
-        _subtract_divergence(cells, gv, c, s00, s11, s22, s12, s02, s01, f)
-    return e_rec, w_pl
 
 
 @njit(cache=True, fastmath=True, nogil=True)

@@ -21,10 +21,7 @@ from mpi4py import MPI
 from fem_grains.errors import InputError
 from fem_grains.meshing.assembly import MultiBodyMesh
 from fem_grains.meshing.quality import check_cells, p1_gradients
-
-
-def _lame(E: float, nu: float) -> tuple[float, float]:
-    return E * nu / ((1 + nu) * (1 - 2 * nu)), E / (2 * (1 + nu))
+from fem_grains.solver.materials.base import Material
 
 
 @dataclass
@@ -48,7 +45,7 @@ class DiscreteModel:
     mat
         (m,) index into ``materials`` of each owned cell.
     materials
-        One material per body (ordered as ``body_ids``): objects with ``E``, ``nu``, ``rho``.
+        One :class:`~fem_grains.solver.materials.Material` per body (ordered as ``body_ids``).
     x0
         (n_local * 3,) reference coordinates of local nodes (owned then ghosts), flat.
     mass
@@ -75,8 +72,9 @@ class DiscreteModel:
 
     @property
     def lam_mu(self) -> tuple[npt.NDArray, npt.NDArray]:
-        lm = np.array([_lame(m.E, m.nu) for m in self.materials])
-        return lm[:, 0].copy(), lm[:, 1].copy()
+        """Initial Lame constants (``lam``, ``mu`` of each material), tables indexed by ``mat``:
+        the stiffness of the stable-step estimate (Eq. 3-5)."""
+        return np.array([m.lam for m in self.materials]), np.array([m.mu for m in self.materials])
 
     def new_vector(self) -> dolfinx.la.Vector:
         """A zeroed ghosted vector of the space (a PETSc vector through ``.petsc_vec``)."""
@@ -99,9 +97,6 @@ class DiscreteModel:
 
     def n_global_cells(self) -> int:
         return self.comm.allreduce(len(self.cells))
-
-    def owned_dof_slice(self) -> slice:
-        return slice(0, 3 * self.n_owned)
 
     def _surface_vertices(self, bodies: list[int] | None) -> npt.NDArray:
         """(k, 3) local node indices of the exterior triangles of the given bodies (all: None)."""
@@ -135,12 +130,14 @@ def build_model(mbm: MultiBodyMesh, materials: dict[int, object]) -> DiscreteMod
     mbm
         The mesh.
     materials
-        Body id -> material (with ``E``, ``nu``, ``rho``). A body without one is an error.
+        Body id -> :class:`~fem_grains.solver.materials.Material` (which validated its own
+        parameters when it was built). A body without one is an error.
 
     Raises
     ------
     InputError
-        A body without a material, an inverted or zero-volume cell, a bad material constant.
+        A body without a material or with an object that is not one, an inverted or
+        zero-volume cell.
     """
     missing = [int(b) for b in mbm.body_ids if int(b) not in materials]
     if missing:
@@ -148,15 +145,10 @@ def build_model(mbm: MultiBodyMesh, materials: dict[int, object]) -> DiscreteMod
     unknown = sorted(set(int(k) for k in materials) - set(int(b) for b in mbm.body_ids))
     if unknown:
         raise InputError(f"materials given for bodies {unknown} that are not in the mesh")
-    for bid, m in materials.items():
-        for name in ("E", "nu", "rho"):
-            if not np.isfinite(getattr(m, name)):
-                raise InputError(f"body {bid}: material {name} is not finite")
-        if m.E <= 0 or m.rho <= 0 or not (-1 < m.nu < 0.5):
-            raise InputError(
-                f"body {bid}: need E > 0, rho > 0 and -1 < nu < 0.5 (the explicit solver has no "
-                f"incompressible formulation), got E={m.E}, nu={m.nu}, rho={m.rho}"
-            )
+    bad = {int(b): type(m).__name__ for b, m in materials.items() if not isinstance(m, Material)}
+    if bad:
+        raise InputError(f"materials must be fem_grains.solver.materials.Material objects, got {bad} "
+                         "(build them with LinearElastic, J2Plastic or material_from_mapping)")
     mesh = mbm.mesh
     V = dolfinx.fem.functionspace(mesh, ("Lagrange", 1, (3,)))
     imap = V.dofmap.index_map

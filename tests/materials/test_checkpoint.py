@@ -24,7 +24,7 @@ def test_restart_is_bitwise_identical(tmp_path):
         for key, arr in st.to_dict().items():
             g.create_dataset(key, data=arr)
     with h5py.File(tmp_path / "ck.h5", "r") as f:
-        restored = MaterialState.from_dict(f["materials/grain"], name="grain")
+        restored = m.state_from_dict(f["materials/grain"], n)
     assert restored.n == n and restored.nbytes == n * 64  # 6 + 1 + 1 float64 per point
     # Continue both and compare exactly (same arithmetic on the same bits).
     for k in range(3, 6):
@@ -37,12 +37,17 @@ def test_restart_is_bitwise_identical(tmp_path):
 
 
 def test_bad_checkpoint():
-    good = MaterialState.zeros(3).to_dict()
+    fields = J2Plastic.state_fields
+    good = MaterialState.new(fields, 3).to_dict()
     with pytest.raises(InputError, match="grain 2.*missing"):
-        MaterialState.from_dict({"eps_p": good["eps_p"]}, name="grain 2")
+        MaterialState.from_dict({"eps_p": good["eps_p"]}, fields, name="grain 2")
     with pytest.raises(InputError, match="shapes"):
-        MaterialState.from_dict(good | {"alpha": np.zeros(4)}, name="grain 2")
+        MaterialState.from_dict(good | {"alpha": np.zeros(4)}, fields, name="grain 2")
+    with pytest.raises(InputError, match="shapes"):  # the run expects 4 points
+        MaterialState.from_dict(good, fields, n=4, name="grain 2")
     with pytest.raises(InputError, match="non-finite"):
-        MaterialState.from_dict(good | {"w_plastic": np.array([0.0, np.nan, 0.0])})
+        MaterialState.from_dict(good | {"w_plastic": np.array([0.0, np.nan, 0.0])}, fields)
     with pytest.raises(InputError, match="negative"):
-        MaterialState.from_dict(good | {"alpha": np.array([0.0, -1.0, 0.0])})
+        MaterialState.from_dict(good | {"alpha": np.array([0.0, -1.0, 0.0])}, fields)
+    st = MaterialState.from_dict(good, fields)
+    assert st.n == 3 and st.names == ("eps_p", "alpha", "w_plastic") and st.eps_p.shape == (3, 6)

@@ -25,7 +25,9 @@ def test_thesis_constants():
     assert m.wave_speed == pytest.approx(
         math.sqrt(m.E * (1 - m.nu) / ((1 + m.nu) * (1 - 2 * m.nu) * m.rho)), rel=RTOL
     )
-    assert m.is_elastic and not J2Plastic(63e9, 0.22, 2500.0, ([0.0], [1e8])).is_elastic
+    # an elastic material has no internal variables, a J2 one three named arrays (64 bytes a point)
+    assert m.state_fields == () and m.new_state(5).nbytes == 0
+    assert J2Plastic(63e9, 0.22, 2500.0, ([0.0], [1e8])).new_state(5).nbytes == 5 * 64
 
 
 def test_hooke_and_uniaxial_stress_closed_form():
@@ -71,7 +73,7 @@ def test_isotropy_and_out_argument():
 def test_elastic_state_is_empty():
     m = LinearElastic(100e9, 0.15, 2650.0)
     st = m.new_state(1000)
-    assert st.n == 0 and st.nbytes == 0
+    assert st.n == 1000 and st.names == () and st.nbytes == 0  # n points, no arrays
     eps = np.full((5, 6), 1e-5)
     assert m.stress(eps, st).shape == (5, 6)
     assert m.strain_energy_density(eps, st).shape == (5,)

@@ -7,8 +7,8 @@ import dolfinx.la
 import numpy as np
 import ufl
 
-from fem_grains.solver.kernels import cell_strain, internal_force_elastic
-from fem_grains.solver.materials import LinearElastic
+from fem_grains.solver.kernels import cell_strain
+from fem_grains.solver.materials import LinearElastic, internal_force_elastic
 from fem_grains.solver import build_model
 
 E, NU, RHO = 63e9, 0.22, 2500.0

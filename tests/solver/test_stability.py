@@ -48,7 +48,7 @@ def test_power_iteration_matches_dense_eigenvalue():
     import scipy.linalg
 
     from tests.conftest import box_arrays
-    from fem_grains.solver.kernels import internal_force_elastic
+    from fem_grains.solver.materials import internal_force_elastic
 
     x, c = box_arrays(3, seed=1)
     mbm = assembly.from_arrays(MPI.COMM_SELF, x, c, np.ones(len(c), np.int32))

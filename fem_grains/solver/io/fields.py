@@ -18,7 +18,7 @@ import numpy as np
 import numpy.typing as npt
 
 from fem_grains.errors import InputError
-from fem_grains.solver.kernels import cell_strain
+from fem_grains.solver.materials.invariants import stress_invariants
 from fem_grains.solver.model import DiscreteModel
 
 
@@ -71,18 +71,6 @@ def write_history(path: str | Path, columns: dict[str, list[float]], attrs: dict
     return path
 
 
-def elastic_cell_stress(model: DiscreteModel, u: npt.NDArray) -> npt.NDArray:
-    """Cell stresses (m, 6) of the linear-elastic material of each cell for displacement u."""
-    eps = np.empty((len(model.cells), 6))
-    cell_strain(model.cells, model.gv, 1.0 / model.vol, u, eps)
-    lam, mu = model.lam_mu
-    lam_c, mu_c = lam[model.mat], mu[model.mat]
-    tr = eps[:, :3].sum(axis=1)
-    sigma = 2.0 * mu_c[:, None] * eps
-    sigma[:, :3] += (lam_c * tr)[:, None]
-    return sigma
-
-
 class FieldWriter:
     """Displacement, velocity (P1), stress, von Mises stress and the invariants I1, J2 (cellwise)
     to one XDMF file (ParaView: open it with the Xdmf3 reader).
@@ -117,24 +105,23 @@ class FieldWriter:
         self.sigma = dolfinx.fem.Function(T, name="stress_voigt_xx_yy_zz_yz_xz_xy")
         self.vm = dolfinx.fem.Function(S, name="von_mises")
         self.i1 = dolfinx.fem.Function(S, name="I1")
-        self.j2 = dolfinx.fem.Function(S, name="J2")
+        self.second_invariant = dolfinx.fem.Function(S, name="J2")
 
     def write(self, t: float, u: npt.NDArray, v: npt.NDArray, sigma: npt.NDArray) -> None:
-        """Write the fields at time t (u, v: local dof arrays; sigma: owned cell stresses, Pa)."""
-        from fem_grains.analysis.grains import stress_invariants
-
+        """Write the fields at time t (u, v: local dof arrays; sigma: owned cell stresses, Pa, e.g.
+        :meth:`~fem_grains.solver.time.ExplicitSolver.cell_stress`, each material's own law)."""
         m = self.model
         self.u.x.array[:] = u
         self.v.x.array[:] = v
         n = len(m.cells)
         self.sigma.x.array[: 6 * n] = sigma.ravel()
-        i1, j2, vm = stress_invariants(sigma)
+        i1, second, vm = stress_invariants(sigma)
         self.vm.x.array[:n] = vm
         self.i1.x.array[:n] = i1
-        self.j2.x.array[:n] = j2
-        for fn in (self.sigma, self.vm, self.i1, self.j2):
+        self.second_invariant.x.array[:n] = second
+        for fn in (self.sigma, self.vm, self.i1, self.second_invariant):
             fn.x.scatter_forward()
-        for fn in (self.u, self.v, self.sigma, self.vm, self.i1, self.j2):
+        for fn in (self.u, self.v, self.sigma, self.vm, self.i1, self.second_invariant):
             self.file.write_function(fn, t)
 
     def close(self) -> None:

@@ -23,7 +23,8 @@ from typing import Any
 
 import numpy as np
 
-from fem_grains.errors import InputError
+from fem_grains.errors import InputError, check_positive
+from fem_grains.solver.materials.base import material_label
 
 __all__ = [
     "HardeningCurve",
@@ -35,7 +36,7 @@ __all__ = [
 
 
 def _where(name: str) -> str:
-    return f"material {name!r}: " if name else "material: "
+    return f"{material_label(name)}: "
 
 
 @dataclass(frozen=True, eq=False)
@@ -203,16 +204,6 @@ def as_hardening_curve(hardening: Any, name: str = "") -> HardeningCurve:
     return HardeningCurve(eps_p, sigma_y, name=name)
 
 
-def _check_positive(value: Any, what: str, name: str) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"{_where(name)}{what} {value!r} is not a number") from None
-    if not math.isfinite(v) or v <= 0.0:
-        raise InputError(f"{_where(name)}{what} must be positive and finite, got {value!r}")
-    return v
-
-
 def linear_hardening(
     sigma_y0: float, H: float, eps_p_max: float = 1.0, name: str = ""
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -235,8 +226,8 @@ def linear_hardening(
     (eps_p, sigma_y)
         The two-point curve ``([0, eps_p_max], [sigma_y0, sigma_y0 + H eps_p_max])``.
     """
-    sigma_y0 = _check_positive(sigma_y0, "initial yield stress", name)
-    eps_p_max = _check_positive(eps_p_max, "eps_p_max", name)
+    sigma_y0 = check_positive(sigma_y0, "initial yield stress", material_label(name))
+    eps_p_max = check_positive(eps_p_max, "eps_p_max", material_label(name))
     try:
         H = float(H)
     except (TypeError, ValueError):
@@ -287,7 +278,7 @@ def bilinear_hardening(
     >>> round(float(sigma_y[1] - sigma_y[0]) / 1e9, 2)
     29.3
     """
-    E = _check_positive(E, "Young's modulus", name)
+    E = check_positive(E, "Young's modulus", material_label(name))
     try:
         E_t = float(E_t)
     except (TypeError, ValueError):
@@ -313,4 +304,4 @@ def elastic_perfectly_plastic(sigma_y: float, name: str = "") -> tuple[np.ndarra
     (eps_p, sigma_y)
         The one-point curve ``([0], [sigma_y])``.
     """
-    return np.array([0.0]), np.array([_check_positive(sigma_y, "yield stress", name)])
+    return np.array([0.0]), np.array([check_positive(sigma_y, "yield stress", material_label(name))])

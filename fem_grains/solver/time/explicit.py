@@ -31,11 +31,10 @@ from mpi4py import MPI
 from fem_grains.errors import InputError, InstabilityError, RunInterrupted
 from fem_grains.solver.kernels import (
     central_difference_update,
-    internal_force_elastic,
-    internal_force_j2,
     kinetic_energy,
     min_jacobian,
 )
+from fem_grains.solver.materials import CellGroup, group_cells
 from fem_grains.solver.model import DiscreteModel
 from fem_grains.solver.interaction import Interaction
 from fem_grains.solver.boundaries.symmetry import Symmetry
@@ -233,7 +232,6 @@ class ExplicitSolver:
         self.step_count = 0
         self.energies = Energies()
         self.history = History()
-        self._lam, self._mu = model.lam_mu
         self._inv_vol = 1.0 / model.vol
         self._good = None
         self._groups = self._material_groups()
@@ -302,66 +300,38 @@ class ExplicitSolver:
         self.mass = vec.array.copy()
 
     # ------------------------------------------------------------------ forces
-    def _material_groups(self) -> list[dict]:
-        """Cells grouped by kernel: all elastic cells together, one group per plastic material."""
+    def _material_groups(self) -> list[CellGroup]:
+        """Owned cells grouped by material kernel (:func:`~fem_grains.solver.materials.group_cells`:
+        materials that batch, e.g. every linear-elastic body, share one call), each with its state."""
         m = self.model
-        plastic = [k for k, mat in enumerate(m.materials) if not mat.is_elastic]
-        if not plastic:
-            return [dict(kind="elastic", cells=m.cells, gv=m.gv, inv_vol=self._inv_vol, mat=m.mat)]
-        groups = []
-        el = ~np.isin(m.mat, plastic)
-        if np.any(el):
-            groups.append(dict(kind="elastic", cells=m.cells[el], gv=m.gv[el], inv_vol=self._inv_vol[el], mat=m.mat[el]))
-        for k in plastic:
-            sel = np.flatnonzero(m.mat == k)
-            mat = m.materials[k]
-            groups.append(dict(kind="j2", cells=m.cells[sel], gv=np.ascontiguousarray(m.gv[sel]),
-                               inv_vol=self._inv_vol[sel], vol=m.vol[sel], index=sel, material=mat,
-                               state=mat.new_state(len(sel)), args=mat.kernel_args))
-        return groups
+        return group_cells(m.materials, m.mat, m.cells, m.gv, self._inv_vol, m.vol)
 
     def cell_stress(self) -> npt.NDArray:
         """Stress (m, 6) of every owned cell at the current displacement (no state update)."""
-        from fem_grains.solver.io.fields import elastic_cell_stress
-
-        sigma = elastic_cell_stress(self.model, self.u.array)
+        sigma = np.empty((len(self.model.cells), 6))
         for g in self._groups:
-            if g["kind"] == "j2":
-                state = g["state"].copy()
-                sigma[g["index"]] = g["material"].stress(self._strain(g["index"]), state)
+            sigma[g.index] = g.cell_stress(self.u.array)
         return sigma
 
-    def _strain(self, cells: npt.NDArray) -> npt.NDArray:
-        from fem_grains.solver.kernels import cell_strain
-
-        m = self.model
-        eps = np.empty((len(cells), 6))
-        cell_strain(m.cells[cells], m.gv[cells], self._inv_vol[cells], self.u.array, eps)
-        return eps
-
     def material_states(self) -> list[tuple[npt.NDArray, object]]:
-        """(owned cell indices, MaterialState) of every plastic group (for output and checkpoints)."""
-        return [(g["index"], g["state"]) for g in self._groups if g["kind"] == "j2"]
+        """(owned cell indices, MaterialState) of every cell group with internal variables (for
+        output and checkpoints)."""
+        return [(g.index, g.state) for g in self._groups if g.state.fields]
 
     def compute_forces(self, t: float) -> float:
         """Assemble F = F_c - F_int at time t into ``self.f``; returns the local internal energy.
 
-        E_U = recoverable + plastic dissipation; the plastic part is kept in
-        ``self._w_plastic_local``. Interactions keep their own energy accumulators.
+        E_U = recoverable + dissipated energy of the materials; the dissipated part is kept in
+        ``self._w_plastic_local`` (the ``plastic`` term of the ledger). Interactions keep their own energy accumulators.
         """
         f = self.f.array
         f[:] = 0.0
         u = self.u.array
         e_int, w_pl = 0.0, 0.0
-        for g in self._groups:
-            if g["kind"] == "elastic":
-                e_int += internal_force_elastic(g["cells"], g["gv"], g["inv_vol"], g["mat"], self._lam, self._mu, u, f)
-            else:
-                st = g["state"]
-                e_rec, w = internal_force_j2(g["cells"], g["gv"], g["inv_vol"], g["vol"], st.eps_p, st.alpha,
-                                             st.w_plastic, *g["args"], u, f)
-                e_int += e_rec + w
-                w_pl += w
+        for g in self._groups:  # the material protocol: (recoverable, dissipated) of each group
+            e_rec, w = g.internal_force(u, f)
+            e_int += e_rec + w
+            w_pl += w
         self._w_plastic_local = w_pl
         for p in self.interactions:
             p.apply(u, f, t, self.dt)
@@ -588,10 +558,10 @@ class ExplicitSolver:
                                                    "added_mass_fraction": ms.added_mass_fraction},
         )
         header = json.loads(json.dumps(header, default=_json_default))
-        j2 = [g for g in self._groups if g["kind"] == "j2"]
+        stateful = [g for g in self._groups if g.state.fields]
         rank = {"u": self.u.array, "v": self.v.array, "f": self.f.array, "mass": self.mass, "w_damp": self._w_damp,
                 "partition": partition_hash(self.model),
-                "materials": {f"{k:03d}": g["state"].to_dict() for k, g in enumerate(j2)},
+                "materials": {f"{k:03d}": g.state.to_dict() for k, g in enumerate(stateful)},
                 "interactions": {f"{k:03d}": dict(p.state(), __name__=p.name) for k, p in enumerate(self.interactions)}}
         if ms is not None:
             rank["cell_factor"] = ms.cell_factor
@@ -628,22 +598,17 @@ class ExplicitSolver:
 
     def _restore(self, header: dict, history: dict[str, list[float]], mine: dict) -> None:
         from fem_grains.solver.io.checkpoint import check_array, partition_hash
-        from fem_grains.solver.materials import MaterialState
 
         if mine["partition"] != partition_hash(self.model):
             raise InputError(f"the mesh is distributed over the ranks differently from the run that wrote the "
                              f"checkpoint (rank {self.comm.rank})")
         u, v, f = (check_array(k, mine[k], vec.array) for k, vec in (("u", self.u), ("v", self.v), ("f", self.f)))
         mass = check_array("mass", mine["mass"], self.mass)
-        j2 = [g for g in self._groups if g["kind"] == "j2"]
-        if len(mine["materials"]) != len(j2):
-            raise InputError(f"the checkpoint has {len(mine['materials'])} plastic material groups, this run {len(j2)}")
-        states = []
-        for k, g in enumerate(j2):
-            st = MaterialState.from_dict(mine["materials"][f"{k:03d}"], name=g["material"].name)
-            if st.n != g["state"].n:
-                raise InputError(f"material {g['material'].name!r}: the checkpoint has {st.n} cells, this run {g['state'].n}")
-            states.append(st)
+        stateful = [g for g in self._groups if g.state.fields]
+        if len(mine["materials"]) != len(stateful):
+            raise InputError(f"the checkpoint has {len(mine['materials'])} material groups with internal variables, "
+                             f"this run {len(stateful)}")
+        states = [g.material.state_from_dict(mine["materials"][f"{k:03d}"], g.n) for k, g in enumerate(stateful)]
         for k, p in enumerate(self.interactions):
             d = dict(mine["interactions"][f"{k:03d}"])
             d.pop("__name__", None)
@@ -652,8 +617,8 @@ class ExplicitSolver:
         if ms is not None:
             cf = check_array("cell_factor", mine["cell_factor"], np.empty(len(self.model.cells)))
             self.mass_scaling = MassScaling(mass=mass, cell_factor=cf, **ms)
-        for g, st in zip(j2, states):
-            g["state"] = st
+        for g, st in zip(stateful, states):
+            g.state = st
         self.u.array[:], self.v.array[:], self.f.array[:] = u, v, f
         self.mass = mass
         self._inv_m = np.where(mass > 0, 1.0 / mass, 0.0)

@@ -3,8 +3,9 @@
 Eq. 3-5 gives dt = 2 / omega_max. Element-by-element bounds (the largest eigenfrequency of each
 element with its lumped mass) are safe but 3-5x too small on gmsh meshes, so the global
 omega_max of the lumped system M^-1 K is estimated by power iteration with matrix-free products
-(the same compiled kernel as the time step). The element bound still names the element that
-limits the step.
+of the initial stiffness (every material's initial Lame constants ``lam``, ``mu`` of the
+material protocol, :func:`~fem_grains.solver.materials.initial_stiffness_action`). The element bound (from each material's ``E``, ``nu``,
+``rho``) still names the element that limits the step.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import numpy.typing as npt
 from mpi4py import MPI
 
 from fem_grains.meshing.quality import element_max_frequency
-from fem_grains.solver.kernels import internal_force_elastic
+from fem_grains.solver.materials import initial_stiffness_action
 from fem_grains.solver.model import DiscreteModel
 
 
@@ -190,7 +191,7 @@ def selective_mass_scaling(model: DiscreteModel, dt_target: float, conservativen
 def _power_iteration(model, free, mass, contact_stiffness, iterations, tol, seed):
     """lambda_max of M^-1 (K [+ K_c]) on the free dofs by power iteration (matrix-free)."""
     comm = model.comm
-    lam, mu = model.lam_mu
+    stiffness = initial_stiffness_action(model.materials, model.mat, model.cells, model.gv, 1.0 / model.vol)
     n_owned3 = 3 * model.n_owned
     vec = model.new_vector()
     y = model.new_vector()
@@ -210,7 +211,7 @@ def _power_iteration(model, free, mass, contact_stiffness, iterations, tol, seed
         nrm = np.sqrt(comm.allreduce(float(np.dot(x[:n_owned3] ** 2, mass[:n_owned3]))))
         x /= nrm
         y.array[:] = 0.0
-        internal_force_elastic(model.cells, model.gv, 1.0 / model.vol, model.mat, lam, mu, x, y.array)
+        stiffness(x, y.array)
         if contact_stiffness is not None:
             contact_stiffness(x, y.array)
         y.scatter_reverse(dolfinx.la.InsertMode.add)
