@@ -420,7 +420,7 @@ def register_material(model_name: str, factory: Callable[[dict, str], Material],
     if not key or not callable(factory):
         raise InputError(f"register_material needs a model name and a callable factory, got {model_name!r}")
     old = _REGISTRY.get(key)
-    if old is not None and old is not factory and not replace:
+    if old is not None and old != factory and not replace:
         raise InputError(f"material model {key!r} is already registered (pass replace=True to override)")
     _REGISTRY[key] = factory
 
