@@ -27,11 +27,12 @@ from fem_grains.solver.kernels import cell_strain, subtract_divergence, volume_s
 from fem_grains.solver.materials import (
     Material,
     StateField,
+    check_spec_keys,
     material_from_mapping,
+    material_label,
     register_material,
     registered_materials,
 )
-from fem_grains.solver.materials.base import check_spec_keys
 from fem_grains.solver.time import ExplicitSolver, Settings
 from tests.conftest import box_arrays
 
@@ -71,7 +72,7 @@ class Bimodular(Material):
 
     def __init__(self, K_c, K_t, G, rho, name=""):
         self.name = name
-        where = f"material {name!r}"
+        where = material_label(name)
         self.K_c, self.K_t = check_positive(K_c, "K_c (Pa)", where), check_positive(K_t, "K_t (Pa)", where)
         self.G, self._rho = check_positive(G, "G (Pa)", where), check_positive(rho, "rho (kg/m^3)", where)
 
