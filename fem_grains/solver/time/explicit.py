@@ -322,7 +322,8 @@ class ExplicitSolver:
         """Assemble F = F_c - F_int at time t into ``self.f``; returns the local internal energy.
 
         E_U = recoverable + dissipated energy of the materials; the dissipated part is kept in
-        ``self._w_plastic_local`` (the ``plastic`` term of the ledger). Interactions keep their own energy accumulators.
+        ``self._w_plastic_local`` (the ``plastic`` term of the ledger). Interactions keep their
+        own energy accumulators.
         """
         f = self.f.array
         f[:] = 0.0
