@@ -66,7 +66,7 @@ def material_label(name: str) -> str:
 
 
 # ----------------------------------------------------------------------------- state
-_RESERVED = frozenset({"n", "fields", "names", "nbytes", "copy", "to_dict", "from_dict"})
+_RESERVED = frozenset({"n", "fields", "names", "nbytes", "new", "copy", "to_dict", "from_dict"})
 
 
 @dataclass(frozen=True)
@@ -109,6 +109,8 @@ class MaterialState:
     def __init__(self, fields: Iterable[StateField], n: int, arrays: Mapping[str, np.ndarray] | None = None):
         self.__dict__["fields"] = tuple(fields)
         self.__dict__["n"] = int(n)
+        if len(set(self.names)) != len(self.names):
+            raise InputError(f"state field names must be unique, got {list(self.names)}")
         if self.n < 0:
             raise InputError(f"number of quadrature points must be >= 0, got {n}")
         for f in self.fields:
