@@ -59,7 +59,7 @@ def _progress(msg: str) -> None:
 def time_stress(material, eps, state, repeat: int, fresh: bool) -> dict:
     """Best and median ns per point of ``material.stress(eps, state, out)``."""
     out = np.empty_like(eps)
-    material.stress(eps[:4].copy(), None if state is None else type(state).zeros(4), out=out[:4])
+    material.stress(eps[:4].copy(), None if state is None else material.new_state(4), out=out[:4])
     times = []
     n_plastic = 0
     for _ in range(repeat):
