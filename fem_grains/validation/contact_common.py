@@ -1,39 +1,81 @@
-"""Shared pieces of the contact validation cases (ch. 4.2): meshes, curve errors, JSON helpers."""
+"""Shared pieces of the contact validation cases (ch. 4.2): the sphere's parameters, meshes, curve errors."""
 
 from __future__ import annotations
 
-import math
+from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
 from mpi4py import MPI
 
 from fem_grains.errors import InputError
+from fem_grains.validation.framework import param
+
+#: Help texts shared by the cases' mesh options.
+MR_HELP = "meshing ratio MR = s/2R (Eq. 4-1)"
+H_CONTACT_HELP = "element size at the contact (m, or e.g. '6um'); default about a/8"
+REFINE_RADIUS_HELP = "radius of the refined zone at the pole"
 
 
-def check_common(E: float, nu: float, R: float, mr: float, mu: float | None = None, *, Fn: float | None = None,
-                 needs_friction: str | None = None, r_core: float | None = None) -> None:
-    """InputError for out-of-range material, size, meshing ratio (Eq. 4-1), friction, normal
-    force or rigid core.
+@dataclass
+class SphereParams:
+    """The elastic sphere of the contact cases (SI units; Table 4-1 defaults).
 
-    ``needs_friction`` names what mu = 0 would leave nothing of (e.g. "no twisting moment"):
-    then mu must be > 0. ``Fn`` (N) must be > 0 when given; a given ``r_core`` (m) must lie in
-    (0, R).
+    Attributes
+    ----------
+    E, nu, rho, R
+        Young's modulus (Pa), Poisson's ratio, density (kg/m^3), radius (m).
     """
-    if not (E > 0 and math.isfinite(E)):
-        raise InputError(f"E must be > 0, got {E}")
-    if not (-1 < nu < 0.5):
-        raise InputError(f"nu must be in (-1, 0.5), got {nu}")
-    if not (R > 0 and math.isfinite(R)):
-        raise InputError(f"R must be > 0, got {R}")
-    if not (0 < mr < 1):
-        raise InputError(f"MR = s/2R (Eq. 4-1) must be in (0, 1), got {mr}")
-    if mu is not None and not (math.isfinite(mu) and mu >= 0):
-        raise InputError(f"friction coefficient mu must be >= 0, got {mu}")
-    if Fn is not None and not (Fn > 0 and math.isfinite(Fn)):
-        raise InputError(f"Fn must be > 0, got {Fn}")
-    if needs_friction is not None and not (mu is not None and mu > 0):
-        raise InputError(f"this case needs mu > 0 (with mu = 0 there is {needs_friction})")
+
+    E: float = param(63e9, "Young's modulus (Pa, or e.g. '63GPa')", unit="pressure", check="positive")
+    nu: float = param(0.22, "Poisson's ratio", check=(-1.0, 0.5))
+    rho: float = param(2500.0, "density (kg/m^3)", check="positive")
+    R: float = param(1.1e-3, "sphere radius (m, or e.g. '1.1mm')", unit="length", check="positive")
+
+
+@dataclass
+class ContactSphereParams(SphereParams):
+    """A sphere pressed on a flat at a normal force (the friction cases), SI units.
+
+    Attributes
+    ----------
+    mu
+        Friction coefficient.
+    Fn
+        Normal force (N).
+    mr
+        Meshing ratio MR = s/2R (Eq. 4-1) away from the contact.
+    h_contact
+        Element size at the contact (m); default a / 8 (a: Hertz contact radius at Fn).
+    """
+
+    mu: float = param(0.22, "friction coefficient", check="nonneg")
+    Fn: float = param(5.0, "normal force (N)", check="positive")
+    mr: float = param(0.09, MR_HELP, check=(0.0, 1.0))
+    h_contact: float | None = param(None, H_CONTACT_HELP, unit="length", check="positive")
+
+    def hertz(self) -> tuple[float, float]:
+        """(contact radius a, approach delta_n) of Hertz at Fn (Eq. 4-2), sphere on a rigid flat
+        (a case with another contact overrides this)."""
+        from fem_grains import theory
+
+        a = float(theory.hertz_contact_radius(self.Fn, self.R, self.E, self.nu))
+        return a, a * a / self.R
+
+    @property
+    def contact_size(self) -> float:
+        """Element size at the contact: ``h_contact``, default a / 8."""
+        return self.h_contact if self.h_contact is not None else self.hertz()[0] / 8.0
+
+
+def _validate_friction(mu: float, needs: str) -> None:
+    """InputError unless mu > 0; ``needs`` names what mu = 0 leaves nothing of."""
+    if not mu > 0:
+        raise InputError(f"this case needs mu > 0 (with mu = 0 there is {needs})")
+
+
+def _validate_core(r_core: float | None, R: float) -> None:
+    """InputError unless a given rigid core radius lies in (0, R)."""
     if r_core is not None and not (0 < r_core < R):
         raise InputError(f"the rigid core must be smaller than its sphere: r_core = {r_core} m, R = {R} m")
 
@@ -45,23 +87,6 @@ def mirror_z(x: npt.NDArray, cells: npt.NDArray, z0: float = 0.0) -> tuple[npt.N
     y = np.array(x, dtype=np.float64, copy=True)
     y[:, 2] = 2.0 * z0 - y[:, 2]
     return y, orient_positive(y, cells)
-
-
-class HertzContactMixin:
-    """``hertz()`` and ``contact_size`` of the sphere-on-flat friction cases (needs the fields
-    ``Fn``, ``R``, ``E``, ``nu``, ``h_contact``); a case with another contact overrides ``hertz``."""
-
-    def hertz(self) -> tuple[float, float]:
-        """(contact radius a, approach delta_n) of Hertz at Fn (Eq. 4-2), sphere on a rigid flat."""
-        from fem_grains import theory
-
-        a = float(theory.hertz_contact_radius(self.Fn, self.R, self.E, self.nu))
-        return a, a * a / self.R
-
-    @property
-    def contact_size(self) -> float:
-        """Element size at the contact: ``h_contact``, default a / 8."""
-        return self.h_contact if self.h_contact is not None else self.hertz()[0] / 8.0
 
 
 def build_mesh(comm: MPI.Comm, make, partition: str = "graph") -> object:

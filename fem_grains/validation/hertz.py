@@ -16,21 +16,22 @@ approach range.
 
 from __future__ import annotations
 
-import argparse
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 from mpi4py import MPI
 
-from fem_grains.analysis.plots import save_figure
 from fem_grains.errors import InputError
+from fem_grains.validation.contact_common import MR_HELP, SphereParams
+from fem_grains.validation.framework import (Case, Curve, Switch, as_float_array, curve_chart, energy_residual,
+                                             finite_or_none, make_record, param, params_record, validate_fields)
 
 
 @dataclass
-class HertzParams:
+class HertzParams(SphereParams):
     """Inputs of the ``hertz`` case (SI units).
 
     Attributes
@@ -59,41 +60,31 @@ class HertzParams:
         Selective mass scaling toward this step (s), optional.
     """
 
-    E: float = 63e9
-    nu: float = 0.22
-    rho: float = 2500.0
-    R: float = 1.1e-3
-    mr: float = 0.023
-    refine: bool = True
-    h_contact: float | None = None
-    delta_max: float = 10e-6
-    delta_min: float = 2e-6
-    penalty_scale: float = 4.0
-    load_periods: float = 24.0
+    mr: float = param(0.023, MR_HELP, check=(0.0, 1.0))
+    refine: bool = param(True, "refine the mesh around the contact (default on)", negatable=True)
+    h_contact: float | None = param(None, "element size at the contact (m)", unit="length", check="positive")
+    delta_max: float = param(10e-6, "largest approach per contact", unit="length", check="positive")
+    delta_min: float = param(2e-6, "smallest approach of the error range", unit="length", check="positive")
+    penalty_scale: float = param(4.0, "platen penalty scale s", check="positive")
+    load_periods: float = param(24.0, "loading time in units of the wave transit time 2R/c_d", check="positive")
     n_records: int = 120
-    dt: float | None = None
-    mass_scaling_dt: float | None = None
+    dt: float | None = param(None, "fixed time step (s); default 0.9 x critical", kind=float, check="positive")
+    mass_scaling_dt: float | None = param(None, "selective mass scaling target step (s)", kind=float,
+                                          check="positive")
     extra: dict = field(default_factory=dict)
 
     def validate(self) -> None:
-        if not (self.E > 0 and math.isfinite(self.E)):
-            raise InputError(f"E must be > 0, got {self.E}")
-        if not (-1 < self.nu < 0.5):
-            raise InputError(f"nu must be in (-1, 0.5), got {self.nu}")
-        if not (self.R > 0 and math.isfinite(self.R)):
-            raise InputError(f"R must be > 0, got {self.R}")
-        if not (0 < self.mr < 1):
-            raise InputError(f"MR = s/2R (Eq. 4-1) must be in (0, 1), got {self.mr}")
-        if not (0 < self.delta_max < 0.2 * self.R):
+        validate_fields(self, "hertz")
+        if not (self.delta_max < 0.2 * self.R):
             raise InputError(
                 f"delta_max must be in (0, 0.2 R) = (0, {0.2 * self.R:.3g}) m (small-strain contact), got {self.delta_max}"
             )
-        if not (0 < self.delta_min < self.delta_max):
+        if not (self.delta_min < self.delta_max):
             raise InputError(f"delta_min must be in (0, delta_max), got {self.delta_min}")
-        if self.h_contact is not None and not (0 < self.h_contact < self.R):
+        if self.h_contact is not None and not (self.h_contact < self.R):
             raise InputError(f"h_contact must be in (0, R), got {self.h_contact}")
-        if not (self.load_periods > 0 and self.n_records >= 2):
-            raise InputError("load_periods must be > 0 and n_records >= 2")
+        if not self.n_records >= 2:
+            raise InputError("n_records must be >= 2")
 
     @property
     def contact_size(self) -> float:
@@ -185,64 +176,42 @@ def run_hertz(
     gap = hist.array("top_min_gap")
     loaded = delta > 0.1 * p.delta_max
     en = solver.energies
-    record = {
-        "case": "hertz",
-        "params": {k: v for k, v in asdict(p).items() if k != "extra"} | {"h_contact": p.contact_size, "load_time": t_load},
-        "max_rel_error": float(disc.max()) if disc.size else float("nan"),
-        "wall_s": wall,
-        "series": {
+    return make_record(
+        "hertz", params_record(p, h_contact=p.contact_size, load_time=t_load),
+        float(disc.max()) if disc.size else float("nan"), wall,
+        series={
             "delta": delta.tolist(),
             "force": force.tolist(),
             "force_theory": f_hertz.tolist(),
-            "force_reference": [None if not np.isfinite(v) else float(v) for v in f_ref],
+            "force_reference": finite_or_none(f_ref),
         },
-        "scalars": {
+        scalars={
             "max_rel_error_vs_hertz": float(np.max(np.abs(force[in_range] / f_hertz[in_range] - 1.0))),
             "reference_minus_hertz_max": float(np.max(theory_err)) if theory_err.size else None,
             "max_penetration_fraction": float(np.max(-gap[loaded] / delta[loaded])) if np.any(loaded) else 0.0,
             "max_kinetic_to_internal": float(np.max(ke[loaded] / np.maximum(ie[loaded], 1e-300))) if np.any(loaded) else 0.0,
-            "energy_balance_residual": abs(en.residual()) / en.scale(),
+            "energy_balance_residual": energy_residual(en),
             "setup_s": t_mesh,
         },
-        "solver": solver.report(),
-    }
-    return record
+        solver=solver.report(),
+    )
 
 
 def plot(record: dict, path: str | Path) -> Path:
     """Force-approach chart like Fig. 4-3b, with the errors against Hertz and the reference."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     s = record["series"]
     d = np.asarray(s["delta"]) * 1e6
-    f = np.asarray(s["force"])
-    fh = np.asarray(s["force_theory"])
-    fr = np.array([np.nan if v is None else v for v in s["force_reference"]], dtype=float)
-    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
-    ax.plot(d, fh, "k-", label="Hertz, Eq. 4-2 (half-space)")
-    if np.any(np.isfinite(fr)):
-        ax.plot(d, fr, "b--", label="finite sphere, static P2 reference")
-    ax.plot(d, f, "r.", ms=3, label=f"explicit uFE, MR = {record['params']['mr']}")
-    ax.set_xlabel("approach per contact, delta (um)")
-    ax.set_ylabel("normal force F_N (N)")
-    ax.legend()
-    ax.set_title("Normal loading of an elastic sphere (cf. Fig. 4-3b)")
-    lo = record["params"]["delta_min"] * 1e6
-    m = d >= lo * (1 - 1e-9)
-    ax2.plot(d[m], 100 * (f[m] / fh[m] - 1), "r-", label="uFE vs Hertz")
-    if np.any(np.isfinite(fr)):
-        ax2.plot(d[m], 100 * (f[m] / fr[m] - 1), "g-", label="uFE vs reference (discretisation)")
-        ax2.plot(d[m], 100 * (fr[m] / fh[m] - 1), "b--", label="reference vs Hertz (theory)")
-    ax2.axhline(0, color="k", lw=0.5)
-    ax2.set_xlabel("approach per contact, delta (um)")
-    ax2.set_ylabel("relative force difference (%)")
-    ax2.legend()
-    ax2.set_title(f"max discretisation error {100 * record['max_rel_error']:.2f} %, wall {record['wall_s']:.1f} s")
-    fig.tight_layout()
-    return save_figure(fig, path, dpi=130)
+    f, fh, fr = np.asarray(s["force"]), np.asarray(s["force_theory"]), as_float_array(s["force_reference"])
+    m = d >= record["params"]["delta_min"] * 1e6 * (1 - 1e-9)
+    return curve_chart(
+        path, d,
+        [Curve(fh, "k-", "Hertz, Eq. 4-2 (half-space)"), Curve(fr, "b--", "finite sphere, static P2 reference"),
+         Curve(f, "r.", f"explicit uFE, MR = {record['params']['mr']}", {"ms": 3})],
+        [Curve(f[m] / fh[m] - 1, "r-", "uFE vs Hertz"), Curve(f[m] / fr[m] - 1, "g-", "uFE vs reference (discretisation)"),
+         Curve(fr[m] / fh[m] - 1, "b--", "reference vs Hertz (theory)")],
+        error_x=d[m], xlabel="approach per contact, delta (um)", ylabel="normal force F_N (N)",
+        title="Normal loading of an elastic sphere (cf. Fig. 4-3b)",
+        error_title=f"max discretisation error {100 * record['max_rel_error']:.2f} %, wall {record['wall_s']:.1f} s")
 
 
 def summary_line(record: dict) -> str:
@@ -254,36 +223,10 @@ def summary_line(record: dict) -> str:
             f"{100 * sc['max_kinetic_to_internal']:.2f} %, wall {record['wall_s']:.1f} s")
 
 
-def add_parser(cases) -> "argparse.ArgumentParser":
-    """The ``validate hertz`` options (defaults: Table 4-1, approach up to 10 um)."""
-    from fem_grains.validation.cli import common_arguments, length, material_arguments, pressure
-
-    d = HertzParams()
-    p = cases.add_parser("hertz", help="elastic sphere between rigid platens vs Hertz (Fig. 4-3)",
-                         description=__doc__)
-    material_arguments(p, d)
-    p.add_argument("--mr", type=float, default=d.mr, help="meshing ratio MR = s/2R (Eq. 4-1)")
-    p.add_argument("--refine", action=argparse.BooleanOptionalAction, default=True,
-                   help="refine the mesh around the contact (default on)")
-    p.add_argument("--h-contact", type=length, default=None, help="element size at the contact (m)")
-    p.add_argument("--delta-max", type=length, default=d.delta_max, help="largest approach per contact")
-    p.add_argument("--delta-min", type=length, default=d.delta_min, help="smallest approach of the error range")
-    p.add_argument("--penalty-scale", type=float, default=d.penalty_scale, help="platen penalty scale s")
-    p.add_argument("--load-periods", type=float, default=d.load_periods,
-                   help="loading time in units of the wave transit time 2R/c_d")
-    p.add_argument("--dt", type=float, default=None, help="fixed time step (s); default 0.9 x critical")
-    p.add_argument("--mass-scaling-dt", type=float, default=d.mass_scaling_dt,
-                   help="selective mass scaling target step (s)")
-    p.add_argument("--no-reference", action="store_true", help="skip the finite-sphere reference solve")
-    common_arguments(p)
-    p.set_defaults(case_func=_from_args)
-    return p
-
-
-def _from_args(args, comm) -> dict:
-    params = HertzParams(
-        E=args.E, nu=args.nu, rho=args.rho, R=args.R, mr=args.mr, refine=args.refine, h_contact=args.h_contact,
-        delta_max=args.delta_max, delta_min=args.delta_min, penalty_scale=args.penalty_scale,
-        load_periods=args.load_periods, dt=args.dt, mass_scaling_dt=args.mass_scaling_dt,
-    )
-    return run_hertz(params, comm, out_dir=args.out, progress=not args.quiet, reference=not args.no_reference)
+CASE = Case(
+    "hertz", HertzParams, run_hertz,
+    options=("E", "nu", "rho", "R", "mr", "refine", "h_contact", "delta_max", "delta_min", "penalty_scale",
+             "load_periods", "dt", "mass_scaling_dt",
+             Switch("--no-reference", "skip the finite-sphere reference solve", "reference", invert=True)),
+    plot=plot, summary=summary_line, help="elastic sphere between rigid platens vs Hertz (Fig. 4-3)",
+    description=__doc__)

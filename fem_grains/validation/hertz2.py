@@ -22,7 +22,6 @@ test of issue 3: within 2 %); ``--no-plate`` compares with Hertz's formula inste
 
 from __future__ import annotations
 
-import argparse
 import math
 import time
 from dataclasses import asdict, dataclass
@@ -31,7 +30,9 @@ from pathlib import Path
 import numpy as np
 from mpi4py import MPI
 
-from fem_grains.analysis.plots import save_figure
+from fem_grains.validation.contact_common import H_CONTACT_HELP
+from fem_grains.validation.framework import (Case, Curve, Switch, curve_chart, energy_residual, make_record, override,
+                                             param, params_record)
 from fem_grains.validation.hertz import HertzParams
 
 
@@ -49,9 +50,11 @@ class Hertz2Params(HertzParams):
         Default 0.08 (quick); the ``hertz`` comparison uses the same mesh.
     """
 
-    mr: float = 0.08
-    contact_penalty_scale: float | None = None
-    load_periods: float = 16.0
+    mr: float = override(HertzParams, "mr", 0.08)
+    h_contact: float | None = override(HertzParams, "h_contact", None, H_CONTACT_HELP)
+    penalty_scale: float = override(HertzParams, "penalty_scale", 4.0, "platen penalty scale (hertz run)")
+    contact_penalty_scale: float | None = param(None, "sphere-sphere penalty scale", kind=float, check="positive")
+    load_periods: float = override(HertzParams, "load_periods", 16.0, "loading time / (2R/c_d)")
     n_records: int = 60
 
 
@@ -147,13 +150,11 @@ def run_hertz2(p: Hertz2Params, comm: MPI.Comm = MPI.COMM_WORLD, out_dir=None, p
     err = np.abs(force[in_range] / f_cmp[in_range] - 1.0)
     en = solver.energies
     a = theory.hertz_contact_radius(force[-1], p.R, p.E, p.nu, p.E, p.nu, R2=p.R) if force[-1] > 0 else 0.0
-    record = {
-        "case": "hertz2",
-        "params": {k: v for k, v in asdict(p).items() if k != "extra"}
-        | {"h_contact": p.contact_size, "load_time": t_load, "initial_gap": g0, "contact_penalty_scale": kc, "Fn": float(force[-1])},
-        "max_rel_error": float(err.max()) if err.size else float("nan"),
-        "wall_s": time.perf_counter() - t0,
-        "series": {
+    return make_record(
+        "hertz2", params_record(p, h_contact=p.contact_size, load_time=t_load, initial_gap=g0,
+                                contact_penalty_scale=kc, Fn=float(force[-1])),
+        float(err.max()) if err.size else float("nan"), time.perf_counter() - t0,
+        series={
             "delta": delta.tolist(),
             "delta_total": delta_tot.tolist(),
             "force": force.tolist(),
@@ -161,7 +162,7 @@ def run_hertz2(p: Hertz2Params, comm: MPI.Comm = MPI.COMM_WORLD, out_dir=None, p
             "force_theory": f_two.tolist(),
             "plate_force": grip_f.tolist(),
         },
-        "scalars": {
+        scalars={
             "max_rel_error_vs_hertz_formula": float(np.max(np.abs(force[in_range] / f_two[in_range] - 1.0))),
             "max_rel_error_plate_vs_hertz_formula": (float(rec_plate["scalars"]["max_rel_error_vs_hertz"])
                                                      if rec_plate else None),
@@ -169,13 +170,12 @@ def run_hertz2(p: Hertz2Params, comm: MPI.Comm = MPI.COMM_WORLD, out_dir=None, p
             "max_penetration_fraction": float(np.max(-hist.array("contact_min_gap")[in_range] / delta_tot[in_range]))
             if np.any(in_range) else 0.0,
             "max_kinetic_to_internal": _ke_deformation_ratio(hist, np.asarray(ke_rigid), in_range),
-            "energy_balance_residual": abs(en.residual()) / en.scale(),
+            "energy_balance_residual": energy_residual(en),
             "wall_two_spheres_s": wall2,
             "wall_plate_s": rec_plate["wall_s"] if rec_plate else None,
         },
-        "solver": solver.report(),
-    }
-    return record
+        solver=solver.report(),
+    )
 
 
 def _ke_deformation_ratio(hist, ke_rigid, mask) -> float:
@@ -187,38 +187,21 @@ def _ke_deformation_ratio(hist, ke_rigid, mask) -> float:
 
 def plot(record: dict, path) -> Path:
     """Force-approach chart (cf. Fig. 4-3b with the two-sphere model of Fig. 4-1)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     s = record["series"]
     d = np.asarray(s["delta"]) * 1e6
     keep = d >= 0.0  # records while the initial gap closes are not drawn
-    d = d[keep]
-    f = np.asarray(s["force"])[keep]
-    ft = np.asarray(s["force_theory"])[keep]
-    fp = None if s.get("force_plate") is None else np.asarray(s["force_plate"])[keep]
-    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
-    ax.plot(d, ft, "k-", label="Hertz, Eq. 4-2 (two spheres)")
-    if fp is not None:
-        ax.plot(d, fp, "b--", label="uFE sphere on rigid plate (hertz), same mesh")
-    ax.plot(d, f, "r.", ms=4, label=f"uFE two spheres, MR = {record['params']['mr']}")
-    ax.set_xlabel("approach per contact = half the centre approach (um)")
-    ax.set_ylabel("normal force F_N (N)")
-    ax.legend()
-    ax.set_title("Two deformable spheres (Fig. 4-1)")
+    d, f, ft = d[keep], np.asarray(s["force"])[keep], np.asarray(s["force_theory"])[keep]
+    fp = np.full_like(d, np.nan) if s.get("force_plate") is None else np.asarray(s["force_plate"])[keep]
     m = d >= record["params"]["delta_min"] * 1e6 * (1 - 1e-9)
-    ax2.plot(d[m], 100 * (f[m] / ft[m] - 1), "k-", label="two spheres vs Hertz formula")
-    if fp is not None:
-        ax2.plot(d[m], 100 * (f[m] / fp[m] - 1), "r-", label="two spheres vs sphere on plate")
-    ax2.axhline(0, color="k", lw=0.5)
-    ax2.set_xlabel("approach per contact (um)")
-    ax2.set_ylabel("relative force difference (%)")
-    ax2.legend()
-    ax2.set_title(f"max error {100 * record['max_rel_error']:.2f} %, wall {record['wall_s']:.0f} s")
-    fig.tight_layout()
-    return save_figure(fig, path, dpi=130)
+    return curve_chart(
+        path, d,
+        [Curve(ft, "k-", "Hertz, Eq. 4-2 (two spheres)"), Curve(fp, "b--", "uFE sphere on rigid plate (hertz), same mesh"),
+         Curve(f, "r.", f"uFE two spheres, MR = {record['params']['mr']}", {"ms": 4})],
+        [Curve(f[m] / ft[m] - 1, "k-", "two spheres vs Hertz formula"),
+         Curve(f[m] / fp[m] - 1, "r-", "two spheres vs sphere on plate")],
+        error_x=d[m], xlabel="approach per contact = half the centre approach (um)", ylabel="normal force F_N (N)",
+        title="Two deformable spheres (Fig. 4-1)",
+        error_title=f"max error {100 * record['max_rel_error']:.2f} %, wall {record['wall_s']:.0f} s")
 
 
 def summary_line(record: dict) -> str:
@@ -228,28 +211,10 @@ def summary_line(record: dict) -> str:
             f"energy residual {100 * sc['energy_balance_residual']:.2f} %, wall {record['wall_s']:.1f} s")
 
 
-def add_parser(cases) -> argparse.ArgumentParser:
-    """The ``validate hertz2`` options."""
-    from fem_grains.validation.cli import common_arguments, length, material_arguments, mesh_arguments, pressure
-
-    d = Hertz2Params()
-    p = cases.add_parser("hertz2", help="two deformable spheres vs sphere-on-plate and Hertz (Fig. 4-1)",
-                         description=__doc__)
-    material_arguments(p, d)
-    mesh_arguments(p, d)
-    p.add_argument("--delta-max", type=length, default=d.delta_max, help="largest approach per contact")
-    p.add_argument("--delta-min", type=length, default=d.delta_min, help="smallest approach of the error range")
-    p.add_argument("--penalty-scale", type=float, default=d.penalty_scale, help="platen penalty scale (hertz run)")
-    p.add_argument("--contact-penalty-scale", type=float, default=None, help="sphere-sphere penalty scale")
-    p.add_argument("--load-periods", type=float, default=d.load_periods, help="loading time / (2R/c_d)")
-    p.add_argument("--no-plate", action="store_true", help="compare with Hertz's formula only (no hertz run)")
-    common_arguments(p)
-    p.set_defaults(case_func=_from_args)
-    return p
-
-
-def _from_args(args, comm) -> dict:
-    params = Hertz2Params(E=args.E, nu=args.nu, rho=args.rho, R=args.R, mr=args.mr, h_contact=args.h_contact,
-                          delta_max=args.delta_max, delta_min=args.delta_min, penalty_scale=args.penalty_scale,
-                          contact_penalty_scale=args.contact_penalty_scale, load_periods=args.load_periods)
-    return run_hertz2(params, comm, out_dir=args.out, progress=not args.quiet, plate=not args.no_plate)
+CASE = Case(
+    "hertz2", Hertz2Params, run_hertz2,
+    options=("E", "nu", "rho", "R", "mr", "h_contact", "delta_max", "delta_min", "penalty_scale",
+             "contact_penalty_scale", "load_periods",
+             Switch("--no-plate", "compare with Hertz's formula only (no hertz run)", "plate", invert=True)),
+    plot=plot, summary=summary_line, help="two deformable spheres vs sphere-on-plate and Hertz (Fig. 4-1)",
+    description=__doc__)

@@ -27,11 +27,10 @@ which the unloading force first vanishes, ``delta_separation``, is reported as w
 
 from __future__ import annotations
 
-import argparse
 import math
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -40,6 +39,8 @@ from mpi4py import MPI
 
 from fem_grains.analysis.plots import save_figure
 from fem_grains.errors import InputError
+from fem_grains.validation.contact_common import H_CONTACT_HELP, MR_HELP, REFINE_RADIUS_HELP, SphereParams
+from fem_grains.validation.framework import Case, make_record, param, params_record, validate_fields
 
 
 def load_unload_motion(
@@ -85,7 +86,7 @@ def load_unload_motion(
 
 
 @dataclass
-class HertzCycleParams:
+class HertzCycleParams(SphereParams):
     """Inputs of the ``hertz_cycle`` case (SI units).
 
     Attributes
@@ -114,44 +115,31 @@ class HertzCycleParams:
         History records per leg.
     """
 
-    E: float = 63e9
-    nu: float = 0.22
-    rho: float = 2500.0
-    R: float = 1.1e-3
-    yield_stress: float = 100e6
-    plastic_modulus: float = 0.0
-    mr: float = 0.09
-    h_contact: float = 10e-6
-    refine_radius: float | None = None
-    delta_max: float = 10e-6
-    retract: float = 0.1
-    penalty_scale: float = 4.0
-    load_periods: float = 24.0
-    hold_periods: float = 8.0
-    hold_damping: float = 2.0
-    n_records: int = 120
+    yield_stress: float = param(100e6, "initial yield stress (Pa or '100MPa')", unit="pressure", check="positive")
+    plastic_modulus: float = param(0.0, "linear hardening modulus d sigma_y/d eps_p (0 = perfectly plastic)",
+                                   unit="pressure", check="nonneg")
+    mr: float = param(0.09, MR_HELP, check=(0.0, 1.0))
+    h_contact: float = param(10e-6, H_CONTACT_HELP, unit="length", check="positive")
+    refine_radius: float | None = param(None, REFINE_RADIUS_HELP, unit="length", check="positive")
+    delta_max: float = param(10e-6, "peak approach per contact", unit="length", check="positive")
+    retract: float = param(0.1, "unloading travel past the start (fraction of delta_max)", check="nonneg")
+    penalty_scale: float = param(4.0, "platen penalty scale s", check="positive")
+    load_periods: float = param(24.0, "duration of each leg in transit times 2R/c_d", check="positive")
+    hold_periods: float = param(8.0, "duration of the damped rest in transit times", check="positive")
+    hold_damping: float = param(2.0, "rest damping in units of c_d/R", check="positive")
+    n_records: int = param(120, "history records per leg")
     extra: dict = field(default_factory=dict)
 
     def validate(self) -> None:
         """Raise :class:`InputError` for out-of-range inputs (before any meshing)."""
-        for name in ("E", "R", "rho", "yield_stress", "h_contact", "delta_max", "penalty_scale",
-                     "load_periods", "hold_periods", "hold_damping"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise InputError(f"hertz_cycle: {name} must be finite and > 0, got {v!r}")
-        if not (-1 < self.nu < 0.5):
-            raise InputError(f"hertz_cycle: nu must be in (-1, 0.5), got {self.nu!r}")
-        if not (math.isfinite(self.plastic_modulus) and self.plastic_modulus >= 0):
-            raise InputError(f"hertz_cycle: plastic_modulus must be finite and >= 0, got {self.plastic_modulus!r}")
-        if not (0 <= self.retract <= 1):
+        validate_fields(self, "hertz_cycle")
+        if not (self.retract <= 1):
             raise InputError(f"hertz_cycle: retract must be in [0, 1] (fraction of delta_max), got {self.retract!r}")
-        if not (0 < self.mr < 1):
-            raise InputError(f"hertz_cycle: MR = s/2R (Eq. 4-1) must be in (0, 1), got {self.mr}")
         if not (self.delta_max < 0.2 * self.R):
             raise InputError(f"hertz_cycle: delta_max must be below 0.2 R = {0.2 * self.R:.3g} m, got {self.delta_max}")
         if not (self.h_contact < 0.5 * self.R):
             raise InputError(f"hertz_cycle: h_contact must be below R/2, got {self.h_contact}")
-        if self.refine_radius is not None and not (0 < self.refine_radius < self.R):
+        if self.refine_radius is not None and not (self.refine_radius < self.R):
             raise InputError(f"hertz_cycle: refine_radius must be in (0, R), got {self.refine_radius}")
         if self.n_records < 10:
             raise InputError("hertz_cycle: n_records must be >= 10")
@@ -293,17 +281,10 @@ def run_hertz_cycle(
                                              runs["elastic"]["scalars"]["energy_balance_residual"])
     scalars["plastic_dissipation"] = runs["plastic"]["scalars"]["plastic_dissipation"]
     scalars["friction_dissipation"] = 0.0  # frictionless platen
-    return {
-        "case": "hertz_cycle",
-        "params": {k: v for k, v in asdict(p).items() if k != "extra"}
-        | {"energy_unit": "J per contact (octant x 4)"},
-        "max_rel_error": abs(scalars["residual_indentation_over_peak_elastic"]),
-        "wall_s": time.perf_counter() - t0,
-        "series": series,
-        "scalars": scalars,
-        "energies": {name: r["history"] for name, r in runs.items()},
-        "solver": runs["plastic"]["solver"],
-    }
+    return make_record(
+        "hertz_cycle", params_record(p, energy_unit="J per contact (octant x 4)"),
+        abs(scalars["residual_indentation_over_peak_elastic"]), time.perf_counter() - t0, series, scalars,
+        energies={name: r["history"] for name, r in runs.items()}, solver=runs["plastic"]["solver"])
 
 
 def plot(record: dict, path: str | Path) -> Path:
@@ -357,37 +338,10 @@ def summary_line(record: dict) -> str:
             f"energy balance residual {100 * sc['energy_balance_residual']:.2f} %; wall {record['wall_s']:.0f} s")
 
 
-def add_parser(cases) -> "argparse.ArgumentParser":
-    """The ``validate hertz_cycle`` options."""
-    from fem_grains.validation.cli import common_arguments, length, material_arguments, mesh_arguments, pressure
-
-    d = HertzCycleParams()
-    p = cases.add_parser("hertz_cycle", help="load-unload cycle: elastic/plastic energy split, residual indentation (Fig. 4-10)",
-                         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    material_arguments(p, d)
-    p.add_argument("--yield-stress", type=pressure, default=d.yield_stress, help="initial yield stress (Pa or '100MPa')")
-    p.add_argument("--plastic-modulus", type=pressure, default=d.plastic_modulus,
-                   help="linear hardening modulus d sigma_y/d eps_p (0 = perfectly plastic)")
-    mesh_arguments(p, d)
-    p.add_argument("--refine-radius", type=length, default=None, help="radius of the refined zone at the pole")
-    p.add_argument("--delta-max", type=length, default=d.delta_max, help="peak approach per contact")
-    p.add_argument("--retract", type=float, default=d.retract, help="unloading travel past the start (fraction of delta_max)")
-    p.add_argument("--penalty-scale", type=float, default=d.penalty_scale, help="platen penalty scale s")
-    p.add_argument("--load-periods", type=float, default=d.load_periods, help="duration of each leg in transit times 2R/c_d")
-    p.add_argument("--hold-periods", type=float, default=d.hold_periods, help="duration of the damped rest in transit times")
-    p.add_argument("--hold-damping", type=float, default=d.hold_damping, help="rest damping in units of c_d/R")
-    p.add_argument("--n-records", type=int, default=d.n_records, help="history records per leg")
-    common_arguments(p)
-    p.set_defaults(case_func=_from_args)
-    return p
-
-
-def _from_args(args, comm) -> dict:
-    params = HertzCycleParams(
-        E=args.E, nu=args.nu, rho=args.rho, R=args.R, yield_stress=args.yield_stress,
-        plastic_modulus=args.plastic_modulus, mr=args.mr, h_contact=args.h_contact,
-        refine_radius=args.refine_radius, delta_max=args.delta_max, retract=args.retract,
-        penalty_scale=args.penalty_scale, load_periods=args.load_periods, hold_periods=args.hold_periods,
-        hold_damping=args.hold_damping, n_records=args.n_records,
-    )
-    return run_hertz_cycle(params, comm, out_dir=args.out, progress=not args.quiet)
+CASE = Case(
+    "hertz_cycle", HertzCycleParams, run_hertz_cycle,
+    options=("E", "nu", "rho", "R", "yield_stress", "plastic_modulus", "mr", "h_contact", "refine_radius", "delta_max",
+             "retract", "penalty_scale", "load_periods", "hold_periods", "hold_damping", "n_records"),
+    plot=plot, summary=summary_line,
+    help="load-unload cycle: elastic/plastic energy split, residual indentation (Fig. 4-10)",
+    description=__doc__, raw_description=True)

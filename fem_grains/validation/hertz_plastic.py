@@ -37,10 +37,9 @@ octant's energies times 4, the two symmetry planes through the loading axis.
 
 from __future__ import annotations
 
-import argparse
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -48,6 +47,8 @@ from mpi4py import MPI
 
 from fem_grains.analysis.plots import save_figure
 from fem_grains.errors import InputError
+from fem_grains.validation.contact_common import H_CONTACT_HELP, MR_HELP, REFINE_RADIUS_HELP, SphereParams
+from fem_grains.validation.framework import Case, make_record, param, params_record, validate_fields
 
 #: Ch. 3.3.1 thesis grain: yield 10 MPa, 110 MPa at 0.05 plastic strain (plastic modulus 2 GPa).
 THESIS_HARDENING_RISE = 100e6
@@ -55,7 +56,7 @@ THESIS_HARDENING_STRAIN = 0.05
 
 
 @dataclass
-class HertzPlasticParams:
+class HertzPlasticParams(SphereParams):
     """Inputs of the ``hertz_plastic`` case (SI units).
 
     Attributes
@@ -93,41 +94,31 @@ class HertzPlasticParams:
         Largest relative force difference against Jackson-Green accepted (0.15).
     """
 
-    E: float = 63e9
-    nu: float = 0.22
-    rho: float = 2500.0
-    R: float = 1.1e-3
-    sweep_E: float = 100e9
-    sweep_nu: float = 0.15
-    yield_stresses: tuple[float, ...] = (10e6, 20e6, 30e6, 40e6)
-    sweep_hardening: str = "same_modulus"
-    anchor_yield: float = 100e6
-    mr: float = 0.09
-    h_contact: float = 10e-6
-    refine_radius: float | None = None
-    delta_max: float = 10e-6
-    delta_min: float = 2e-6
-    penalty_scale: float = 4.0
-    load_periods: float = 24.0
-    n_records: int = 120
+    sweep_E: float = param(100e9, "Young's modulus of the sweep (ch. 3.3.1: 100 GPa)", unit="pressure",
+                           check="positive")
+    sweep_nu: float = param(0.15, "Poisson's ratio of the sweep (ch. 3.3.1: 0.15)", check=(-1.0, 0.5))
+    yield_stresses: tuple[float, ...] = param((10e6, 20e6, 30e6, 40e6), "initial yield stresses of the sweep (Pa or "
+                                              "'10MPa'; default 10 20 30 40 MPa)", unit="pressure", check="positive")
+    sweep_hardening: str = param("same_modulus", "hardening of the sweep grains (see the description)",
+                                 choices=("same_modulus", "same_ceiling"))
+    anchor_yield: float = param(100e6, "yield stress of the perfectly plastic anchor", unit="pressure",
+                                check="positive")
+    mr: float = param(0.09, MR_HELP, check=(0.0, 1.0))
+    h_contact: float = param(10e-6, H_CONTACT_HELP, unit="length", check="positive")
+    refine_radius: float | None = param(None, REFINE_RADIUS_HELP, unit="length", check="positive")
+    delta_max: float = param(10e-6, "largest approach per contact", unit="length", check="positive")
+    delta_min: float = param(2e-6, "smallest approach of the anchor comparison", unit="length", check="positive")
+    penalty_scale: float = param(4.0, "platen penalty scale s", check="positive")
+    load_periods: float = param(24.0, "loading time in transit times 2R/c_d", check="positive")
+    n_records: int = param(120, "history records per run")
     n_grid: int = 41
-    first_yield_a_over_h: float = 8.0
-    tolerance: float = 0.15
+    first_yield_a_over_h: float = param(8.0, "contact radius at first yield, in contact elements", check="positive")
+    tolerance: float = param(0.15, check="positive")
     extra: dict = field(default_factory=dict)
 
     def validate(self) -> None:
         """Raise :class:`InputError` for out-of-range inputs (before any meshing)."""
-        for name in ("E", "R", "sweep_E", "rho", "anchor_yield", "h_contact", "delta_max", "delta_min",
-                     "penalty_scale", "load_periods", "first_yield_a_over_h", "tolerance"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise InputError(f"hertz_plastic: {name} must be finite and > 0, got {v!r}")
-        for name in ("nu", "sweep_nu"):
-            v = getattr(self, name)
-            if not (-1 < v < 0.5):
-                raise InputError(f"hertz_plastic: {name} must be in (-1, 0.5), got {v!r}")
-        if not (0 < self.mr < 1):
-            raise InputError(f"hertz_plastic: MR = s/2R (Eq. 4-1) must be in (0, 1), got {self.mr}")
+        validate_fields(self, "hertz_plastic")
         if not (self.delta_max < 0.2 * self.R):
             raise InputError(f"hertz_plastic: delta_max must be below 0.2 R = {0.2 * self.R:.3g} m, got {self.delta_max}")
         if not (self.delta_min < self.delta_max):
@@ -135,16 +126,14 @@ class HertzPlasticParams:
         if not (self.h_contact < 0.5 * self.R):
             raise InputError(f"hertz_plastic: h_contact must be below R/2, got {self.h_contact}")
         ys = np.asarray(self.yield_stresses, dtype=float)
-        if ys.ndim != 1 or ys.size == 0 or not np.all(np.isfinite(ys)) or np.any(ys <= 0):
+        if ys.ndim != 1 or ys.size == 0:
             raise InputError(f"hertz_plastic: yield_stresses must be a non-empty list of positive stresses, got {self.yield_stresses!r}")
         if len(set(np.round(ys / 1e6, 6))) != ys.size:
             raise InputError(f"hertz_plastic: yield_stresses must differ (in MPa), got {self.yield_stresses!r}")
-        if self.sweep_hardening not in ("same_modulus", "same_ceiling"):
-            raise InputError(f"hertz_plastic: sweep_hardening must be 'same_modulus' or 'same_ceiling', got {self.sweep_hardening!r}")
         if self.sweep_hardening == "same_ceiling" and np.any(ys >= 10e6 + THESIS_HARDENING_RISE):
             raise InputError("hertz_plastic: 'same_ceiling' hardening needs yield stresses below 110 MPa, got "
                              f"{self.yield_stresses!r}")
-        if self.refine_radius is not None and not (0 < self.refine_radius < self.R):
+        if self.refine_radius is not None and not (self.refine_radius < self.R):
             raise InputError(f"hertz_plastic: refine_radius must be in (0, R), got {self.refine_radius}")
         if self.n_records < 10 or self.n_grid < 2:
             raise InputError("hertz_plastic: n_records must be >= 10 and n_grid >= 2")
@@ -454,19 +443,11 @@ def run_hertz_plastic(
     scalars["friction_dissipation"] = 0.0  # frictionless platens
     for ek in energies.values():
         ek.pop("_curve", None)
-    record = {
-        "case": "hertz_plastic",
-        "params": {k: v for k, v in asdict(p).items() if k != "extra"}
-        | {"yield_stresses": sweep, "effective_modulus_sweep": e_sweep, "effective_modulus": e_star,
-           "energy_unit": "J per contact (octant x 4)"},
-        "max_rel_error": scalars["anchor_max_rel_error_vs_jackson_green"],
-        "wall_s": time.perf_counter() - t0,
-        "series": series,
-        "scalars": scalars,
-        "energies": energies,
-        "solver": solver_report,
-    }
-    return record
+    return make_record(
+        "hertz_plastic", params_record(p, yield_stresses=sweep, effective_modulus_sweep=e_sweep, effective_modulus=e_star,
+                                       energy_unit="J per contact (octant x 4)"),
+        scalars["anchor_max_rel_error_vs_jackson_green"], time.perf_counter() - t0, series, scalars,
+        energies=energies, solver=solver_report)
 
 
 def first_yield(p: HertzPlasticParams, mbm, comm: MPI.Comm, progress: bool = True,
@@ -661,41 +642,11 @@ def summary_line(record: dict) -> str:
             f"{100 * sc['energy_balance_residual']:.2f} %; wall {record['wall_s']:.0f} s")
 
 
-def add_parser(cases) -> "argparse.ArgumentParser":
-    """The ``validate hertz_plastic`` options."""
-    from fem_grains.validation.cli import common_arguments, length, material_arguments, mesh_arguments, pressure
-
-    d = HertzPlasticParams()
-    p = cases.add_parser("hertz_plastic", help="elastic-plastic spheres: yield sweep (Fig. 3-8), Jackson-Green, first yield",
-                         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    material_arguments(p, d)
-    p.add_argument("--sweep-E", type=pressure, default=d.sweep_E, help="Young's modulus of the sweep (ch. 3.3.1: 100 GPa)")
-    p.add_argument("--sweep-nu", type=float, default=d.sweep_nu, help="Poisson's ratio of the sweep (ch. 3.3.1: 0.15)")
-    p.add_argument("--yield-stresses", type=pressure, nargs="+", default=list(d.yield_stresses),
-                   help="initial yield stresses of the sweep (Pa or '10MPa'; default 10 20 30 40 MPa)")
-    p.add_argument("--sweep-hardening", choices=("same_modulus", "same_ceiling"), default=d.sweep_hardening,
-                   help="hardening of the sweep grains (see the description)")
-    p.add_argument("--anchor-yield", type=pressure, default=d.anchor_yield, help="yield stress of the perfectly plastic anchor")
-    mesh_arguments(p, d)
-    p.add_argument("--refine-radius", type=length, default=None, help="radius of the refined zone at the pole")
-    p.add_argument("--delta-max", type=length, default=d.delta_max, help="largest approach per contact")
-    p.add_argument("--delta-min", type=length, default=d.delta_min, help="smallest approach of the anchor comparison")
-    p.add_argument("--penalty-scale", type=float, default=d.penalty_scale, help="platen penalty scale s")
-    p.add_argument("--load-periods", type=float, default=d.load_periods, help="loading time in transit times 2R/c_d")
-    p.add_argument("--n-records", type=int, default=d.n_records, help="history records per run")
-    p.add_argument("--first-yield-a-over-h", type=float, default=d.first_yield_a_over_h,
-                   help="contact radius at first yield, in contact elements")
-    common_arguments(p)
-    p.set_defaults(case_func=_from_args)
-    return p
-
-
-def _from_args(args, comm) -> dict:
-    params = HertzPlasticParams(
-        E=args.E, nu=args.nu, rho=args.rho, R=args.R, sweep_E=args.sweep_E, sweep_nu=args.sweep_nu,
-        yield_stresses=tuple(args.yield_stresses), sweep_hardening=args.sweep_hardening,
-        anchor_yield=args.anchor_yield, mr=args.mr, h_contact=args.h_contact, refine_radius=args.refine_radius,
-        delta_max=args.delta_max, delta_min=args.delta_min, penalty_scale=args.penalty_scale,
-        load_periods=args.load_periods, n_records=args.n_records, first_yield_a_over_h=args.first_yield_a_over_h,
-    )
-    return run_hertz_plastic(params, comm, out_dir=args.out, progress=not args.quiet)
+CASE = Case(
+    "hertz_plastic", HertzPlasticParams, run_hertz_plastic,
+    options=("E", "nu", "rho", "R", "sweep_E", "sweep_nu", "yield_stresses", "sweep_hardening", "anchor_yield", "mr",
+             "h_contact", "refine_radius", "delta_max", "delta_min", "penalty_scale", "load_periods", "n_records",
+             "first_yield_a_over_h"),
+    plot=plot, summary=summary_line,
+    help="elastic-plastic spheres: yield sweep (Fig. 3-8), Jackson-Green, first yield",
+    description=__doc__, raw_description=True)

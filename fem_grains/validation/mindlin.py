@@ -49,22 +49,22 @@ mu F_N, relative; the stick branch (delta_t <= delta_t,max) RMS of (F - F_M&D) /
 
 from __future__ import annotations
 
-import argparse
 import math
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from mpi4py import MPI
 
-from fem_grains.analysis.plots import save_figure
 from fem_grains.errors import InputError
-from fem_grains.validation.contact_common import HertzContactMixin
+from fem_grains.validation.contact_common import ContactSphereParams, _validate_friction
+from fem_grains.validation.framework import (Case, Curve, curve_chart, energy_residual, make_record, override, param,
+                                             params_record, validate_fields)
 
 
 @dataclass
-class MindlinParams(HertzContactMixin):
+class MindlinParams(ContactSphereParams):
     """Inputs (SI units; Table 4-1 material).
 
     Attributes
@@ -96,40 +96,26 @@ class MindlinParams(HertzContactMixin):
         Points of the recorded curve.
     """
 
-    E: float = 63e9
-    nu: float = 0.22
-    rho: float = 2500.0
-    R: float = 1.1e-3
-    mu: float = 0.22
-    Fn: float = 5.0
-    mr: float = 0.045
-    h_contact: float | None = None
-    slide_ratio: float = 2.0
-    penalty_scale: float = 4.0
-    tangential_scale: float = 1.0
-    approach_periods: float = 12.0
-    hold_periods: float = 6.0
-    shear_periods: float = 24.0
+    mr: float = override(ContactSphereParams, "mr", 0.045)
+    slide_ratio: float = param(2.0, "final delta_t / delta_t,max", check="positive")
+    penalty_scale: float = param(4.0, "platen penalty scale (sphere-block contact: half of it)", check="positive")
+    tangential_scale: float = param(1.0, "stick spring k_t / k_n", check="positive")
+    approach_periods: float = param(12.0, check="positive")
+    hold_periods: float = param(6.0, check="positive")
+    shear_periods: float = param(24.0, "shear phase / (2R/c_d)", check="positive")
     n_records: int = 120
-    shell_factor: float = 4.0
-    flat: str = "deformable"
-    block_factor: float = 10.0
+    shell_factor: float = param(4.0, check="positive")
+    flat: str = param("deformable", "a block of the sphere's material (beta = 0, the thesis's identical bodies) or "
+                      "a rigid platen", choices=("deformable", "rigid"))
+    block_factor: float = param(10.0, "deformable flat: block size from the contact point, in contact radii",
+                                check="positive")
 
     def validate(self) -> None:
-        from fem_grains.validation.contact_common import check_common
-
-        check_common(self.E, self.nu, self.R, self.mr, self.mu, Fn=self.Fn, needs_friction="no tangential force")
+        validate_fields(self, "mindlin")
+        _validate_friction(self.mu, "no tangential force")
         if not (self.slide_ratio > 1):
             raise InputError(f"slide_ratio must be > 1 to reach sliding, got {self.slide_ratio}")
-        for k in ("approach_periods", "hold_periods", "shear_periods"):
-            if not getattr(self, k) > 0:
-                raise InputError(f"{k} must be > 0")
-        if self.flat not in ("deformable", "rigid"):
-            raise InputError(f"flat must be 'deformable' or 'rigid', got {self.flat!r}")
-        if not (self.shell_factor > 0 and math.isfinite(self.shell_factor)):
-            raise InputError(f"shell_factor must be > 0, got {self.shell_factor}")
-        if self.flat == "deformable" and not (math.isfinite(self.block_factor)
-                                              and self.block_factor >= 1.5 * self.shell_factor):
+        if self.flat == "deformable" and not (self.block_factor >= 1.5 * self.shell_factor):
             raise InputError(f"block_factor ({self.block_factor}) must be >= 1.5 shell_factor "
                              f"({self.shell_factor}): the block's reference shell must lie inside the block")
 
@@ -283,20 +269,18 @@ def run_mindlin(p: MindlinParams, comm: MPI.Comm = MPI.COMM_WORLD, out_dir=None,
     stick_rms = rms_rel(ft[stick], f_md[stick], mfn)
     en = solver.energies
     loaded = t >= t_app
-    record = {
-        "case": "mindlin",
-        "params": asdict(p) | {"h_contact": p.contact_size, "contact_radius": a, "delta_n": dn,
-                               "delta_t_max": dt_max, "wave_transit_s": T},
-        "max_rel_error": float(max(plateau_err, stick_rms)),
-        "wall_s": time.perf_counter() - t0,
-        "series": {
+    return make_record(
+        "mindlin", params_record(p, h_contact=p.contact_size, contact_radius=a, delta_n=dn, delta_t_max=dt_max,
+                                 wave_transit_s=T),
+        float(max(plateau_err, stick_rms)), time.perf_counter() - t0,
+        series={
             "tangential_displacement": dtan.tolist(),
             "tangential_force": ft.tolist(),
             "tangential_displacement_raw": dtan_raw.tolist(),
             "tangential_force_theory": f_md.tolist(),
             "normal_force": fnn.tolist(),
         },
-        "scalars": {
+        scalars={
             "sliding_force": plateau,
             "sliding_force_theory": mfn,
             "sliding_force_rel_error": plateau_err,
@@ -311,11 +295,10 @@ def run_mindlin(p: MindlinParams, comm: MPI.Comm = MPI.COMM_WORLD, out_dir=None,
             "dundurs_beta": 0.0 if deformable else (1 - 2 * p.nu) / (2 * (1 - p.nu)),
             "frictional_dissipation": en.friction,
             "max_kinetic_to_internal": _ke_deformation_ratio(hist, np.asarray(ke_rigid), loaded),
-            "energy_balance_residual": abs(en.residual()) / en.scale(),
+            "energy_balance_residual": energy_residual(en),
         },
-        "solver": solver.report(),
-    }
-    return record
+        solver=solver.report(),
+    )
 
 
 def cerruti_ux(x: np.ndarray, contact: np.ndarray, G: float, nu: float, inward_z: float = -1.0) -> np.ndarray:
@@ -342,31 +325,24 @@ def _reference_shell(model, contact: np.ndarray, rho: float, G: float, nu: float
 
 
 def plot(record: dict, path) -> Path:
-    """Tangential force-displacement chart like Fig. 4-4."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    """Tangential force-displacement chart like Fig. 4-4, with the difference from Eq. 4-3."""
     s, sc, pr = record["series"], record["scalars"], record["params"]
     d = np.asarray(s["tangential_displacement"]) * 1e6
-    fig, ax = plt.subplots(figsize=(6.5, 4.5))
-    ax.plot(d, s["tangential_force_theory"], "k-", label="Mindlin & Deresiewicz, Eq. 4-3")
+    ft, f_md = np.asarray(s["tangential_force"]), np.asarray(s["tangential_force_theory"])
     flat = pr.get("flat", "rigid")
-    ax.plot(d, s["tangential_force"], "r.", ms=3, label=f"uFE, MR = {pr['mr']}, {flat} flat (distant points)")
+    curves = [Curve(f_md, "k-", "Mindlin & Deresiewicz, Eq. 4-3"),
+              Curve(ft, "r.", f"uFE, MR = {pr['mr']}, {flat} flat (distant points)", {"ms": 3})]
     if "tangential_displacement_raw" in s:
-        ax.plot(np.asarray(s["tangential_displacement_raw"]) * 1e6, s["tangential_force"], "c-", lw=0.8,
-                label=f"uFE, {'far face of the block' if flat == 'deformable' else 'platen'} vs equator "
-                      "(finite-body compliance included)")
-    ax.axvline(pr["delta_t_max"] * 1e6, color="0.6", lw=0.6, ls=":")
-    ax.set_xlabel("tangential displacement delta_t (um)")
-    ax.set_ylabel("tangential force F_T (N)")
-    ax.set_title(f"F_N = {pr['Fn']} N, mu = {pr['mu']}, {flat} flat: plateau error "
-                 f"{100 * sc['sliding_force_rel_error']:.2f} %, "
-                 f"stick RMS {100 * sc['stick_rms_rel']:.2f} %", fontsize=9)
-    ax.legend(loc="lower right", fontsize=8)
-    fig.tight_layout()
-    return save_figure(fig, path, dpi=130)
+        far = "far face of the block" if flat == "deformable" else "platen"
+        curves.append(Curve(ft, "c-", f"uFE, {far} vs equator (finite-body compliance included)",
+                            {"lw": 0.8}, x=np.asarray(s["tangential_displacement_raw"]) * 1e6))
+    return curve_chart(
+        path, d, curves, [Curve((ft - f_md) / (pr["mu"] * pr["Fn"]), "r-", "uFE - Eq. 4-3")],
+        vlines=[pr["delta_t_max"] * 1e6], xlabel="tangential displacement delta_t (um)",
+        ylabel="tangential force F_T (N)", legend={"loc": "lower right", "fontsize": 8},
+        title=f"F_N = {pr['Fn']} N, mu = {pr['mu']}, {flat} flat: plateau error "
+              f"{100 * sc['sliding_force_rel_error']:.2f} %", error_ylabel="(F_T - F_M&D) / (mu F_N) (%)",
+        error_title=f"stick RMS {100 * sc['stick_rms_rel']:.2f} %")
 
 
 def summary_line(record: dict) -> str:
@@ -378,34 +354,9 @@ def summary_line(record: dict) -> str:
             f"{100 * sc['energy_balance_residual']:.2f} %, wall {record['wall_s']:.1f} s")
 
 
-def add_parser(cases) -> argparse.ArgumentParser:
-    """The ``validate mindlin`` options."""
-    from fem_grains.validation.cli import common_arguments, length, material_arguments, mesh_arguments, pressure
-
-    d = MindlinParams()
-    p = cases.add_parser("mindlin", help="tangential loading at constant F_N vs Mindlin-Deresiewicz (Fig. 4-4)",
-                         description=__doc__)
-    material_arguments(p, d, rho=False)
-    p.add_argument("--mu", type=float, default=d.mu, help="friction coefficient")
-    p.add_argument("--Fn", type=float, default=d.Fn, help="normal force (N)")
-    mesh_arguments(p, d)
-    p.add_argument("--slide-ratio", type=float, default=d.slide_ratio, help="final delta_t / delta_t,max")
-    p.add_argument("--flat", choices=("deformable", "rigid"), default=d.flat,
-                   help="a block of the sphere's material (beta = 0, the thesis's identical bodies) or a rigid platen")
-    p.add_argument("--block-factor", type=float, default=d.block_factor,
-                   help="deformable flat: block size from the contact point, in contact radii")
-    p.add_argument("--penalty-scale", type=float, default=d.penalty_scale,
-                   help="platen penalty scale (sphere-block contact: half of it)")
-    p.add_argument("--tangential-scale", type=float, default=d.tangential_scale, help="stick spring k_t / k_n")
-    p.add_argument("--shear-periods", type=float, default=d.shear_periods, help="shear phase / (2R/c_d)")
-    common_arguments(p)
-    p.set_defaults(case_func=_from_args)
-    return p
-
-
-def _from_args(args, comm) -> dict:
-    params = MindlinParams(E=args.E, nu=args.nu, R=args.R, mu=args.mu, Fn=args.Fn, mr=args.mr,
-                           h_contact=args.h_contact, slide_ratio=args.slide_ratio,
-                           penalty_scale=args.penalty_scale, shear_periods=args.shear_periods,
-                           tangential_scale=args.tangential_scale, flat=args.flat, block_factor=args.block_factor)
-    return run_mindlin(params, comm, out_dir=args.out, progress=not args.quiet)
+CASE = Case(
+    "mindlin", MindlinParams, run_mindlin,
+    options=("E", "nu", "R", "mu", "Fn", "mr", "h_contact", "slide_ratio", "flat", "block_factor", "penalty_scale",
+             "tangential_scale", "shear_periods"),
+    plot=plot, summary=summary_line, help="tangential loading at constant F_N vs Mindlin-Deresiewicz (Fig. 4-4)",
+    description=__doc__)

@@ -39,21 +39,22 @@ creep ratios (``max_rel_error``); the steady traction of each ratio against mu F
 
 from __future__ import annotations
 
-import argparse
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from mpi4py import MPI
 
 from fem_grains.errors import InputError
-from fem_grains.validation.contact_common import HertzContactMixin
+from fem_grains.validation.contact_common import ContactSphereParams, _validate_core, _validate_friction
+from fem_grains.validation.framework import (Case, energy_residual, make_record, override, param, params_record,
+                                             validate_fields)
 
 
 @dataclass
-class RollingParams(HertzContactMixin):
+class RollingParams(ContactSphereParams):
     """Inputs (SI units; Table 4-1 material).
 
     Attributes
@@ -84,30 +85,23 @@ class RollingParams(HertzContactMixin):
         Phase durations in wave transit times 2R/c_d.
     """
 
-    E: float = 63e9
-    nu: float = 0.22
-    rho: float = 2500.0
-    R: float = 1.1e-3
-    mu: float = 0.22
-    Fn: float = 70.0
-    mr: float = 0.09
-    h_contact: float | None = None
-    r_core: float | None = None
-    creep_ratios: tuple[float, ...] = field(default=(0.1, 0.25, 0.5))
-    roll_contacts: float = 3.5
-    steady_contacts: float = 2.5
-    penalty_scale: float = 4.0
-    tangential_scale: float = 4.0
-    approach_periods: float = 12.0
-    hold_periods: float = 6.0
-    roll_periods: float = 40.0
+    Fn: float = override(ContactSphereParams, "Fn", 70.0)
+    r_core: float | None = param(None, "rigid core radius (m); default R/2", unit="length")
+    creep_ratios: tuple[float, ...] = param((0.1, 0.25, 0.5), "creep ratios / (3 mu F_N (4 - 3 nu) / (32 G a^2)), "
+                                            "one roll each", check="positive")
+    roll_contacts: float = param(3.5, "rolling distance / a", check="positive")
+    steady_contacts: float = param(2.5, check="positive")
+    penalty_scale: float = param(4.0, check="positive")
+    tangential_scale: float = param(4.0, check="positive")
+    approach_periods: float = param(12.0, check="positive")
+    hold_periods: float = param(6.0, check="positive")
+    roll_periods: float = param(40.0, "roll phase / (2R/c_d)", check="positive")
     n_records: int = 100
 
     def validate(self) -> None:
-        from fem_grains.validation.contact_common import check_common
-
-        check_common(self.E, self.nu, self.R, self.mr, self.mu, Fn=self.Fn,
-                     needs_friction="no traction", r_core=self.r_core)
+        validate_fields(self, "rolling")
+        _validate_friction(self.mu, "no traction")
+        _validate_core(self.r_core, self.R)
         xi = np.asarray(self.creep_ratios, dtype=float)
         if xi.ndim != 1 or xi.size == 0 or not np.all(np.isfinite(xi)) or np.any(xi <= 0):
             raise InputError(f"creep_ratios must be a non-empty list of numbers > 0, got {self.creep_ratios}")
@@ -206,7 +200,7 @@ def _one_roll(p: RollingParams, mbm, xi: float, a: float, dn: float, progress: b
         "dn": hist.array("top_disp")[sel],
         "friction": en.friction,
         "ke": ke_ratio(hist, t >= t_app),
-        "residual": abs(en.residual()) / en.scale(),
+        "residual": energy_residual(en),
         "report": solver.report(),
     }
 
@@ -258,19 +252,16 @@ def run_rolling(p: RollingParams, comm: MPI.Comm = MPI.COMM_WORLD, out_dir=None,
     e = np.concatenate(err_all)
     rms = float(np.sqrt(np.mean(e**2))) if e.size else float("nan")
     q_err = [(q - qj) / (p.mu * p.Fn) for q, qj in zip(steady_q, steady_qj)]
-    record = {
-        "case": "rolling",
-        "params": asdict(p) | {"creep_ratios": list(p.creep_ratios), "h_contact": p.contact_size, "r_core": p.core,
-                               "contact_radius": a, "delta_n": dn, "G": G, "creep_full_slip": eps0,
-                               "creep_full_slip_pair_eq_4_5": 2.0 * eps0, "theta_end": theta_end,
-                               "compared": "rolling moment about the sphere centre M_R(theta) at constant creep "
-                                           "ratio xi vs Johnson's steady M_J = (R - delta_n) Q_J(xi), Eq. 4-5 "
-                                           "inverted with 2G (one elastic body on a rigid flat), where R theta >= "
-                                           "steady_contacts * a"},
-        "max_rel_error": rms,
-        "wall_s": time.perf_counter() - t0,
-        "series": series,
-        "scalars": {
+    return make_record(
+        "rolling",
+        params_record(p, creep_ratios=list(p.creep_ratios), h_contact=p.contact_size, r_core=p.core,
+                      contact_radius=a, delta_n=dn, G=G, creep_full_slip=eps0, creep_full_slip_pair_eq_4_5=2.0 * eps0,
+                      theta_end=theta_end,
+                      compared="rolling moment about the sphere centre M_R(theta) at constant creep ratio xi vs "
+                               "Johnson's steady M_J = (R - delta_n) Q_J(xi), Eq. 4-5 inverted with 2G (one elastic "
+                               "body on a rigid flat), where R theta >= steady_contacts * a"),
+        rms, time.perf_counter() - t0, series=series,
+        scalars={
             "rms_moment_vs_johnson": rms,
             "rms_moment_vs_johnson_per_creep": per_rms,
             "creep_ratio": [float(x) * eps0 for x in p.creep_ratios],
@@ -285,9 +276,8 @@ def run_rolling(p: RollingParams, comm: MPI.Comm = MPI.COMM_WORLD, out_dir=None,
             "max_kinetic_to_internal": float(max(ke)),
             "energy_balance_residual": float(max(res)),
         },
-        "solver": reports[0],
-    }
-    return record
+        solver=reports[0],
+    )
 
 
 def plot(record: dict, path) -> Path:
@@ -298,6 +288,7 @@ def plot(record: dict, path) -> Path:
     import matplotlib.pyplot as plt
 
     from fem_grains import theory
+    from fem_grains.analysis.plots import save_figure
 
     s, sc, pr = record["series"], record["scalars"], record["params"]
     scale = pr["mu"] * pr["Fn"] * pr["R"]
@@ -328,11 +319,7 @@ def plot(record: dict, path) -> Path:
     bx.set_ylabel("Q / (mu F_N)")
     bx.legend(fontsize=8)
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=130)
 
 
 def summary_line(record: dict) -> str:
@@ -343,31 +330,9 @@ def summary_line(record: dict) -> str:
             f"{100 * sc['max_kinetic_to_internal']:.2f} %, wall {record['wall_s']:.1f} s")
 
 
-def add_parser(cases) -> argparse.ArgumentParser:
-    """The ``validate rolling`` options."""
-    from fem_grains.validation.cli import common_arguments, length, mesh_arguments, pressure
-
-    d = RollingParams()
-    p = cases.add_parser("rolling", help="rolling with creep at constant F_N vs Johnson (Fig. 4-6)",
-                         description=__doc__)
-    p.add_argument("--E", type=pressure, default=d.E, help="Young's modulus")
-    p.add_argument("--nu", type=float, default=d.nu, help="Poisson's ratio")
-    p.add_argument("--R", type=length, default=d.R, help="sphere radius")
-    p.add_argument("--mu", type=float, default=d.mu, help="friction coefficient")
-    p.add_argument("--Fn", type=float, default=d.Fn, help="normal force (N)")
-    mesh_arguments(p, d)
-    p.add_argument("--r-core", type=length, default=None, help="rigid core radius (m); default R/2")
-    p.add_argument("--creep-ratios", type=float, nargs="+", default=list(d.creep_ratios),
-                   help="creep ratios / (3 mu F_N (4 - 3 nu) / (32 G a^2)), one roll each")
-    p.add_argument("--roll-contacts", type=float, default=d.roll_contacts, help="rolling distance / a")
-    p.add_argument("--roll-periods", type=float, default=d.roll_periods, help="roll phase / (2R/c_d)")
-    common_arguments(p)
-    p.set_defaults(case_func=_from_args)
-    return p
-
-
-def _from_args(args, comm) -> dict:
-    params = RollingParams(E=args.E, nu=args.nu, R=args.R, mu=args.mu, Fn=args.Fn, mr=args.mr,
-                           h_contact=args.h_contact, r_core=args.r_core, creep_ratios=tuple(args.creep_ratios),
-                           roll_contacts=args.roll_contacts, roll_periods=args.roll_periods)
-    return run_rolling(params, comm, out_dir=args.out, progress=not args.quiet)
+CASE = Case(
+    "rolling", RollingParams, run_rolling,
+    options=("E", "nu", "R", "mu", "Fn", "mr", "h_contact", "r_core", "creep_ratios", "roll_contacts",
+             "roll_periods"),
+    plot=plot, summary=summary_line, help="rolling with creep at constant F_N vs Johnson (Fig. 4-6)",
+    description=__doc__)

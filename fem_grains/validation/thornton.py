@@ -40,11 +40,10 @@ initially touching spheres in the planes normal to sigma_1 (their total normal f
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import time
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -53,6 +52,8 @@ from mpi4py import MPI
 from fem_grains.analysis.plots import save_figure
 from fem_grains.errors import InputError
 from fem_grains.solver import Interaction
+from fem_grains.validation.contact_common import SphereParams
+from fem_grains.validation.framework import Case, Switch, make_record, override, param, params_record, validate_fields
 
 SWEEP_MU = (0.22, 0.3, 0.4, 0.5, 0.6)
 BOUNDARIES = ("symmetric", "rigid", "rigid_full")
@@ -105,52 +106,43 @@ class ThorntonParams:
         History records over the whole run.
     """
 
-    mu: float = 0.22
-    sigma3: float = 50e3
-    E: float = 63e9
-    nu: float = 0.22
-    rho: float = 2500.0
-    R: float = 1.1e-3
-    boundary: str = "symmetric"
-    cells: int | tuple[int, int, int] = 2
-    mr: float = 0.2
-    core_mr: float = 0.3
-    h_contact: float | None = 8e-6
-    contact_radius: float | None = 24e-6
-    grading: float = 1.0
-    yield_stress: float | None = None
-    penalty_scale: float = 1.0
-    iso_periods: float = 8.0
-    hold_periods: float = 3.0
-    accel_periods: float = 3.0
-    shear_periods: float = 60.0
-    axial_strain_max: float = 6e-4
-    stop_after: float | None = 1.3
-    servo_tau_periods: float = 0.5
+    mu: float = param(0.22, "interparticle friction", check="nonneg")
+    sigma3: float = param(50e3, "confining stress (Pa, or e.g. '50kPa')", unit="pressure", check="positive")
+    E: float = override(SphereParams, "E", 63e9)
+    nu: float = override(SphereParams, "nu", 0.22)
+    rho: float = override(SphereParams, "rho", 2500.0)
+    R: float = override(SphereParams, "R", 1.1e-3)
+    boundary: str = param("symmetric", "unit cell of the infinite array (moving mirror planes) or rigid frictionless "
+                          "walls", choices=BOUNDARIES)
+    cells: int | tuple[int, int, int] = param(2, "cells per side of the rigid-wall sample (>= 2)", kind=int)
+    mr: float = param(0.2, "surface meshing ratio MR = s/2R (Eq. 4-1)", check=(0.0, 1.0))
+    core_mr: float = param(0.3, "core meshing ratio of the hybrid mesh", check=(0.0, 1.0))
+    h_contact: float | None = param(8e-6, "element size at the contact points", unit="length", check="positive")
+    contact_radius: float | None = param(24e-6, "radius of the refined patches", unit="length", check="positive")
+    grading: float = param(1.0, "element size growth beyond the patches (m/m)", check="positive")
+    yield_stress: float | None = param(None, "J2 plasticity (e.g. '100MPa'); default elastic", unit="pressure",
+                                       check="positive")
+    penalty_scale: float = param(1.0, check="positive")
+    iso_periods: float = param(8.0, check="positive")
+    hold_periods: float = param(3.0, check="positive")
+    accel_periods: float = param(3.0, check="positive")
+    shear_periods: float = param(60.0, "shear stage duration / T_c", check="positive")
+    axial_strain_max: float = param(6e-4, "axial strain at the end", check="positive")
+    stop_after: float | None = param(1.3, "stop at this multiple of the failure strain (the plateau averaged for "
+                                     "sigma_1)", kind=float, check="positive")
+    servo_tau_periods: float = param(0.5, "time constant of the rigid walls' servo / T_c", check="positive")
     mass_scaling_dt: float | str | None = "auto"
-    gap_fraction: float = 0.01
+    gap_fraction: float = param(0.01, check="positive")
     n_records: int = 300
 
     def validate(self) -> None:
-        from fem_grains.validation.contact_common import check_common
-
-        check_common(self.E, self.nu, self.R, self.mr, self.mu)
+        validate_fields(self, "thornton")
         if not (self.mu < 1.0):
             raise InputError(f"Eq. 4-7 needs mu < 1, got {self.mu}")
-        if not (math.isfinite(self.sigma3) and self.sigma3 > 0):
-            raise InputError(f"servo target sigma3 must be > 0 (compressive), got {self.sigma3} Pa")
-        if self.boundary not in BOUNDARIES:
-            raise InputError(f"boundary must be one of {', '.join(BOUNDARIES)}, got {self.boundary!r}")
         if self.boundary != "symmetric" and any(int(c) != c or c < 2 for c in self.cell_counts):
             raise InputError(f"an FCC sample of {self.cells} cell(s) has no interior sphere (every sphere "
                              "touches a wall); use at least 2 cells per side (or boundary = 'symmetric', "
                              "the infinite array)")
-        for name in ("iso_periods", "hold_periods", "accel_periods", "shear_periods", "axial_strain_max",
-                     "servo_tau_periods", "gap_fraction", "rho", "penalty_scale"):
-            if not (getattr(self, name) > 0):
-                raise InputError(f"{name} must be > 0, got {getattr(self, name)}")
-        if self.yield_stress is not None and not (self.yield_stress > 0):
-            raise InputError(f"yield stress must be > 0, got {self.yield_stress}")
         if isinstance(self.mass_scaling_dt, str) and self.mass_scaling_dt != "auto":
             raise InputError(f"mass_scaling_dt must be a time (s), 'auto' or None, got {self.mass_scaling_dt!r}")
 
@@ -452,9 +444,9 @@ class ThorntonRun:
         mass_added = rep.get("added_mass_fraction", 0.0) + rep.get("contact_added_mass_fraction", 0.0)
         cols = {k: h.array(k).tolist() for k in ("t", "kinetic", "internal", "recoverable", "plastic", "friction",
                                                  "penalty", "damping", "external", "balance_residual")}
-        rec = {
-            "case": "thornton",
-            "params": {k: v for k, v in asdict(p).items()} | {
+        rec = make_record(
+            "thornton",
+            params_record(p) | {
                 "sample_size": (f"unit cell (infinite array), {len(self.meta['body_ids'])} pieces = 4 spheres"
                                 if p.boundary == "symmetric" else "x".join(map(str, p.cell_counts))
                                 + f" cells, {_n_spheres(self.meta)} spheres, rigid walls"
@@ -462,9 +454,8 @@ class ThorntonRun:
                 "n_spheres": 4 if p.boundary == "symmetric" else _n_spheres(self.meta),
                 "contact_period": self.T_c, "t_iso": self.t_iso, "t_shear_start": self.t_shear0,
                 "axial_strain_rate": self.rate, "material": "elastic" if p.yield_stress is None else "J2 plastic"},
-            "max_rel_error": None,
-            "wall_s": wall_s,
-            "series": {
+            None, wall_s,
+            series={
                 "t": t.tolist(),
                 "axial_strain": eps.tolist(),
                 "axial_strain_total": self.axial_strain(total=True).tolist(),
@@ -477,7 +468,7 @@ class ThorntonRun:
                 "n_open_pairs": h.array("pairs_open").tolist(),
                 "energies": cols,
             },
-            "scalars": failure_scalars(self.failure(), p) | {
+            scalars=failure_scalars(self.failure(), p) | {
                 "sigma3_after_isotropic": float(s23[iso_end]),
                 "sigma1_after_isotropic": float(s["z"][iso_end]),
                 "servo_sigma3_max_rel_dev": float(np.max(np.abs(s23[shear] / p.sigma3 - 1.0))) if np.any(shear) else None,
@@ -495,8 +486,8 @@ class ThorntonRun:
                 "mesh_s": self.t_mesh,
                 "build_s": self.t_build,
             },
-            "solver": rep,
-        }
+            solver=rep,
+        )
         rec["max_rel_error"] = abs(rec["scalars"]["rel_error"])
         return rec
 
@@ -569,21 +560,6 @@ def failure_scalars(fail: dict, p: ThorntonParams) -> dict:
     }
 
 
-def rescore(record: dict) -> dict:
-    """Recompute the failure scalars of a stored record from its series (same definitions)."""
-    p = ThorntonParams(**{f.name: record["params"][f.name] for f in fields(ThorntonParams)
-                          if f.name in record["params"]})
-    s = record["series"]
-    fail = detect_failure(s["t"], s["axial_strain"], s["sigma1"], s["sigma2"], s["sigma3"],
-                          s["horizontal_contact_force"], record["params"]["t_shear_start"], p.gap_fraction)
-    from fem_grains.analysis.energy import balance_residual
-
-    record["scalars"].update(failure_scalars(fail, p))
-    record["scalars"]["energy_balance_residual"] = balance_residual(s["energies"])["relative"]
-    record["max_rel_error"] = abs(record["scalars"]["rel_error"])
-    return record
-
-
 def _n_spheres(meta: dict) -> int:
     """Spheres of the whole sample a model stands for (each piece counted as its pieces of the
     whole: an eighth model's half, quarter and octant pieces are 2, 4 and 8 pieces of it)."""
@@ -622,21 +598,18 @@ def run_sweep(p: ThorntonParams, mus=SWEEP_MU, comm: MPI.Comm = MPI.COMM_WORLD, 
         q = ThorntonParams(**(asdict(p) | {"mu": float(mu)}))
         runs.append(run_thornton(q, comm, out_dir, progress))
     rel = [r["scalars"]["rel_error"] for r in runs]
-    return {
-        "case": "thornton",
-        "params": asdict(p) | {"sweep_mu": list(mus), "sample_size": runs[0]["params"]["sample_size"]},
-        "max_rel_error": float(np.max(np.abs(rel))),
-        "wall_s": time.perf_counter() - t0,
-        "series": {"mu": list(mus),
+    return make_record(
+        "thornton", params_record(p, sweep_mu=list(mus), sample_size=runs[0]["params"]["sample_size"]),
+        float(np.max(np.abs(rel))), time.perf_counter() - t0,
+        series={"mu": list(mus),
                    "sigma1_failure": [r["scalars"]["sigma1_failure"] for r in runs],
                    "sigma1_theory": [r["scalars"]["sigma1_theory"] for r in runs],
                    "stress_ratio_failure": [r["scalars"]["stress_ratio_failure"] for r in runs],
                    "stress_ratio_theory": [r["scalars"]["stress_ratio_theory"] for r in runs],
-                   "rel_error": rel},
-        "scalars": {"max_abs_rel_error": float(np.max(np.abs(rel))),
-                    "energy_balance_residual": float(max(r["scalars"]["energy_balance_residual"] for r in runs))},
-        "runs": runs,
-    }
+                "rel_error": rel},
+        scalars={"max_abs_rel_error": float(np.max(np.abs(rel))),
+                 "energy_balance_residual": float(max(r["scalars"]["energy_balance_residual"] for r in runs))},
+        runs=runs)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -744,33 +717,6 @@ def plot_energy_comparison(records: dict, prefix) -> list[Path]:
     return out
 
 
-def plot_size_trend(records: list[dict], reference: dict | None, path) -> Path:
-    """Stress ratio error at failure against the sample size for rigid-wall samples, with the
-    unit cell of the infinite array (``reference``, same mesh) as the limit 1/n -> 0."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6, 4.2))
-    n = [max(r["params"]["cells"]) if isinstance(r["params"]["cells"], list) else r["params"]["cells"] for r in records]
-    err = [100 * r["scalars"]["rel_error"] for r in records]
-    ax.plot([1.0 / k for k in n], err, "o-", label="rigid frictionless walls (n x n x n cells)")
-    for k, e, r in zip(n, err, records):
-        ax.annotate(f"n = {k}, {r['params']['n_spheres']} spheres" + ("" if r["scalars"]["gap_detected"] else ", no gap"),
-                    (1.0 / k, e), textcoords="offset points", xytext=(5, 5), fontsize=7)
-    if reference is not None:
-        ax.plot([0.0], [100 * reference["scalars"]["rel_error"]], "r*", ms=12, label="unit cell, mirror planes (infinite array)")
-    ax.axhline(0.0, color="k", lw=0.6)
-    ax.axhspan(-4, 4, color="0.9", label="+-4 % target")
-    ax.set_xlabel("1 / n (cells per side)")
-    ax.set_ylabel("sigma_1/sigma_3 at failure vs Eq. 4-7 (%)")
-    ax.set_title(f"boundary effect, mu = {records[0]['params']['mu']}", fontsize=9)
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    return save_figure(fig, path, dpi=130)
-
-
 def summary_line(record: dict) -> str:
     if "runs" in record:
         parts = ", ".join(f"mu {m}: {100 * e:+.2f} %" for m, e in zip(record["series"]["mu"], record["series"]["rel_error"]))
@@ -783,50 +729,26 @@ def summary_line(record: dict) -> str:
             f"wall {record['wall_s']:.0f} s")
 
 
-def add_parser(cases) -> argparse.ArgumentParser:
-    """The ``validate thornton`` options."""
-    from fem_grains.validation.cli import common_arguments, length, material_arguments, pressure
-
-    d = ThorntonParams()
-    p = cases.add_parser("thornton", help="FCC array under triaxial compression vs Thornton, Eq. 4-7 (Fig. 4-7)",
-                         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--mu", type=float, default=d.mu, help="interparticle friction")
-    p.add_argument("--sweep", action="store_true", help=f"run every mu of Fig. 4-7b {SWEEP_MU}")
-    p.add_argument("--sigma3", type=pressure, default=d.sigma3, help="confining stress (Pa, or e.g. '50kPa')")
-    material_arguments(p, d)
-    p.add_argument("--boundary", choices=BOUNDARIES, default=d.boundary,
-                   help="unit cell of the infinite array (moving mirror planes) or rigid frictionless walls")
-    p.add_argument("--cells", type=int, default=d.cells, help="cells per side of the rigid-wall sample (>= 2)")
-    p.add_argument("--mr", type=float, default=d.mr, help="surface meshing ratio MR = s/2R (Eq. 4-1)")
-    p.add_argument("--core-mr", type=float, default=d.core_mr, help="core meshing ratio of the hybrid mesh")
-    p.add_argument("--h-contact", type=length, default=d.h_contact, help="element size at the contact points")
-    p.add_argument("--stop-after", type=float, default=d.stop_after,
-                   help="stop at this multiple of the failure strain (the plateau averaged for sigma_1)")
-    p.add_argument("--servo-tau-periods", type=float, default=d.servo_tau_periods,
-                   help="time constant of the rigid walls' servo / T_c")
-    p.add_argument("--contact-radius", type=length, default=d.contact_radius, help="radius of the refined patches")
-    p.add_argument("--grading", type=float, default=d.grading, help="element size growth beyond the patches (m/m)")
-    p.add_argument("--no-refine", action="store_true", help="no refinement at the contact points (coarse checks)")
-    p.add_argument("--no-mass-scaling", action="store_true", help="no selective mass scaling")
-    p.add_argument("--yield-stress", type=pressure, default=None, help="J2 plasticity (e.g. '100MPa'); default elastic")
-    p.add_argument("--shear-periods", type=float, default=d.shear_periods, help="shear stage duration / T_c")
-    p.add_argument("--axial-strain-max", type=float, default=d.axial_strain_max, help="axial strain at the end")
-    common_arguments(p)
-    p.set_defaults(case_func=_from_args)
-    return p
+def run_case(p: ThorntonParams, comm: MPI.Comm = MPI.COMM_WORLD, out_dir=None, progress: bool = True,
+             sweep: bool = False, refine: bool = True, mass_scaling: bool = True) -> dict:
+    """The command line's run: one test (or, with ``sweep``, :func:`run_sweep`), without the
+    contact refinement (``refine=False``: ``h_contact = None``) or the mass scaling."""
+    p = replace(p, h_contact=p.h_contact if refine else None, mass_scaling_dt=p.mass_scaling_dt if mass_scaling else None)
+    if sweep:
+        return run_sweep(p, SWEEP_MU, comm, out_dir=out_dir, progress=progress)
+    return run_thornton(p, comm, out_dir=out_dir, progress=progress)
 
 
-def _from_args(args, comm) -> dict:
-    p = ThorntonParams(mu=args.mu, sigma3=args.sigma3, E=args.E, nu=args.nu, rho=args.rho, R=args.R,
-                       boundary=args.boundary, cells=args.cells, mr=args.mr, core_mr=args.core_mr,
-                       h_contact=None if args.no_refine else args.h_contact, contact_radius=args.contact_radius,
-                       grading=args.grading, yield_stress=args.yield_stress, servo_tau_periods=args.servo_tau_periods,
-                       stop_after=args.stop_after,
-                       shear_periods=args.shear_periods, axial_strain_max=args.axial_strain_max,
-                       mass_scaling_dt=None if args.no_mass_scaling else "auto")
-    if args.sweep:
-        return run_sweep(p, SWEEP_MU, comm, out_dir=args.out, progress=not args.quiet)
-    return run_thornton(p, comm, out_dir=args.out, progress=not args.quiet)
+CASE = Case(
+    "thornton", ThorntonParams, run_case,
+    options=("mu", Switch("--sweep", f"run every mu of Fig. 4-7b {SWEEP_MU}", "sweep"), "sigma3", "E", "nu", "rho",
+             "R", "boundary", "cells", "mr", "core_mr", "h_contact", "stop_after", "servo_tau_periods",
+             "contact_radius", "grading",
+             Switch("--no-refine", "no refinement at the contact points (coarse checks)", "refine", invert=True),
+             Switch("--no-mass-scaling", "no selective mass scaling", "mass_scaling", invert=True),
+             "yield_stress", "shear_periods", "axial_strain_max"),
+    plot=plot, summary=summary_line, help="FCC array under triaxial compression vs Thornton, Eq. 4-7 (Fig. 4-7)",
+    description=__doc__, raw_description=True)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -26,21 +26,20 @@ full-slip check: within 3 %); the RMS of (M - M_Lubkin) / (mu F_N a) where M_T/(
 
 from __future__ import annotations
 
-import argparse
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from mpi4py import MPI
 
-from fem_grains.analysis.plots import save_figure
-from fem_grains.errors import InputError
-from fem_grains.validation.contact_common import HertzContactMixin
+from fem_grains.validation.contact_common import ContactSphereParams, _validate_core, _validate_friction
+from fem_grains.validation.framework import (Case, Curve, curve_chart, energy_residual, make_record, override,
+                                             param, params_record, validate_fields)
 
 
 @dataclass
-class TorsionParams(HertzContactMixin):
+class TorsionParams(ContactSphereParams):
     """Inputs (SI units; Table 4-1 material).
 
     Attributes
@@ -64,30 +63,21 @@ class TorsionParams(HertzContactMixin):
         Phase durations in wave transit times 2R/c_d.
     """
 
-    E: float = 63e9
-    nu: float = 0.22
-    rho: float = 2500.0
-    R: float = 1.1e-3
-    mu: float = 0.22
-    Fn: float = 40.0
-    mr: float = 0.09
-    h_contact: float | None = None
-    r_core: float | None = None
-    twist_ratio: float = 4.0
-    penalty_scale: float = 4.0
-    tangential_scale: float = 4.0
-    approach_periods: float = 12.0
-    hold_periods: float = 6.0
-    twist_periods: float = 24.0
+    case_name = "torsion"  # named in error messages (a class attribute, not a field)
+    Fn: float = override(ContactSphereParams, "Fn", 40.0)
+    r_core: float | None = param(None, "rigid core radius (m); default R/4", unit="length")
+    twist_ratio: float = param(4.0, "final twist / (3 mu F_N / (8 G a^2))", check="positive")
+    penalty_scale: float = param(4.0, check="positive")
+    tangential_scale: float = param(4.0, check="positive")
+    approach_periods: float = param(12.0, check="positive")
+    hold_periods: float = param(6.0, check="positive")
+    twist_periods: float = param(24.0, "twist phase / (2R/c_d)", check="positive")
     n_records: int = 120
 
     def validate(self) -> None:
-        from fem_grains.validation.contact_common import check_common
-
-        check_common(self.E, self.nu, self.R, self.mr, self.mu, Fn=self.Fn,
-                     needs_friction="no twisting moment", r_core=self.r_core)
-        if not self.twist_ratio > 0:
-            raise InputError(f"twist_ratio must be > 0, got {self.twist_ratio}")
+        validate_fields(self, self.case_name)
+        _validate_friction(self.mu, "no twisting moment")
+        _validate_core(self.r_core, self.R)
 
     @property
     def core(self) -> float:
@@ -133,7 +123,7 @@ def run_torsion(p: TorsionParams, comm: MPI.Comm = MPI.COMM_WORLD, out_dir=None,
     from fem_grains.solver.boundaries import Symmetry
     from fem_grains.solver.materials import LinearElastic
     from fem_grains.solver import build_model
-    from fem_grains.validation.contact_common import build_mesh, ke_ratio, rms_rel
+    from fem_grains.validation.contact_common import build_mesh, ke_ratio
 
     p.validate()
     t0 = time.perf_counter()
@@ -155,70 +145,81 @@ def run_torsion(p: TorsionParams, comm: MPI.Comm = MPI.COMM_WORLD, out_dir=None,
     beta = hist.array("top_spin")[sel]
     moment = hist.array("top_moment_z")[sel]  # moment of the sphere on the platen about its axis
     fn = hist.array("top_force")[sel]
-    scale = p.mu * p.Fn * a
     m_slip = float(theory.full_slip_moment(p.Fn, a, p.mu))
-    m_lub = theory.lubkin_moment_from_twist(beta, p.Fn, a, p.mu, G)["moment"]  # Eqs. B-1/B-2
-    m_der = theory.deresiewicz_moment(beta, p.Fn, a, p.mu, G)  # Eq. 4-4 inverted
+    cmp = twist_comparison(beta, moment, fn, p.Fn, a, p.mu, G)
     m_end = float(moment[-1])
     slip_err = abs(m_end / m_slip - 1.0)
-    win = m_lub / scale <= 0.6
-    rms_l = rms_rel(moment[win], m_lub[win], scale)
-    win_d = beta <= beta_d
-    rms_d = rms_rel(moment[win_d], m_der[win_d], scale)
     en = solver.energies
-    record = {
-        "case": "torsion",
-        "params": asdict(p) | {"h_contact": p.contact_size, "r_core": p.core, "contact_radius": a, "delta_n": dn,
-                               "beta_deresiewicz_slip": beta_d, "G": G},
-        "max_rel_error": float(max(slip_err, rms_l)),
-        "wall_s": time.perf_counter() - t0,
-        "series": {
-            "twist_angle": beta.tolist(),
-            "twisting_moment": moment.tolist(),
-            "moment_lubkin": m_lub.tolist(),
-            "moment_deresiewicz": m_der.tolist(),
-            "normal_force": fn.tolist(),
-        },
-        "scalars": {
+    return make_record(
+        "torsion", params_record(p, h_contact=p.contact_size, r_core=p.core, contact_radius=a, delta_n=dn,
+                                 beta_deresiewicz_slip=beta_d, G=G),
+        float(max(slip_err, cmp["rms_vs_lubkin"])), time.perf_counter() - t0,
+        series=cmp["series"],
+        scalars={
             "full_slip_moment": m_end,
             "full_slip_moment_theory": m_slip,
             "full_slip_rel_error": slip_err,
-            "lubkin_moment_at_end": float(m_lub[-1]),
-            "rms_vs_lubkin": rms_l,
-            "rms_vs_deresiewicz": rms_d,
+            "lubkin_moment_at_end": float(cmp["series"]["moment_lubkin"][-1]),
+            "rms_vs_lubkin": cmp["rms_vs_lubkin"],
+            "rms_vs_deresiewicz": cmp["rms_vs_deresiewicz"],
             "contact_radius": a,
             "normal_force_rel_dev_max": float(np.max(np.abs(fn / p.Fn - 1.0))),
             "frictional_dissipation": en.friction,
             "max_kinetic_to_internal": ke_ratio(hist, t >= t_app),
-            "energy_balance_residual": abs(en.residual()) / en.scale(),
+            "energy_balance_residual": energy_residual(en),
         },
-        "solver": solver.report(),
+        solver=solver.report(),
+    )
+
+
+def twist_comparison(beta, moment, normal_force, Fn: float, a: float, mu: float, G: float) -> dict:
+    """The moment-twist curve against Lubkin and Deresiewicz (ch. 4.2.4, App. B).
+
+    ``Fn`` and ``a`` are the normal force and contact radius of the theories (N, m). Returns the
+    record's ``series`` (``twist_angle``, ``twisting_moment``, ``moment_lubkin``,
+    ``moment_deresiewicz``, ``normal_force``) and the RMS of (M - M_theory) / (mu F_N a): against
+    Lubkin where M_Lubkin / (mu F_N a) <= 0.6, against Deresiewicz up to its full-slip twist
+    3 mu F_N / (8 G a^2) (Eq. 4-4).
+    """
+    from fem_grains import theory
+    from fem_grains.validation.contact_common import rms_rel
+
+    scale = mu * Fn * a
+    m_lub = theory.lubkin_moment_from_twist(beta, Fn, a, mu, G)["moment"]  # Eqs. B-1/B-2
+    m_der = theory.deresiewicz_moment(beta, Fn, a, mu, G)  # Eq. 4-4 (= Eq. B-3) inverted
+    win = m_lub / scale <= 0.6
+    win_d = beta <= 3.0 * mu * Fn / (8.0 * G * a * a)
+    return {
+        "series": {"twist_angle": beta.tolist(), "twisting_moment": moment.tolist(), "moment_lubkin": m_lub.tolist(),
+                   "moment_deresiewicz": m_der.tolist(), "normal_force": np.asarray(normal_force).tolist()},
+        "rms_vs_lubkin": rms_rel(moment[win], m_lub[win], scale),
+        "rms_vs_deresiewicz": rms_rel(moment[win_d], m_der[win_d], scale),
     }
-    return record
+
+
+def twist_chart(record: dict, path, Fn: float, a: float, scale: float, ylabel: str, title: str) -> Path:
+    """Moment-twist chart (Fig. 4-5, Fig. B-5): the moments divided by ``scale``, and their
+    difference from Lubkin's exact solution in units of mu F_N a (``Fn`` in N, ``a`` in m)."""
+    s, sc, mu = record["series"], record["scalars"], record["params"]["mu"]
+    b = np.asarray(s["twist_angle"])
+    m, m_lub = np.asarray(s["twisting_moment"]), np.asarray(s["moment_lubkin"])
+    return curve_chart(
+        path, b,
+        [Curve(m_lub / scale, "k-", "Lubkin (exact, Eqs. B-1/B-2)"),
+         Curve(np.asarray(s["moment_deresiewicz"]) / scale, "b--", "Deresiewicz, Eq. 4-4 = Eq. B-3"),
+         Curve(m / scale, "r.", f"uFE, MR = {record['params']['mr']}", {"ms": 3})],
+        [Curve((m - m_lub) / (mu * Fn * a), "r-", "uFE - Lubkin")],
+        hlines=[(3 * np.pi / 16 * mu * Fn * a / scale, "full slip (3 pi / 16) mu F_N a")],
+        xlabel="twist angle beta (rad)", ylabel=ylabel, title=title, error_ylabel="(M_T - M_Lubkin) / (mu F_N a) (%)",
+        error_title=f"RMS vs Lubkin {100 * sc['rms_vs_lubkin']:.2f} %, vs Deresiewicz "
+                    f"{100 * sc['rms_vs_deresiewicz']:.2f} %")
 
 
 def plot(record: dict, path) -> Path:
     """Moment-twist chart like Fig. 4-5 (normalised by mu F_N a)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    s, sc, pr = record["series"], record["scalars"], record["params"]
-    scale = pr["mu"] * pr["Fn"] * pr["contact_radius"]
-    b = np.asarray(s["twist_angle"])
-    fig, ax = plt.subplots(figsize=(6.5, 4.5))
-    ax.plot(b, np.asarray(s["moment_lubkin"]) / scale, "k-", label="Lubkin (exact, Eqs. B-1/B-2)")
-    ax.plot(b, np.asarray(s["moment_deresiewicz"]) / scale, "b--", label="Deresiewicz, Eq. 4-4")
-    ax.axhline(3 * np.pi / 16, color="0.5", lw=0.6, ls=":", label="full slip 3 pi / 16")
-    ax.plot(b, np.asarray(s["twisting_moment"]) / scale, "r.", ms=3, label=f"uFE, MR = {pr['mr']}")
-    ax.set_xlabel("twist angle beta (rad)")
-    ax.set_ylabel("M_T / (mu F_N a)")
-    ax.set_title(f"F_N = {pr['Fn']} N: full-slip error {100 * sc['full_slip_rel_error']:.2f} %, "
-                 f"RMS vs Lubkin {100 * sc['rms_vs_lubkin']:.2f} %", fontsize=9)
-    ax.legend()
-    fig.tight_layout()
-    return save_figure(fig, path, dpi=130)
+    sc, pr = record["scalars"], record["params"]
+    return twist_chart(record, path, pr["Fn"], pr["contact_radius"], pr["mu"] * pr["Fn"] * pr["contact_radius"],
+                       "M_T / (mu F_N a)", f"F_N = {pr['Fn']} N: full-slip error {100 * sc['full_slip_rel_error']:.2f} %")
 
 
 def summary_line(record: dict) -> str:
@@ -229,28 +230,8 @@ def summary_line(record: dict) -> str:
             f"wall {record['wall_s']:.1f} s")
 
 
-def add_parser(cases) -> argparse.ArgumentParser:
-    """The ``validate torsion`` options."""
-    from fem_grains.validation.cli import common_arguments, length, material_arguments, mesh_arguments, pressure
-
-    d = TorsionParams()
-    p = cases.add_parser("torsion", help="twisting at constant F_N vs Deresiewicz and Lubkin (Fig. 4-5)",
-                         description=__doc__)
-    material_arguments(p, d, rho=False)
-    p.add_argument("--mu", type=float, default=d.mu, help="friction coefficient")
-    p.add_argument("--Fn", type=float, default=d.Fn, help="normal force (N)")
-    mesh_arguments(p, d)
-    p.add_argument("--r-core", type=length, default=None, help="rigid core radius (m); default R/4")
-    p.add_argument("--twist-ratio", type=float, default=d.twist_ratio,
-                   help="final twist / (3 mu F_N / (8 G a^2))")
-    p.add_argument("--twist-periods", type=float, default=d.twist_periods, help="twist phase / (2R/c_d)")
-    common_arguments(p)
-    p.set_defaults(case_func=_from_args)
-    return p
-
-
-def _from_args(args, comm) -> dict:
-    params = TorsionParams(E=args.E, nu=args.nu, R=args.R, mu=args.mu, Fn=args.Fn, mr=args.mr,
-                           h_contact=args.h_contact, r_core=args.r_core, twist_ratio=args.twist_ratio,
-                           twist_periods=args.twist_periods)
-    return run_torsion(params, comm, out_dir=args.out, progress=not args.quiet)
+CASE = Case(
+    "torsion", TorsionParams, run_torsion,
+    options=("E", "nu", "R", "mu", "Fn", "mr", "h_contact", "r_core", "twist_ratio", "twist_periods"),
+    plot=plot, summary=summary_line, help="twisting at constant F_N vs Deresiewicz and Lubkin (Fig. 4-5)",
+    description=__doc__)

@@ -13,34 +13,34 @@ its Hertz contact radius. The model is that of ``torsion`` (half sphere, equator
 
 from __future__ import annotations
 
-import argparse
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from mpi4py import MPI
 
-from fem_grains.analysis.plots import save_figure
 from fem_grains.errors import InputError
-from fem_grains.validation.torsion import TorsionParams, half_sphere_arrays, twist_setup
+from fem_grains.validation.framework import Case, energy_residual, make_record, override, param, params_record
+from fem_grains.validation.torsion import (TorsionParams, half_sphere_arrays, twist_chart, twist_comparison,
+                                           twist_setup)
 
 
 @dataclass
 class TorsionAppBParams(TorsionParams):
     """App. B inputs (SI units): ``delta_n`` the normal displacement, ``beta_end`` the twist."""
 
-    nu: float = 0.3
-    delta_n: float = 10e-6
-    beta_end: float = 0.04
-    Fn: float = 95.0  # only used for the mesh size (Hertz contact radius); the force is measured
+    case_name = "torsion_appB"  # named in error messages (a class attribute, not a field)
+    nu: float = override(TorsionParams, "nu", 0.3)
+    delta_n: float = param(10e-6, "normal displacement (m)", unit="length", check="positive")
+    beta_end: float = param(0.04, "final twist (rad)", check="positive")
+    # only used for the mesh size (Hertz contact radius); the force is measured
+    Fn: float = override(TorsionParams, "Fn", 95.0)
 
     def validate(self) -> None:
         super().validate()
-        if not (0 < self.delta_n < 0.1 * self.R):
+        if not (self.delta_n < 0.1 * self.R):
             raise InputError(f"delta_n must be in (0, 0.1 R), got {self.delta_n}")
-        if not self.beta_end > 0:
-            raise InputError(f"beta_end must be > 0, got {self.beta_end}")
 
     def hertz(self) -> tuple[float, float]:
         a = float(np.sqrt(self.R * self.delta_n))
@@ -96,7 +96,7 @@ def run_torsion_appb(p: TorsionAppBParams, comm: MPI.Comm = MPI.COMM_WORLD, out_
     """Run App. B's elastic case and return the validation record."""
     from fem_grains import theory
     from fem_grains.solver.materials import LinearElastic
-    from fem_grains.validation.contact_common import ke_ratio, rms_rel
+    from fem_grains.validation.contact_common import ke_ratio
 
     p.validate()
     t0 = time.perf_counter()
@@ -112,66 +112,33 @@ def run_torsion_appb(p: TorsionAppBParams, comm: MPI.Comm = MPI.COMM_WORLD, out_
     fn_all = hist.array("top_force")[sel]
     Fn = float(np.mean(fn_all))
     a = float(theory.hertz_contact_radius(Fn, p.R, p.E, p.nu))
-    scale = p.mu * Fn * a
-    m_lub = theory.lubkin_moment_from_twist(beta, Fn, a, p.mu, G)["moment"]  # Eqs. B-1/B-2
-    m_der = theory.deresiewicz_moment(beta, Fn, a, p.mu, G)  # Eq. B-3 inverted
-    win = m_lub / scale <= 0.6
-    rms_l = rms_rel(moment[win], m_lub[win], scale)
-    beta_d = 3.0 * p.mu * Fn / (8.0 * G * a * a)
-    win_d = beta <= beta_d
-    rms_d = rms_rel(moment[win_d], m_der[win_d], scale)
+    cmp = twist_comparison(beta, moment, fn_all, Fn, a, p.mu, G)
     en = solver.energies
-    record = {
-        "case": "torsion_appB",
-        "params": asdict(p) | {"h_contact": p.contact_size, "r_core": p.core, "G": G, "Fn_measured": Fn,
-                               "contact_radius": a},
-        "max_rel_error": rms_l,
-        "wall_s": time.perf_counter() - t0,
-        "series": {
-            "twist_angle": beta.tolist(),
-            "twisting_moment": moment.tolist(),
-            "moment_lubkin": m_lub.tolist(),
-            "moment_deresiewicz": m_der.tolist(),
-            "normal_force": fn_all.tolist(),
-        },
-        "scalars": {
+    return make_record(
+        "torsion_appB", params_record(p, h_contact=p.contact_size, r_core=p.core, G=G, Fn_measured=Fn, contact_radius=a),
+        cmp["rms_vs_lubkin"], time.perf_counter() - t0,
+        series=cmp["series"],
+        scalars={
             "normal_force": Fn,
             "normal_force_hertz": float(theory.hertz_force(dn, p.R, p.E, p.nu)),
             "moment_at_end": float(moment[-1]),
             "full_slip_moment": float(theory.full_slip_moment(Fn, a, p.mu)),
-            "rms_vs_lubkin": rms_l,
-            "rms_vs_deresiewicz": rms_d,
+            "rms_vs_lubkin": cmp["rms_vs_lubkin"],
+            "rms_vs_deresiewicz": cmp["rms_vs_deresiewicz"],
             "contact_radius": a,
             "frictional_dissipation": en.friction,
             "max_kinetic_to_internal": ke_ratio(hist, t >= t_app),
-            "energy_balance_residual": abs(en.residual()) / en.scale(),
+            "energy_balance_residual": energy_residual(en),
         },
-        "solver": solver.report(),
-    }
-    return record
+        solver=solver.report(),
+    )
 
 
 def plot(record: dict, path) -> Path:
     """Moment-twist chart like Fig. B-5."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    s, sc = record["series"], record["scalars"]
-    b = np.asarray(s["twist_angle"])
-    fig, ax = plt.subplots(figsize=(6.5, 4.5))
-    ax.plot(b, np.asarray(s["moment_lubkin"]) * 1e3, "k-", label="Lubkin (Eqs. B-1/B-2)")
-    ax.plot(b, np.asarray(s["moment_deresiewicz"]) * 1e3, "b--", label="Deresiewicz, Eq. B-3")
-    ax.plot(b, np.asarray(s["twisting_moment"]) * 1e3, "r.", ms=3, label=f"uFE, MR = {record['params']['mr']}")
-    ax.axhline(sc["full_slip_moment"] * 1e3, color="0.5", lw=0.6, ls=":", label="full slip (3 pi/16) mu F_N a")
-    ax.set_xlabel("twist angle beta (rad)")
-    ax.set_ylabel("twisting moment M_T (N mm)")
-    ax.set_title(f"App. B elastic case: F_N = {sc['normal_force']:.1f} N, RMS vs Lubkin "
-                 f"{100 * sc['rms_vs_lubkin']:.2f} %", fontsize=9)
-    ax.legend()
-    fig.tight_layout()
-    return save_figure(fig, path, dpi=130)
+    sc = record["scalars"]
+    return twist_chart(record, path, sc["normal_force"], sc["contact_radius"], 1e-3, "twisting moment M_T (N mm)",
+                       f"App. B elastic case: F_N = {sc['normal_force']:.1f} N")
 
 
 def summary_line(record: dict) -> str:
@@ -181,23 +148,8 @@ def summary_line(record: dict) -> str:
             f"{100 * sc['rms_vs_deresiewicz']:.2f} %, wall {record['wall_s']:.1f} s")
 
 
-def add_parser(cases) -> argparse.ArgumentParser:
-    """The ``validate torsion_appB`` options."""
-    from fem_grains.validation.cli import common_arguments, length, mesh_arguments
-
-    d = TorsionAppBParams()
-    p = cases.add_parser("torsion_appB", help="App. B elastic torsion: 10 um approach then 0.04 rad twist (Fig. B-5)",
-                         description=__doc__)
-    mesh_arguments(p, d)
-    p.add_argument("--delta-n", type=length, default=d.delta_n, help="normal displacement (m)")
-    p.add_argument("--beta-end", type=float, default=d.beta_end, help="final twist (rad)")
-    p.add_argument("--r-core", type=length, default=None, help="rigid core radius (m); default R/4")
-    common_arguments(p)
-    p.set_defaults(case_func=_from_args)
-    return p
-
-
-def _from_args(args, comm) -> dict:
-    params = TorsionAppBParams(mr=args.mr, h_contact=args.h_contact, delta_n=args.delta_n, beta_end=args.beta_end,
-                               r_core=args.r_core)
-    return run_torsion_appb(params, comm, out_dir=args.out, progress=not args.quiet)
+CASE = Case(
+    "torsion_appB", TorsionAppBParams, run_torsion_appb,
+    options=("mr", "h_contact", "delta_n", "beta_end", "r_core"),
+    plot=plot, summary=summary_line, help="App. B elastic torsion: 10 um approach then 0.04 rad twist (Fig. B-5)",
+    description=__doc__)

@@ -25,9 +25,8 @@ half the element size at the contact). ``max_rel_error`` is the RMS of the plast
 
 from __future__ import annotations
 
-import argparse
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +34,7 @@ from mpi4py import MPI
 
 from fem_grains.analysis.plots import save_figure
 from fem_grains.errors import InputError
+from fem_grains.validation.framework import Case, energy_residual, make_record, override, param, params_record
 from fem_grains.validation.torsion_appB import TorsionAppBParams, simulate_appb
 
 @dataclass
@@ -60,26 +60,23 @@ class TorsionAppBPlasticParams(TorsionAppBParams):
     time constant 2 transit times) brings the force to ``Fn`` during the hold.
     """
 
-    Fn: float = 95.0
-    yield_stress: float = 100e6
-    hardening_modulus: float = 20e9
-    hardening_reading: str = "tangent"
+    case_name = "torsion_appB_plastic"  # named in error messages (a class attribute, not a field)
+    Fn: float = override(TorsionAppBParams, "Fn", 95.0, "servo normal force (N)")
+    yield_stress: float = param(100e6, "initial yield stress", unit="pressure", check="positive")
+    hardening_modulus: float = param(20e9, "Table B-2 E_t", unit="pressure", check="nonneg")
+    hardening_reading: str = param("tangent", "E_t as the elastic-plastic tangent (default) or as the plastic modulus",
+                                   choices=("tangent", "plastic"))
     plastic_radius_factor: float = 1.5
-    hold_periods: float = 24.0
-    h_contact_plastic: float | None = None
+    hold_periods: float = override(TorsionAppBParams, "hold_periods", 24.0)
+    h_contact_plastic: float | None = param(None, "element size at the plastic contact (m)", unit="length",
+                                            check="positive")
 
     def validate(self) -> None:
         super().validate()
-        if not (np.isfinite(self.yield_stress) and self.yield_stress > 0):
-            raise InputError(f"yield_stress must be > 0, got {self.yield_stress}")
-        if not (np.isfinite(self.hardening_modulus) and 0 <= self.hardening_modulus < self.E):
+        if not (self.hardening_modulus < self.E):
             raise InputError(f"hardening_modulus must be in [0, E), got {self.hardening_modulus}")
-        if self.hardening_reading not in ("tangent", "plastic"):
-            raise InputError(f"hardening_reading must be 'tangent' or 'plastic', got {self.hardening_reading!r}")
         if not (1.0 <= self.plastic_radius_factor < 10.0):
             raise InputError(f"plastic_radius_factor must be in [1, 10), got {self.plastic_radius_factor}")
-        if self.h_contact_plastic is not None and not self.h_contact_plastic > 0:
-            raise InputError(f"h_contact_plastic must be > 0, got {self.h_contact_plastic}")
 
     def elastic_hertz(self) -> tuple[float, float]:
         """Hertz contact radius and approach at ``Fn`` (m)."""
@@ -139,7 +136,7 @@ def _one_run(p: TorsionAppBPlasticParams, material, a_mesh, h, approach, comm, o
         "approach": float(hist.array("top_disp")[sel][0]),
         "contact_radius": measured_contact_radius(solver, solver.interactions[0]),
         "plastic": en.plastic, "friction": en.friction,
-        "residual": abs(en.residual()) / en.scale(),
+        "residual": energy_residual(en),
         "ke": ke_ratio(hist, t >= t_app), "history": {k: list(v) for k, v in hist.columns.items()},
         "solver": solver.report(),
     }
@@ -183,16 +180,13 @@ def run_torsion_appb_plastic(p: TorsionAppBPlasticParams, comm: MPI.Comm = MPI.C
         norm[key] = {"Fn": Fn, "a": a, "m": m, "x": x, "m_der": m_der,
                      "rms": rms_rel(m[win], m_der[win], 1.0) if np.any(win) else float("nan")}
     m_end_el, m_end_pl = float(el["moment"][-1]), float(pl["moment"][-1])
-    record = {
-        "case": "torsion_appB_plastic",
-        "params": asdict(p) | {"G": G, "h_contact_elastic": p.elastic_contact_size,
-                               "h_contact_plastic": p.plastic_contact_size, "r_core": p.core,
-                               "contact_radius_hertz": a_h, "contact_radius_plastic_estimate": a_pe,
-                               "approach_phase1": dn_h,
-                               "plastic_modulus": float(p.material().hardening.slopes[0])},
-        "max_rel_error": norm["plastic"]["rms"],
-        "wall_s": time.perf_counter() - t0,
-        "series": {
+    return make_record(
+        "torsion_appB_plastic",
+        params_record(p, G=G, h_contact_elastic=p.elastic_contact_size, h_contact_plastic=p.plastic_contact_size,
+                      r_core=p.core, contact_radius_hertz=a_h, contact_radius_plastic_estimate=a_pe,
+                      approach_phase1=dn_h, plastic_modulus=float(p.material().hardening.slopes[0])),
+        norm["plastic"]["rms"], time.perf_counter() - t0,
+        series={
             "twist_angle": beta.tolist(),
             "twisting_moment_elastic": m_el.tolist(),
             "twisting_moment_plastic": pl["moment"].tolist(),
@@ -203,7 +197,7 @@ def run_torsion_appb_plastic(p: TorsionAppBPlasticParams, comm: MPI.Comm = MPI.C
             "normalised_twist_plastic": norm["plastic"]["x"].tolist(),
             "normalised_moment_plastic": norm["plastic"]["m"].tolist(),
         },
-        "scalars": {
+        scalars={
             "normal_force": norm["plastic"]["Fn"],
             "normal_force_elastic": norm["elastic"]["Fn"],
             "normal_force_rel_dev_max": float(max(np.max(np.abs(r["normal_force"] / p.Fn - 1.0)) for r in (el, pl))),
@@ -227,10 +221,9 @@ def run_torsion_appb_plastic(p: TorsionAppBPlasticParams, comm: MPI.Comm = MPI.C
             "friction_dissipation_elastic": el["friction"],
             "max_kinetic_to_internal": max(el["ke"], pl["ke"]),
         },
-        "energies": {"elastic": el["history"], "plastic": pl["history"]},
-        "solver": {"elastic": el["solver"], "plastic": pl["solver"]},
-    }
-    return record
+        energies={"elastic": el["history"], "plastic": pl["history"]},
+        solver={"elastic": el["solver"], "plastic": pl["solver"]},
+    )
 
 
 def plot(record: dict, path) -> Path:
@@ -254,9 +247,12 @@ def plot(record: dict, path) -> Path:
                  "(thesis 2.5)", fontsize=9)
     ax.legend()
     ax = axs[1]
+    G, mu = record["params"]["G"], record["params"]["mu"]
     for key, c in (("elastic", "b"), ("plastic", "r")):
-        a = sc[f"contact_radius_{key}"]
-        ax.plot(b, np.asarray(s[f"normalised_moment_{key}"]), c + ".-", ms=3, label=f"{key}, a = {a * 1e6:.0f} um")
+        a, fn = sc[f"contact_radius_{key}"], sc["normal_force" if key == "plastic" else "normal_force_elastic"]
+        # each run's own twist: the normalised twist G a^2 beta / (mu F_N) of Eq. B-3 undone
+        beta = np.asarray(s[f"normalised_twist_{key}"]) * mu * fn / (G * a * a)
+        ax.plot(beta, np.asarray(s[f"normalised_moment_{key}"]), c + ".-", ms=3, label=f"{key}, a = {a * 1e6:.0f} um")
     ax.set_xlabel("twist angle beta (rad)")
     ax.set_ylabel("M_T / (mu F_N a)")
     ax.set_title(f"Fig. B-8: a_pl / a_el = {sc['contact_radius_ratio']:.2f} (thesis 319/149 = 2.14)", fontsize=9)
@@ -290,31 +286,9 @@ def summary_line(record: dict) -> str:
             f"energy residual {sc['energy_balance_residual']:.2e}, wall {record['wall_s']:.1f} s")
 
 
-def add_parser(cases) -> argparse.ArgumentParser:
-    """The ``validate torsion_appB_plastic`` options."""
-    from fem_grains.validation.cli import common_arguments, length, mesh_arguments, pressure
-
-    d = TorsionAppBPlasticParams()
-    p = cases.add_parser("torsion_appB_plastic", description=__doc__,
-                         help="App. B.3: elastic vs elastic-plastic sphere twisted at 95 N (Figs. B-7 to B-9)")
-    mesh_arguments(p, d)
-    p.add_argument("--h-contact-plastic", type=length, default=None, help="element size at the plastic contact (m)")
-    p.add_argument("--Fn", type=float, default=d.Fn, help="servo normal force (N)")
-    p.add_argument("--yield-stress", type=pressure, default=d.yield_stress, help="initial yield stress")
-    p.add_argument("--hardening-modulus", type=pressure, default=d.hardening_modulus, help="Table B-2 E_t")
-    p.add_argument("--hardening-reading", choices=("tangent", "plastic"), default=d.hardening_reading,
-                   help="E_t as the elastic-plastic tangent (default) or as the plastic modulus")
-    p.add_argument("--beta-end", type=float, default=d.beta_end, help="final twist (rad)")
-    p.add_argument("--r-core", type=length, default=None, help="rigid core radius (m); default R/4")
-    common_arguments(p)
-    p.set_defaults(case_func=_from_args)
-    return p
-
-
-def _from_args(args, comm) -> dict:
-    params = TorsionAppBPlasticParams(mr=args.mr, h_contact=args.h_contact, h_contact_plastic=args.h_contact_plastic,
-                                      Fn=args.Fn, yield_stress=args.yield_stress,
-                                      hardening_modulus=args.hardening_modulus,
-                                      hardening_reading=args.hardening_reading, beta_end=args.beta_end,
-                                      r_core=args.r_core)
-    return run_torsion_appb_plastic(params, comm, out_dir=args.out, progress=not args.quiet)
+CASE = Case(
+    "torsion_appB_plastic", TorsionAppBPlasticParams, run_torsion_appb_plastic,
+    options=("mr", "h_contact", "h_contact_plastic", "Fn", "yield_stress", "hardening_modulus", "hardening_reading",
+             "beta_end", "r_core"),
+    plot=plot, summary=summary_line,
+    help="App. B.3: elastic vs elastic-plastic sphere twisted at 95 N (Figs. B-7 to B-9)", description=__doc__)

@@ -1,0 +1,354 @@
+"""One framework for the validation cases: parameters, command line, JSON record, summary, charts.
+
+A case module holds its physics: a parameters dataclass whose fields are declared with
+:func:`param` (default, help text, unit, choices, checks), a ``run`` function returning the
+record, and what it compares with (theory, a reference solution). It declares itself as a
+:class:`Case`; this module does the plumbing every case shares:
+
+* :meth:`Case.add_parser` turns the dataclass into ``argparse`` options (lengths, pressures and
+  times parsed by :func:`fem_grains.units.to_si`; a bool field becomes ``--x/--no-x``);
+* :func:`validate_fields` refuses a bad value with an :class:`~fem_grains.errors.InputError`
+  that names the field and its option, before any meshing (the ``_validate_*`` helpers);
+* :func:`make_record` builds the JSON contract ``{"case", "params", "max_rel_error", "wall_s",
+  "series", "scalars", "solver"}`` (a case may add e.g. ``"energies"``);
+* :meth:`Case.main` runs the case under MPI, writes the JSON and the PNG next to it and prints
+  the summary line;
+* :func:`curve_chart` draws the standard chart: the computed series against theory or a
+  reference, with a panel of their relative differences (energy charts:
+  :func:`fem_grains.analysis.energy.plot_energies`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fem_grains.errors import InputError, check_positive
+from fem_grains.units import to_si
+
+#: Keys every record holds, in this order (a case may add more between ``scalars`` and ``solver``).
+RECORD_KEYS = ("case", "params", "max_rel_error", "wall_s", "series", "scalars", "solver")
+
+
+# ---------------------------------------------------------------------------------------------
+# parameters
+# ---------------------------------------------------------------------------------------------
+def length(text: str) -> float:
+    """argparse type: a length such as '10um' or '1.1mm' (plain numbers are metres)."""
+    return to_si(text, "length", "length")
+
+
+def pressure(text: str) -> float:
+    """argparse type: a stress or modulus such as '63GPa' (plain numbers are pascals)."""
+    return to_si(text, "pressure", "pressure")
+
+
+def time_span(text: str) -> float:
+    """argparse type: a time such as '20us' (plain numbers are seconds)."""
+    return to_si(text, "time", "time")
+
+
+_UNIT_TYPES = {"length": length, "pressure": pressure, "time": time_span}
+
+
+def param(default: Any = dataclasses.MISSING, help: str | None = None, *, unit: str | None = None,
+          check: str | tuple | None = None, choices: Sequence[str] | None = None, flag: str | None = None,
+          kind: type | None = None, negatable: bool = False, default_factory: Any = dataclasses.MISSING) -> Any:
+    """A parameter field: its default and what the framework needs to expose and check it.
+
+    Parameters
+    ----------
+    default, default_factory
+        As for :func:`dataclasses.field`.
+    help
+        Help text of its command-line option.
+    unit
+        ``"length"``, ``"pressure"`` or ``"time"``: the option accepts units ('10um', '63GPa').
+    check
+        ``"positive"`` (finite, > 0), ``"nonneg"`` (finite, >= 0), or ``(lo, hi)``: the open
+        interval lo < value < hi. A field whose value is None is not checked.
+    choices
+        The allowed strings.
+    flag
+        The option (default ``--`` and the field name with ``-`` for ``_``).
+    kind
+        The option's type when the default does not tell (e.g. ``float`` for a None default).
+    negatable
+        A bool field: ``--x/--no-x`` (``argparse.BooleanOptionalAction``).
+    """
+    meta = {"help": help, "unit": unit, "check": check, "choices": tuple(choices) if choices else None,
+            "flag": flag, "kind": kind, "negatable": negatable}
+    if default_factory is not dataclasses.MISSING:
+        return field(default_factory=default_factory, metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+def override(base: type, name: str, default: Any, help: str | None = None) -> Any:
+    """The field ``name`` of the parameters dataclass ``base`` with another default (and help
+    text, if given; unit and checks kept): ``Fn: float = override(ContactSphereParams, "Fn", 40.0)``
+    in a subclass."""
+    f = next(f for f in dataclasses.fields(base) if f.name == name)
+    return field(default=default, metadata=dict(f.metadata) | ({"help": help} if help else {}))
+
+
+def flag_of(f: dataclasses.Field) -> str:
+    """The command-line option of a parameter field."""
+    return f.metadata.get("flag") or "--" + f.name.replace("_", "-")
+
+
+def _validate_interval(value: float, lo: float, hi: float, what: str, where: str) -> None:
+    if not (isinstance(value, (int, float)) and lo < value < hi):
+        raise InputError(f"{where}: {what} must be in ({lo:g}, {hi:g}), got {value!r}")
+
+
+def validate_fields(p: Any, where: str) -> None:
+    """Check every field of the parameters dataclass ``p`` that declares a ``check`` or
+    ``choices`` (see :func:`param`); the message names the field and its option. A None value
+    is not checked."""
+    for f in dataclasses.fields(p):
+        check, choices, value = f.metadata.get("check"), f.metadata.get("choices"), getattr(p, f.name)
+        if value is None:
+            continue
+        what = f"{f.name} ({flag_of(f)})"
+        for v in (value if isinstance(value, (list, tuple)) else (value,)):
+            if check in ("positive", "nonneg"):
+                check_positive(v, what, where, allow_zero=check == "nonneg")
+            elif check is not None:
+                _validate_interval(v, check[0], check[1], what, where)
+        if choices and value not in choices:
+            raise InputError(f"{where}: {what} must be one of {', '.join(choices)}, got {value!r}")
+
+
+def params_record(p: Any, **extra: Any) -> dict:
+    """The ``params`` of a record: the dataclass's fields (less a free-form ``extra``) and ``extra``."""
+    return {k: v for k, v in dataclasses.asdict(p).items() if k != "extra"} | extra
+
+
+def make_record(case: str, params: dict, max_rel_error: float | None, wall_s: float, series: dict,
+                scalars: dict, solver: dict | None = None, **more: Any) -> dict:
+    """The JSON record of a case, keys in the order of :data:`RECORD_KEYS` (``more``, e.g.
+    ``energies``, before ``solver``; no ``solver`` key when it is None)."""
+    rec = {"case": case, "params": params, "max_rel_error": max_rel_error, "wall_s": wall_s,
+           "series": series, "scalars": scalars} | more
+    if solver is not None:
+        rec["solver"] = solver
+    return rec
+
+
+def energy_residual(energies) -> float:
+    """Relative energy-balance residual of a solver's :class:`Energies`."""
+    return abs(energies.residual()) / energies.scale()
+
+
+# ---------------------------------------------------------------------------------------------
+# the command line
+# ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Switch:
+    """A command-line flag that is not a parameter: ``store_true`` passed to ``run`` as
+    ``keyword`` (negated with ``invert``, e.g. ``--no-reference`` as ``reference=False``)."""
+
+    flag: str
+    help: str
+    keyword: str
+    invert: bool = False
+
+    @property
+    def dest(self) -> str:
+        return self.flag.lstrip("-").replace("-", "_")
+
+
+def _add_field_option(p: argparse.ArgumentParser, f: dataclasses.Field, default: Any) -> None:
+    meta = f.metadata
+    if meta.get("negatable"):
+        p.add_argument(flag_of(f), dest=f.name, action=argparse.BooleanOptionalAction, default=default,
+                       help=meta.get("help"))
+        return
+    kw: dict[str, Any] = {"dest": f.name, "help": meta.get("help")}
+    sample = default[0] if isinstance(default, (list, tuple)) and default else default
+    if meta.get("unit"):
+        kw["type"] = _UNIT_TYPES[meta["unit"]]
+    elif meta.get("choices"):
+        kw["choices"] = meta["choices"]
+    elif meta.get("kind") is not None:
+        kw["type"] = meta["kind"]
+    elif isinstance(sample, (bool, int)) and not isinstance(sample, bool):
+        kw["type"] = int
+    else:
+        kw["type"] = float
+    if isinstance(default, (list, tuple)):
+        kw["nargs"] = "+"
+        default = list(default)
+    p.add_argument(flag_of(f), default=default, **kw)
+
+
+def common_arguments(p: argparse.ArgumentParser) -> None:
+    """Options every case shares: where to write, and how loud."""
+    p.add_argument("--json", type=Path, default=None, help="write the JSON record here")
+    p.add_argument("--png", type=Path, default=None, help="chart (default: next to the JSON, or ./CASE.png)")
+    p.add_argument("--out", type=Path, default=None, help="folder for run outputs (last good state if it diverges)")
+    p.add_argument("--quiet", action="store_true", help="no progress line")
+
+
+@dataclass(frozen=True)
+class Case:
+    """A validation case as the command line sees it.
+
+    Attributes
+    ----------
+    name
+        ``fem-grains validate NAME``.
+    params
+        The parameters dataclass (fields from :func:`param`).
+    run
+        ``run(params, comm, out_dir=..., progress=..., **switches) -> record``.
+    options
+        The options in ``--help`` order: field names of ``params`` and :class:`Switch` es.
+    plot
+        ``plot(record, path) -> Path``.
+    summary
+        ``summary(record) -> str``, the headline numbers.
+    help, description
+        One line for the list of cases; the case's ``--help`` text (its module docstring).
+    raw_description
+        Keep the description's line breaks in ``--help``.
+    """
+
+    name: str
+    params: type
+    run: Callable[..., dict]
+    options: tuple
+    plot: Callable[[dict, Any], Path]
+    summary: Callable[[dict], str]
+    help: str
+    description: str | None = None
+    raw_description: bool = False
+
+    def _fields(self) -> dict[str, dataclasses.Field]:
+        return {f.name: f for f in dataclasses.fields(self.params)}
+
+    def add_parser(self, cases: argparse._SubParsersAction) -> argparse.ArgumentParser:
+        """The case's sub-parser: one option per entry of ``options``, then the common ones."""
+        kw = {"formatter_class": argparse.RawDescriptionHelpFormatter} if self.raw_description else {}
+        p = cases.add_parser(self.name, help=self.help, description=self.description, **kw)
+        fields, defaults = self._fields(), self.params()
+        for opt in self.options:
+            if isinstance(opt, Switch):
+                p.add_argument(opt.flag, action="store_true", help=opt.help)
+            else:
+                _add_field_option(p, fields[opt], getattr(defaults, opt))
+        common_arguments(p)
+        p.set_defaults(func=self.main)
+        return p
+
+    def from_args(self, args: argparse.Namespace) -> tuple[Any, dict]:
+        """(parameters, run keywords) from parsed options; fields not on the command line keep
+        their defaults."""
+        defaults, values, switches = self.params(), {}, {}
+        for opt in self.options:
+            if isinstance(opt, Switch):
+                on = bool(getattr(args, opt.dest))
+                switches[opt.keyword] = (not on) if opt.invert else on
+                continue
+            v = getattr(args, opt)
+            values[opt] = tuple(v) if isinstance(getattr(defaults, opt), tuple) and isinstance(v, list) else v
+        return self.params(**values), switches
+
+    def main(self, args: argparse.Namespace) -> int:
+        """Run the case from parsed options; write the JSON record and the chart on rank 0, print
+        the summary line."""
+        from mpi4py import MPI
+
+        comm = MPI.COMM_WORLD
+        params, switches = self.from_args(args)
+        record = self.run(params, comm, out_dir=args.out, progress=not args.quiet, **switches)
+        record["params"]["mpi_ranks"] = comm.size
+        if comm.rank == 0:
+            png = args.png or (args.json.with_suffix(".png") if args.json else Path(f"{record['case']}.png"))
+            if args.json:
+                args.json.parent.mkdir(parents=True, exist_ok=True)
+                args.json.write_text(json.dumps(record, indent=1))
+            self.plot(record, png)
+            print(self.summary(record) + f"; chart {png}" + (f", record {args.json}" if args.json else ""))
+        return 0
+
+
+# ---------------------------------------------------------------------------------------------
+# the standard chart
+# ---------------------------------------------------------------------------------------------
+@dataclass
+class Curve:
+    """One line of a chart: values, matplotlib format string, label, other keywords, and its own
+    abscissa ``x`` where it is not the chart's."""
+
+    y: Any
+    fmt: str
+    label: str
+    kw: dict = field(default_factory=dict)
+    x: Any = None
+
+
+def curve_chart(path, x, curves: Sequence[Curve], errors: Sequence[Curve] = (), *, xlabel: str, ylabel: str,
+                title: str, error_title: str = "", error_x=None, error_ylabel: str = "relative difference (%)",
+                hlines: Sequence[tuple[float, str]] = (), vlines: Sequence[float] = (), figsize=None,
+                dpi: int = 130, legend: dict | None = None) -> Path:
+    """The standard validation chart: the computed series against theory or a reference (left),
+    and their relative differences in per cent (right; omitted without ``errors``).
+
+    Curves whose values are all NaN are skipped. ``hlines`` are ``(y, label)`` dotted reference
+    levels on the left panel, ``vlines`` x positions marked there. ``error_x`` is the abscissa
+    of the error curves (default ``x``).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from fem_grains.analysis.plots import save_figure
+
+    panels = 2 if errors else 1
+    fig, axs = plt.subplots(1, panels, figsize=figsize or ((11, 4.2) if panels == 2 else (6.5, 4.5)), squeeze=False)
+    ax = axs[0, 0]
+    for y, label in hlines:
+        ax.axhline(y, color="0.5", lw=0.6, ls=":", label=label)
+    for xv in vlines:
+        ax.axvline(xv, color="0.6", lw=0.6, ls=":")
+    for c in curves:
+        y = np.asarray(c.y, dtype=float)
+        if np.any(np.isfinite(y)):
+            ax.plot(x if c.x is None else c.x, y, c.fmt, label=c.label, **c.kw)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=9)
+    ax.legend(**(legend or {}))
+    if errors:
+        bx = axs[0, 1]
+        for c in errors:
+            y = np.asarray(c.y, dtype=float)
+            if np.any(np.isfinite(y)):
+                bx.plot(x if error_x is None else error_x, 100.0 * y, c.fmt, label=c.label, **c.kw)
+        bx.axhline(0, color="k", lw=0.5)
+        bx.set_xlabel(xlabel)
+        bx.set_ylabel(error_ylabel)
+        bx.legend()
+        bx.set_title(error_title, fontsize=9)
+    fig.tight_layout()
+    return save_figure(fig, path, dpi=dpi)
+
+
+def finite_or_none(values) -> list:
+    """A list for JSON: NaN -> None."""
+    return [None if not math.isfinite(v) else float(v) for v in np.asarray(values, dtype=float)]
+
+
+def as_float_array(values) -> np.ndarray:
+    """A JSON list (None for missing) as a float array (NaN for missing)."""
+    return np.array([np.nan if v is None else v for v in values], dtype=float)
