@@ -47,12 +47,20 @@ class ContactSphereParams(SphereParams):
         Meshing ratio MR = s/2R (Eq. 4-1) away from the contact.
     h_contact
         Element size at the contact (m); default a / 8 (a: Hertz contact radius at Fn).
+    penalty_scale, tangential_scale
+        Platen penalty scale s (k_n = s E A_i^2 / V_i) and k_t / k_n of its stick springs.
+    approach_periods, hold_periods
+        The platen's approach (prescribed) and its hold at Fn (servo), in wave transit times 2R/c_d.
     """
 
     mu: float = param(0.22, "friction coefficient", check="nonneg")
     Fn: float = param(5.0, "normal force (N)", check="positive")
     mr: float = param(0.09, MR_HELP, check=(0.0, 1.0))
     h_contact: float | None = param(None, H_CONTACT_HELP, unit="length", check="positive")
+    penalty_scale: float = param(4.0, "platen penalty scale s", check="positive")
+    tangential_scale: float = param(4.0, "stick spring k_t / k_n", check="positive")
+    approach_periods: float = param(12.0, check="positive")
+    hold_periods: float = param(6.0, check="positive")
 
     def hertz(self) -> tuple[float, float]:
         """(contact radius a, approach delta_n) of Hertz at Fn (Eq. 4-2), sphere on a rigid flat

@@ -24,6 +24,7 @@ import argparse
 import dataclasses
 import json
 import math
+import string
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -149,6 +150,32 @@ def energy_residual(energies) -> float:
 
 
 # ---------------------------------------------------------------------------------------------
+# the summary line
+# ---------------------------------------------------------------------------------------------
+#: Units a summary field may be printed in, and their factor from SI.
+SUMMARY_UNITS = {"%": 100.0, "um": 1e6, "uJ": 1e6, "kPa": 1e-3, "mm": 1e3}
+
+
+class _SummaryFormatter(string.Formatter):
+    """``{name:.2f %}`` prints 100 x the value and " %" (likewise um, uJ, kPa, mm)."""
+
+    def format_field(self, value: Any, format_spec: str) -> str:
+        spec, _, unit = format_spec.partition(" ")
+        if not unit:
+            return format(value, format_spec)
+        return format(value * SUMMARY_UNITS[unit], spec) + " " + unit
+
+
+def format_summary(template: str, record: dict) -> str:
+    """The summary line of ``record`` from a ``str.format`` template over its params, its scalars
+    and its top-level numbers (``max_rel_error``, ``wall_s``), in that order of precedence from
+    last to first; a format spec may end with a unit of :data:`SUMMARY_UNITS`
+    (``"error {max_rel_error:.2f %}"``)."""
+    names = record["params"] | record["scalars"] | {k: v for k, v in record.items() if not isinstance(v, dict)}
+    return _SummaryFormatter().vformat(template, (), names)
+
+
+# ---------------------------------------------------------------------------------------------
 # the command line
 # ---------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
@@ -215,7 +242,7 @@ class Case:
     plot
         ``plot(record, path) -> Path``.
     summary
-        ``summary(record) -> str``, the headline numbers.
+        The headline numbers: a :func:`format_summary` template, or ``summary(record) -> str``.
     help, description
         One line for the list of cases; the case's ``--help`` text (its module docstring).
     raw_description
@@ -227,7 +254,7 @@ class Case:
     run: Callable[..., dict]
     options: tuple
     plot: Callable[[dict, Any], Path]
-    summary: Callable[[dict], str]
+    summary: str | Callable[[dict], str]
     help: str
     description: str | None = None
     raw_description: bool = False
@@ -262,6 +289,10 @@ class Case:
             values[opt] = tuple(v) if isinstance(getattr(defaults, opt), tuple) and isinstance(v, list) else v
         return self.params(**values), switches
 
+    def summary_line(self, record: dict) -> str:
+        """The case's one-line summary of ``record``."""
+        return format_summary(self.summary, record) if isinstance(self.summary, str) else self.summary(record)
+
     def main(self, args: argparse.Namespace) -> int:
         """Run the case from parsed options; write the JSON record and the chart on rank 0, print
         the summary line."""
@@ -277,7 +308,7 @@ class Case:
                 args.json.parent.mkdir(parents=True, exist_ok=True)
                 args.json.write_text(json.dumps(record, indent=1))
             self.plot(record, png)
-            print(self.summary(record) + f"; chart {png}" + (f", record {args.json}" if args.json else ""))
+            print(self.summary_line(record) + f"; chart {png}" + (f", record {args.json}" if args.json else ""))
         return 0
 
 
@@ -296,6 +327,16 @@ class Curve:
     x: Any = None
 
 
+def pyplot():
+    """matplotlib's ``pyplot`` on the Agg backend (no display needed)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
 def curve_chart(path, x, curves: Sequence[Curve], errors: Sequence[Curve] = (), *, xlabel: str, ylabel: str,
                 title: str, error_title: str = "", error_x=None, error_ylabel: str = "relative difference (%)",
                 hlines: Sequence[tuple[float, str]] = (), vlines: Sequence[float] = (), figsize=None,
@@ -307,12 +348,9 @@ def curve_chart(path, x, curves: Sequence[Curve], errors: Sequence[Curve] = (), 
     levels on the left panel, ``vlines`` x positions marked there. ``error_x`` is the abscissa
     of the error curves (default ``x``).
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     from fem_grains.analysis.plots import save_figure
+
+    plt = pyplot()
 
     panels = 2 if errors else 1
     fig, axs = plt.subplots(1, panels, figsize=figsize or ((11, 4.2) if panels == 2 else (6.5, 4.5)), squeeze=False)
@@ -342,6 +380,19 @@ def curve_chart(path, x, curves: Sequence[Curve], errors: Sequence[Curve] = (), 
         bx.set_title(error_title, fontsize=9)
     fig.tight_layout()
     return save_figure(fig, path, dpi=dpi)
+
+
+def save_with_energies(fig, path, record: dict, title: str, scale: float = 1.0, dpi: int = 130) -> Path:
+    """Save a case's chart ``fig`` at ``path`` and, when the record holds ``energies``, their
+    chart next to it, ``<stem>_energy.png`` (:func:`fem_grains.analysis.energy.plot_energies`;
+    ``scale`` multiplies every energy, e.g. 4 for an octant's energies per contact)."""
+    from fem_grains.analysis.energy import plot_energies
+    from fem_grains.analysis.plots import save_figure
+
+    path = save_figure(fig, path, dpi=dpi)
+    if record.get("energies"):
+        plot_energies(record["energies"], path.with_name(path.stem + "_energy.png"), scale=scale, title=title)
+    return path
 
 
 def finite_or_none(values) -> list:

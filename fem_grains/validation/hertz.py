@@ -197,30 +197,31 @@ def run_hertz(
     )
 
 
+def force_chart(record: dict, path, d: np.ndarray, f: np.ndarray, refs: dict, ratios, fe_label: str, **kw) -> Path:
+    """Force-approach chart (Fig. 4-3b) of the FE force ``f`` (N) at the approaches ``d`` (um).
+
+    ``refs`` maps a label to ``(force, fmt)``, the curves compared with; ``ratios`` lists
+    ``(label, numerator, denominator, fmt)``: the relative differences drawn on the error panel,
+    from the record's ``delta_min`` on. ``kw`` goes to :func:`~fem_grains.validation.framework.curve_chart`.
+    """
+    m = d >= record["params"]["delta_min"] * 1e6 * (1 - 1e-9)
+    curves = [Curve(y, fmt, label) for label, (y, fmt) in refs.items()]
+    curves.append(Curve(f, "r.", f"{fe_label}, MR = {record['params']['mr']}", {"ms": 3}))
+    errors = [Curve(num[m] / den[m] - 1, fmt, label) for label, num, den, fmt in ratios]
+    return curve_chart(path, d, curves, errors, error_x=d[m], ylabel="normal force F_N (N)", **kw)
+
+
 def plot(record: dict, path: str | Path) -> Path:
     """Force-approach chart like Fig. 4-3b, with the errors against Hertz and the reference."""
     s = record["series"]
     d = np.asarray(s["delta"]) * 1e6
     f, fh, fr = np.asarray(s["force"]), np.asarray(s["force_theory"]), as_float_array(s["force_reference"])
-    m = d >= record["params"]["delta_min"] * 1e6 * (1 - 1e-9)
-    return curve_chart(
-        path, d,
-        [Curve(fh, "k-", "Hertz, Eq. 4-2 (half-space)"), Curve(fr, "b--", "finite sphere, static P2 reference"),
-         Curve(f, "r.", f"explicit uFE, MR = {record['params']['mr']}", {"ms": 3})],
-        [Curve(f[m] / fh[m] - 1, "r-", "uFE vs Hertz"), Curve(f[m] / fr[m] - 1, "g-", "uFE vs reference (discretisation)"),
-         Curve(fr[m] / fh[m] - 1, "b--", "reference vs Hertz (theory)")],
-        error_x=d[m], xlabel="approach per contact, delta (um)", ylabel="normal force F_N (N)",
-        title="Normal loading of an elastic sphere (cf. Fig. 4-3b)",
+    return force_chart(
+        record, path, d, f, {"Hertz, Eq. 4-2 (half-space)": (fh, "k-"), "finite sphere, static P2 reference": (fr, "b--")},
+        [("uFE vs Hertz", f, fh, "r-"), ("uFE vs reference (discretisation)", f, fr, "g-"),
+         ("reference vs Hertz (theory)", fr, fh, "b--")], "explicit uFE",
+        xlabel="approach per contact, delta (um)", title="Normal loading of an elastic sphere (cf. Fig. 4-3b)",
         error_title=f"max discretisation error {100 * record['max_rel_error']:.2f} %, wall {record['wall_s']:.1f} s")
-
-
-def summary_line(record: dict) -> str:
-    """One line with the headline numbers of a record."""
-    sc = record["scalars"]
-    return (f"hertz: max discretisation error {100 * record['max_rel_error']:.2f} % "
-            f"(vs Hertz {100 * sc['max_rel_error_vs_hertz']:.2f} %), penetration "
-            f"{100 * sc['max_penetration_fraction']:.2f} % of the approach, max KE/IE "
-            f"{100 * sc['max_kinetic_to_internal']:.2f} %, wall {record['wall_s']:.1f} s")
 
 
 CASE = Case(
@@ -228,5 +229,7 @@ CASE = Case(
     options=("E", "nu", "rho", "R", "mr", "refine", "h_contact", "delta_max", "delta_min", "penalty_scale",
              "load_periods", "dt", "mass_scaling_dt",
              Switch("--no-reference", "skip the finite-sphere reference solve", "reference", invert=True)),
-    plot=plot, summary=summary_line, help="elastic sphere between rigid platens vs Hertz (Fig. 4-3)",
+    plot=plot, help="elastic sphere between rigid platens vs Hertz (Fig. 4-3)",
+    summary="hertz: max discretisation error {max_rel_error:.2f %} (vs Hertz {max_rel_error_vs_hertz:.2f %}), penetration "
+            "{max_penetration_fraction:.2f %} of the approach, max KE/IE {max_kinetic_to_internal:.2f %}, wall {wall_s:.1f} s",
     description=__doc__)

@@ -31,9 +31,8 @@ import numpy as np
 from mpi4py import MPI
 
 from fem_grains.validation.contact_common import H_CONTACT_HELP
-from fem_grains.validation.framework import (Case, Curve, Switch, curve_chart, energy_residual, make_record, override,
-                                             param, params_record)
-from fem_grains.validation.hertz import HertzParams
+from fem_grains.validation.framework import Case, Switch, energy_residual, make_record, override, param, params_record
+from fem_grains.validation.hertz import HertzParams, force_chart
 
 
 @dataclass
@@ -190,25 +189,15 @@ def plot(record: dict, path) -> Path:
     s = record["series"]
     d = np.asarray(s["delta"]) * 1e6
     keep = d >= 0.0  # records while the initial gap closes are not drawn
-    d, f, ft = d[keep], np.asarray(s["force"])[keep], np.asarray(s["force_theory"])[keep]
-    fp = np.full_like(d, np.nan) if s.get("force_plate") is None else np.asarray(s["force_plate"])[keep]
-    m = d >= record["params"]["delta_min"] * 1e6 * (1 - 1e-9)
-    return curve_chart(
-        path, d,
-        [Curve(ft, "k-", "Hertz, Eq. 4-2 (two spheres)"), Curve(fp, "b--", "uFE sphere on rigid plate (hertz), same mesh"),
-         Curve(f, "r.", f"uFE two spheres, MR = {record['params']['mr']}", {"ms": 4})],
-        [Curve(f[m] / ft[m] - 1, "k-", "two spheres vs Hertz formula"),
-         Curve(f[m] / fp[m] - 1, "r-", "two spheres vs sphere on plate")],
-        error_x=d[m], xlabel="approach per contact = half the centre approach (um)", ylabel="normal force F_N (N)",
+    f, ft = np.asarray(s["force"])[keep], np.asarray(s["force_theory"])[keep]
+    fp = np.full_like(f, np.nan) if s.get("force_plate") is None else np.asarray(s["force_plate"])[keep]
+    return force_chart(
+        record, path, d[keep], f,
+        {"Hertz, Eq. 4-2 (two spheres)": (ft, "k-"), "uFE sphere on rigid plate (hertz), same mesh": (fp, "b--")},
+        [("two spheres vs Hertz formula", f, ft, "k-"), ("two spheres vs sphere on plate", f, fp, "r-")],
+        "uFE two spheres", xlabel="approach per contact = half the centre approach (um)",
         title="Two deformable spheres (Fig. 4-1)",
         error_title=f"max error {100 * record['max_rel_error']:.2f} %, wall {record['wall_s']:.0f} s")
-
-
-def summary_line(record: dict) -> str:
-    sc = record["scalars"]
-    return (f"hertz2: max error vs sphere-on-plate {100 * record['max_rel_error']:.2f} % (vs Hertz formula "
-            f"{100 * sc['max_rel_error_vs_hertz_formula']:.2f} %), KE/IE {100 * sc['max_kinetic_to_internal']:.2f} %, "
-            f"energy residual {100 * sc['energy_balance_residual']:.2f} %, wall {record['wall_s']:.1f} s")
 
 
 CASE = Case(
@@ -216,5 +205,7 @@ CASE = Case(
     options=("E", "nu", "rho", "R", "mr", "h_contact", "delta_max", "delta_min", "penalty_scale",
              "contact_penalty_scale", "load_periods",
              Switch("--no-plate", "compare with Hertz's formula only (no hertz run)", "plate", invert=True)),
-    plot=plot, summary=summary_line, help="two deformable spheres vs sphere-on-plate and Hertz (Fig. 4-1)",
+    plot=plot, help="two deformable spheres vs sphere-on-plate and Hertz (Fig. 4-1)",
+    summary="hertz2: max error vs sphere-on-plate {max_rel_error:.2f %} (vs Hertz formula {max_rel_error_vs_hertz_formula:.2f %}), "
+            "KE/IE {max_kinetic_to_internal:.2f %}, energy residual {energy_balance_residual:.2f %}, wall {wall_s:.1f} s",
     description=__doc__)

@@ -37,10 +37,10 @@ import numpy as np
 import numpy.typing as npt
 from mpi4py import MPI
 
-from fem_grains.analysis.plots import save_figure
 from fem_grains.errors import InputError
 from fem_grains.validation.contact_common import H_CONTACT_HELP, MR_HELP, REFINE_RADIUS_HELP, SphereParams
-from fem_grains.validation.framework import Case, make_record, param, params_record, validate_fields
+from fem_grains.validation.framework import (Case, make_record, param, params_record, pyplot, save_with_energies,
+                                             validate_fields)
 
 
 def load_unload_motion(
@@ -234,19 +234,15 @@ def run_cycle(p: HertzCycleParams, material, mbm, comm: MPI.Comm, progress: bool
             "history": {c: list(v) for c, v in h.columns.items()}, "solver": solver.report()}
 
 
-def run_hertz_cycle(
-    p: HertzCycleParams,
-    comm: MPI.Comm = MPI.COMM_WORLD,
-    out_dir: str | Path | None = None,
-    progress: bool = True,
-) -> dict:
+def run_hertz_cycle(p: HertzCycleParams, comm: MPI.Comm = MPI.COMM_WORLD, out_dir: str | Path | None = None,
+                    progress: bool = True) -> dict:
     """Run the cycle for the elastic-plastic and the elastic sphere; return the validation record.
 
     Returns
     -------
     dict
-        ``{"case", "params", "max_rel_error", "wall_s", "series", "scalars", "energies",
-        "solver"}``. ``series``: ``t_plastic``, ``delta_plastic``, ``force_plastic`` and the same
+        The record (:func:`~fem_grains.validation.framework.make_record`), with the energy
+        histories of both runs as ``energies``. ``series``: ``t_plastic``, ``delta_plastic``, ``force_plastic`` and the same
         with ``_elastic`` (the records of the three phases). ``scalars``: every cycle scalar with a
         ``_plastic`` / ``_elastic`` suffix, plus ``energy_balance_residual`` (the larger of the two),
         ``plastic_dissipation`` (plastic sphere), ``friction_dissipation`` (0, frictionless).
@@ -289,12 +285,7 @@ def run_hertz_cycle(
 
 def plot(record: dict, path: str | Path) -> Path:
     """Force-approach loops (Fig. 4-10) with the energy split; also ``<stem>_energy.png``."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from fem_grains.analysis.energy import plot_energies
+    plt = pyplot()
 
     s, sc = record["series"], record["scalars"]
     fig, axs = plt.subplots(1, 2, figsize=(12, 4.6))
@@ -320,28 +311,17 @@ def plot(record: dict, path: str | Path) -> Path:
         ax.legend(fontsize=7, loc="upper left")
     fig.suptitle("Load-unload cycle of a sphere on a rigid flat (cf. Fig. 4-10)")
     fig.tight_layout()
-    path = save_figure(fig, path, dpi=120)
-    if record.get("energies"):
-        plot_energies(record["energies"], path.with_name(path.stem + "_energy.png"), scale=4.0,
-                      title="hertz_cycle: energies per contact (uFE octant x 4); rest phase damped")
-    return path
-
-
-def summary_line(record: dict) -> str:
-    """One line with the headline numbers of a record."""
-    sc = record["scalars"]
-    return (f"hertz_cycle: residual indentation plastic {1e6 * sc['residual_indentation_plastic']:.3f} um "
-            f"({sc['residual_indentation_over_peak_plastic']:.3f} of the peak), elastic "
-            f"{sc['residual_indentation_over_peak_elastic']:.1e} of the peak; plastic sphere E_e "
-            f"{1e6 * sc['E_elastic_plastic']:.1f} uJ, E_p {1e6 * sc['E_plastic_loop_plastic']:.1f} uJ "
-            f"(W_p {1e6 * sc['plastic_dissipation_plastic']:.1f} uJ), index {sc['plastic_index_plastic']:.3f}; "
-            f"energy balance residual {100 * sc['energy_balance_residual']:.2f} %; wall {record['wall_s']:.0f} s")
+    return save_with_energies(fig, path, record, "hertz_cycle: energies per contact (uFE octant x 4); rest phase damped",
+                              scale=4.0, dpi=120)
 
 
 CASE = Case(
     "hertz_cycle", HertzCycleParams, run_hertz_cycle,
     options=("E", "nu", "rho", "R", "yield_stress", "plastic_modulus", "mr", "h_contact", "refine_radius", "delta_max",
              "retract", "penalty_scale", "load_periods", "hold_periods", "hold_damping", "n_records"),
-    plot=plot, summary=summary_line,
-    help="load-unload cycle: elastic/plastic energy split, residual indentation (Fig. 4-10)",
+    plot=plot, help="load-unload cycle: elastic/plastic energy split, residual indentation (Fig. 4-10)",
+    summary="hertz_cycle: residual indentation plastic {residual_indentation_plastic:.3f um} ({residual_indentation_over_peak_"
+            "plastic:.3f} of the peak), elastic {residual_indentation_over_peak_elastic:.1e} of the peak; plastic sphere E_e "
+            "{E_elastic_plastic:.1f uJ}, E_p {E_plastic_loop_plastic:.1f uJ} (W_p {plastic_dissipation_plastic:.1f uJ}), index "
+            "{plastic_index_plastic:.3f}; energy balance residual {energy_balance_residual:.2f %}; wall {wall_s:.0f} s",
     description=__doc__, raw_description=True)

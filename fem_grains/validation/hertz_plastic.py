@@ -45,10 +45,10 @@ from pathlib import Path
 import numpy as np
 from mpi4py import MPI
 
-from fem_grains.analysis.plots import save_figure
 from fem_grains.errors import InputError
 from fem_grains.validation.contact_common import H_CONTACT_HELP, MR_HELP, REFINE_RADIUS_HELP, SphereParams
-from fem_grains.validation.framework import Case, make_record, param, params_record, validate_fields
+from fem_grains.validation.framework import (Case, make_record, param, params_record, pyplot, save_with_energies,
+                                             validate_fields)
 
 #: Ch. 3.3.1 thesis grain: yield 10 MPa, 110 MPa at 0.05 plastic strain (plastic modulus 2 GPa).
 THESIS_HARDENING_RISE = 100e6
@@ -297,19 +297,15 @@ def _on_grid(d: np.ndarray, y: np.ndarray, grid: np.ndarray) -> np.ndarray:
     return out
 
 
-def run_hertz_plastic(
-    p: HertzPlasticParams,
-    comm: MPI.Comm = MPI.COMM_WORLD,
-    out_dir: str | Path | None = None,
-    progress: bool = True,
-) -> dict:
+def run_hertz_plastic(p: HertzPlasticParams, comm: MPI.Comm = MPI.COMM_WORLD, out_dir: str | Path | None = None,
+                      progress: bool = True) -> dict:
     """Run the sweep, the anchor and the first-yield check; return the validation record.
 
     Returns
     -------
     dict
-        ``{"case", "params", "max_rel_error", "wall_s", "series", "scalars", "energies",
-        "solver"}``: ``series`` holds ``delta`` (m, common grid), ``force_<Y>MPa`` (N) per sweep
+        The record (:func:`~fem_grains.validation.framework.make_record`) with ``energies``:
+        ``series`` holds ``delta`` (m, common grid), ``force_<Y>MPa`` (N) per sweep
         yield stress and for the anchor, ``plastic_dissipation_<Y>MPa`` (J per contact),
         ``force_jackson_green``, ``force_thornton``, ``force_hertz_anchor`` and
         ``force_hertz_sweep``; ``max_rel_error`` is the largest relative difference of the
@@ -567,12 +563,7 @@ def plot(record: dict, path: str | Path) -> Path:
     Also writes ``<stem>_energy.png`` next to ``path``: the energy chart of every run
     (:func:`fem_grains.analysis.energy.plot_energies`).
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from fem_grains.analysis.energy import plot_energies
+    plt = pyplot()
 
     s, sc, pr = record["series"], record["scalars"], record["params"]
     d = np.asarray(s["delta"]) * 1e6
@@ -623,11 +614,8 @@ def plot(record: dict, path: str | Path) -> Path:
                  f"(Hertz {sc['first_yield_depth_theory_over_a']:.3f} a)", fontsize=10)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    path = save_figure(fig, path, dpi=120)
-    if record.get("energies"):
-        plot_energies(record["energies"], path.with_name(path.stem + "_energy.png"), scale=4.0,
-                      title="hertz_plastic: energies per contact (uFE octant x 4)")
-    return path
+    return save_with_energies(fig, path, record, "hertz_plastic: energies per contact (uFE octant x 4)", scale=4.0,
+                              dpi=120)
 
 
 def summary_line(record: dict) -> str:

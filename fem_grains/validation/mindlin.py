@@ -65,18 +65,10 @@ from fem_grains.validation.framework import (Case, Curve, curve_chart, energy_re
 
 @dataclass
 class MindlinParams(ContactSphereParams):
-    """Inputs (SI units; Table 4-1 material).
+    """Inputs (SI units): those of :class:`ContactSphereParams` (Table 4-1 material; F_N 5 N, ch. 4.2.3) and
 
     Attributes
     ----------
-    E, nu, rho, R, mu
-        Material, radius, friction coefficient.
-    Fn
-        Constant normal force, N (ch. 4.2.3: 5 N).
-    mr
-        Meshing ratio MR = s/2R (Eq. 4-1) away from the contact.
-    h_contact
-        Element size in the contact zone (m); default a / 8 (a Hertz contact radius at Fn).
     slide_ratio
         Final tangential displacement / delta_t,max.
     shell_factor
@@ -98,10 +90,9 @@ class MindlinParams(ContactSphereParams):
 
     mr: float = override(ContactSphereParams, "mr", 0.045)
     slide_ratio: float = param(2.0, "final delta_t / delta_t,max", check="positive")
-    penalty_scale: float = param(4.0, "platen penalty scale (sphere-block contact: half of it)", check="positive")
-    tangential_scale: float = param(1.0, "stick spring k_t / k_n", check="positive")
-    approach_periods: float = param(12.0, check="positive")
-    hold_periods: float = param(6.0, check="positive")
+    penalty_scale: float = override(ContactSphereParams, "penalty_scale", 4.0,
+                                    "platen penalty scale (sphere-block contact: half of it)")
+    tangential_scale: float = override(ContactSphereParams, "tangential_scale", 1.0)
     shear_periods: float = param(24.0, "shear phase / (2R/c_d)", check="positive")
     n_records: int = 120
     shell_factor: float = param(4.0, check="positive")
@@ -345,18 +336,12 @@ def plot(record: dict, path) -> Path:
         error_title=f"stick RMS {100 * sc['stick_rms_rel']:.2f} %")
 
 
-def summary_line(record: dict) -> str:
-    sc = record["scalars"]
-    return (f"mindlin ({record['params'].get('flat', 'rigid')} flat): sliding plateau {sc['sliding_force']:.4f} N "
-            f"vs mu F_N {sc['sliding_force_theory']:.4f} N "
-            f"({100 * sc['sliding_force_rel_error']:.2f} %), stick RMS {100 * sc['stick_rms_rel']:.2f} % of mu F_N, "
-            f"KE/IE {100 * sc['max_kinetic_to_internal']:.2f} %, energy residual "
-            f"{100 * sc['energy_balance_residual']:.2f} %, wall {record['wall_s']:.1f} s")
-
-
 CASE = Case(
     "mindlin", MindlinParams, run_mindlin,
     options=("E", "nu", "R", "mu", "Fn", "mr", "h_contact", "slide_ratio", "flat", "block_factor", "penalty_scale",
              "tangential_scale", "shear_periods"),
-    plot=plot, summary=summary_line, help="tangential loading at constant F_N vs Mindlin-Deresiewicz (Fig. 4-4)",
+    plot=plot, help="tangential loading at constant F_N vs Mindlin-Deresiewicz (Fig. 4-4)",
+    summary="mindlin ({flat} flat): sliding plateau {sliding_force:.4f} N vs mu F_N {sliding_force_theory:.4f} N "
+            "({sliding_force_rel_error:.2f %}), stick RMS {stick_rms_rel:.2f %} of mu F_N, KE/IE {max_kinetic_to_internal:.2f %}, "
+            "energy residual {energy_balance_residual:.2f %}, wall {wall_s:.1f} s",
     description=__doc__)

@@ -49,24 +49,16 @@ from mpi4py import MPI
 
 from fem_grains.errors import InputError
 from fem_grains.validation.contact_common import ContactSphereParams, _validate_core, _validate_friction
-from fem_grains.validation.framework import (Case, energy_residual, make_record, override, param, params_record,
+from fem_grains.validation.framework import (Case, energy_residual, make_record, override, param, params_record, pyplot,
                                              validate_fields)
 
 
 @dataclass
 class RollingParams(ContactSphereParams):
-    """Inputs (SI units; Table 4-1 material).
+    """Inputs (SI units): those of :class:`ContactSphereParams` (Table 4-1 material; F_N 70 N, ch. 4.2.5) and
 
     Attributes
     ----------
-    E, nu, rho, R, mu
-        Material, radius, friction coefficient.
-    Fn
-        Constant normal force, N (ch. 4.2.5: 70 N).
-    mr
-        Meshing ratio MR = s/2R (Eq. 4-1) away from the contact track.
-    h_contact
-        Element size along the contact track (m); default a / 8.
     r_core
         Radius of the rigid core (m); default R / 2 (with R / 4, as in ``torsion``, the sphere
         rocks on its core with a period of about 10 transit times, which the roll excites:
@@ -79,10 +71,8 @@ class RollingParams(ContactSphereParams):
         Rolling distance R theta_end in units of a.
     steady_contacts
         Rolling distance (in a) beyond which the traction is compared with the steady theory.
-    penalty_scale, tangential_scale
-        Platen penalty scale and k_t / k_n.
-    approach_periods, hold_periods, roll_periods
-        Phase durations in wave transit times 2R/c_d.
+    roll_periods
+        The rolling phase in wave transit times 2R/c_d.
     """
 
     Fn: float = override(ContactSphereParams, "Fn", 70.0)
@@ -91,10 +81,6 @@ class RollingParams(ContactSphereParams):
                                             "one roll each", check="positive")
     roll_contacts: float = param(3.5, "rolling distance / a", check="positive")
     steady_contacts: float = param(2.5, check="positive")
-    penalty_scale: float = param(4.0, check="positive")
-    tangential_scale: float = param(4.0, check="positive")
-    approach_periods: float = param(12.0, check="positive")
-    hold_periods: float = param(6.0, check="positive")
     roll_periods: float = param(40.0, "roll phase / (2R/c_d)", check="positive")
     n_records: int = 100
 
@@ -282,10 +268,7 @@ def run_rolling(p: RollingParams, comm: MPI.Comm = MPI.COMM_WORLD, out_dir=None,
 
 def plot(record: dict, path) -> Path:
     """Rolling moment-angle chart like Fig. 4-6 (normalised by mu F_N R), and Q vs creep."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     from fem_grains import theory
     from fem_grains.analysis.plots import save_figure

@@ -53,7 +53,8 @@ from fem_grains.analysis.plots import save_figure
 from fem_grains.errors import InputError
 from fem_grains.solver import Interaction
 from fem_grains.validation.contact_common import SphereParams
-from fem_grains.validation.framework import Case, Switch, make_record, override, param, params_record, validate_fields
+from fem_grains.validation.framework import (Case, Switch, make_record, override, param, params_record, pyplot,
+                                             validate_fields)
 
 SWEEP_MU = (0.22, 0.3, 0.4, 0.5, 0.6)
 BOUNDARIES = ("symmetric", "rigid", "rigid_full")
@@ -617,10 +618,7 @@ def run_sweep(p: ThorntonParams, mus=SWEEP_MU, comm: MPI.Comm = MPI.COMM_WORLD, 
 # ---------------------------------------------------------------------------------------------
 def plot(record: dict, path) -> Path:
     """Fig. 4-7a (stress ratio against axial strain) or, for a sweep, Fig. 4-7a and 4-7b."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     runs = record.get("runs", [record])
     fig, axs = plt.subplots(1, 2 if "runs" in record else 2, figsize=(11.5, 4.3))
@@ -678,10 +676,7 @@ def plot_energy_comparison(records: dict, prefix) -> list[Path]:
     shearing start and failure marked) and ``<prefix>_energy.png`` (every energy and the
     dissipated-energy indices, Fig. 4-11, :func:`fem_grains.analysis.energy.plot_energies`).
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     from fem_grains.analysis.energy import energy_series, plot_energies
 

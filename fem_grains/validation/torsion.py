@@ -40,18 +40,10 @@ from fem_grains.validation.framework import (Case, Curve, curve_chart, energy_re
 
 @dataclass
 class TorsionParams(ContactSphereParams):
-    """Inputs (SI units; Table 4-1 material).
+    """Inputs (SI units): those of :class:`ContactSphereParams` (Table 4-1 material; F_N 40 N, ch. 4.2.4) and
 
     Attributes
     ----------
-    E, nu, rho, R, mu
-        Material, radius, friction coefficient.
-    Fn
-        Constant normal force, N (ch. 4.2.4: 40 N).
-    mr
-        Meshing ratio MR = s/2R (Eq. 4-1) away from the contact.
-    h_contact
-        Element size at the contact (m); default a / 8.
     r_core
         Radius of the rigid core (m); default R / 4.
     twist_ratio
@@ -59,18 +51,14 @@ class TorsionParams(ContactSphereParams):
     penalty_scale, tangential_scale
         Platen penalty scale and k_t / k_n (the stick springs must be much stiffer than the
         contact's torsional stiffness 16 G a^3 / 3).
-    approach_periods, hold_periods, twist_periods
-        Phase durations in wave transit times 2R/c_d.
+    twist_periods
+        The twist phase in wave transit times 2R/c_d.
     """
 
     case_name = "torsion"  # named in error messages (a class attribute, not a field)
     Fn: float = override(ContactSphereParams, "Fn", 40.0)
     r_core: float | None = param(None, "rigid core radius (m); default R/4", unit="length")
     twist_ratio: float = param(4.0, "final twist / (3 mu F_N / (8 G a^2))", check="positive")
-    penalty_scale: float = param(4.0, check="positive")
-    tangential_scale: float = param(4.0, check="positive")
-    approach_periods: float = param(12.0, check="positive")
-    hold_periods: float = param(6.0, check="positive")
     twist_periods: float = param(24.0, "twist phase / (2R/c_d)", check="positive")
     n_records: int = 120
 
@@ -222,16 +210,11 @@ def plot(record: dict, path) -> Path:
                        "M_T / (mu F_N a)", f"F_N = {pr['Fn']} N: full-slip error {100 * sc['full_slip_rel_error']:.2f} %")
 
 
-def summary_line(record: dict) -> str:
-    sc = record["scalars"]
-    return (f"torsion: end moment {sc['full_slip_moment']:.4e} N m vs full slip {sc['full_slip_moment_theory']:.4e} "
-            f"({100 * sc['full_slip_rel_error']:.2f} %), RMS vs Lubkin {100 * sc['rms_vs_lubkin']:.2f} %, vs "
-            f"Deresiewicz {100 * sc['rms_vs_deresiewicz']:.2f} %, KE/IE {100 * sc['max_kinetic_to_internal']:.2f} %, "
-            f"wall {record['wall_s']:.1f} s")
-
-
 CASE = Case(
     "torsion", TorsionParams, run_torsion,
     options=("E", "nu", "R", "mu", "Fn", "mr", "h_contact", "r_core", "twist_ratio", "twist_periods"),
-    plot=plot, summary=summary_line, help="twisting at constant F_N vs Deresiewicz and Lubkin (Fig. 4-5)",
+    plot=plot, help="twisting at constant F_N vs Deresiewicz and Lubkin (Fig. 4-5)",
+    summary="torsion: end moment {full_slip_moment:.4e} N m vs full slip {full_slip_moment_theory:.4e} ({full_slip_rel_error:.2f %}), "
+            "RMS vs Lubkin {rms_vs_lubkin:.2f %}, vs Deresiewicz {rms_vs_deresiewicz:.2f %}, KE/IE "
+            "{max_kinetic_to_internal:.2f %}, wall {wall_s:.1f} s",
     description=__doc__)

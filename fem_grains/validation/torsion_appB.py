@@ -141,15 +141,10 @@ def plot(record: dict, path) -> Path:
                        f"App. B elastic case: F_N = {sc['normal_force']:.1f} N")
 
 
-def summary_line(record: dict) -> str:
-    sc = record["scalars"]
-    return (f"torsion_appB: F_N {sc['normal_force']:.1f} N (Hertz {sc['normal_force_hertz']:.1f} N), end moment "
-            f"{sc['moment_at_end']:.4e} N m, RMS vs Lubkin {100 * sc['rms_vs_lubkin']:.2f} %, vs Deresiewicz "
-            f"{100 * sc['rms_vs_deresiewicz']:.2f} %, wall {record['wall_s']:.1f} s")
-
-
 CASE = Case(
     "torsion_appB", TorsionAppBParams, run_torsion_appb,
     options=("mr", "h_contact", "delta_n", "beta_end", "r_core"),
-    plot=plot, summary=summary_line, help="App. B elastic torsion: 10 um approach then 0.04 rad twist (Fig. B-5)",
+    plot=plot, help="App. B elastic torsion: 10 um approach then 0.04 rad twist (Fig. B-5)",
+    summary="torsion_appB: F_N {normal_force:.1f} N (Hertz {normal_force_hertz:.1f} N), end moment {moment_at_end:.4e} N m, "
+            "RMS vs Lubkin {rms_vs_lubkin:.2f %}, vs Deresiewicz {rms_vs_deresiewicz:.2f %}, wall {wall_s:.1f} s",
     description=__doc__)

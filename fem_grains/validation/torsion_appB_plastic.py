@@ -32,9 +32,9 @@ from pathlib import Path
 import numpy as np
 from mpi4py import MPI
 
-from fem_grains.analysis.plots import save_figure
 from fem_grains.errors import InputError
-from fem_grains.validation.framework import Case, energy_residual, make_record, override, param, params_record
+from fem_grains.validation.framework import (Case, energy_residual, make_record, override, param, params_record, pyplot,
+                                             save_with_energies)
 from fem_grains.validation.torsion_appB import TorsionAppBParams, simulate_appb
 
 @dataclass
@@ -228,12 +228,7 @@ def run_torsion_appb_plastic(p: TorsionAppBPlasticParams, comm: MPI.Comm = MPI.C
 
 def plot(record: dict, path) -> Path:
     """Figs. B-7 (moment-twist), B-8 (normalised moment) and B-9 (against Eq. B-3), and the energy chart."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from fem_grains.analysis.energy import plot_energies
+    plt = pyplot()
 
     s, sc = record["series"], record["scalars"]
     b = np.asarray(s["twist_angle"])
@@ -270,25 +265,16 @@ def plot(record: dict, path) -> Path:
     ax.set_title("Fig. B-9", fontsize=9)
     ax.legend()
     fig.tight_layout()
-    path = save_figure(fig, path, dpi=130)
-    if record.get("energies"):
-        plot_energies(record["energies"], path.with_name(path.stem + "_energy.png"),
-                      title="torsion_appB_plastic: energies of the half sphere (one contact)")
-    return path
-
-
-def summary_line(record: dict) -> str:
-    sc = record["scalars"]
-    return (f"torsion_appB_plastic: F_N {sc['normal_force']:.1f} N, a {sc['contact_radius_elastic'] * 1e6:.0f} -> "
-            f"{sc['contact_radius_plastic'] * 1e6:.0f} um (x{sc['contact_radius_ratio']:.2f}), end moment "
-            f"{sc['moment_at_end_elastic']:.3e} -> {sc['moment_at_end_plastic']:.3e} N m (x{sc['moment_ratio']:.2f}), "
-            f"RMS vs Eq. B-3 {100 * sc['rms_vs_deresiewicz_elastic']:.1f} / {100 * sc['rms_vs_deresiewicz_plastic']:.1f} %, "
-            f"energy residual {sc['energy_balance_residual']:.2e}, wall {record['wall_s']:.1f} s")
+    return save_with_energies(fig, path, record, "torsion_appB_plastic: energies of the half sphere (one contact)")
 
 
 CASE = Case(
     "torsion_appB_plastic", TorsionAppBPlasticParams, run_torsion_appb_plastic,
     options=("mr", "h_contact", "h_contact_plastic", "Fn", "yield_stress", "hardening_modulus", "hardening_reading",
              "beta_end", "r_core"),
-    plot=plot, summary=summary_line,
-    help="App. B.3: elastic vs elastic-plastic sphere twisted at 95 N (Figs. B-7 to B-9)", description=__doc__)
+    plot=plot, help="App. B.3: elastic vs elastic-plastic sphere twisted at 95 N (Figs. B-7 to B-9)",
+    summary="torsion_appB_plastic: F_N {normal_force:.1f} N, a {contact_radius_elastic:.0f um} -> {contact_radius_plastic:.0f um} "
+            "(x{contact_radius_ratio:.2f}), end moment {moment_at_end_elastic:.3e} -> {moment_at_end_plastic:.3e} N m "
+            "(x{moment_ratio:.2f}), RMS vs Eq. B-3 {rms_vs_deresiewicz_elastic:.1f %} / {rms_vs_deresiewicz_plastic:.1f %}, "
+            "energy residual {energy_balance_residual:.2e}, wall {wall_s:.1f} s",
+    description=__doc__)
