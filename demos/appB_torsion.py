@@ -38,7 +38,7 @@ out.mkdir(parents=True, exist_ok=True)
 # %%
 p = torsion_appB.TorsionAppBParams(mr=args.mr)
 rec = torsion_appB.run_torsion_appb(p, MPI.COMM_SELF, progress=True)
-print(torsion_appB.summary_line(rec))
+print(torsion_appB.CASE.summary_line(rec))
 torsion_appB.plot(rec, out / "figB-5.png")
 print(f"figure: {out / 'figB-5.png'}")
 
@@ -49,6 +49,6 @@ print(f"figure: {out / 'figB-5.png'}")
 if not args.elastic_only:
     pp = torsion_appB_plastic.TorsionAppBPlasticParams(mr=args.mr)
     rec_pl = torsion_appB_plastic.run_torsion_appb_plastic(pp, MPI.COMM_SELF, progress=True)
-    print(torsion_appB_plastic.summary_line(rec_pl))
+    print(torsion_appB_plastic.CASE.summary_line(rec_pl))
     torsion_appB_plastic.plot(rec_pl, out / "figB-7_to_B-9.png")
     print(f"figures: {out / 'figB-7_to_B-9.png'}, {out / 'figB-7_to_B-9_energy.png'}")

@@ -39,7 +39,7 @@ mesh = dict(mr=0.09, h_contact=10e-6) if fine else dict(mr=0.12, h_contact=14e-6
 params = hp.HertzPlasticParams(yield_stresses=(10e6, 20e6, 30e6, 40e6), **mesh)
 t0 = time.perf_counter()
 record = hp.run_hertz_plastic(params, progress=True)
-print(hp.summary_line(record))
+print(hp.CASE.summary_line(record))
 print(f"wall {time.perf_counter() - t0:.0f} s")
 
 # %% [markdown]

@@ -46,7 +46,7 @@ from fem_grains.validation import hertz2, mindlin, torsion
 p = hertz2.Hertz2Params(mr=args.mr)
 p.h_contact = p.contact_size * f
 r_n = hertz2.run_hertz2(p, comm, progress=True)
-print(hertz2.summary_line(r_n))
+print(hertz2.CASE.summary_line(r_n))
 
 # %% [markdown]
 # ## 3. Tangential loading at constant normal force (Eq. 4-3)
@@ -55,7 +55,7 @@ print(hertz2.summary_line(r_n))
 p = mindlin.MindlinParams(mr=args.mr)
 p.h_contact = p.contact_size * f
 r_t = mindlin.run_mindlin(p, comm, progress=True)
-print(mindlin.summary_line(r_t))
+print(mindlin.CASE.summary_line(r_t))
 
 # %% [markdown]
 # ## 4. Torsion at constant normal force (Eq. 4-4, Lubkin)
@@ -64,7 +64,7 @@ print(mindlin.summary_line(r_t))
 p = torsion.TorsionParams(mr=args.mr)
 p.h_contact = p.contact_size * f
 r_m = torsion.run_torsion(p, comm, progress=True)
-print(torsion.summary_line(r_m))
+print(torsion.CASE.summary_line(r_m))
 
 # %% [markdown]
 # ## 5. The figure

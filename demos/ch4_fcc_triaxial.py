@@ -66,7 +66,7 @@ p = thornton.ThorntonParams(mu=args.mu)
 rec = thornton.run_thornton(p, comm, progress=True)
 (out / "thornton.json").write_text(json.dumps(rec, indent=1))
 thornton.plot(rec, out / "thornton.png")
-print(thornton.summary_line(rec))
+print(thornton.CASE.summary_line(rec))
 sc = rec["scalars"]
 print(f"failure at axial strain {sc['axial_strain_failure']:.2e} after shearing started; "
       f"sigma_3 held within {100 * sc['servo_sigma3_max_rel_dev']:.1f} %; added mass {100 * sc['added_mass_fraction']:.0f} % "
@@ -83,6 +83,6 @@ if args.plastic:
     q = thornton.ThorntonParams(mu=args.mu, yield_stress=100e6)
     rec_p = thornton.run_thornton(q, comm, progress=True)
     (out / "thornton_plastic.json").write_text(json.dumps(rec_p, indent=1))
-    print(thornton.summary_line(rec_p))
+    print(thornton.CASE.summary_line(rec_p))
     for f in thornton.plot_energy_comparison({"elastic": rec, "elastic-plastic": rec_p}, out / "thornton"):
         print("chart", f)

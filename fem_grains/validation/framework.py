@@ -105,6 +105,12 @@ def flag_of(f: dataclasses.Field) -> str:
     return f.metadata.get("flag") or "--" + f.name.replace("_", "-")
 
 
+def _what(f: dataclasses.Field) -> str:
+    """A parameter as an error message names it: field, option and (the start of) its help."""
+    text = (f.metadata.get("help") or "").split("; ")[0]
+    return f"{f.name} ({flag_of(f)}{': ' + text if text else ''})"
+
+
 def _validate_interval(value: float, lo: float, hi: float, what: str, where: str) -> None:
     if not (isinstance(value, (int, float)) and lo < value < hi):
         raise InputError(f"{where}: {what} must be in ({lo:g}, {hi:g}), got {value!r}")
@@ -118,7 +124,7 @@ def validate_fields(p: Any, where: str) -> None:
         check, choices, value = f.metadata.get("check"), f.metadata.get("choices"), getattr(p, f.name)
         if value is None:
             continue
-        what = f"{f.name} ({flag_of(f)})"
+        what = _what(f)
         for v in (value if isinstance(value, (list, tuple)) else (value,)):
             if check in ("positive", "nonneg"):
                 check_positive(v, what, where, allow_zero=check == "nonneg")

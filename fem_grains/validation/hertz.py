@@ -60,6 +60,7 @@ class HertzParams(SphereParams):
         Selective mass scaling toward this step (s), optional.
     """
 
+    case_name = "hertz"  # named in error messages (a class attribute, not a field)
     mr: float = param(0.023, MR_HELP, check=(0.0, 1.0))
     refine: bool = param(True, "refine the mesh around the contact (default on)", negatable=True)
     h_contact: float | None = param(None, "element size at the contact (m)", unit="length", check="positive")
@@ -74,7 +75,7 @@ class HertzParams(SphereParams):
     extra: dict = field(default_factory=dict)
 
     def validate(self) -> None:
-        validate_fields(self, "hertz")
+        validate_fields(self, self.case_name)
         if not (self.delta_max < 0.2 * self.R):
             raise InputError(
                 f"delta_max must be in (0, 0.2 R) = (0, {0.2 * self.R:.3g}) m (small-strain contact), got {self.delta_max}"

@@ -49,6 +49,7 @@ class Hertz2Params(HertzParams):
         Default 0.08 (quick); the ``hertz`` comparison uses the same mesh.
     """
 
+    case_name = "hertz2"
     mr: float = override(HertzParams, "mr", 0.08)
     h_contact: float | None = override(HertzParams, "h_contact", None, H_CONTACT_HELP)
     penalty_scale: float = override(HertzParams, "penalty_scale", 4.0, "platen penalty scale (hertz run)")

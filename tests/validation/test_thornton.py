@@ -128,13 +128,34 @@ def test_cli_unit_cell_holds_sigma3_and_fails_below_the_bound(tmp_path):
     assert sc["gap_detected"]  # the contacts normal to sigma_1 opened (failure, ch. 4.3.2)
     assert sc["energy_balance_residual"] < 0.01
     # Eq. 4-7 is an upper bound of sigma_1/sigma_3 for any static state with N_h >= 0 and
-    # |T| <= mu N (module docstring); 2 is its frictionless value. On this faceted mesh (facets of
-    # 440 um, ~20 deg) the facet tilt lowers the effective friction (ratio 2.16, -31 %):
-    # docs/thornton.md measures the ratio converging to Eq. 4-7 as the contact points are refined
-    # (-0.9 %, -0.2 %, -0.3 %, -0.5 % at h_contact = 32, 16, 8, 4 um). Here: between the two
-    # bounds, with 2 % for the dynamic ripple of the plateau (its scatter is 1-3 %).
-    ratio = sc["stress_ratio_failure"]
-    assert 2.0 * 0.98 < ratio < sc["stress_ratio_theory"] * 1.02
+    # |T| <= mu N (module docstring): the ratio stays below it, with 2 % for the dynamic ripple of
+    # the plateau (its scatter is 1-3 %). On this faceted mesh (facets of 440 um, ~20 deg) the
+    # facet tilt lowers the effective friction (ratio 2.16, -31 %); the comparison with Eq. 4-7
+    # itself is test_refined_unit_cell_fails_at_eq_4_7.
+    assert sc["stress_ratio_failure"] < sc["stress_ratio_theory"] * 1.02
+
+
+@pytest.mark.slow
+def test_refined_unit_cell_fails_at_eq_4_7():
+    """The unit cell with its contact points refined to 32 um fails at Thornton's stress ratio.
+
+    Eq. 4-7 (theory.thornton_fcc_sigma1): 2 sigma_1 / (sigma_2 + sigma_3) = 2 (1 + mu) / (1 - mu)
+    = 3.128 at mu = 0.22. It is an upper bound of any static state (module docstring), so above
+    it only the dynamic ripple of the plateau mean: +1 %. Below it the discretisation: the ratio
+    converges as the contact points are refined, -0.9 % at 32 um (this mesh) and -0.2, -0.3,
+    -0.5 % at 16, 8, 4 um (docs/thornton.md), so -3 %. A frictionless array (2.0, -36 %) or the
+    unrefined facets (2.16, -31 %) fail."""
+    from fem_grains import theory
+    from fem_grains.validation.thornton import run_thornton
+
+    rec = run_thornton(ThorntonParams(h_contact=32e-6), progress=False)
+    sc = rec["scalars"]
+    ratio_theory = float(theory.thornton_fcc_sigma1(50e3, 0.22)) / 50e3  # Eq. 4-7, sigma_2 = sigma_3
+    assert sc["stress_ratio_theory"] == pytest.approx(ratio_theory, rel=1e-12)
+    assert sc["gap_detected"]
+    assert -0.03 < sc["stress_ratio_failure"] / ratio_theory - 1.0 < 0.01
+    assert rec["max_rel_error"] == pytest.approx(abs(sc["rel_error"]), rel=1e-12) and abs(sc["rel_error"]) < 0.03
+    assert sc["energy_balance_residual"] < 0.01
 
 
 def test_shipped_scenes_validate_and_bad_scenes_are_listed():
