@@ -116,9 +116,11 @@ def rms_rel(y: npt.NDArray, y_ref: npt.NDArray, scale: float) -> float:
 
 
 def smooth(t: float, t0: float, t1: float) -> float:
-    """Smoothstep from 0 at t0 to 1 at t1 (zero rate at both ends)."""
-    s = min(max((t - t0) / (t1 - t0), 0.0), 1.0)
-    return s * s * (3.0 - 2.0 * s)
+    """Smoothstep from 0 at t0 to 1 at t1 (zero rate at both ends): the solver's
+    :func:`~fem_grains.solver.boundaries.drivers.smoothstep` of (t - t0) / (t1 - t0)."""
+    from fem_grains.solver.boundaries import smoothstep
+
+    return smoothstep((t - t0) / (t1 - t0))
 
 
 def ke_ratio(hist, mask=None) -> float:

@@ -35,6 +35,10 @@ import numpy as np
 from fem_grains.errors import InputError, check_positive
 from fem_grains.units import to_si
 
+__all__ = ["RECORD_KEYS", "Case", "Curve", "Switch", "as_float_array", "common_arguments", "curve_chart",
+           "energy_residual", "finite_or_none", "flag_of", "format_summary", "length", "make_record", "override",
+           "param", "params_record", "pressure", "pyplot", "save_with_energies", "time_span", "validate_fields"]
+
 #: Keys every record holds, in this order (a case may add more between ``scalars`` and ``solver``).
 RECORD_KEYS = ("case", "params", "max_rel_error", "wall_s", "series", "scalars", "solver")
 
@@ -213,7 +217,7 @@ def _add_field_option(p: argparse.ArgumentParser, f: dataclasses.Field, default:
         kw["choices"] = meta["choices"]
     elif meta.get("kind") is not None:
         kw["type"] = meta["kind"]
-    elif isinstance(sample, (bool, int)) and not isinstance(sample, bool):
+    elif isinstance(sample, int) and not isinstance(sample, bool):
         kw["type"] = int
     else:
         kw["type"] = float

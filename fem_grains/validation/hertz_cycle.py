@@ -27,7 +27,6 @@ which the unloading force first vanishes, ``delta_separation``, is reported as w
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -37,7 +36,7 @@ import numpy as np
 import numpy.typing as npt
 from mpi4py import MPI
 
-from fem_grains.errors import InputError
+from fem_grains.errors import InputError, check_positive
 from fem_grains.validation.contact_common import H_CONTACT_HELP, MR_HELP, REFINE_RADIUS_HELP, SphereParams
 from fem_grains.validation.framework import (Case, make_record, param, params_record, pyplot, save_with_energies,
                                              validate_fields)
@@ -67,20 +66,16 @@ def load_unload_motion(
     if d.shape != (3,) or not np.all(np.isfinite(d)) or np.linalg.norm(d) == 0:
         raise InputError(f"load_unload_motion: direction must be a non-zero 3-vector, got {direction!r}")
     for name, v in (("distance", distance), ("t_load", t_load), ("t_unload", t_unload)):
-        if not (math.isfinite(v) and v > 0):
-            raise InputError(f"load_unload_motion: {name} must be finite and > 0, got {v!r}")
-    if not (math.isfinite(retract) and retract >= 0):
-        raise InputError(f"load_unload_motion: retract must be finite and >= 0, got {retract!r}")
-    d = d / np.linalg.norm(d)
+        check_positive(v, name, "load_unload_motion")
+    check_positive(retract, "retract", "load_unload_motion", allow_zero=True)
+    from fem_grains.solver.boundaries import smoothstep
 
-    def smooth(s: float) -> float:
-        s = min(max(s, 0.0), 1.0)
-        return s * s * (3.0 - 2.0 * s)
+    d = d / np.linalg.norm(d)
 
     def motion(t: float) -> np.ndarray:
         if t <= t_load:
-            return d * distance * smooth(t / t_load)
-        return d * (distance - (distance + retract) * smooth((t - t_load) / t_unload))
+            return d * distance * smoothstep(t / t_load)
+        return d * (distance - (distance + retract) * smoothstep((t - t_load) / t_unload))
 
     return motion
 

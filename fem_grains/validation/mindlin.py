@@ -49,7 +49,6 @@ mu F_N, relative; the stick branch (delta_t <= delta_t,max) RMS of (F - F_M&D) /
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
 from pathlib import Path

@@ -51,7 +51,7 @@ from typing import Any
 
 import numpy as np
 
-from fem_grains.errors import InputError
+from fem_grains.errors import InputError, check_positive
 
 #: Default number of elements across a contact radius at the contact edge (self-similar grading).
 DEFAULT_RESOLUTION = 32
@@ -108,9 +108,8 @@ def _check_inputs(deltas: Any, R: float, E: float, nu: float, resolution: int) -
         raise InputError(f"deltas must be a non-empty 1-D sequence of approaches, got shape {d.shape}")
     if not np.all(np.isfinite(d)) or np.any(d <= 0.0):
         raise InputError(f"deltas must be finite and > 0 (metres), got {d.tolist()}")
-    for name, val in (("R", R), ("E", E)):
-        if not (math.isfinite(val) and val > 0.0):
-            raise InputError(f"{name} must be finite and > 0, got {val}")
+    check_positive(R, "R")
+    check_positive(E, "E")
     if not (math.isfinite(nu) and -1.0 < nu < 0.5):
         raise InputError(f"Poisson ratio nu must lie in (-1, 0.5), got {nu}")
     if np.max(d) / R > 0.05:
@@ -448,8 +447,7 @@ def sphere_between_plates_force(
         raise InputError("give either h_contact or resolution, not both")
     d = _check_inputs(deltas, R, E, nu, DEFAULT_RESOLUTION) / R
     if h_contact is not None:
-        if not (math.isfinite(h_contact) and h_contact > 0.0):
-            raise InputError(f"h_contact must be finite and > 0 (metres), got {h_contact}")
+        check_positive(h_contact, "h_contact (m)")
         resolution = max(4, int(round(math.sqrt(R * float(d.max()) * R) / h_contact)))
     n = DEFAULT_RESOLUTION if resolution is None else int(resolution)
     _check_inputs(d, 1.0, 1.0, nu, n)
