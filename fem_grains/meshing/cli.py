@@ -47,59 +47,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run_mesh)
 
 
-def _length_or_voxels(value: str | None, voxel: float, default_vox: float, name: str) -> float:
-    """A length option in voxels: '8vox', '8' (voxels) or a length such as '40um'."""
-    from fem_grains.units import to_si
-
-    if value is None:
-        return default_vox
-    text = str(value).strip()
-    if text.endswith("vox"):
-        try:
-            return float(text[:-3])
-        except ValueError:
-            raise InputError(f"{name}: cannot read {value!r}") from None
-    try:
-        return float(text)  # a bare number is in voxels
-    except ValueError:
-        return to_si(text, "length", name) / voxel
-
-
 def read_labels(path: str | Path):
-    """Read a labelled volume (.npy, .tif/.tiff, .h5/.hdf5, ...); returns (array, voxel size or None).
-
-    Uses :func:`fem_grains.imaging.io.read_volume` (which also knows TIFF folders and raw
-    files, and the voxel size stored in the file) when present, else numpy/tifffile/h5py.
-    """
+    """Read a labelled volume (.npy, .tif/.tiff, .h5/.hdf5, a TIFF folder, ...) with
+    :func:`fem_grains.imaging.io.read_volume`; returns (array, voxel size or None)."""
     import numpy as np
+
+    from fem_grains.imaging.io import read_volume
 
     path = Path(path)
     if not path.exists():
         raise InputError(f"labels file not found: {path}")
-    try:
-        from fem_grains.imaging.io import read_volume
-    except ImportError:
-        read_volume = None
-    if read_volume is not None:
-        vol = read_volume(path)
-        return np.asarray(vol.data), vol.voxel_size
-    suffix = path.suffix.lower()
-    if suffix == ".npy":
-        return np.load(path), None
-    if suffix in (".tif", ".tiff"):
-        import tifffile
-
-        return tifffile.imread(path), None
-    if suffix in (".h5", ".hdf5"):
-        import h5py
-
-        with h5py.File(path, "r") as f:
-            names = [k for k in f.keys() if isinstance(f[k], h5py.Dataset)]
-            name = "labels" if "labels" in names else (names[0] if len(names) == 1 else None)
-            if name is None:
-                raise InputError(f"{path}: no dataset 'labels' and not exactly one dataset ({names})")
-            return f[name][...], f[name].attrs.get("voxel_size")
-    raise InputError(f"{path}: unknown labels format {suffix!r}; use .npy, .tif or .h5")
+    vol = read_volume(path)
+    return np.asarray(vol.data), vol.voxel_size
 
 
 def run_mesh(args: argparse.Namespace) -> int:
@@ -107,7 +66,7 @@ def run_mesh(args: argparse.Namespace) -> int:
     import json
     import warnings
 
-    from fem_grains.units import to_si
+    from fem_grains.units import length_or_voxels, to_si
 
     data, file_voxel = read_labels(args.labels)
     if args.voxel_size is None:
@@ -121,8 +80,8 @@ def run_mesh(args: argparse.Namespace) -> int:
     from fem_grains.meshing.from_labels import MeshParams, check_labels, mesh_labels, write_outputs
 
     params = MeshParams(
-        size_max=_length_or_voxels(args.size, voxel, 5.0, "--size"),
-        size_min=_length_or_voxels(args.size_min, voxel, 1.5, "--size-min"),
+        size_max=length_or_voxels(args.size, voxel, 5.0, "--size"),
+        size_min=length_or_voxels(args.size_min, voxel, 1.5, "--size-min"),
         chord_tol=args.chord_tol,
         min_angle=args.min_angle,
         sigma=args.sigma,

@@ -675,16 +675,6 @@ def add_to_gmsh_model(grains: list[GrainMesh]) -> None:
         gmsh.model.addPhysicalGroup(2, [lab], lab, name=f"grain_{lab}_surface")
 
 
-def contact_pairs_present(result: LabelMeshResult, labels: npt.NDArray) -> npt.NDArray:
-    """Image contact pairs (i < j) whose two grains were both meshed."""
-    from fem_grains.meshing.overlap import image_contacts
-
-    pairs = image_contacts(labels, result.voxel_size)["pairs"]
-    ok = np.array([g.label for g in result.grains])
-    keep = np.isin(pairs[:, 0], ok) & np.isin(pairs[:, 1], ok)
-    return pairs[keep]
-
-
 def quality_report(
     result: LabelMeshResult, contacts: dict | None = None, vertical_axis: int = 2
 ) -> dict:

@@ -23,3 +23,23 @@ def test_conversions(value, kind, si):
 def test_bad_units_are_named(value, kind, match):
     with pytest.raises(InputError, match=match):
         to_si(value, kind, name="loading.time")
+
+
+@pytest.mark.parametrize("value, voxels", [
+    ("8vox", 8.0), ("1.5vox", 1.5), (5, 5.0), ("5", 5.0), ("40um", 4.0), ({"value": 20, "unit": "um"}, 2.0),
+    (None, 3.0),
+])
+def test_length_or_voxels(value, voxels):
+    from fem_grains.units import length_or_voxels
+
+    # 10 um voxels; None takes the default (3 voxels); exact in binary except 40e-6 / 10e-6 (one rounding)
+    assert length_or_voxels(value, 10e-6, 3.0, "meshing.size") == pytest.approx(voxels, rel=4e-16)
+
+
+@pytest.mark.parametrize("value, match", [("eightvox", "cannot read"), ("5 furlongs", "unknown length unit"),
+                                          (True, "expected a length")])
+def test_length_or_voxels_names_bad_input(value, match):
+    from fem_grains.units import length_or_voxels
+
+    with pytest.raises(InputError, match=f"meshing.size: .*{match}|{match}"):
+        length_or_voxels(value, 10e-6, 3.0, "meshing.size")
