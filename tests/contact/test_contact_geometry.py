@@ -6,6 +6,8 @@ import pytest
 from fem_grains.errors import InputError
 from fem_grains.solver.contact import geometry as cg
 
+from tests.conftest import sphere_surface
+
 
 def _brute_closest(p, a, b, c):
     """Independent enumeration: projection on the plane if inside, else best of edges/vertices."""
@@ -86,36 +88,12 @@ def test_closest_points_bad_input():
         cg.closest_points_on_triangles(np.zeros((2, 3)), np.zeros((1, 3, 3)))
 
 
-def _sphere(n_sub, center, radius):
-    """Triangulated sphere (subdivided octahedron), outward oriented."""
-    verts = [np.array(v, float) for v in
-             ([1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1])]
-    faces = [(0, 2, 4), (2, 1, 4), (1, 3, 4), (3, 0, 4), (2, 0, 5), (1, 2, 5), (3, 1, 5), (0, 3, 5)]
-    for _ in range(n_sub):
-        cache = {}
-        new = []
-
-        def mid(i, j):
-            key = (min(i, j), max(i, j))
-            if key not in cache:
-                v = verts[i] + verts[j]
-                verts.append(v / np.linalg.norm(v))
-                cache[key] = len(verts) - 1
-            return cache[key]
-        for a, b, c in faces:
-            ab, bc, ca = mid(a, b), mid(b, c), mid(c, a)
-            new += [(a, ab, ca), (ab, b, bc), (ca, bc, c), (ab, bc, ca)]
-        faces = new
-    x = np.array(verts) * radius + center
-    return x, np.array(faces, dtype=np.int64)
-
-
 def test_candidate_pairs_equal_brute_force_box_test():
     rng = np.random.default_rng(2)
     xs, ts, bodies_p, bodies_t = [], [], [], []
     off = 0
     for b in range(6):
-        x, t = _sphere(3, rng.uniform(0, 2.5, size=3), 0.6)
+        x, t = sphere_surface(3, rng.uniform(0, 2.5, size=3), 0.6)
         xs.append(x)
         ts.append(t + off)
         off += len(x)
@@ -141,8 +119,8 @@ def test_candidate_pairs_equal_brute_force_box_test():
 
 
 def test_candidate_pairs_isolated_bodies_and_self_contact():
-    x1, t1 = _sphere(2, np.zeros(3), 1.0)
-    x2, t2 = _sphere(2, np.array([5.0, 0, 0]), 1.0)
+    x1, t1 = sphere_surface(2, np.zeros(3), 1.0)
+    x2, t2 = sphere_surface(2, np.array([5.0, 0, 0]), 1.0)
     x = np.vstack([x1, x2])
     tri = np.vstack([t1, t2 + len(x1)])
     pb = np.r_[np.zeros(len(x1), int), np.ones(len(x2), int)]
@@ -234,8 +212,8 @@ def test_skin_list_stays_complete():
     """Pairs found with radius + skin at the build still contain every pair within radius
     after arbitrary moves below skin / 2."""
     rng = np.random.default_rng(3)
-    x1, t1 = _sphere(3, np.zeros(3), 1.0)
-    x2, t2 = _sphere(3, np.array([2.02, 0, 0]), 1.0)
+    x1, t1 = sphere_surface(3, np.zeros(3), 1.0)
+    x2, t2 = sphere_surface(3, np.array([2.02, 0, 0]), 1.0)
     x = np.vstack([x1, x2])
     tri = np.vstack([t1, t2 + len(x1)])
     pb = np.r_[np.zeros(len(x1), int), np.ones(len(x2), int)]
@@ -260,7 +238,7 @@ def test_skin_list_stays_complete():
 def test_candidate_pairs_sparse_domain_uses_hash_and_matches_brute_force():
     """Two touching pairs of spheres 1000 radii apart: the dense grid would be huge, so the
     cells are hashed; the answer must not change."""
-    parts = [(_sphere(2, np.array(c, float), 1.0), b) for b, c in
+    parts = [(sphere_surface(2, np.array(c, float), 1.0), b) for b, c in
              enumerate([(0, 0, 0), (1.98, 0, 0), (1000, 1000, 0), (1000, 1001.98, 0)])]
     xs, ts, pb, tb, off = [], [], [], [], 0
     for (x, t), b in parts:
@@ -292,9 +270,9 @@ def test_candidate_pairs_bad_input():
 def test_body_pair_gaps_two_spheres():
     """Body 0 with a sphere 0.1 away (vertices facing on the x axis), one overlapping it by
     0.05 (on the y axis), and those two far apart from each other."""
-    x1, t1 = _sphere(3, np.zeros(3), 1.0)
-    x2, t2 = _sphere(3, np.array([2.1, 0, 0]), 1.0)
-    x3, t3 = _sphere(3, np.array([0, 2.0 - 0.05, 0]), 1.0)
+    x1, t1 = sphere_surface(3, np.zeros(3), 1.0)
+    x2, t2 = sphere_surface(3, np.array([2.1, 0, 0]), 1.0)
+    x3, t3 = sphere_surface(3, np.array([0, 2.0 - 0.05, 0]), 1.0)
     x = np.vstack([x1, x2, x3])
     n1, n2 = len(x1), len(x1) + len(x2)
     tri = np.vstack([t1, t2 + n1, t3 + n2])

@@ -12,27 +12,7 @@ from fem_grains.solver.contact import (
     rigid_plane_contact,
 )
 
-
-def _sphere(n_sub, center, radius):
-    """Triangulated sphere (subdivided octahedron), outward oriented."""
-    verts = [np.array(v, float) for v in
-             ([1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1])]
-    faces = [(0, 2, 4), (2, 1, 4), (1, 3, 4), (3, 0, 4), (2, 0, 5), (1, 2, 5), (3, 1, 5), (0, 3, 5)]
-    for _ in range(n_sub):
-        cache, new = {}, []
-
-        def mid(i, j):
-            key = (min(i, j), max(i, j))
-            if key not in cache:
-                v = verts[i] + verts[j]
-                verts.append(v / np.linalg.norm(v))
-                cache[key] = len(verts) - 1
-            return cache[key]
-        for a, b, c in faces:
-            ab, bc, ca = mid(a, b), mid(b, c), mid(c, a)
-            new += [(a, ab, ca), (ab, b, bc), (ca, bc, c), (ab, bc, ca)]
-        faces = new
-    return np.array(verts) * radius + center, np.array(faces, dtype=np.int64)
+from tests.conftest import sphere_surface
 
 
 def _grid(n, h, z, up=True, x0=0.0, y0=0.0):
@@ -48,8 +28,8 @@ def _grid(n, h, z, up=True, x0=0.0, y0=0.0):
 
 
 def _two_spheres(overlap, mu):
-    x1, t1 = _sphere(3, np.zeros(3), 1.0)
-    x2, t2 = _sphere(3, np.array([2.0 - overlap, 0.03, -0.02]), 1.0)
+    x1, t1 = sphere_surface(3, np.zeros(3), 1.0)
+    x2, t2 = sphere_surface(3, np.array([2.0 - overlap, 0.03, -0.02]), 1.0)
     x = np.vstack([x1, x2])
     tri = np.vstack([t1, t2 + len(x1)])
     nodes = np.arange(len(x))
