@@ -226,9 +226,18 @@ def test_grain_statistics_of_prescribed_motions(tmp_path):
     x1 = m.x0.reshape(-1, 3)[b1]
     w1 = m.mass[0::3][b1]
     fit = rigid_fit(x1, x1 + s.u.array.reshape(-1, 3)[b1], weights=w1)
-    assert abs(st["rotation_angle_deg"][0] - fit.angle_deg) < 1e-9 * fit.angle_deg
+    # Both fits are the same arithmetic in another order (sums per grain, then reductions), so they
+    # agree to round-off, amplified by the conditioning of what is computed:
+    # - the angle (~1.7e-5 rad) comes from the antisymmetric part of a covariance whose size is
+    #   1 / angle times larger: a relative error of ~eps / angle (1.3e-11); 100 x that is allowed;
+    # - the residual (rms ~ 7e-8 m) is a difference of positions ~A = 1e-3 m: every component
+    #   carries an error of a few eps A, i.e. ~eps A / rms (3e-12) relative to the rms (an AMD EPYC
+    #   gave 2.3e-12 where this machine gives 4e-14); 100 x that is allowed.
+    eps = np.finfo(np.float64).eps
+    angle_rad = math.radians(fit.angle_deg)
+    assert abs(st["rotation_angle_deg"][0] - fit.angle_deg) < 100 * eps / angle_rad * fit.angle_deg
     rms = math.sqrt(w1 @ (fit.residual**2).sum(axis=1) / w1.sum())
-    assert abs(st["residual_rms"][0] / rms - 1) < 1e-12
+    assert abs(st["residual_rms"][0] / rms - 1) < 100 * eps * A / rms
     assert rms > 0.1 * np.abs(STRAIN).max() * A  # the strain is left in the residual
     # homogeneous strain: every cell carries the Hooke stress of STRAIN
     mat = LinearElastic(E, NU, RHO)

@@ -30,8 +30,10 @@ def _history(friction: bool = True) -> History:
 def test_series_residual_and_scale():
     h = _history()
     s = energy.energy_series(h)
-    # the synthetic run balances exactly (Eq. 3-6): round-off only
-    assert np.max(np.abs(s["residual"])) < 1e-18
+    # the synthetic run balances exactly (Eq. 3-6): round-off only, the residual being the external
+    # work less a sum of 6 terms each below it: at most ~6 eps |W_ext| (64 eps allowed)
+    eps = np.finfo(np.float64).eps
+    assert np.max(np.abs(s["residual"])) <= 64 * eps * np.abs(s["external"]).max()
     s4 = energy.energy_series(h.columns, scale=4.0)  # a mapping works as well as a History
     np.testing.assert_allclose(s4["plastic"], 4.0 * s["plastic"], rtol=1e-15)
     b = energy.balance_residual(h)
