@@ -3,17 +3,34 @@
 #   bash run.sh            runs the main job on the embedded default (fem-grains run default)
 #   bash run.sh test       runs the whole test suite (serial, then 2 MPI ranks)
 #   bash run.sh fem-grains ARGS...   runs the command line inside the environment
-set -euo pipefail
-cd "$(dirname "$0")"
 VENV=.venv
 
+python_ok() {
+  # true when "$1" runs and is Python >= 3.12 (the dolfinx-solver-real wheel needs it)
+  [ -n "$1" ] && "$1" -c 'import sys; sys.exit(0 if sys.version_info >= (3, 12) else 1)' >/dev/null 2>&1
+}
+
+pyenv_pythons() {
+  # the interpreters of pyenv's installed versions >= 3.12, oldest first. On PATH, `python3.12`
+  # may be a pyenv shim that fails unless a 3.12 version is selected: ask pyenv where they are.
+  command -v pyenv >/dev/null 2>&1 || return 0
+  local root v
+  root=$(pyenv root 2>/dev/null) || return 0
+  pyenv versions --bare 2>/dev/null | grep -E '^3\.(1[2-9]|[2-9][0-9])(\.|$)' | sort -V | while read -r v; do
+    [ -x "$root/versions/$v/bin/python3" ] && echo "$root/versions/$v/bin/python3"
+  done
+}
+
 find_python() {
-  # Python >= 3.12 is required by the dolfinx-solver-real wheel.
+  # PYTHON=/path/to/python overrides the search (and must itself be >= 3.12)
+  if [ -n "${PYTHON:-}" ]; then
+    python_ok "$PYTHON" && { echo "$PYTHON"; return 0; }
+    echo "run.sh: PYTHON=$PYTHON is not a Python >= 3.12" >&2
+    return 1
+  fi
   local c
-  for c in "${PYTHON:-}" python3.12 python3.13 python3 /root/.pyenv/versions/3.12*/bin/python3.12 \
-           /usr/local/bin/python3.12 /usr/bin/python3.12; do
-    [ -n "$c" ] || continue
-    if "$c" -c 'import sys; sys.exit(0 if sys.version_info >= (3, 12) else 1)' >/dev/null 2>&1; then
+  for c in $(pyenv_pythons) python3.12 python3.13 python3.14 python3 /usr/local/bin/python3.12 /usr/bin/python3.12; do
+    if python_ok "$c"; then
       echo "$c"; return 0
     fi
   done
@@ -22,24 +39,30 @@ find_python() {
 
 ensure_env() {
   local stamp="$VENV/.fem-grains-installed"
-  if [ -x "$VENV/bin/python" ] && [ -f "$stamp" ] && [ "$stamp" -nt pyproject.toml ]; then
+  if [ -x "$VENV/bin/python" ] && [ -f "$stamp" ] && [ "$stamp" -nt pyproject.toml ] && [ "$stamp" -nt constraints.txt ]; then
     return 0
   fi
   if [ ! -x "$VENV/bin/python" ]; then
     local py
     if ! py=$(find_python); then
-      echo "run.sh: no Python >= 3.12 found (tried python3.12, python3.13, python3, pyenv's 3.12)." >&2
-      echo "run.sh: install Python 3.12 (e.g. 'pyenv install 3.12') or set PYTHON=/path/to/python3.12." >&2
+      echo "run.sh: no Python >= 3.12 found (tried PYTHON, pyenv's versions >= 3.12, python3.12, python3.13," >&2
+      echo "run.sh: python3 on PATH). Install one (e.g. 'pyenv install 3.12') or set PYTHON=/path/to/python3.12." >&2
       exit 1
     fi
     echo "run.sh: creating $VENV with $py" >&2
     "$py" -m venv "$VENV"
   fi
-  echo "run.sh: installing fem-grains and its dependencies into $VENV" >&2
+  # the exact versions the suite last passed with (constraints.txt; README: "Reproducible installs")
+  echo "run.sh: installing fem-grains and its dependencies (constraints.txt) into $VENV" >&2
   "$VENV/bin/python" -m pip install --quiet --upgrade pip >&2
-  "$VENV/bin/python" -m pip install --quiet -e ".[test]" >&2
+  "$VENV/bin/python" -m pip install --quiet -c constraints.txt -e ".[test]" >&2
   touch "$stamp"
 }
+
+# `source run.sh` only defines the functions above (to test them); running it does the work
+[ "${BASH_SOURCE[0]}" = "$0" ] || return 0
+set -euo pipefail
+cd "$(dirname "$0")"
 
 ensure_env
 export OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1
