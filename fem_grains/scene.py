@@ -1,27 +1,40 @@
 """Scene files: one TOML file says everything a run needs (``fem-grains run SCENE --out DIR``).
 
-A scene is a TOML table whose top-level key ``type`` picks the module that checks and runs it
-(:data:`SCENE_TYPES`); each such module provides ``check_scene(scene) -> list[str]`` (every
-problem found, empty when valid) and ``run_scene(scene, out_dir, comm, resume=False,
-max_steps=None, progress=True) -> dict`` (the summary written to ``out_dir/summary.json``).
-The keys of the ``grains`` type are documented in ``docs/scenes.md``.
+A scene is a TOML table whose top-level key ``type`` picks the module that reads and runs it
+(:data:`SCENE_TYPES`). Each scene type declares its schema ONCE, as frozen dataclasses of typed
+settings, one per table (``docs/scenes.md``): a field made with :func:`setting` is a key (its
+:class:`Key`: kind, default, range, one line of documentation), a field made with :func:`table`
+a sub-table, :func:`derived` a value the type resolves itself (e.g. which input source was
+given), :func:`custom` a key the type reads itself. A scene type module provides
+
+* ``read_scene(scene) -> (settings, problems)``: the whole scene validated in one pass into its
+  typed settings (:func:`read_settings` for the tables, then the checks across tables), every
+  problem found listed, nothing read from disk but the existence of input files;
+* ``run_scene(settings, out_dir, comm=None, resume=False, max_steps=None, progress=True) ->
+  dict``: the pipeline, handed the typed settings (never the raw scene again);
+* ``OUTPUTS``: the files a run writes (deleted by ``--overwrite``).
 
 This module holds what every type shares:
 
 * :func:`load_scene`: a TOML file, or the name of a scene shipped with the package
   (``fem_grains/scenes/NAME.toml``, package data, so an installed CLI finds it);
 * :func:`apply_overrides`: ``--set key.sub=value`` edits, before validation;
-* :class:`Key` and :func:`check_table`: a schema checked before any work, which reports every
-  problem at once (an unknown key with a did-you-mean suggestion, a wrong unit, a value out of
-  range or NaN), units parsed only through :func:`fem_grains.units.to_si`;
-* :func:`scene_hash`: sha256 of the normalised scene (SI values, defaults filled), stored in
-  checkpoints so that ``--resume`` refuses a checkpoint of another scene;
+* :func:`read_settings` (with :class:`Key` and :func:`check_table` for plain tables): a table
+  checked against its dataclass, which reports every problem at once (an unknown key with a
+  did-you-mean suggestion, a wrong unit, a value out of range or NaN), units parsed only through
+  :func:`fem_grains.units.to_si`;
+* :func:`resolve_scene`: the scene's type read it, one InputError listing every problem;
+* :func:`settings_dict` and :func:`scene_hash`: the resolved scene as plain JSON (``scene.json``)
+  and the sha256 of its hashed part (SI values, defaults filled), stored in checkpoints so that
+  ``--resume`` refuses a checkpoint of another scene;
 * :func:`prepare_output_dir`: the output folder of a finished or checkpointed run is never
   silently overwritten.
 """
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import difflib
 import hashlib
 import importlib
@@ -46,16 +59,25 @@ __all__ = [
     "scene_text",
     "apply_overrides",
     "check_table",
+    "setting",
+    "table",
+    "derived",
+    "custom",
+    "read_settings",
+    "settings_dict",
     "suggest",
     "scene_module",
+    "resolve_scene",
+    "raise_problems",
+    "base_dir",
     "check_scene",
     "scene_hash",
     "prepare_output_dir",
     "RUN_MARKERS",
 ]
 
-#: Scene ``type`` -> module providing ``check_scene`` and ``run_scene``.
-SCENE_TYPES = {"grains": "fem_grains.workflow.grains", "fcc_triaxial": "fem_grains.validation.thornton"}
+#: Scene ``type`` -> module providing ``read_scene``, ``run_scene`` and ``OUTPUTS``.
+SCENE_TYPES = {"grains": "fem_grains.workflow.grains", "fcc_triaxial": "fem_grains.workflow.fcc_triaxial"}
 
 #: Files whose presence marks an output folder as holding a previous run.
 RUN_MARKERS = ("summary.json", "checkpoint.h5")
@@ -349,6 +371,116 @@ def check_table(
 
 
 # --------------------------------------------------------------------------------------------
+# typed settings: a scene type's schema, declared once as dataclasses
+# --------------------------------------------------------------------------------------------
+def setting(kind: str, default: Any = None, lo: float | None = None, hi: float | None = None, *,
+            open_lo: bool = False, open_hi: bool = False, choices: tuple = (), size: int | None = None,
+            doc: str = "", hashed: bool = True) -> Any:
+    """A dataclass field that is one scene key (its :class:`Key`; arguments as there).
+
+    ``hashed=False``: the key does not change the physics (e.g. how often to checkpoint): it is
+    left out of :func:`scene_hash`, so a resumed run may change it.
+    """
+    key = Key(kind, default, lo, hi, open_lo, open_hi, choices, size, doc)
+    meta = {"key": key, "hashed": hashed}
+    value = None if default is REQUIRED else default
+    if isinstance(value, (list, dict)):
+        return dataclasses.field(default_factory=lambda v=value: copy.deepcopy(v), metadata=meta)
+    return dataclasses.field(default=value, metadata=meta)
+
+
+def table(cls: type, *, hashed: bool = True, doc: str = "") -> Any:
+    """A dataclass field that is a sub-table read into the settings dataclass ``cls``."""
+    return dataclasses.field(default_factory=cls, metadata={"table": cls, "hashed": hashed, "doc": doc})
+
+
+def derived(default: Any = None, *, hashed: bool = True, doc: str = "") -> Any:
+    """A dataclass field that the scene type resolves itself (not a key of the file)."""
+    return dataclasses.field(default=default, metadata={"derived": True, "hashed": hashed, "doc": doc})
+
+
+def custom(default: Any = None, *, doc: str = "") -> Any:
+    """A dataclass field that is a key of the file with a structure of its own, read by the scene
+    type (e.g. ``materials.grain.N``): :func:`read_settings` leaves it to the type."""
+    factory = (lambda v=default: copy.deepcopy(v)) if isinstance(default, (list, dict)) else (lambda v=default: v)
+    return dataclasses.field(default_factory=factory, metadata={"custom": True, "hashed": True, "doc": doc})
+
+
+def _file_keys(cls: type) -> list[str]:
+    """Keys a table of ``cls`` may hold: its settings, sub-tables and custom keys."""
+    return [f.name for f in dataclasses.fields(cls) if not f.metadata.get("derived")]
+
+
+def read_settings(cls: type, raw: Any, where: str, problems: list[str]) -> Any:
+    """Read a scene table into the settings dataclass ``cls`` (SI values, defaults filled).
+
+    Parameters
+    ----------
+    cls
+        A dataclass whose fields are made with :func:`setting`, :func:`table`, :func:`derived`
+        or :func:`custom`.
+    raw
+        The table read from TOML (a dict; anything else is a problem).
+    where
+        Dotted name of the table, for the messages (``""`` at the top level, where keys
+        starting with ``_`` such as ``_source`` are ignored).
+    problems
+        Every problem found is appended here (nothing is raised), each naming its key.
+
+    Returns
+    -------
+    cls
+        The settings; a key with a problem keeps its default (None when required), so that the
+        reading goes on and every problem is reported. Custom keys hold their raw value.
+    """
+    prefix = f"{where}." if where else ""
+    if raw is None:
+        raw = {}
+    if not isinstance(raw, dict):
+        problems.append(f"{where or 'scene'}: expected a table, got {raw!r}")
+        raw = {}
+    known = _file_keys(cls)
+    for k in raw:
+        if str(k).startswith("_") and not where:
+            continue
+        if k not in known:
+            problems.append(f"{prefix}{k}: unknown key{suggest(k, known)} (known: {', '.join(known)})")
+    values: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):
+        meta = f.metadata
+        name = f"{prefix}{f.name}"
+        if "table" in meta:
+            values[f.name] = read_settings(meta["table"], raw.get(f.name), name, problems)
+        elif meta.get("custom"):
+            if f.name in raw:
+                values[f.name] = raw[f.name]
+        elif "key" in meta:
+            key = meta["key"]
+            if f.name not in raw:
+                if key.default is REQUIRED:
+                    problems.append(f"{name}: missing (required)")
+                continue
+            try:
+                values[f.name] = _convert(raw[f.name], key, name)
+            except InputError as err:
+                problems.append(str(err))
+    return cls(**values)
+
+
+def settings_dict(settings: Any, hashed_only: bool = False) -> Any:
+    """The settings as plain JSON-ready values (``scene.json``); ``hashed_only``: without the
+    fields made with ``hashed=False`` (what :func:`scene_hash` hashes)."""
+    if dataclasses.is_dataclass(settings) and not isinstance(settings, type):
+        return {f.name: settings_dict(getattr(settings, f.name), hashed_only)
+                for f in dataclasses.fields(settings) if f.metadata.get("hashed", True) or not hashed_only}
+    if isinstance(settings, Mapping):
+        return {str(k): settings_dict(v, hashed_only) for k, v in settings.items()}
+    if isinstance(settings, (list, tuple)):
+        return [settings_dict(v, hashed_only) for v in settings]
+    return settings
+
+
+# --------------------------------------------------------------------------------------------
 # dispatch, hash, output folder
 # --------------------------------------------------------------------------------------------
 def scene_module(scene: Mapping[str, Any]):
@@ -359,21 +491,34 @@ def scene_module(scene: Mapping[str, Any]):
     if kind not in SCENE_TYPES:
         raise InputError(f"type = {kind!r}: unknown scene type{suggest(str(kind), list(SCENE_TYPES))}; "
                          f"use one of {', '.join(SCENE_TYPES)}")
-    try:
-        return importlib.import_module(SCENE_TYPES[kind])
-    except ModuleNotFoundError as err:
-        if err.name == SCENE_TYPES[kind]:
-            raise InputError(f"scene type {kind!r} is not available in this installation ({err.name})") from None
-        raise
+    return importlib.import_module(SCENE_TYPES[kind])
 
 
-def check_scene(scene: Mapping[str, Any]) -> None:
-    """Validate a scene with its type's ``check_scene``; raise one InputError listing every problem."""
-    problems = scene_module(scene).check_scene(dict(scene))
+def raise_problems(problems: Sequence[str], scene: Mapping[str, Any]) -> None:
+    """One InputError listing every problem (nothing when there is none)."""
     if problems:
         src = scene.get(SOURCE_KEY)
         head = f"{len(problems)} problem(s) in the scene" + (f" {src}" if src else "")
         raise InputError(head + ":\n  " + "\n  ".join(problems))
+
+
+def resolve_scene(scene: Mapping[str, Any]) -> Any:
+    """The scene read by its type's ``read_scene`` into its typed settings.
+
+    Raises
+    ------
+    InputError
+        One error listing every problem of the scene (unknown type, unknown keys with a
+        suggestion, units, ranges, missing files, keys that contradict each other).
+    """
+    settings, problems = scene_module(scene).read_scene(scene)
+    raise_problems(problems, scene)
+    return settings
+
+
+def check_scene(scene: Mapping[str, Any]) -> None:
+    """Validate a scene (:func:`resolve_scene`); raise one InputError listing every problem."""
+    resolve_scene(scene)
 
 
 def _canonical(v: Any) -> Any:
@@ -386,9 +531,11 @@ def _canonical(v: Any) -> Any:
     return v
 
 
-def scene_hash(normalised: Mapping[str, Any]) -> str:
-    """sha256 (hex) of a normalised scene: canonical JSON (sorted keys, SI floats to 12 digits)."""
-    text = json.dumps(_canonical(normalised), sort_keys=True, separators=(",", ":"), default=str)
+def scene_hash(settings: Any) -> str:
+    """sha256 (hex) of a resolved scene: canonical JSON (sorted keys, SI floats to 12 digits) of
+    its typed settings without the fields made with ``hashed=False`` (or of a plain mapping)."""
+    text = json.dumps(_canonical(settings_dict(settings, hashed_only=True)), sort_keys=True, separators=(",", ":"),
+                      default=str)
     return hashlib.sha256(text.encode()).hexdigest()
 
 

@@ -64,6 +64,9 @@ __all__ = [
     "thornton_plastic_force",
     "jackson_green_force",
     "jackson_green_contact_radius",
+    "THESIS_HARDENING_RISE",
+    "THESIS_HARDENING_STRAIN",
+    "thesis_hardening_curve",
 ]
 
 
@@ -800,3 +803,21 @@ def jackson_green_force(
         1.0 - np.exp(-(w ** (5.0 / 9.0)) / 25.0)
     ) * w
     return P_c * np.where(w < 1.9, w**1.5, plastic)
+
+
+# ---------------------------------------------------------------------------------------------
+# the thesis's grain material (ch. 3.3.1)
+# ---------------------------------------------------------------------------------------------
+#: Ch. 3.3.1 thesis grain: yield 10 MPa, 110 MPa at 0.05 plastic strain (plastic modulus 2 GPa).
+THESIS_HARDENING_RISE = 100e6
+THESIS_HARDENING_STRAIN = 0.05
+
+
+def thesis_hardening_curve(sigma_y0: float) -> tuple[list[float], list[float]]:
+    """Hardening table ``(eps_p, sigma_y)`` of ch. 3.3.1 started at the initial yield stress
+    ``sigma_y0`` (Pa): ``sigma_y0`` to ``sigma_y0 + 100 MPa`` at a plastic strain of 0.05 (plastic
+    modulus 2 GPa), perfectly plastic beyond. At 10 MPa it is the thesis's grain."""
+    sy = float(sigma_y0)
+    if not (math.isfinite(sy) and sy > 0):
+        raise InputError(f"initial yield stress must be finite and > 0, got {sigma_y0!r} Pa")
+    return [0.0, THESIS_HARDENING_STRAIN], [sy, sy + THESIS_HARDENING_RISE]

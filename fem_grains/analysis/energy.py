@@ -51,6 +51,7 @@ __all__ = [
     "balance_residual",
     "dissipation_indices",
     "energy_summary",
+    "max_kinetic_to_internal",
     "plot_energies",
 ]
 
@@ -191,6 +192,28 @@ def energy_summary(history: Any, scale: float = 1.0) -> dict[str, float]:
 _STYLE = {"kinetic": ("k", "-"), "internal": ("tab:blue", "-"), "recoverable": ("tab:cyan", "--"),
           "plastic": ("tab:red", "-"), "friction": ("tab:green", "-"), "penalty": ("tab:gray", ":"),
           "damping": ("tab:brown", ":"), "external": ("tab:purple", "-.")}
+
+
+def max_kinetic_to_internal(history: Any, mask: Any = None) -> float:
+    """Largest kinetic / internal energy ratio over the records, the quasi-static check (ch. 3.3.2).
+
+    Parameters
+    ----------
+    history
+        A ``History`` or a mapping of columns with ``kinetic`` and ``internal``.
+    mask
+        Records to consider (then those with internal > 0); default the records where the
+        internal energy exceeds 5 % of its maximum.
+
+    Returns
+    -------
+    float
+        The ratio; 0 when no record qualifies.
+    """
+    cols = _columns(history)
+    ke, ie = np.asarray(cols["kinetic"], dtype=np.float64), np.asarray(cols["internal"], dtype=np.float64)
+    m = ie > 0.05 * ie.max() if mask is None else np.asarray(mask, bool) & (ie > 0)
+    return float(np.max(ke[m] / ie[m])) if np.any(m) else 0.0
 
 
 def plot_energies(

@@ -63,12 +63,12 @@ def _list(args: argparse.Namespace) -> int:
 def run_command(args: argparse.Namespace) -> int:
     """Run ``fem-grains run``."""
     from fem_grains.errors import InputError
-    from fem_grains.scene import apply_overrides, check_scene, load_scene, prepare_output_dir, scene_module
+    from fem_grains.scene import apply_overrides, load_scene, prepare_output_dir, resolve_scene, scene_module
 
     if args.max_steps is not None and args.max_steps < 1:
         raise InputError(f"--max-steps must be >= 1, got {args.max_steps}")
     scene = apply_overrides(load_scene(args.scene), args.overrides)
-    check_scene(scene)
+    settings = resolve_scene(scene)  # every problem of the scene, before any work
     if args.check:
         print(f"{args.scene}: valid")
         return 0
@@ -86,7 +86,7 @@ def run_command(args: argparse.Namespace) -> int:
     err = comm.bcast(err, root=0)
     if err:
         raise InputError(err)
-    summary = module.run_scene(scene, Path(args.out), comm, resume=args.resume, max_steps=args.max_steps,
+    summary = module.run_scene(settings, Path(args.out), comm, resume=args.resume, max_steps=args.max_steps,
                                progress=not args.quiet)
     if comm.rank == 0:
         if summary.get("stopped_early"):
