@@ -40,7 +40,7 @@ def worker(ranks: int, steps: int, out: Path) -> None:
     import fem_grains  # noqa: F401
     from mpi4py import MPI
 
-    from fem_grains.validation.thornton import ThorntonParams, ThorntonRun
+    from fem_grains.workflow.fcc_array import ThorntonParams, ThorntonRun
 
     comm = MPI.COMM_WORLD
     p = ThorntonParams(boundary="rigid_full", cells=(2, 2, 2 * ranks), mr=0.3, core_mr=0.4, h_contact=None,
@@ -69,9 +69,9 @@ def cells_per_sphere(scene) -> int:
     from fem_grains.meshing.packings import fcc_sphere_spec
     from fem_grains.meshing.primitives import mesh_spheres
 
-    m = scene["mesh"]
-    rc = m["contact_radius"] if m["contact_radius"] is not None else 4 * m["h_contact"]
-    spec = fcc_sphere_spec(scene["sample"]["R"], m["mr"], m["core_mr"], "full", m["h_contact"], rc, m["grading"],
+    m = scene.mesh
+    rc = m.contact_radius if m.contact_radius is not None else 4 * m.h_contact
+    spec = fcc_sphere_spec(scene.sample.R, m.mr, m.core_mr, "full", m.h_contact, rc, m.grading,
                            walls=True)
     _, cells, _ = mesh_spheres([spec])
     return len(cells)
@@ -81,13 +81,11 @@ def project(weak: list[dict]) -> dict:
     import fem_grains  # noqa: F401
 
     from fem_grains.meshing.packings import fcc_sites
-    from fem_grains.scene import check_table, load_scene
-    from fem_grains.validation.thornton import _params_from_scene, _scene_schema, contact_period
+    from fem_grains.scene import load_scene, resolve_scene
+    from fem_grains.workflow.fcc_array import contact_period
 
-    problems: list[str] = []
-    scene = check_table(load_scene("fcc_triaxial_2000"), _scene_schema(), "", problems)
-    assert not problems, problems
-    p = _params_from_scene(scene)
+    scene = resolve_scene(load_scene("fcc_triaxial_2000"))
+    p = scene.params()
     n_sph = len(fcc_sites(*p.cell_counts, p.R))
     t0 = time.perf_counter()
     cps = cells_per_sphere(scene)
@@ -101,7 +99,7 @@ def project(weak: list[dict]) -> dict:
 
     from mpi4py import MPI
 
-    from fem_grains.validation.thornton import ThorntonRun
+    from fem_grains.workflow.fcc_array import ThorntonRun
 
     cell = ThorntonRun(replace(p, boundary="symmetric"), MPI.COMM_SELF).build()
     dt = cell.solver.dt

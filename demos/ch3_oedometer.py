@@ -30,7 +30,7 @@ import numpy as np
 from mpi4py import MPI
 
 from fem_grains.scene import apply_overrides, load_scene, prepare_output_dir
-from fem_grains.workflow.grains import OUTPUTS, normalise, run_scene
+from fem_grains.workflow.grains import OUTPUTS, resolve, run_scene
 from fem_grains.workflow.plots import read_history
 
 ap = argparse.ArgumentParser()
@@ -59,11 +59,11 @@ scene = load_scene("default")
 if args.quick:
     scene = apply_overrides(scene, ["input.synthetic.n_grains=15", "loading.vertical_strain=0.03",
                                     "loading.transit_times=300", "output.probe_grains=[1, 2]"])
-cfg = normalise(scene)  # every problem of the scene would be reported here, before any work
-m = cfg["materials"]["default"]
+settings = resolve(scene)  # typed settings; every problem of the scene would be reported here, before any work
+m = settings.materials.default
 print(f"material: E = {m['E'] / 1e9:g} GPa, nu = {m['nu']}, hardening table {m['hardening']}")
-print(f"loading: vertical strain {cfg['loading']['vertical_strain']} in "
-      f"{cfg['loading']['transit_times']:g} wave transit times of the sample")
+print(f"loading: vertical strain {settings.loading.vertical_strain} in "
+      f"{settings.loading.transit_times:g} wave transit times of the sample")
 
 # %% [markdown]
 # ## 2. Image -> grains -> meshes -> oedometer -> stresses
@@ -77,7 +77,7 @@ print(f"loading: vertical strain {cfg['loading']['vertical_strain']} in "
 # %%
 if MPI.COMM_WORLD.rank == 0:
     prepare_output_dir(out, overwrite=True, outputs=OUTPUTS)
-summary = run_scene(scene, out, MPI.COMM_WORLD, progress=True)
+summary = run_scene(settings, out, MPI.COMM_WORLD, progress=True)
 h = read_history(out / "history.h5")
 print(f"{summary['n_grains']} grains, {summary['n_cells']} tetrahedra, {summary['steps']} steps, "
       f"{summary['wall_s']:.0f} s wall")

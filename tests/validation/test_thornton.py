@@ -15,7 +15,8 @@ from fem_grains.meshing.packings import (
 )
 from fem_grains.solver.boundaries import MovingMirrorPlane, ServoControl
 from fem_grains.theory import fcc_contact_force, fcc_face_stiffness
-from fem_grains.validation.thornton import ThorntonParams, check_scene
+from fem_grains.validation.thornton import ThorntonParams
+from fem_grains.workflow.fcc_triaxial import read_scene
 
 R = 1.1e-3
 # the coarse unit cell of the fast tests: MR 0.2, no contact refinement (2.8 k cells)
@@ -82,7 +83,7 @@ def test_wall_inside_spheres_is_refused():
     p = ThorntonParams(boundary="rigid", cells=2, mr=0.45, core_mr=0.5, h_contact=None, mass_scaling_dt=None)
     run = ThorntonRun(p, __import__("mpi4py").MPI.COMM_WORLD)
     # walls moved 0.1 R into the sample: the spheres on the boundary start behind them
-    import fem_grains.validation.thornton as th
+    import fem_grains.workflow.fcc_array as th  # where ThorntonRun builds its sample
 
     real = th.build_sample
 
@@ -140,12 +141,12 @@ def test_cli_unit_cell_holds_sigma3_and_fails_below_the_bound(tmp_path):
 def test_shipped_scenes_validate_and_bad_scenes_are_listed():
     from fem_grains.scene import load_scene
 
-    assert check_scene(load_scene("fcc_triaxial")) == []
+    assert read_scene(load_scene("fcc_triaxial"))[1] == []
     big = load_scene("fcc_triaxial_2000")
-    assert check_scene(big) == []
+    assert read_scene(big)[1] == []
     assert big["sample"]["cells"] == [7, 7, 8] and len(fcc_sites(7, 7, 8, R)) == 1913
-    probs = check_scene({"type": "fcc_triaxial", "sample": {"boundary": "rigid", "cells": [1, 2, 2]},
-                         "loading": {"sigma3": "-5kPa"}, "mesh": {"mrr": 0.1}})
+    _, probs = read_scene({"type": "fcc_triaxial", "sample": {"boundary": "rigid", "cells": [1, 2, 2]},
+                           "loading": {"sigma3": "-5kPa"}, "mesh": {"mrr": 0.1}})
     text = "\n".join(probs)
     assert "sigma3" in text and "mrr" in text and "did you mean 'mr'" in text and "interior" in text
 
@@ -154,8 +155,8 @@ def test_scene_runs_a_few_steps_and_resumes(tmp_path):
     """A reduced copy of the 2,000-sphere scene (2 x 2 x 2 cells as its eighth model, coarse
     mesh) builds, runs a few steps with a checkpoint, and resumes (the 1,913-sphere mesh is
     benchmarked separately: benchmarks/fcc_scaling.py)."""
-    from fem_grains.scene import load_scene
-    from fem_grains.validation.thornton import run_scene
+    from fem_grains.scene import load_scene, resolve_scene
+    from fem_grains.workflow.fcc_triaxial import run_scene
 
     sc = load_scene("fcc_triaxial_2000")
     sc["sample"]["cells"] = [2, 2, 2]
@@ -164,10 +165,10 @@ def test_scene_runs_a_few_steps_and_resumes(tmp_path):
     sc["mesh"]["h_contact"] = "60um"
     sc["mesh"]["contact_radius"] = "60um"
     sc["numerics"]["mass_scaling_dt"] = False
-    res = run_scene(sc, tmp_path / "run", max_steps=5, progress=False)
+    res = run_scene(resolve_scene(sc), tmp_path / "run", max_steps=5, progress=False)
     assert res["stopped_early"] and res["steps"] == 5
     assert (tmp_path / "run" / "checkpoint.h5").is_file()
-    res2 = run_scene(sc, tmp_path / "run", resume=True, max_steps=5, progress=False)
+    res2 = run_scene(resolve_scene(sc), tmp_path / "run", resume=True, max_steps=5, progress=False)
     assert res2["stopped_early"] and res2["steps"] == 10
 
 

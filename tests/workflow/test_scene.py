@@ -1,5 +1,6 @@
-"""Scene files: loading, validation (every problem at once, suggestions, units), overrides,
-the output-folder guard and the pre-work input checks of the ``grains`` type (no solver runs)."""
+"""Scene files: loading, validation into typed settings (every problem at once, suggestions,
+units), overrides, the scene hash, the output-folder guard and the pre-work input checks of the
+``grains`` type (no solver runs)."""
 
 from __future__ import annotations
 
@@ -14,6 +15,8 @@ from mpi4py import MPI
 from fem_grains import scene as sc
 from fem_grains.errors import InputError
 from fem_grains.workflow import grains as wg
+from fem_grains.workflow import grains_settings as wg_settings
+from fem_grains.workflow.grains_settings import GrainsScene
 
 
 def _base(**input_) -> dict:
@@ -32,18 +35,20 @@ def test_shipped_scenes_load_and_validate():
     for name in ("default", "oedometer"):
         scene = sc.load_scene(name)
         assert scene["type"] == "grains"
-        assert wg.check_scene(scene) == []
+        settings, problems = wg.read_scene(scene)
+        assert problems == [] and isinstance(settings, GrainsScene)
+        assert isinstance(sc.resolve_scene(scene), GrainsScene)
         assert sc.scene_text(name).startswith("#")
 
 
 def test_oedometer_scene_is_the_thesis_model():
-    cfg = wg.normalise(sc.load_scene("oedometer"))
-    m = cfg["materials"]["default"]
+    s = wg.resolve(sc.load_scene("oedometer"))
+    m = s.materials.default
     # ch. 3.3.1: E = 100 GPa, nu = 0.15, yield 10 MPa hardening to 110 MPa at 0.05, mu = 0.23, 0.1 strain
     assert (m["E"], m["nu"]) == (100e9, 0.15)
     assert m["hardening"] == {"eps_p": [0.0, 0.05], "sigma_y": [10e6, 110e6]}
-    assert cfg["contact"]["mu"] == 0.23 and cfg["loading"]["vertical_strain"] == 0.1
-    assert cfg["sweep"]["yield_stress"] == [10e6, 20e6, 30e6, 40e6]
+    assert s.contact.mu == 0.23 and s.loading.vertical_strain == 0.1
+    assert s.sweep.yield_stress == [10e6, 20e6, 30e6, 40e6]
 
 
 def test_unknown_name_suggests_a_shipped_scene():
@@ -54,7 +59,7 @@ def test_unknown_name_suggests_a_shipped_scene():
 def test_typo_gives_a_suggestion():
     s = _base()
     s["loading"] = {"vertical_strian": 0.05}
-    problems = wg.check_scene(s)
+    _, problems = wg.read_scene(s)
     assert any("loading.vertical_strian: unknown key; did you mean 'vertical_strain'?" in p for p in problems)
     assert any("loading.vertical_strain: missing" in p for p in problems)
 
@@ -65,8 +70,8 @@ def test_every_problem_reported_at_once():
     s["numerics"] = {"dt_safety": float("nan")}
     s["materials"]["default"]["E"] = "100 GPascal"
     s["walls"] = {"friction": {"top_platten": 0.1}}
-    with pytest.raises(InputError) as err:
-        sc.check_scene(s)
+    with pytest.raises(InputError, match=r"^5 problem\(s\) in the scene") as err:
+        sc.resolve_scene(s)
     text = str(err.value)
     for piece in ("contact.mu = -0.1 is outside [0, inf]", "contact.penalty_scal: unknown key; did you mean "
                   "'penalty_scale'", "numerics.dt_safety: nan is not finite", "unknown pressure unit 'GPascal'",
@@ -80,39 +85,60 @@ def test_units_are_parsed_once_and_hash_is_unit_independent():
     a["input"]["synthetic"]["voxel_size"] = "20um"
     b["input"]["synthetic"]["voxel_size"] = "0.02mm"
     b["materials"]["default"]["E"] = {"value": 100, "unit": "GPa"}
-    ca, cb = wg.normalise(a), wg.normalise(b)
-    assert ca["input"]["synthetic"]["voxel_size"] == pytest.approx(20e-6, rel=1e-15)
-    assert cb["materials"]["default"]["E"] == 100e9
-    assert wg._hash(ca) == wg._hash(cb)
+    ca, cb = wg.resolve(a), wg.resolve(b)
+    # one rounding of 20 x 1e-6 or 0.02 x 1e-3 to the nearest double: within 1 ulp (2.2e-16 relative)
+    assert ca.input.synthetic.voxel_size == pytest.approx(20e-6, rel=2.3e-16)
+    assert cb.materials.default["E"] == 100e9
+    assert sc.scene_hash(ca) == sc.scene_hash(cb)  # the hash rounds SI floats to 12 digits
     b["loading"]["vertical_strain"] = 0.06
-    assert wg._hash(wg.normalise(b)) != wg._hash(ca)
+    assert sc.scene_hash(wg.resolve(b)) != sc.scene_hash(ca)
+
+
+def test_hash_ignores_what_does_not_change_the_physics():
+    a = wg.resolve(_base())
+    b = wg.resolve(sc.apply_overrides(_base(), ["output.checkpoint_every=50", "output.plots=false",
+                                                 "meshing.jobs=1", "output.progress_every=1"]))
+    assert b.output.checkpoint_every == 50 and b.meshing.jobs == 1
+    assert sc.scene_hash(a) == sc.scene_hash(b)  # a resumed run may change these
+    c = wg.resolve(sc.apply_overrides(_base(), ["meshing.size=4vox"]))
+    assert sc.scene_hash(c) != sc.scene_hash(a)
+
+
+def test_resolved_scene_is_plain_json_and_reads_back_the_same():
+    s = wg.resolve(sc.load_scene("default"))
+    d = sc.settings_dict(s)
+    assert json.loads(json.dumps(d)) == d  # scene.json holds it as it is
+    assert d["loading"]["transit_times"] == s.loading.transit_times and d["input"]["source"] == "synthetic"
+    assert set(d["walls"]["friction"]) == set(wg_settings.wall_names(s.walls.vertical_axis))
 
 
 def test_overrides():
     s = sc.apply_overrides(_base(), ["loading.vertical_strain=0.02", "materials.default.E=63GPa",
                                      "output.field_times=[0, 1]", "walls.friction.top_platen=0.1"])
-    cfg = wg.normalise(s)
-    assert cfg["loading"]["vertical_strain"] == 0.02
-    assert cfg["materials"]["default"]["E"] == 63e9
-    assert cfg["output"]["field_times"] == [0.0, 1.0]
-    assert cfg["walls"]["friction"]["top_platen"] == 0.1 and cfg["walls"]["friction"]["bottom"] == 0.0
+    r = wg.resolve(s)
+    assert r.loading.vertical_strain == 0.02
+    assert r.materials.default["E"] == 63e9
+    assert r.output.field_times == [0.0, 1.0]
+    assert r.walls.friction["top_platen"] == 0.1 and r.walls.friction["bottom"] == 0.0
     with pytest.raises(InputError, match="KEY.SUB=VALUE"):
         sc.apply_overrides(_base(), ["loading.vertical_strain"])
 
 
 def test_missing_file_and_input_choice(tmp_path):
-    problems = wg.check_scene(_base(labels=str(tmp_path / "nope.npy"), voxel_size="5um"))
+    _, problems = wg.read_scene(_base(labels=str(tmp_path / "nope.npy"), voxel_size="5um"))
     assert any("input.labels: file not found" in p for p in problems)
     both = _base(labels=str(tmp_path / "nope.npy"), mesh=str(tmp_path / "m.msh"))
-    assert any("exactly one of image, labels, mesh or synthetic" in p for p in wg.check_scene(both))
+    assert any("exactly one of image, labels, mesh or synthetic" in p for p in wg.read_scene(both)[1])
 
 
 def test_sweep_keeps_the_hardening_modulus():
-    cfg = wg.normalise(sc.load_scene("oedometer"))
-    m = wg._with_yield(cfg, 40e6)["materials"]["default"]
+    s = wg.resolve(sc.load_scene("oedometer"))
+    one = s.with_yield(40e6)
+    m = one.materials.default
     # ch. 3.3.3: the yield stress changes, the hardening (slope 100 MPa / 0.05 = 2 GPa) is kept
     assert m["hardening"]["sigma_y"] == [40e6, 140e6]
-    assert cfg["materials"]["default"]["hardening"]["sigma_y"] == [10e6, 110e6]  # the original is untouched
+    assert s.materials.default["hardening"]["sigma_y"] == [10e6, 110e6]  # the original is untouched
+    assert one.sweep.yield_stress is None and s.sweep.yield_stress is not None  # a sub-run is no sweep
 
 
 def test_output_folder_is_never_silently_overwritten(tmp_path):
@@ -140,7 +166,7 @@ def two_grain_labels(tmp_path):
 
 def _run_expect(scene: dict, tmp_path, match: str) -> None:
     with pytest.raises(InputError, match=match):
-        wg.run_scene(scene, tmp_path / "out", MPI.COMM_WORLD, progress=False)
+        wg.run_scene(wg.resolve(scene), tmp_path / "out", MPI.COMM_WORLD, progress=False)
     # refused before meshing: nothing was meshed
     assert not (tmp_path / "out" / "mesh" / "grains.msh").exists()
 
@@ -156,21 +182,61 @@ def test_grain_absent_from_the_image_is_refused(two_grain_labels, tmp_path):
     s = _base(labels=str(two_grain_labels), voxel_size="10um")
     s["materials"]["grain"] = {"7": {"model": "elastic"}}
     s["output"] = {"probe_grains": [2, 9]}
-    _run_expect(s, tmp_path, r"materials.grain: grain\(s\) \[7\] absent.*|output.probe_grains: grain\(s\) \[9\]")
-    try:
-        wg.run_scene(s, tmp_path / "out2", MPI.COMM_WORLD, progress=False)
-    except InputError as err:
-        assert "[7]" in str(err) and "[9]" in str(err)  # both in one message
+    # both in one message, before meshing
+    _run_expect(s, tmp_path, r"output.probe_grains: grain\(s\) \[9\] absent.*materials.grain: grain\(s\) \[7\] absent")
 
 
 def test_per_grain_material_override_merges_with_the_default():
     s = _base()
     s["materials"]["grain"] = {"3": {"yield_stress": "40MPa"}, "4": {"model": "elastic"}}
-    cfg = wg.normalise(s)
-    g3, g4 = cfg["materials"]["grain"]["3"], cfg["materials"]["grain"]["4"]
+    r = wg.resolve(s)
+    g3, g4 = r.materials.grain["3"], r.materials.grain["4"]
     assert g3["yield_stress"] == 40e6 and "hardening" not in g3 and g3["E"] == 100e9
     assert g4["model"] == "elastic" and "hardening" not in g4
     bad = copy.deepcopy(s)
     bad["materials"]["grain"] = {"x": {"nu": 0.2}}
-    assert any("materials.grain.x" in p for p in wg.check_scene(bad))
-    assert json.dumps(cfg)  # the normalised scene is plain JSON (stored in scene.json)
+    assert any("materials.grain.x" in p for p in wg.read_scene(bad)[1])
+    assert json.loads(json.dumps(sc.settings_dict(r)))["materials"] == sc.settings_dict(r.materials)
+
+
+def test_derived_settings_are_not_scene_keys_and_run_needs_settings(tmp_path):
+    s = _base()
+    s["input"]["source"] = "synthetic"  # resolved by the scene type, not a key of the file
+    s["source_file"] = "x.toml"
+    _, problems = wg.read_scene(s)
+    assert any(p.startswith("input.source: unknown key") for p in problems)
+    assert any(p.startswith("source_file: unknown key") for p in problems)
+    with pytest.raises(TypeError, match="resolved scene"):
+        wg.run_scene(_base(), tmp_path / "out", MPI.COMM_WORLD, progress=False)
+
+
+def test_unknown_scene_type_is_named():
+    with pytest.raises(InputError, match="unknown scene type; did you mean 'grains'"):
+        sc.resolve_scene({"type": "grain"})
+
+
+def test_every_key_of_the_schema_is_documented():
+    """docs/scenes.md documents each table's keys with the names of its settings dataclass."""
+    import dataclasses
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[2] / "docs" / "scenes.md").read_text()
+    sections = re.split(r"\n### ", text)
+
+    def section(name: str) -> str:
+        found = [s for s in sections if s.startswith(f"`[{name}]`")]
+        assert found, name
+        return found[0]
+
+    tables = {f.name: f.metadata["table"] for f in dataclasses.fields(GrainsScene) if "table" in f.metadata}
+    assert set(tables) == {"input", "segmentation", "meshing", "contact", "walls", "loading", "numerics", "output",
+                           "sweep"}
+    for name, cls in tables.items():
+        doc = section(name)
+        for f in dataclasses.fields(cls):
+            if not f.metadata.get("derived"):
+                assert f"`{f.name}`" in doc, f"{name}.{f.name} is not in docs/scenes.md"
+    syn = section("input").split("`[input.synthetic]`")[1]
+    for f in dataclasses.fields(wg_settings.Synthetic):
+        assert f"`{f.name}`" in syn, f"input.synthetic.{f.name} is not in docs/scenes.md"
