@@ -312,6 +312,27 @@ def _convert(value: Any, key: Key, name: str) -> Any:
     return out
 
 
+def _known_keys_of(table: Any, known: Sequence[str], where: str, problems: list[str]) -> dict:
+    """The entries of a scene table whose keys are known; a table that is not one, and every
+    unknown key (with the closest known one), are problems. At the top level (``where`` empty)
+    keys starting with ``_`` (``_source``) are skipped silently."""
+    if table is None:
+        return {}
+    if not isinstance(table, dict):
+        problems.append(f"{where or 'scene'}: expected a table, got {table!r}")
+        return {}
+    prefix = f"{where}." if where else ""
+    out = {}
+    for k, v in table.items():
+        if str(k).startswith("_") and not where:
+            continue
+        if k not in known:
+            problems.append(f"{prefix}{k}: unknown key{suggest(k, known)} (known: {', '.join(known)})")
+            continue
+        out[k] = v
+    return out
+
+
 def check_table(
     table: Any, schema: Mapping[str, Key | Mapping], where: str, problems: list[str], fill: bool = True
 ) -> dict:
@@ -336,19 +357,9 @@ def check_table(
         The normalised table; keys with a problem are left out.
     """
     prefix = f"{where}." if where else ""
-    if table is None:
-        table = {}
-    if not isinstance(table, dict):
-        problems.append(f"{where or 'scene'}: expected a table, got {table!r}")
-        table = {}
+    table = _known_keys_of(table, list(schema), where, problems)
     out: dict[str, Any] = {}
-    names = list(schema)
     for k, v in table.items():
-        if k.startswith("_") and not where:
-            continue
-        if k not in schema:
-            problems.append(f"{prefix}{k}: unknown key{suggest(k, names)} (known: {', '.join(names)})")
-            continue
         spec = schema[k]
         if isinstance(spec, Mapping):
             out[k] = check_table(v, spec, f"{prefix}{k}", problems, fill)
@@ -434,17 +445,7 @@ def read_settings(cls: type, raw: Any, where: str, problems: list[str]) -> Any:
         reading goes on and every problem is reported. Custom keys hold their raw value.
     """
     prefix = f"{where}." if where else ""
-    if raw is None:
-        raw = {}
-    if not isinstance(raw, dict):
-        problems.append(f"{where or 'scene'}: expected a table, got {raw!r}")
-        raw = {}
-    known = _file_keys(cls)
-    for k in raw:
-        if str(k).startswith("_") and not where:
-            continue
-        if k not in known:
-            problems.append(f"{prefix}{k}: unknown key{suggest(k, known)} (known: {', '.join(known)})")
+    raw = _known_keys_of(raw, _file_keys(cls), where, problems)
     values: dict[str, Any] = {}
     for f in dataclasses.fields(cls):
         meta = f.metadata

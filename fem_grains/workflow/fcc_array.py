@@ -1,43 +1,29 @@
-"""An FCC array of spheres under triaxial compression (thesis ch. 4.3): the test that the scene
-type ``fcc_triaxial`` (:mod:`fem_grains.workflow.fcc_triaxial`) runs and the validation case
-``thornton`` (:mod:`fem_grains.validation.thornton`) compares with Thornton's Eq. 4-7.
+"""An FCC array of spheres under triaxial compression (thesis ch. 4.3), as one test object:
+the scene type ``fcc_triaxial`` (:mod:`fem_grains.workflow.fcc_triaxial`) runs it and the
+validation case ``thornton`` (:mod:`fem_grains.validation.thornton`) compares its failure
+stress ratio with Thornton's upper bound ``2 (1 + mu) / (1 - mu)`` (Eq. 4-7).
 
-Thornton (1979): an FCC array of uniform rigid spheres loaded along its cube axes fails when
-the contacts in the planes normal to sigma_1 open and the inclined contacts slide, at
-``2 sigma_1 / (sigma_2 + sigma_3) = 2 (1 + mu) / (1 - mu)`` (Eq. 4-7; 156.4 kPa at mu = 0.22 and
-sigma_2 = sigma_3 = 50 kPa). For any static state of the array (horizontal contact force N_h >= 0,
-inclined contacts with |T| <= mu N) the same equilibrium gives
-``sigma_1 / sigma_3 = 2 (N + T) / (N - T + N_h) <= 2 (1 + mu) / (1 - mu)``: the theory is the
-upper bound that the elastic array reaches at failure.
+* :class:`ThorntonParams`: the test's inputs (SI; Table 4-1 defaults), checked by ``validate``.
+* :func:`build_sample`: the mesh of the sample for the ``boundary`` treatment: the unit cell of
+  the infinite array between mirror planes (:func:`~fem_grains.meshing.packings.fcc_unit_cell`),
+  the eighth of an ``n x n x n`` cell sample cut by its mid-planes
+  (:func:`~fem_grains.meshing.packings.fcc_octant_sample`), or the whole sample
+  (:func:`~fem_grains.meshing.packings.fcc_assembly`).
+* :class:`ThorntonRun`: the boundaries (fixed symmetry planes at x, y, z = 0; at the far faces
+  :class:`~fem_grains.solver.boundaries.MovingMirrorPlane` plates loaded by sigma_3 times their
+  area, or :class:`~fem_grains.solver.boundaries.ServoWall` s whose gain comes from the Hertz
+  stiffness of the sample, :func:`~fem_grains.theory.fcc_face_stiffness`), the loading stages
+  (sigma_3 ramped by a smoothstep over ``iso_periods``, held for ``hold_periods``, then axial
+  compression at a constant strain rate reached smoothly over ``accel_periods``, the lateral
+  stress held; times in units of the contact period :func:`contact_period` times the number of
+  cells), the :class:`PairForces` monitor and the JSON record.
+* :func:`detect_failure`: failure as the loss of the contacts normal to sigma_1 (their normal
+  force below ``gap_fraction`` of its value after the isotropic stage), the stress ratio being
+  the mean of the sliding plateau that follows; :func:`failure_scalars` against Eq. 4-7.
+* :func:`plot`: Fig. 4-7a (and 4-7b for a friction sweep).
 
-Three boundary treatments (``boundary``):
-
-* ``"symmetric"`` (default): the unit cell of the INFINITE array, 8 octant spheres at the corners
-  and 6 half spheres at the face centres of a cube of side ``a = 2 sqrt(2) R``
-  (:func:`fem_grains.meshing.packings.fcc_unit_cell`). The cube faces are mirror planes of the
-  array; the three at x, y, z = 0 are fixed symmetry planes, the three at ``a`` are
-  :class:`~fem_grains.solver.boundaries.servo.MovingMirrorPlane` s: rigid plates loaded by sigma_3
-  times their current area (the top one during the isotropic stage only, then
-  strain-controlled). The stresses are the plates' forces over their areas: no wall effect.
-* ``"rigid"``: ``n x n x n`` cells of whole spheres between six frictionless rigid walls (the
-  thesis's boundaries), as the eighth of the sample cut by its mid-planes (lattice planes, hence
-  mirror planes: :func:`~fem_grains.meshing.packings.fcc_octant_sample`); the three outer walls
-  are :class:`~fem_grains.solver.boundaries.servo.ServoWall` s held at sigma_3 (the top one then
-  strain-controlled), gain from the Hertz stiffness of the sample
-  (:func:`~fem_grains.theory.fcc_face_stiffness`).
-* ``"rigid_full"``: the same sample in full (walls at x, y, z = -R fixed), as the thesis ran it.
-
-Loading (ch. 4.3.1): isotropic compression to sigma_3 (the servo targets follow a smoothstep
-ramp over ``iso_periods``, then ``hold_periods`` at constant stress), then axial compression at a
-constant strain rate (smooth start over ``accel_periods``) with the lateral stress held. Times
-are in units of ``T_c = 2 pi sqrt(m_s / (8 k_c))`` (m_s sphere mass, k_c Hertz contact stiffness
-at sigma_3; the period of a face-centre sphere on its 8 contacts) times the number of cells.
-Quasi-static checks: kinetic / internal energy and the energy balance are reported; selective
-mass scaling of the refined contact elements (``mass_scaling_dt``) is reported as added mass.
-
-Failure is detected automatically: the peak of sigma_1 and the loss of contact between the
-initially touching spheres in the planes normal to sigma_1 (their total normal force falls below
-``gap_fraction`` of its value at the end of the isotropic stage).
+Quasi-static checks: kinetic / internal energy in the shear stage and the energy balance are
+recorded; selective mass scaling of the refined contact elements is reported as added mass.
 """
 
 from __future__ import annotations
