@@ -1,7 +1,15 @@
-"""Workflows driven by scene files (``fem-grains run SCENE``): the image-to-stress pipeline.
+"""Workflows driven by scene files (``fem-grains run SCENE``).
 
-:mod:`fem_grains.workflow.grains` is the scene type ``grains`` (image, labels, meshes or a
-synthetic sample -> meshed grains in an oedometer -> histories, fields, per-grain tables, plots);
-:mod:`fem_grains.workflow.plots` draws the thesis's charts of ch. 3.3 from its histories and
+Each scene type is one module that declares its schema once, as typed settings, validates a
+scene in one pass (``read_scene``) and runs the pipeline from those settings (``run_scene``):
+
+* :mod:`fem_grains.workflow.grains` (schema: :mod:`fem_grains.workflow.grains_settings`), the
+  image-to-stress pipeline: image, labels, meshes or a synthetic sample -> meshed grains in an
+  oedometer -> histories, fields, per-grain tables, plots;
+* :mod:`fem_grains.workflow.fcc_triaxial`: an FCC array of spheres under triaxial compression,
+  the test of :mod:`fem_grains.workflow.fcc_array` (shared with the validation case
+  ``thornton``).
+
+:mod:`fem_grains.workflow.plots` draws the thesis's charts of ch. 3.3 from the histories and
 :mod:`fem_grains.workflow.cli` adds the ``run`` and ``scene`` commands.
 """

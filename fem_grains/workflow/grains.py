@@ -182,6 +182,25 @@ def _wall_box(w: Walls, kind: str, shape_box: tuple | None, mesh_box: tuple | No
     return shape_box if box == "image" else mesh_box
 
 
+def _oedometer(w: Walls, model, image_box) -> tuple[list[dict], float, float]:
+    """The six walls around the meshed sample (the image's box, the scene's, or the mesh's), the
+    sample height and cross-section (m, m^2); walls that cut into the mesh are an InputError."""
+    lo_m, hi_m = model.bounding_box()
+    if image_box is not None:
+        lo, hi = (np.asarray(v) for v in image_box)
+    else:
+        lo, hi = _wall_box(w, "mesh", None, (lo_m, hi_m))
+    va = w.vertical_axis
+    if w.platen_on_sample:
+        hi = hi.copy()
+        hi[va] = min(hi[va], hi_m[va])  # the platen touches the highest node at t = 0
+    walls = _box_walls(lo, hi, va)
+    problems = _enclosure_problems(lo_m, hi_m, walls, "the mesh")
+    if problems:
+        raise InputError("; ".join(problems))
+    return walls, float(hi[va] - lo[va]), float(np.prod(np.delete(hi - lo, va)))
+
+
 def _make_mesh(s: GrainsScene, out: Path, log) -> dict:
     """Rank 0: labels -> meshes in ``out/mesh/grains.msh`` (or the scene's mesh file); the image
     checks (grain ids, walls) happen before meshing. Returns what the other ranks need."""
@@ -457,25 +476,12 @@ def _run_one(s: GrainsScene, out: Path, comm, resume: bool, max_steps, progress:
         if gone:
             raise InputError(f"grain(s) {gone} named by the scene were not meshed (dropped or failed; see "
                              f"{out / 'mesh' / 'quality.json'})")
+    # ---- the model: materials, the oedometer's walls, the loading path, the interactions
     model = build_model(mbm, s.materials.for_bodies(body_ids))
-    lo_m, hi_m = model.bounding_box()
-    if made["image_box"] is not None:
-        lo, hi = (np.asarray(v) for v in made["image_box"])
-    else:
-        lo, hi = _wall_box(s.walls, "mesh", None, (lo_m, hi_m))
-    va = s.walls.vertical_axis
-    if s.walls.platen_on_sample:
-        hi = hi.copy()
-        hi[va] = min(hi[va], hi_m[va])  # the platen touches the highest node at t = 0
-    walls = _box_walls(lo, hi, va)
-    problems = _enclosure_problems(lo_m, hi_m, walls, "the mesh")
-    if problems:
-        raise InputError("; ".join(problems))
-    height = float(hi[va] - lo[va])
-    area = float(np.prod(np.delete(hi - lo, va)))
+    walls, height, area = _oedometer(s.walls, model, made["image_box"])
     top = next(w for w in walls if w["name"] == "top_platen")
-    default_mat = model.materials[0]
-    motion, t_load, t_end, transit = _motion(s.loading, np.asarray(top["normal"]), height, default_mat.wave_speed)
+    motion, t_load, t_end, transit = _motion(s.loading, np.asarray(top["normal"]), height,
+                                             model.materials[0].wave_speed)
     travel = s.loading.vertical_strain * height
     acts = []
     if len(body_ids) > 1:
@@ -485,6 +491,8 @@ def _run_one(s: GrainsScene, out: Path, comm, resume: bool, max_steps, progress:
     for w in walls:
         acts.append(RigidPlane(w["name"], w["point"], w["normal"], motion=motion if w is top else None,
                                mu=s.walls.friction[w["name"]], penalty_scale=s.walls.penalty_scale))
+
+    # ---- the solver
     num = s.numerics
     damping = num.damping_for(t_load)
     settings = Settings(dt_safety=num.dt_safety, mass_scaling_dt=num.mass_scaling_dt, damping=damping,
