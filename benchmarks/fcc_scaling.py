@@ -40,13 +40,13 @@ def worker(ranks: int, steps: int, out: Path) -> None:
     import fem_grains  # noqa: F401
     from mpi4py import MPI
 
-    from fem_grains.workflow.fcc_array import ThorntonParams, ThorntonRun
+    from fem_grains.workflow.fcc_array import FccTriaxialParams, FccTriaxialRun
 
     comm = MPI.COMM_WORLD
-    p = ThorntonParams(boundary="rigid_full", cells=(2, 2, 2 * ranks), mr=0.3, core_mr=0.4, h_contact=None,
+    p = FccTriaxialParams(boundary="rigid_full", cells=(2, 2, 2 * ranks), mr=0.3, core_mr=0.4, h_contact=None,
                        mass_scaling_dt="auto", n_records=20)
     t0 = time.perf_counter()
-    run = ThorntonRun(p, comm).build()
+    run = FccTriaxialRun(p, comm).build()
     t_build = time.perf_counter() - t0
     sol = run.solver
     sol.run(sol.t + 20 * sol.dt, n_records=2, progress=False)  # warm-up: numba compilation
@@ -99,9 +99,9 @@ def project(weak: list[dict]) -> dict:
 
     from mpi4py import MPI
 
-    from fem_grains.workflow.fcc_array import ThorntonRun
+    from fem_grains.workflow.fcc_array import FccTriaxialRun
 
-    cell = ThorntonRun(replace(p, boundary="symmetric"), MPI.COMM_SELF).build()
+    cell = FccTriaxialRun(replace(p, boundary="symmetric"), MPI.COMM_SELF).build()
     dt = cell.solver.dt
     steps = t_end / dt
     eff2 = None

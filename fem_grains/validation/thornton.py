@@ -51,9 +51,9 @@ from mpi4py import MPI
 from fem_grains.analysis.plots import save_figure
 from fem_grains.workflow.fcc_array import (  # noqa: F401  (the triaxial test, shared with the scene fcc_triaxial)
     BOUNDARIES,
+    FccTriaxialParams,
+    FccTriaxialRun,
     PairForces,
-    ThorntonParams,
-    ThorntonRun,
     build_sample,
     contact_period,
     detect_failure,
@@ -62,6 +62,10 @@ from fem_grains.workflow.fcc_array import (  # noqa: F401  (the triaxial test, s
 )
 
 SWEEP_MU = (0.22, 0.3, 0.4, 0.5, 0.6)
+
+#: The case's parameters and run are those of the FCC triaxial test (fem_grains.workflow.fcc_array).
+ThorntonParams = FccTriaxialParams
+ThorntonRun = FccTriaxialRun
 
 
 def rescore(record: dict) -> dict:

@@ -3,13 +3,13 @@ the scene type ``fcc_triaxial`` (:mod:`fem_grains.workflow.fcc_triaxial`) runs i
 validation case ``thornton`` (:mod:`fem_grains.validation.thornton`) compares its failure
 stress ratio with Thornton's upper bound ``2 (1 + mu) / (1 - mu)`` (Eq. 4-7).
 
-* :class:`ThorntonParams`: the test's inputs (SI; Table 4-1 defaults), checked by ``validate``.
+* :class:`FccTriaxialParams`: the test's inputs (SI; Table 4-1 defaults), checked by ``validate``.
 * :func:`build_sample`: the mesh of the sample for the ``boundary`` treatment: the unit cell of
   the infinite array between mirror planes (:func:`~fem_grains.meshing.packings.fcc_unit_cell`),
   the eighth of an ``n x n x n`` cell sample cut by its mid-planes
   (:func:`~fem_grains.meshing.packings.fcc_octant_sample`), or the whole sample
   (:func:`~fem_grains.meshing.packings.fcc_assembly`).
-* :class:`ThorntonRun`: the boundaries (fixed symmetry planes at x, y, z = 0; at the far faces
+* :class:`FccTriaxialRun`: the boundaries (fixed symmetry planes at x, y, z = 0; at the far faces
   :class:`~fem_grains.solver.boundaries.MovingMirrorPlane` plates loaded by sigma_3 times their
   area, or :class:`~fem_grains.solver.boundaries.ServoWall` s whose gain comes from the Hertz
   stiffness of the sample, :func:`~fem_grains.theory.fcc_face_stiffness`), the loading stages
@@ -41,14 +41,14 @@ from fem_grains.errors import InputError, check_positive
 from fem_grains.solver import Interaction
 from fem_grains.solver.boundaries import smoothstep
 
-__all__ = ["BOUNDARIES", "ThorntonParams", "ThorntonRun", "PairForces", "contact_period", "build_sample",
+__all__ = ["BOUNDARIES", "FccTriaxialParams", "FccTriaxialRun", "PairForces", "contact_period", "build_sample",
            "sphere_material", "detect_failure", "failure_scalars", "plot"]
 
 BOUNDARIES = ("symmetric", "rigid", "rigid_full")
 
 
 @dataclass
-class ThorntonParams:
+class FccTriaxialParams:
     """Inputs of ``thornton`` (SI units; Table 4-1 defaults).
 
     Attributes
@@ -161,7 +161,7 @@ class ThorntonParams:
         return float(theory.thornton_fcc_sigma1(self.sigma3, self.mu))  # Eq. 4-7
 
 
-def contact_period(p: ThorntonParams) -> float:
+def contact_period(p: FccTriaxialParams) -> float:
     """T_c = 2 pi sqrt(m_s / (8 k_c)) (s): a sphere on 8 Hertz contacts at sigma_3."""
     from fem_grains import theory
     from fem_grains.theory import fcc_contact_force
@@ -172,7 +172,7 @@ def contact_period(p: ThorntonParams) -> float:
     return 2.0 * math.pi * math.sqrt(m_s / (8.0 * k_c))
 
 
-def build_sample(p: ThorntonParams):
+def build_sample(p: FccTriaxialParams):
     """The mesh arrays of the sample (:class:`~fem_grains.meshing.packings.FccMesh`)."""
     from fem_grains.meshing.packings import fcc_assembly, fcc_octant_sample, fcc_unit_cell
 
@@ -185,7 +185,7 @@ def build_sample(p: ThorntonParams):
     return fcc_assembly(*p.cell_counts, **kw)
 
 
-def sphere_material(p: ThorntonParams):
+def sphere_material(p: FccTriaxialParams):
     """The spheres' material: elastic, or J2 with the ch. 3.3.1 hardening shifted to start at
     ``yield_stress`` (:func:`fem_grains.theory.thesis_hardening_curve`)."""
     from fem_grains.solver.materials import J2Plastic, LinearElastic
@@ -196,7 +196,7 @@ def sphere_material(p: ThorntonParams):
     return J2Plastic(p.E, p.nu, p.rho, thesis_hardening_curve(p.yield_stress), name="sphere_plastic")
 
 
-def _auto_mass_scaling_dt(p: ThorntonParams, mat) -> float:
+def _auto_mass_scaling_dt(p: FccTriaxialParams, mat) -> float:
     """Stable step of a regular tet of edge 2 R MR (the surface elements): ~ 0.3 h / c_d."""
     return 0.3 * 2.0 * p.R * p.mr / mat.wave_speed
 
@@ -238,19 +238,19 @@ class PairForces(Interaction):
                 "pairs_open": float(np.count_nonzero(~np.isin(self.pair_keys, carried)))}
 
 
-class ThorntonRun:
+class FccTriaxialRun:
     """One triaxial test set up for the explicit solver: sample, boundaries, loading, monitors.
 
     Build with :meth:`build` (collective), advance with :meth:`run`, read the record with
     :meth:`record`.
     """
 
-    def __init__(self, p: ThorntonParams, comm: MPI.Comm):
+    def __init__(self, p: FccTriaxialParams, comm: MPI.Comm):
         p.validate()
         self.p, self.comm = p, comm
 
     # ------------------------------------------------------------------ set-up
-    def build(self) -> "ThorntonRun":
+    def build(self) -> "FccTriaxialRun":
         from fem_grains.meshing import assembly
         from fem_grains.meshing.packings import touching_pairs
         from fem_grains.solver.contact import BodyContact
@@ -541,7 +541,7 @@ def detect_failure(t, eps, sigma1, sigma2, sigma3, f_horizontal, t_shear0: float
     return out
 
 
-def failure_scalars(fail: dict, p: ThorntonParams) -> dict:
+def failure_scalars(fail: dict, p: FccTriaxialParams) -> dict:
     """The failure scalars of the JSON record: sigma_1 and the stress ratio at failure against
     Eq. 4-7 (``rel_error`` compares the stress ratios, so that the residual ripple of the servo-held
     sigma_2, sigma_3 does not count)."""

@@ -4,8 +4,8 @@ The schema is declared once, one frozen dataclass of typed settings per table (`
 ``[mesh]``, ``[material]``, ``[contact]``, ``[loading]``, ``[numerics]``, ``[output]``; the keys
 and their meaning: ``docs/thornton.md``); :func:`read_scene` validates the whole scene in one
 pass into an :class:`FccTriaxialScene`, whose :meth:`~FccTriaxialScene.params` are the
-:class:`~fem_grains.workflow.fcc_array.ThorntonParams` of the test that :func:`run_scene` runs
-(:class:`~fem_grains.workflow.fcc_array.ThorntonRun`: the sample, its walls or mirror planes,
+:class:`~fem_grains.workflow.fcc_array.FccTriaxialParams` of the test that :func:`run_scene` runs
+(:class:`~fem_grains.workflow.fcc_array.FccTriaxialRun`: the sample, its walls or mirror planes,
 the servo, the loading stages and the failure detection, shared with the validation case
 ``thornton``).
 
@@ -23,14 +23,14 @@ from typing import Any
 
 from fem_grains.errors import InputError
 from fem_grains.scene import REQUIRED, prepare_output_dir, read_settings, scene_hash, setting, settings_dict, table
-from fem_grains.workflow.fcc_array import BOUNDARIES, ThorntonParams
+from fem_grains.workflow.fcc_array import BOUNDARIES, FccTriaxialParams
 
 __all__ = ["FccTriaxialScene", "read_scene", "run_scene", "OUTPUTS"]
 
 #: Files a run writes into its folder (deleted by ``--overwrite``).
 OUTPUTS = ("thornton.json", "thornton.png", "scene.json", "checkpoint.h5.tmp", "last_good_state.h5")
 
-_D = ThorntonParams()
+_D = FccTriaxialParams()
 _POS = dict(lo=0.0, open_lo=True)
 
 
@@ -118,11 +118,11 @@ class FccTriaxialScene:
     numerics: Numerics = table(Numerics)
     output: Output = table(Output)
 
-    def params(self) -> ThorntonParams:
+    def params(self) -> FccTriaxialParams:
         """The parameters of the triaxial test this scene runs."""
         ms = self.numerics.mass_scaling_dt
         ld = self.loading
-        return ThorntonParams(
+        return FccTriaxialParams(
             mu=self.contact.mu, sigma3=ld.sigma3, E=self.material.E, nu=self.material.nu, rho=self.material.rho,
             R=self.sample.R, boundary=self.sample.boundary, cells=tuple(self.sample.cells), mr=self.mesh.mr,
             core_mr=self.mesh.core_mr, h_contact=self.mesh.h_contact, contact_radius=self.mesh.contact_radius,
@@ -165,7 +165,7 @@ def run_scene(settings: FccTriaxialScene, out_dir: Path, comm=None, resume: bool
     """
     from mpi4py import MPI
 
-    from fem_grains.workflow.fcc_array import ThorntonRun, plot
+    from fem_grains.workflow.fcc_array import FccTriaxialRun, plot
 
     if not isinstance(settings, FccTriaxialScene):
         raise TypeError(f"run_scene needs the resolved scene (fem_grains.scene.resolve_scene), "
@@ -189,7 +189,7 @@ def run_scene(settings: FccTriaxialScene, out_dir: Path, comm=None, resume: bool
     if err:
         raise InputError(err)
     t0 = time.perf_counter()
-    run = ThorntonRun(settings.params(), comm).build()
+    run = FccTriaxialRun(settings.params(), comm).build()
     meta = {"scene_hash": h}
     if resume:
         run.solver.load_checkpoint(ckpt, meta)
