@@ -40,13 +40,13 @@ def worker(ranks: int, steps: int, out: Path) -> None:
     import fem_grains  # noqa: F401
     from mpi4py import MPI
 
-    from fem_grains.validation.thornton import ThorntonParams, ThorntonRun
+    from fem_grains.workflow.fcc_array import FccTriaxialParams, FccTriaxialRun
 
     comm = MPI.COMM_WORLD
-    p = ThorntonParams(boundary="rigid_full", cells=(2, 2, 2 * ranks), mr=0.3, core_mr=0.4, h_contact=None,
+    p = FccTriaxialParams(boundary="rigid_full", cells=(2, 2, 2 * ranks), mr=0.3, core_mr=0.4, h_contact=None,
                        mass_scaling_dt="auto", n_records=20)
     t0 = time.perf_counter()
-    run = ThorntonRun(p, comm).build()
+    run = FccTriaxialRun(p, comm).build()
     t_build = time.perf_counter() - t0
     sol = run.solver
     sol.run(sol.t + 20 * sol.dt, n_records=2, progress=False)  # warm-up: numba compilation
@@ -69,9 +69,9 @@ def cells_per_sphere(scene) -> int:
     from fem_grains.meshing.packings import fcc_sphere_spec
     from fem_grains.meshing.primitives import mesh_spheres
 
-    m = scene["mesh"]
-    rc = m["contact_radius"] if m["contact_radius"] is not None else 4 * m["h_contact"]
-    spec = fcc_sphere_spec(scene["sample"]["R"], m["mr"], m["core_mr"], "full", m["h_contact"], rc, m["grading"],
+    m = scene.mesh
+    rc = m.contact_radius if m.contact_radius is not None else 4 * m.h_contact
+    spec = fcc_sphere_spec(scene.sample.R, m.mr, m.core_mr, "full", m.h_contact, rc, m.grading,
                            walls=True)
     _, cells, _ = mesh_spheres([spec])
     return len(cells)
@@ -81,13 +81,11 @@ def project(weak: list[dict]) -> dict:
     import fem_grains  # noqa: F401
 
     from fem_grains.meshing.packings import fcc_sites
-    from fem_grains.scene import check_table, load_scene
-    from fem_grains.validation.thornton import _params_from_scene, _scene_schema, contact_period
+    from fem_grains.scene import load_scene, resolve_scene
+    from fem_grains.workflow.fcc_array import contact_period
 
-    problems: list[str] = []
-    scene = check_table(load_scene("fcc_triaxial_2000"), _scene_schema(), "", problems)
-    assert not problems, problems
-    p = _params_from_scene(scene)
+    scene = resolve_scene(load_scene("fcc_triaxial_2000"))
+    p = scene.params()
     n_sph = len(fcc_sites(*p.cell_counts, p.R))
     t0 = time.perf_counter()
     cps = cells_per_sphere(scene)
@@ -101,9 +99,9 @@ def project(weak: list[dict]) -> dict:
 
     from mpi4py import MPI
 
-    from fem_grains.validation.thornton import ThorntonRun
+    from fem_grains.workflow.fcc_array import FccTriaxialRun
 
-    cell = ThorntonRun(replace(p, boundary="symmetric"), MPI.COMM_SELF).build()
+    cell = FccTriaxialRun(replace(p, boundary="symmetric"), MPI.COMM_SELF).build()
     dt = cell.solver.dt
     steps = t_end / dt
     eff2 = None

@@ -121,10 +121,3 @@ def smooth(t: float, t0: float, t1: float) -> float:
     from fem_grains.solver.boundaries import smoothstep
 
     return smoothstep((t - t0) / (t1 - t0))
-
-
-def ke_ratio(hist, mask=None) -> float:
-    """Largest kinetic / internal energy ratio over the records (where internal > 0)."""
-    ke, ie = hist.array("kinetic"), hist.array("internal")
-    m = ie > 0.05 * ie.max() if mask is None else mask & (ie > 0)
-    return float(np.max(ke[m] / ie[m])) if np.any(m) else 0.0

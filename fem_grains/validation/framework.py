@@ -5,6 +5,9 @@ A case module holds its physics: a parameters dataclass whose fields are declare
 record, and what it compares with (theory, a reference solution). It declares itself as a
 :class:`Case`; this module does the plumbing every case shares:
 
+The parameter declarations (:func:`param`, :func:`validate_fields`, :func:`make_record`) live in
+:mod:`fem_grains.params` (shared with the workflow's FCC triaxial test) and are re-exported here.
+
 * :meth:`Case.add_parser` turns the dataclass into ``argparse`` options (lengths, pressures and
   times parsed by :func:`fem_grains.units.to_si`; a bool field becomes ``--x/--no-x``);
 * :func:`validate_fields` refuses a bad value with an :class:`~fem_grains.errors.InputError`
@@ -32,126 +35,13 @@ from typing import Any
 
 import numpy as np
 
-from fem_grains.errors import InputError, check_positive
-from fem_grains.units import to_si
+from fem_grains.analysis.plots import pyplot
+from fem_grains.params import (RECORD_KEYS, add_field_option, flag_of, length, make_record,
+                               override, param, params_record, pressure, time_span, validate_fields)
 
 __all__ = ["RECORD_KEYS", "Case", "Curve", "Switch", "as_float_array", "common_arguments", "curve_chart",
            "energy_residual", "finite_or_none", "flag_of", "format_summary", "length", "make_record", "override",
            "param", "params_record", "pressure", "pyplot", "save_with_energies", "time_span", "validate_fields"]
-
-#: Keys every record holds, in this order (a case may add more between ``scalars`` and ``solver``).
-RECORD_KEYS = ("case", "params", "max_rel_error", "wall_s", "series", "scalars", "solver")
-
-
-# ---------------------------------------------------------------------------------------------
-# parameters
-# ---------------------------------------------------------------------------------------------
-def length(text: str) -> float:
-    """argparse type: a length such as '10um' or '1.1mm' (plain numbers are metres)."""
-    return to_si(text, "length", "length")
-
-
-def pressure(text: str) -> float:
-    """argparse type: a stress or modulus such as '63GPa' (plain numbers are pascals)."""
-    return to_si(text, "pressure", "pressure")
-
-
-def time_span(text: str) -> float:
-    """argparse type: a time such as '20us' (plain numbers are seconds)."""
-    return to_si(text, "time", "time")
-
-
-_UNIT_TYPES = {"length": length, "pressure": pressure, "time": time_span}
-
-
-def param(default: Any = dataclasses.MISSING, help: str | None = None, *, unit: str | None = None,
-          check: str | tuple | None = None, choices: Sequence[str] | None = None, flag: str | None = None,
-          kind: type | None = None, negatable: bool = False, default_factory: Any = dataclasses.MISSING) -> Any:
-    """A parameter field: its default and what the framework needs to expose and check it.
-
-    Parameters
-    ----------
-    default, default_factory
-        As for :func:`dataclasses.field`.
-    help
-        Help text of its command-line option.
-    unit
-        ``"length"``, ``"pressure"`` or ``"time"``: the option accepts units ('10um', '63GPa').
-    check
-        ``"positive"`` (finite, > 0), ``"nonneg"`` (finite, >= 0), or ``(lo, hi)``: the open
-        interval lo < value < hi. A field whose value is None is not checked.
-    choices
-        The allowed strings.
-    flag
-        The option (default ``--`` and the field name with ``-`` for ``_``).
-    kind
-        The option's type when the default does not tell (e.g. ``float`` for a None default).
-    negatable
-        A bool field: ``--x/--no-x`` (``argparse.BooleanOptionalAction``).
-    """
-    meta = {"help": help, "unit": unit, "check": check, "choices": tuple(choices) if choices else None,
-            "flag": flag, "kind": kind, "negatable": negatable}
-    if default_factory is not dataclasses.MISSING:
-        return field(default_factory=default_factory, metadata=meta)
-    return field(default=default, metadata=meta)
-
-
-def override(base: type, name: str, default: Any, help: str | None = None) -> Any:
-    """The field ``name`` of the parameters dataclass ``base`` with another default (and help
-    text, if given; unit and checks kept): ``Fn: float = override(ContactSphereParams, "Fn", 40.0)``
-    in a subclass."""
-    f = next(f for f in dataclasses.fields(base) if f.name == name)
-    return field(default=default, metadata=dict(f.metadata) | ({"help": help} if help else {}))
-
-
-def flag_of(f: dataclasses.Field) -> str:
-    """The command-line option of a parameter field."""
-    return f.metadata.get("flag") or "--" + f.name.replace("_", "-")
-
-
-def _what(f: dataclasses.Field) -> str:
-    """A parameter as an error message names it: field, option and (the start of) its help."""
-    text = (f.metadata.get("help") or "").split("; ")[0]
-    return f"{f.name} ({flag_of(f)}{': ' + text if text else ''})"
-
-
-def _validate_interval(value: float, lo: float, hi: float, what: str, where: str) -> None:
-    if not (isinstance(value, (int, float)) and lo < value < hi):
-        raise InputError(f"{where}: {what} must be in ({lo:g}, {hi:g}), got {value!r}")
-
-
-def validate_fields(p: Any, where: str) -> None:
-    """Check every field of the parameters dataclass ``p`` that declares a ``check`` or
-    ``choices`` (see :func:`param`); the message names the field and its option. A None value
-    is not checked."""
-    for f in dataclasses.fields(p):
-        check, choices, value = f.metadata.get("check"), f.metadata.get("choices"), getattr(p, f.name)
-        if value is None:
-            continue
-        what = _what(f)
-        for v in (value if isinstance(value, (list, tuple)) else (value,)):
-            if check in ("positive", "nonneg"):
-                check_positive(v, what, where, allow_zero=check == "nonneg")
-            elif check is not None:
-                _validate_interval(v, check[0], check[1], what, where)
-        if choices and value not in choices:
-            raise InputError(f"{where}: {what} must be one of {', '.join(choices)}, got {value!r}")
-
-
-def params_record(p: Any, **extra: Any) -> dict:
-    """The ``params`` of a record: the dataclass's fields (less a free-form ``extra``) and ``extra``."""
-    return {k: v for k, v in dataclasses.asdict(p).items() if k != "extra"} | extra
-
-
-def make_record(case: str, params: dict, max_rel_error: float | None, wall_s: float, series: dict,
-                scalars: dict, solver: dict | None = None, **more: Any) -> dict:
-    """The JSON record of a case, keys in the order of :data:`RECORD_KEYS` (``more``, e.g.
-    ``energies``, before ``solver``; no ``solver`` key when it is None)."""
-    rec = {"case": case, "params": params, "max_rel_error": max_rel_error, "wall_s": wall_s,
-           "series": series, "scalars": scalars} | more
-    if solver is not None:
-        rec["solver"] = solver
-    return rec
 
 
 def energy_residual(energies) -> float:
@@ -201,30 +91,6 @@ class Switch:
     @property
     def dest(self) -> str:
         return self.flag.lstrip("-").replace("-", "_")
-
-
-def _add_field_option(p: argparse.ArgumentParser, f: dataclasses.Field, default: Any) -> None:
-    meta = f.metadata
-    if meta.get("negatable"):
-        p.add_argument(flag_of(f), dest=f.name, action=argparse.BooleanOptionalAction, default=default,
-                       help=meta.get("help"))
-        return
-    kw: dict[str, Any] = {"dest": f.name, "help": meta.get("help")}
-    sample = default[0] if isinstance(default, (list, tuple)) and default else default
-    if meta.get("unit"):
-        kw["type"] = _UNIT_TYPES[meta["unit"]]
-    elif meta.get("choices"):
-        kw["choices"] = meta["choices"]
-    elif meta.get("kind") is not None:
-        kw["type"] = meta["kind"]
-    elif isinstance(sample, int) and not isinstance(sample, bool):
-        kw["type"] = int
-    else:
-        kw["type"] = float
-    if isinstance(default, (list, tuple)):
-        kw["nargs"] = "+"
-        default = list(default)
-    p.add_argument(flag_of(f), default=default, **kw)
 
 
 def common_arguments(p: argparse.ArgumentParser) -> None:
@@ -281,7 +147,7 @@ class Case:
             if isinstance(opt, Switch):
                 p.add_argument(opt.flag, action="store_true", help=opt.help)
             else:
-                _add_field_option(p, fields[opt], getattr(defaults, opt))
+                add_field_option(p, fields[opt], getattr(defaults, opt))
         common_arguments(p)
         p.set_defaults(func=self.main)
         return p
@@ -335,16 +201,6 @@ class Curve:
     label: str
     kw: dict = field(default_factory=dict)
     x: Any = None
-
-
-def pyplot():
-    """matplotlib's ``pyplot`` on the Agg backend (no display needed)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def curve_chart(path, x, curves: Sequence[Curve], errors: Sequence[Curve] = (), *, xlabel: str, ylabel: str,

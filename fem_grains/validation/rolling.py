@@ -150,7 +150,8 @@ def _one_roll(p: RollingParams, mbm, xi: float, a: float, dn: float, progress: b
     from fem_grains.solver.boundaries import Symmetry
     from fem_grains.solver.materials import LinearElastic
     from fem_grains.solver import build_model
-    from fem_grains.validation.contact_common import ke_ratio, smooth
+    from fem_grains.analysis.energy import max_kinetic_to_internal
+    from fem_grains.validation.contact_common import smooth
 
     mat = LinearElastic(p.E, p.nu, p.rho, name="sphere")
     model = build_model(mbm, {1: mat})
@@ -185,7 +186,7 @@ def _one_roll(p: RollingParams, mbm, xi: float, a: float, dn: float, progress: b
         "fn": hist.array("top_force")[sel],
         "dn": hist.array("top_disp")[sel],
         "friction": en.friction,
-        "ke": ke_ratio(hist, t >= t_app),
+        "ke": max_kinetic_to_internal(hist, t >= t_app),
         "residual": energy_residual(en),
         "report": solver.report(),
     }

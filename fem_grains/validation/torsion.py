@@ -111,7 +111,8 @@ def run_torsion(p: TorsionParams, comm: MPI.Comm = MPI.COMM_WORLD, out_dir=None,
     from fem_grains.solver.boundaries import Symmetry
     from fem_grains.solver.materials import LinearElastic
     from fem_grains.solver import build_model
-    from fem_grains.validation.contact_common import build_mesh, ke_ratio
+    from fem_grains.analysis.energy import max_kinetic_to_internal
+    from fem_grains.validation.contact_common import build_mesh
 
     p.validate()
     t0 = time.perf_counter()
@@ -153,7 +154,7 @@ def run_torsion(p: TorsionParams, comm: MPI.Comm = MPI.COMM_WORLD, out_dir=None,
             "contact_radius": a,
             "normal_force_rel_dev_max": float(np.max(np.abs(fn / p.Fn - 1.0))),
             "frictional_dissipation": en.friction,
-            "max_kinetic_to_internal": ke_ratio(hist, t >= t_app),
+            "max_kinetic_to_internal": max_kinetic_to_internal(hist, t >= t_app),
             "energy_balance_residual": energy_residual(en),
         },
         solver=solver.report(),

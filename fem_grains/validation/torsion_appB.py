@@ -96,7 +96,7 @@ def run_torsion_appb(p: TorsionAppBParams, comm: MPI.Comm = MPI.COMM_WORLD, out_
     """Run App. B's elastic case and return the validation record."""
     from fem_grains import theory
     from fem_grains.solver.materials import LinearElastic
-    from fem_grains.validation.contact_common import ke_ratio
+    from fem_grains.analysis.energy import max_kinetic_to_internal
 
     p.validate()
     t0 = time.perf_counter()
@@ -127,7 +127,7 @@ def run_torsion_appb(p: TorsionAppBParams, comm: MPI.Comm = MPI.COMM_WORLD, out_
             "rms_vs_deresiewicz": cmp["rms_vs_deresiewicz"],
             "contact_radius": a,
             "frictional_dissipation": en.friction,
-            "max_kinetic_to_internal": ke_ratio(hist, t >= t_app),
+            "max_kinetic_to_internal": max_kinetic_to_internal(hist, t >= t_app),
             "energy_balance_residual": energy_residual(en),
         },
         solver=solver.report(),

@@ -123,7 +123,7 @@ def measured_contact_radius(solver, platen) -> float:
 
 
 def _one_run(p: TorsionAppBPlasticParams, material, a_mesh, h, approach, comm, out_dir, progress, label) -> dict:
-    from fem_grains.validation.contact_common import ke_ratio
+    from fem_grains.analysis.energy import max_kinetic_to_internal
 
     solver, hist, t_app, t1 = simulate_appb(p, material, a_mesh, h, approach, p.Fn, comm, out_dir, progress, label)
     t = hist.array("t")
@@ -137,7 +137,7 @@ def _one_run(p: TorsionAppBPlasticParams, material, a_mesh, h, approach, comm, o
         "contact_radius": measured_contact_radius(solver, solver.interactions[0]),
         "plastic": en.plastic, "friction": en.friction,
         "residual": energy_residual(en),
-        "ke": ke_ratio(hist, t >= t_app), "history": {k: list(v) for k, v in hist.columns.items()},
+        "ke": max_kinetic_to_internal(hist, t >= t_app), "history": {k: list(v) for k, v in hist.columns.items()},
         "solver": solver.report(),
     }
 
