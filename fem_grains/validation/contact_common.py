@@ -79,7 +79,7 @@ class ContactSphereParams(SphereParams):
 def _validate_friction(mu: float, needs: str) -> None:
     """InputError unless mu > 0; ``needs`` names what mu = 0 leaves nothing of."""
     if not mu > 0:
-        raise InputError(f"this case needs mu > 0 (with mu = 0 there is {needs})")
+        raise InputError(f"this case needs mu > 0 (--mu; with mu = 0 there is {needs})")
 
 
 def _validate_core(r_core: float | None, R: float) -> None:
