@@ -64,6 +64,11 @@ __all__ = [
     "thornton_plastic_force",
     "jackson_green_force",
     "jackson_green_contact_radius",
+    "visual_hull_sphere_ratio",
+    "visual_hull_sphere_volume",
+    "supporting_polygon_area",
+    "visual_hull_ellipsoid_volume",
+    "ellipsoid_matrix",
 ]
 
 
@@ -800,3 +805,104 @@ def jackson_green_force(
         1.0 - np.exp(-(w ** (5.0 / 9.0)) / 25.0)
     ) * w
     return P_c * np.where(w < 1.9, w**1.5, plastic)
+
+
+# ---------------------------------------------------------------------------------------------
+# visual hull of silhouettes (thesis ch. 5.2.3, Figs. 5-5 to 5-7)
+# ---------------------------------------------------------------------------------------------
+def visual_hull_sphere_ratio(n_views: ArrayLike) -> np.ndarray:
+    """``V_grain / V_hull`` of a sphere seen in ``N`` orthographic views ``180 / N`` degrees apart.
+
+    The views turn about a vertical axis through the centre, so every horizontal slice of the
+    visual hull (Laurentini 1994) is the intersection of the ``N`` strips that the slice's
+    circle casts: the regular ``2N``-gon circumscribing the circle, of area
+    ``2N r^2 tan(pi / 2N)``. The ratio is the same for every slice:
+    ``V_grain / V_hull = pi / (2N tan(pi / 2N))`` (0.785 for N = 2, 0.948 for N = 4, 0.9987
+    for N = 25: the thesis's Fig. 5-7 finds 0.95 for four projections).
+
+    A. Laurentini, "The visual hull concept for silhouette-based image understanding", IEEE
+    Trans. PAMI 16 (1994) 150-162, doi:10.1109/34.273735.
+    """
+    n = _arr(n_views, "n_views")
+    if np.any((n < 2) | (n != np.round(n))):
+        raise InputError(f"n_views must be integers >= 2, got {n_views!r}")
+    return np.pi / (2.0 * n * np.tan(np.pi / (2.0 * n)))
+
+
+def visual_hull_sphere_volume(diameter: ArrayLike, n_views: ArrayLike) -> np.ndarray:
+    """Volume (m^3) of the visual hull of a sphere of ``diameter`` (m) in ``N`` views ``180 / N``
+    degrees apart: ``pi D^3 / 6`` divided by :func:`visual_hull_sphere_ratio`."""
+    d = _arr(diameter, "diameter", positive=True)
+    return np.pi * d**3 / 6.0 / visual_hull_sphere_ratio(n_views)
+
+
+def supporting_polygon_area(Q: ArrayLike, angles: ArrayLike) -> float:
+    """Area of the polygon cut out by the pairs of supporting lines of an ellipse in given views.
+
+    The ellipse is ``{q : q^T Q q <= 1}`` (``Q`` symmetric positive definite, 2 x 2); view
+    ``theta`` (radians) projects the plane onto the direction ``n = (cos theta, -sin theta)``
+    (the image column of a grain turned by ``theta`` counter-clockwise seen from above), so its
+    strip is ``|n . q| <= h(n)`` with the support ``h(n) = sqrt(n^T Q^-1 n)``. Every supporting
+    line touches the ellipse, so each of the ``2N`` half-planes (normals ``+-n``) gives one edge:
+    sorted by angle, consecutive lines meet at the polygon's vertices (exact half-plane
+    intersection; area by the shoelace formula).
+
+    Returns
+    -------
+    float
+        The area, in the units of ``Q^(-1/2)`` squared; ``inf`` when the view directions leave a
+        gap of 180 degrees or more (an unbounded strip intersection).
+    """
+    Q = np.asarray(Q, dtype=float)
+    if Q.shape != (2, 2) or not np.all(np.isfinite(Q)) or abs(Q[0, 1] - Q[1, 0]) > 1e-12 * np.abs(Q).max():
+        raise InputError(f"Q must be a symmetric 2 x 2 matrix, got {Q!r}")
+    if np.any(np.linalg.eigvalsh(Q) <= 0):
+        raise InputError("Q must be positive definite (an ellipse)")
+    th = _arr(angles, "angles").ravel()
+    phi = np.concatenate([-th, np.pi - th]) % (2.0 * np.pi)  # normal directions of the 2N lines
+    phi = np.sort(phi)
+    keep = np.concatenate([[True], np.diff(phi) > 1e-12])  # a view and its opposite give one strip
+    phi = phi[keep]
+    if phi.size > 1 and (2.0 * np.pi + phi[0] - phi[-1]) < 1e-12:
+        phi = phi[:-1]
+    gaps = np.diff(np.concatenate([phi, [phi[0] + 2.0 * np.pi]]))
+    if phi.size < 3 or gaps.max() >= np.pi - 1e-12:
+        return float("inf")
+    n = np.stack([np.cos(phi), np.sin(phi)], axis=1)
+    h = np.sqrt(np.einsum("ki,ij,kj->k", n, np.linalg.inv(Q), n))
+    n2, h2 = np.roll(n, -1, axis=0), np.roll(h, -1)
+    det = n[:, 0] * n2[:, 1] - n[:, 1] * n2[:, 0]
+    vx = (h * n2[:, 1] - h2 * n[:, 1]) / det  # Cramer's rule for n . v = h, n2 . v = h2
+    vy = (n[:, 0] * h2 - n2[:, 0] * h) / det
+    return float(0.5 * np.sum(vx * np.roll(vy, -1) - np.roll(vx, -1) * vy))
+
+
+def ellipsoid_matrix(semi_axes: ArrayLike, rotation: ArrayLike | None = None) -> np.ndarray:
+    """``A = R diag(1 / a_i^2) R^T``: the ellipsoid ``{p : p^T A p <= 1}`` of semi-axes
+    ``a_i`` (m) along the columns of the rotation matrix ``R`` (identity if None)."""
+    a = _arr(semi_axes, "semi_axes", positive=True)
+    if a.shape != (3,):
+        raise InputError(f"semi_axes must hold three lengths, got {semi_axes!r}")
+    R = np.eye(3) if rotation is None else np.asarray(rotation, dtype=float)
+    if R.shape != (3, 3) or not np.allclose(R @ R.T, np.eye(3), atol=1e-10):
+        raise InputError("rotation must be a 3 x 3 orthogonal matrix")
+    return R @ np.diag(1.0 / a**2) @ R.T
+
+
+def visual_hull_ellipsoid_volume(A: ArrayLike, angles: ArrayLike) -> float:
+    """Exact volume (m^3) of the visual hull of the ellipsoid ``{p : p^T A p <= 1}`` in
+    orthographic views turned by ``angles`` (radians) about the vertical axis ``z``.
+
+    A horizontal view sees each slice ``z = const`` on its own image row, so the hull is the
+    stack of the 2D hulls of the slices. Writing ``A = [[A2, b], [b^T, c]]``, the slice at
+    height ``z`` is the ellipse ``(q - q0)^T A2 (q - q0) <= s(z)^2`` with
+    ``s^2 = 1 - z^2 / z_max^2`` and ``z_max^2 = (A^-1)_zz``: every slice is the same ellipse
+    ``A2`` scaled by ``s`` (and shifted), so its hull is the same polygon scaled by ``s``
+    (:func:`supporting_polygon_area`) and ``V_hull = P(A2) * integral s^2 dz = (4/3) z_max P(A2)``.
+    A sphere in views ``180 / N`` apart gives :func:`visual_hull_sphere_volume`.
+    """
+    A = np.asarray(A, dtype=float)
+    if A.shape != (3, 3) or np.any(np.linalg.eigvalsh(0.5 * (A + A.T)) <= 0):
+        raise InputError("A must be a symmetric positive definite 3 x 3 matrix")
+    z_max = math.sqrt(np.linalg.inv(A)[2, 2])
+    return 4.0 / 3.0 * z_max * supporting_polygon_area(A[:2, :2], angles)

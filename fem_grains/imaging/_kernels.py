@@ -1,5 +1,6 @@
 """Compiled kernels of the segmentation (numba): exact Euclidean distance transform,
-marker-based priority flooding (watershed) with a bucket queue, per-label maxima.
+marker-based priority flooding (watershed) with a bucket queue, per-label maxima; and the
+silhouette carving of the visual hull (:func:`carve_hull`, used by :mod:`~.silhouette`).
 
 They work on whole volumes without Python loops and with little extra memory (one or two int32
 arrays of the volume's size), which is what keeps a 600^3 volume within budget.
@@ -233,3 +234,39 @@ def label_moments(labels, n):
                 s2[lab, 4] += x * z
                 s2[lab, 5] += y * z
     return cnt, ref, s1, s2
+
+
+@njit(parallel=True, cache=True)
+def carve_hull(masks, cos_t, sin_t, coords, axis_column):
+    """Visual hull by carving: every voxel projected into every silhouette (orthographic views).
+
+    Parameters
+    ----------
+    masks : bool (N, nz, W), silhouette of view v on the hull's rows (row k is voxel layer k)
+    cos_t, sin_t : float64 (N,), cosine and sine of the turn of view v
+    coords : float64 (n,), voxel-centre offsets from the rotation axis, pixels (x and y alike)
+    axis_column : float, image column of the rotation axis
+
+    Returns
+    -------
+    bool (nz, n, n): voxel ``[k, j, i]`` at ``(x, y) = (coords[i], coords[j])`` lies in every
+    silhouette: its image column ``axis_column + x cos - y sin`` rounds to a pixel of the mask
+    (a voxel projected outside the image is carved).
+    """
+    nv, nz, w = masks.shape
+    n = coords.shape[0]
+    out = np.zeros((nz, n, n), np.bool_)
+    for t in prange(nz * n):
+        k = t // n
+        j = t % n
+        y = coords[j]
+        for i in range(n):
+            x = coords[i]
+            inside = True
+            for v in range(nv):
+                ci = int(np.floor(axis_column + x * cos_t[v] - y * sin_t[v] + 0.5))
+                if ci < 0 or ci >= w or not masks[v, k, ci]:
+                    inside = False
+                    break
+            out[k, j, i] = inside
+    return out
