@@ -22,6 +22,7 @@ SUBCOMMAND_MODULES = (
     "fem_grains.imaging.cli",  # image analyze VOLUME
     "fem_grains.meshing.cli",  # mesh LABELS
     "fem_grains.workflow.cli",  # run SCENE, scene show/list
+    "fem_grains.workflow.virtualise",  # virtualise PHOTOS
 )
 
 

@@ -774,6 +774,7 @@ def write_outputs(
     xdmf: bool = True,
     binary: bool = True,
     vertical_axis: int = 2,
+    stem: str = "grains",
 ) -> dict:
     """Write ``grains.msh``, ``grains.xdmf`` (+ .h5), ``quality.json`` and ``quality.png``.
 
@@ -792,6 +793,8 @@ def write_outputs(
         Binary ``.msh`` (4.1).
     vertical_axis
         Axis of the oedometer's moving platen, for the walls in the report.
+    stem
+        Name of the mesh files (``<stem>.msh``, ``<stem>.xdmf``).
 
     Returns
     -------
@@ -819,14 +822,14 @@ def write_outputs(
         add_to_gmsh_model(result.grains)
         gmsh.option.setNumber("Mesh.MshFileVersion", 4.1)
         gmsh.option.setNumber("Mesh.Binary", int(binary))
-        gmsh.write(str(out / "grains.msh"))
+        gmsh.write(str(out / f"{stem}.msh"))
         if xdmf:
             from mpi4py import MPI
 
             from fem_grains.meshing import assembly
 
             mbm = assembly.from_gmsh_model(MPI.COMM_SELF, 0, 3)
-            assembly.write_xdmf(mbm, out / "grains.xdmf")
+            assembly.write_xdmf(mbm, out / f"{stem}.xdmf")
     finally:
         if own:
             gmsh.finalize()
