@@ -51,7 +51,7 @@ from scipy import ndimage
 from fem_grains.errors import InputError, check_positive
 
 __all__ = ["PHOTO_SUFFIXES", "Photographs", "Silhouette", "Hull", "Reconstruction", "read_photographs",
-           "read_angles", "view_angles", "find_silhouette", "find_silhouettes", "carve", "subset_indices",
+           "read_angles", "view_angles", "grain_is_bright", "find_silhouette", "find_silhouettes", "carve", "subset_indices",
            "volume_by_count", "hull_properties", "reconstruct", "CONVERGENCE_TOL"]
 
 #: File endings read as photographs (case-insensitive).
@@ -244,6 +244,36 @@ class Silhouette:
     area_px: int
 
 
+def _region(image: np.ndarray, name: str, pedestal_row: int | None) -> np.ndarray:
+    """The rows of ``image`` above the pedestal row."""
+    img = np.asarray(image, dtype=np.float64)
+    h = img.shape[0]
+    rows = h if pedestal_row is None else int(pedestal_row)
+    if not 2 < rows <= h:
+        raise InputError(f"photograph {name}: pedestal row {pedestal_row} is outside the image's rows (3..{h})")
+    return img[:rows]
+
+
+def _otsu(region: np.ndarray, name: str) -> float:
+    from skimage.filters import threshold_otsu
+
+    if float(region.max()) == float(region.min()):
+        raise InputError(f"photograph {name}: uniform grey value {region.min():g}: empty silhouette (no grain)")
+    return float(threshold_otsu(region))
+
+
+def _border(region: np.ndarray, pedestal_row: int | None) -> np.ndarray:
+    """The region's border pixels (without the cut at the pedestal row)."""
+    return np.concatenate([region[0], region[:, 0], region[:, -1]] + ([region[-1]] if pedestal_row is None else []))
+
+
+def grain_is_bright(image: np.ndarray, name: str = "photograph", pedestal_row: int | None = None) -> bool:
+    """The image border's median grey value is below Otsu's threshold: a dark background, so a
+    bright grain."""
+    region = _region(image, name, pedestal_row)
+    return bool(np.median(_border(region, pedestal_row)) <= _otsu(region, name))
+
+
 def find_silhouette(image: np.ndarray, name: str = "photograph", pedestal_row: int | None = None,
                     bright: bool | None = None) -> Silhouette:
     """Otsu's silhouette of one grey photograph (Otsu 1979, ``skimage.filters.threshold_otsu``).
@@ -258,8 +288,8 @@ def find_silhouette(image: np.ndarray, name: str = "photograph", pedestal_row: i
         First row (0 = top) of the pedestal or holder: that row and the ones below are left out
         of the threshold and of the silhouette (which may then touch that row).
     bright
-        The grain is brighter than the background; default: decided from the image border
-        (its median grey value below the threshold: dark background, bright grain).
+        The grain is brighter than the background; default :func:`grain_is_bright` (from the
+        image border).
 
     Returns
     -------
@@ -273,20 +303,11 @@ def find_silhouette(image: np.ndarray, name: str = "photograph", pedestal_row: i
         An empty silhouette (a uniform photograph or no grain), a full one (no background), or a
         silhouette touching the image border (the grain is cut off), naming the photograph.
     """
-    from skimage.filters import threshold_otsu
-
-    img = np.asarray(image, dtype=np.float64)
-    h, w = img.shape
-    rows = h if pedestal_row is None else int(pedestal_row)
-    if not 2 < rows <= h:
-        raise InputError(f"photograph {name}: pedestal row {pedestal_row} is outside the image's rows (3..{h})")
-    region = img[:rows]
-    if float(region.max()) == float(region.min()):
-        raise InputError(f"photograph {name}: uniform grey value {region.min():g}: empty silhouette (no grain)")
-    t = float(threshold_otsu(region))
-    border = np.concatenate([region[0], region[:, 0], region[:, -1]] + ([region[-1]] if pedestal_row is None else []))
+    region = _region(image, name, pedestal_row)
+    h, w = np.shape(image)
+    t = _otsu(region, name)
     if bright is None:
-        bright = bool(np.median(border) <= t)
+        bright = bool(np.median(_border(region, pedestal_row)) <= t)
     raw = region > t if bright else region <= t
     lab, n = ndimage.label(raw, structure=np.ones((3, 3), bool))
     if n == 0:
@@ -308,25 +329,26 @@ def find_silhouette(image: np.ndarray, name: str = "photograph", pedestal_row: i
                          "the grain is cut off" + ("" if pedestal_row is not None else
                                                    " (or stands on a pedestal: give --pedestal-row)"))
     mask = np.zeros((h, w), bool)
-    mask[:rows] = grain
+    mask[:region.shape[0]] = grain
     return Silhouette(mask, t, bool(bright), area)
 
 
 def find_silhouettes(images: np.ndarray, names: list[str], pedestal_row: int | None = None) -> tuple[list[Silhouette], bool]:
     """:func:`find_silhouette` of every photograph, and whether the grain is bright.
 
-    The grain's side of the threshold is decided from each photograph's border; photographs
-    that disagree with the majority are named in an :class:`InputError`.
+    The grain's side of the threshold is the majority of the photographs' borders
+    (:func:`grain_is_bright`; a uniform photograph has no vote and fails in
+    :func:`find_silhouette`), the same for every photograph: one whose grain fills the frame
+    or reaches the border is then reported as such.
     """
-    sils = [find_silhouette(im, nm, pedestal_row) for im, nm in zip(images, names)]
-    votes = np.array([s.bright for s in sils])
-    bright = bool(votes.sum() * 2 >= votes.size)
-    odd = [nm for nm, v in zip(names, votes) if v != bright]
-    if odd:
-        side = "brighter" if bright else "darker"
-        raise InputError(f"photograph(s) {', '.join(odd[:5])}: the grain is not {side} than the background there, "
-                         f"as in the other {votes.size - len(odd)} photographs")
-    return sils, bright
+    votes = []
+    for im, nm in zip(images, names):
+        try:
+            votes.append(grain_is_bright(im, nm, pedestal_row))
+        except InputError:
+            pass
+    bright = bool(sum(votes) * 2 >= len(votes)) if votes else True
+    return [find_silhouette(im, nm, pedestal_row, bright) for im, nm in zip(images, names)], bright
 
 
 # ---------------------------------------------------------------------------------------------
