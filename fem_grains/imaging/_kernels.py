@@ -237,23 +237,24 @@ def label_moments(labels, n):
 
 
 @njit(parallel=True, cache=True)
-def carve_hull(masks, cos_t, sin_t, coords, axis_column):
+def carve_hull(levels, cos_t, sin_t, coords, axis_column):
     """Visual hull by carving: every voxel projected into every silhouette (orthographic views).
 
     Parameters
     ----------
-    masks : bool (N, nz, W), silhouette of view v on the hull's rows (row k is voxel layer k)
+    levels : float32 (N, nz, W), silhouette of view v on the hull's rows (row k is voxel layer
+        k) as a level, > 0 inside and < 0 outside, interpolated linearly between pixel centres
     cos_t, sin_t : float64 (N,), cosine and sine of the turn of view v
     coords : float64 (n,), voxel-centre offsets from the rotation axis, pixels (x and y alike)
-    axis_column : float, image column of the rotation axis
+    axis_column : float, image column of the rotation axis (pixel centres are integers)
 
     Returns
     -------
     bool (nz, n, n): voxel ``[k, j, i]`` at ``(x, y) = (coords[i], coords[j])`` lies in every
-    silhouette: its image column ``axis_column + x cos - y sin`` rounds to a pixel of the mask
-    (a voxel projected outside the image is carved).
+    silhouette: the level at its image column ``axis_column + x cos - y sin`` is > 0 (a voxel
+    projected beyond the outer pixel centres is carved).
     """
-    nv, nz, w = masks.shape
+    nv, nz, w = levels.shape
     n = coords.shape[0]
     out = np.zeros((nz, n, n), np.bool_)
     for t in prange(nz * n):
@@ -264,8 +265,13 @@ def carve_hull(masks, cos_t, sin_t, coords, axis_column):
             x = coords[i]
             inside = True
             for v in range(nv):
-                ci = int(np.floor(axis_column + x * cos_t[v] - y * sin_t[v] + 0.5))
-                if ci < 0 or ci >= w or not masks[v, k, ci]:
+                c = axis_column + x * cos_t[v] - y * sin_t[v]
+                c0 = int(np.floor(c))
+                if c0 < 0 or c0 >= w - 1:
+                    inside = False
+                    break
+                f = c - c0
+                if not (1.0 - f) * levels[v, k, c0] + f * levels[v, k, c0 + 1] > 0.0:
                     inside = False
                     break
             out[k, j, i] = inside

@@ -230,6 +230,11 @@ class Silhouette:
     ----------
     mask
         ``(H, W)`` bool, the grain (rows from the pedestal row down are False).
+    level
+        ``(H, W)`` float32, the grey value's distance past the threshold on the grain's side,
+        ``> 0`` on the mask and ``< 0`` off it: interpolated linearly between pixel centres, its
+        zero line is the silhouette's edge to a fraction of a pixel (partial pixels), see
+        :func:`carve`.
     threshold
         Otsu's threshold, in the photograph's grey values.
     bright
@@ -239,6 +244,7 @@ class Silhouette:
     """
 
     mask: np.ndarray
+    level: np.ndarray
     threshold: float
     bright: bool
     area_px: int
@@ -330,7 +336,12 @@ def find_silhouette(image: np.ndarray, name: str = "photograph", pedestal_row: i
                                                    " (or stands on a pedestal: give --pedestal-row)"))
     mask = np.zeros((h, w), bool)
     mask[:region.shape[0]] = grain
-    return Silhouette(mask, t, bool(bright), area)
+    g = np.full((h, w), -1.0)
+    g[:region.shape[0]] = (region - t) if bright else (t - region)
+    tiny = 1e-3 * max(float(np.abs(g).max()), 1e-30)
+    # a pixel keeps its side of the edge: holes filled and specks dropped count as grain / background
+    level = np.where(mask, np.maximum(g, tiny), np.minimum(g, -tiny)).astype(np.float32)
+    return Silhouette(mask, level, t, bool(bright), area)
 
 
 def find_silhouettes(images: np.ndarray, names: list[str], pedestal_row: int | None = None) -> tuple[list[Silhouette], bool]:
@@ -387,13 +398,13 @@ def _grid(masks: np.ndarray, angles: np.ndarray, axis_column: float) -> np.ndarr
     return c - axis_column
 
 
-def carve(masks: np.ndarray, angles: np.ndarray, axis_column: float | None = None, margin: int = 2) -> Hull:
-    """The visual hull of the silhouettes ``masks`` (Laurentini 1994), by vectorised carving.
+def carve(silhouettes: np.ndarray, angles: np.ndarray, axis_column: float | None = None, margin: int = 2) -> Hull:
+    """The visual hull of the silhouettes (Laurentini 1994), by vectorised carving.
 
     Parameters
     ----------
-    masks
-        ``(N, H, W)`` bool silhouettes.
+    silhouettes
+        ``(N, H, W)``: bool masks, or float levels (:attr:`Silhouette.level`, > 0 inside).
     angles
         ``(N,)`` turn of each photograph, radians (:func:`view_angles`).
     axis_column
@@ -404,23 +415,29 @@ def carve(masks: np.ndarray, angles: np.ndarray, axis_column: float | None = Non
     Returns
     -------
     Hull
-        Voxel ``(x, y, z)`` is kept when its image column ``C + x cos t - y sin t`` rounds to a
-        silhouette pixel of row ``z`` in every photograph.
+        Voxel ``(x, y, z)`` is kept when, in every photograph, the level interpolated linearly
+        at its image column ``C + x cos t - y sin t`` of row ``z`` is positive. A bool mask is
+        taken as levels +-1 (its edge then lies half-way between pixel centres, the pixel edge);
+        grey levels place it where the partial pixels put it (to ~0.1 pixel instead of +-0.5:
+        without that, each view's rounding error, independent from view to view, would bias the
+        intersection of many views inward by a fraction of a pixel).
     """
     from fem_grains.imaging._kernels import carve_hull
 
-    m = np.asarray(masks, dtype=bool)
+    m = np.asarray(silhouettes)
     a = np.asarray(angles, dtype=np.float64).ravel()
     if m.ndim != 3 or m.shape[0] != a.size:
-        raise InputError(f"carve: masks (N, H, W) and N angles expected, got {m.shape} and {a.size}")
+        raise InputError(f"carve: silhouettes (N, H, W) and N angles expected, got {m.shape} and {a.size}")
+    lev = np.where(m, 1.0, -1.0) if m.dtype == bool else m
     n, h, w = m.shape
     c0 = (w - 1) / 2.0 if axis_column is None else float(axis_column)
-    rows = np.flatnonzero(m.any(axis=(0, 2)))
+    inside = lev > 0
+    rows = np.flatnonzero(inside.any(axis=(0, 2)))
     if rows.size == 0:
         raise InputError("carve: every silhouette is empty")
     r_lo, r_hi = int(rows[0]), int(rows[-1])
-    coords = _grid(m, a, c0)
-    sub = np.ascontiguousarray(m[:, r_lo:r_hi + 1][:, ::-1])  # layer 0 = lowest row: z up
+    coords = _grid(inside, a, c0)
+    sub = np.ascontiguousarray(lev[:, r_lo:r_hi + 1][:, ::-1], dtype=np.float32)  # layer 0 = lowest row: z up
     vox = carve_hull(sub, np.cos(a), np.sin(a), coords, c0)
     vox = np.pad(vox, margin)
     origin = np.array([coords[0] - 0.5 - margin, coords[0] - 0.5 - margin, h - 1 - r_hi - margin], dtype=np.float64)
@@ -434,9 +451,10 @@ def subset_indices(n: int, k: int) -> np.ndarray:
     return np.floor(np.arange(k) * (n / k) + 0.5).astype(np.int64)
 
 
-def volume_by_count(masks: np.ndarray, angles: np.ndarray, axis_column: float | None, counts) -> np.ndarray:
+def volume_by_count(silhouettes: np.ndarray, angles: np.ndarray, axis_column: float | None, counts) -> np.ndarray:
     """Hull volume (voxels) from ``k`` evenly spread photographs (:func:`subset_indices`), for
-    each ``k`` of ``counts`` (Fig. 5-7)."""
+    each ``k`` of ``counts`` (Fig. 5-7); ``silhouettes`` as for :func:`carve`."""
+    masks = np.asarray(silhouettes)
     n = len(masks)
     out = []
     for k in counts:
@@ -571,7 +589,7 @@ def reconstruct(images: np.ndarray, pixel_size: float, angles: np.ndarray, names
             if _largest_gap(a) > 0.5 * np.pi + 1e-9:
                 raise InputError(f"--n-max {n_max}: the photographs kept leave a gap of more than 90 deg")
     sils, bright = find_silhouettes(ims, names, pedestal_row)
-    masks = np.stack([s.mask for s in sils])
+    masks = np.stack([s.level for s in sils])
     hull = carve(masks, a, c0)
     if hull.n_voxels == 0:
         raise InputError("virtualise: the silhouettes have no voxel in common (wrong --axis-column or angles?)")

@@ -95,8 +95,8 @@ def test_carved_sphere_matches_exact_hull(n):
     angles = np.arange(n) * np.pi / n
     ims = render_photographs(theory.ellipsoid_matrix([d / 2] * 3), angles, PX, (81, 81), seed=n)
     rec = sil.reconstruct(ims, PX, angles, counts=(), properties=False)
-    # 60 pixels across: the silhouette edge is rounded to +-1/2 pixel, unbiased; 1.5 % bounds it
-    assert rec.volume == pytest.approx(float(theory.visual_hull_sphere_volume(d, n)), rel=0.015)
+    # 60 pixels across, the edge found to ~0.1 pixel: 2 x 0.1 / 30 ~ 0.7 % of a slice's area
+    assert rec.volume == pytest.approx(float(theory.visual_hull_sphere_volume(d, n)), rel=0.01)
     assert rec.bright
 
 
