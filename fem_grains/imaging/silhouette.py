@@ -596,12 +596,17 @@ def reconstruct(images: np.ndarray, pixel_size: float, angles: np.ndarray, names
     props = hull_properties(hull.voxels, px, surface_sigma) if properties else {"volume": hull.n_voxels * px**3}
     rec = Reconstruction(hull, px, a, names, c0, bright, sils, props)
     counts = default_counts(n) if counts is None else [int(k) for k in counts if 2 <= int(k) <= n]
+    msg = None
     if counts:
         v = volume_by_count(masks, a, c0, counts) * px**3
         rec.counts, rec.volumes = list(counts), v.tolist()
         if len(counts) >= 2 and np.isfinite(v[-2]) and abs(v[-1] / v[-2] - 1.0) > CONVERGENCE_TOL:
             msg = (f"the hull volume changes by {100.0 * abs(v[-1] / v[-2] - 1.0):.1f} % between {counts[-2]} and "
                    f"{counts[-1]} photographs (more than {100 * CONVERGENCE_TOL:.0f} %): too few photographs")
-            rec.warnings.append(msg)
-            warnings.warn(msg, stacklevel=2)
+    if n == 2:
+        msg = ("2 photographs: the volume's convergence cannot be checked (a sphere's hull from 2 views is "
+               "27 % too large): too few photographs")
+    if msg:
+        rec.warnings.append(msg)
+        warnings.warn(msg, stacklevel=2)
     return rec

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -106,7 +107,9 @@ def run_visual_hull(p: VisualHullParams, comm=None, out_dir=None, progress: bool
         angles = np.arange(n) * math.pi / n
         images = render_photographs(A, angles, p.pixel_size, (size, size), background=40.0, grain=200.0,
                                     noise=p.noise * 160.0, seed=p.seed + n)
-        rec = reconstruct(images, p.pixel_size, angles, counts=(), properties=False)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # N = 2 is "too few photographs" on purpose here
+            rec = reconstruct(images, p.pixel_size, angles, counts=(), properties=False)
         exact = (theory.visual_hull_sphere_volume(p.diameter, n).item() if p.shape == "sphere"
                  else theory.visual_hull_ellipsoid_volume(A, angles))
         counts.append(n)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -94,7 +95,10 @@ def test_carved_sphere_matches_exact_hull(n):
     d = 60 * PX
     angles = np.arange(n) * np.pi / n
     ims = render_photographs(theory.ellipsoid_matrix([d / 2] * 3), angles, PX, (81, 81), seed=n)
-    rec = sil.reconstruct(ims, PX, angles, counts=(), properties=False)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        rec = sil.reconstruct(ims, PX, angles, counts=(), properties=False)
+    assert bool(caught) == (n == 2)  # 2 photographs: always "too few"
     # 60 pixels across, the edge found to ~0.1 pixel: 2 x 0.1 / 30 ~ 0.7 % of a slice's area
     assert rec.volume == pytest.approx(float(theory.visual_hull_sphere_volume(d, n)), rel=0.01)
     assert rec.bright
