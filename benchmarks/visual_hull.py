@@ -67,9 +67,12 @@ def plot(res: dict, path: Path) -> Path:
         a.plot(k, [100 * abs(x["rel_error"]) for x in r], fmt, label=shape, ms=4)
         b.plot(k, [x["wall_s"] for x in r], fmt, label=shape, ms=4)
     a.axhline(1.0, color="0.5", ls=":", label="target 1 %")
+    ticks = sorted({x["pixels_across"] for x in res["rows"]})
     for ax in (a, b):
         ax.set_xscale("log")
         ax.set_yscale("log")
+        ax.set_xticks(ticks, [str(t) for t in ticks])
+        ax.minorticks_off()
         ax.set_xlabel("pixels across the grain")
         ax.legend()
     a.set_ylabel("|V_hull / V_hull_exact - 1| (%)")
