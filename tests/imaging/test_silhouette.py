@@ -297,3 +297,18 @@ def test_bad_input_exits_2_with_one_line(kind, tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert expected in err
     assert len(err.splitlines()) == 1 and "Traceback" not in err
+
+
+def test_angles_file_and_n_max(tmp_path):
+    n = 12
+    folder = tmp_path / "photos"
+    _write_pngs(folder, _sphere_set(n, 40, size=(64, 80), dark=False))
+    (tmp_path / "angles.txt").write_text("# turn of each photograph, degrees\n" + "\n".join(str(15 * i) for i in range(n)))
+    out = tmp_path / "out"
+    assert main(["virtualise", str(folder), "--pixel-size", "5um", "--out", str(out), "--quiet", "--no-mesh",
+                 "--angles", str(tmp_path / "angles.txt"), "--n-max", "6"]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["n_photographs"] == 6 and s["angles_deg"] == pytest.approx([0, 30, 60, 90, 120, 150])
+    assert s["step_deg"] is None and s["volume_mesh"] is None
+    # 40 pixels across: within 2 % of the exact hull of the 6 views kept
+    assert s["volume_hull"] == pytest.approx(float(theory.visual_hull_sphere_volume(40 * PX, 6)), rel=0.02)
