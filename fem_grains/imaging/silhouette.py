@@ -52,7 +52,7 @@ from fem_grains.errors import InputError, check_positive
 
 __all__ = ["PHOTO_SUFFIXES", "Photographs", "Silhouette", "Hull", "Reconstruction", "read_photographs",
            "read_angles", "view_angles", "grain_is_bright", "find_silhouette", "find_silhouettes", "carve", "subset_indices",
-           "volume_by_count", "hull_properties", "reconstruct", "CONVERGENCE_TOL"]
+           "volume_by_count", "silhouette_coverage", "hull_properties", "reconstruct", "CONVERGENCE_TOL"]
 
 #: File endings read as photographs (case-insensitive).
 PHOTO_SUFFIXES = (".png", ".tif", ".tiff", ".jpg", ".jpeg")
@@ -62,6 +62,8 @@ MIN_AREA_PX = 16
 MAX_FILL = 0.95
 #: Relative volume change between the last two photograph counts above which a warning is given.
 CONVERGENCE_TOL = 0.02
+#: Smallest fraction of a silhouette the hull must project back onto (:func:`silhouette_coverage`).
+MIN_COVERAGE = 0.97
 #: Tolerance on ``N x step`` = 180 or 360 degrees, as a fraction of one step (the thesis's
 #: stepper: +-5 % per step).
 STEP_TOL = 0.05
@@ -473,6 +475,31 @@ def default_counts(n: int, n_points: int = 10) -> list[int]:
     return sorted(k for k in ks if 2 <= k <= n)
 
 
+def silhouette_coverage(hull: Hull, masks: np.ndarray, angles: np.ndarray, axis_column: float) -> np.ndarray:
+    """Fraction of each silhouette (eroded by one pixel, which the sub-pixel edges may leave
+    out) that the hull projects back onto.
+
+    A visual hull reprojects onto its silhouettes by construction when the views are
+    consistent; a wrong rotation axis or wrong angles leave part of the silhouettes
+    unexplained (a hull that is too small): :func:`reconstruct` warns below
+    :data:`MIN_COVERAGE`.
+    """
+    k, j, i = np.nonzero(hull.voxels)
+    n, h, w = masks.shape
+    x = hull.origin[0] + 0.5 + i
+    y = hull.origin[1] + 0.5 + j
+    row = (h - 1) - np.round(hull.origin[2] + k).astype(np.int64)  # layer k's row (z up, rows down)
+    out = np.zeros(n)
+    for v, t in enumerate(np.asarray(angles, dtype=np.float64)):
+        col = np.floor(axis_column + x * math.cos(t) - y * math.sin(t) + 0.5).astype(np.int64)
+        ok = (col >= 0) & (col < w) & (row >= 0) & (row < h)
+        seen = np.zeros(h * w, bool)
+        seen[row[ok] * w + col[ok]] = True
+        core = ndimage.binary_erosion(masks[v])
+        out[v] = float(np.count_nonzero(seen.reshape(h, w) & core)) / max(int(np.count_nonzero(core)), 1)
+    return out
+
+
 # ---------------------------------------------------------------------------------------------
 # the whole reconstruction
 # ---------------------------------------------------------------------------------------------
@@ -514,6 +541,8 @@ class Reconstruction:
         :func:`hull_properties` of the hull.
     counts, volumes
         The convergence curve: hull volume (m^3) from ``counts[i]`` evenly spread photographs.
+    coverage
+        :func:`silhouette_coverage` of each photograph.
     warnings
         Messages also given as :class:`UserWarning`.
     """
@@ -528,6 +557,7 @@ class Reconstruction:
     properties: dict
     counts: list[int] = field(default_factory=list)
     volumes: list[float] = field(default_factory=list)
+    coverage: list[float] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
 
     @property
@@ -596,6 +626,13 @@ def reconstruct(images: np.ndarray, pixel_size: float, angles: np.ndarray, names
     props = hull_properties(hull.voxels, px, surface_sigma) if properties else {"volume": hull.n_voxels * px**3}
     rec = Reconstruction(hull, px, a, names, c0, bright, sils, props)
     counts = default_counts(n) if counts is None else [int(k) for k in counts if 2 <= int(k) <= n]
+    msgs = []
+    cov = silhouette_coverage(hull, np.stack([s.mask for s in sils]), a, c0)
+    rec.coverage = cov.tolist()
+    if cov.min() < MIN_COVERAGE:
+        worst = int(np.argmin(cov))
+        msgs.append(f"the hull projects onto only {100 * cov[worst]:.0f} % of the silhouette of photograph "
+                    f"{names[worst]}: check the rotation axis (--axis-column) and the angles")
     msg = None
     if counts:
         v = volume_by_count(masks, a, c0, counts) * px**3
@@ -606,7 +643,7 @@ def reconstruct(images: np.ndarray, pixel_size: float, angles: np.ndarray, names
     if n == 2:
         msg = ("2 photographs: the volume's convergence cannot be checked (a sphere's hull from 2 views is "
                "27 % too large): too few photographs")
-    if msg:
-        rec.warnings.append(msg)
-        warnings.warn(msg, stacklevel=2)
+    for m in msgs + ([msg] if msg else []):
+        rec.warnings.append(m)
+        warnings.warn(m, stacklevel=2)
     return rec

@@ -97,6 +97,7 @@ def virtualise(photos: str | Path, pixel_size: float, out: str | Path, step_deg:
         "silhouette_area_px": [s.area_px for s in rec.silhouettes], "axis_column": rec.axis_column,
         "pedestal_row": pedestal_row, "hull_voxels": rec.hull.n_voxels, "hull_shape": list(rec.hull.voxels.shape),
         "hull_origin_px": rec.hull.origin.tolist(),
+        "silhouette_coverage": rec.coverage,
         "convergence": {"n_photographs": rec.counts,
                         "volume_hull": [v if np.isfinite(v) else None for v in rec.volumes]},
         "warnings": list(rec.warnings), "mesh": None, "wall_s": {"hull": t_hull},
@@ -120,6 +121,7 @@ def _mesh(rec, out: Path, mesh_size: float | None, progress: bool) -> dict:
     px = rec.pixel_size
     d_vox = rec.properties["diameter_equivalent"] / px
     size = max(2.0, d_vox / 12.0) if mesh_size is None else mesh_size / px
+    size = min(size, 200.0) if size <= 200.0 * (1 + 1e-9) else size  # '1mm' at 5 um is 200 pixels
     if not 0.5 <= size <= 200.0:
         raise InputError(f"--mesh-size must be 0.5 to 200 pixels ({0.5 * px:.3g} to {200 * px:.3g} m), "
                          f"got {size * px:.3g} m")

@@ -312,3 +312,17 @@ def test_angles_file_and_n_max(tmp_path):
     assert s["step_deg"] is None and s["volume_mesh"] is None
     # 40 pixels across: within 2 % of the exact hull of the 6 views kept
     assert s["volume_hull"] == pytest.approx(float(theory.visual_hull_sphere_volume(40 * PX, 6)), rel=0.02)
+
+
+def test_wrong_axis_column_is_warned_about(tmp_path, capsys):
+    folder = tmp_path / "photos"
+    _write_pngs(folder, _sphere_set(8, 40, size=(64, 80), dark=False))
+    out = tmp_path / "out"
+    assert main(["virtualise", str(folder), "--pixel-size", "5um", "--out", str(out), "--quiet", "--no-mesh"]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert min(s["silhouette_coverage"]) > sil.MIN_COVERAGE and not s["warnings"]
+    capsys.readouterr()
+    # the axis 12 pixels off: the off-axis sphere's silhouettes no longer agree
+    assert main(["virtualise", str(folder), "--pixel-size", "5um", "--out", str(out), "--quiet", "--no-mesh",
+                 "--axis-column", "27.5"]) == 0
+    assert "check the rotation axis" in capsys.readouterr().err
