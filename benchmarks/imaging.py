@@ -80,7 +80,7 @@ def accuracy() -> dict:
     tb = set(map(tuple, bcc.pairs.tolist()))
     out["bcc_point_contacts_recall"] = {
         str(k): len(tb & set(map(tuple, contacts.find_contacts(bcc.labels, bcc.voxel_size, k,
-                                                                min_area_voxels=0).pairs.tolist()))) / len(tb)
+                                                                min_links=0).pairs.tolist()))) / len(tb)
         for k in (6, 26)}
     f = synthetic.lattice_packing("fcc", 3, 30)
     cf = contacts.find_contacts(f.labels, f.voxel_size, 26)

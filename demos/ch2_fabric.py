@@ -59,7 +59,7 @@ from fem_grains.imaging import contacts
 
 bcc = synthetic.lattice_packing("bcc", 2, 30, gap_vox=0.3, noise=0)
 for conn in (6, 26):
-    c = contacts.find_contacts(bcc.labels, bcc.voxel_size, conn, min_area_voxels=0)
+    c = contacts.find_contacts(bcc.labels, bcc.voxel_size, conn, min_links=0)
     print(f"BCC point contacts found with {conn}-connectivity: {len(c.pairs)} of {len(bcc.pairs)}")
 c6 = analyze.analyze_volume(sample.labels, sample.voxel_size, None, labelled=True, connectivity=6,
                             progress=False)["_data"]["contacts"]

@@ -39,7 +39,7 @@ def analyze_volume(
     azimuth_deg: float = 0.0,
     slab_vox: int = 50,
     section_vox: int = 60,
-    min_area_voxels: int = 4,
+    min_links: int = 4,
     plots: bool = True,
     progress: bool = True,
 ) -> dict:
@@ -70,8 +70,9 @@ def analyze_volume(
         Vertical plane of the rose diagrams.
     slab_vox, section_vox
         Slab thickness of the projections and section size of the column density (voxels).
-    min_area_voxels
-        Smallest contact kept (voxel faces).
+    min_links
+        Smallest contact kept, in voxel links of ``connectivity`` (a shared face at 6; a face,
+        edge or corner neighbour pair at 26); see :func:`~fem_grains.imaging.contacts.find_contacts`.
     plots
         Write the PNGs.
     progress
@@ -86,7 +87,7 @@ def analyze_volume(
     v = _segment._check_voxel(voxel_size)
     stages = Stages(progress)
     summary: dict = {"voxel_size_m": v, "shape": list(np.shape(volume)), "connectivity": connectivity,
-                     "labelled_input": bool(labelled)}
+                     "min_contact_links": int(min_links), "labelled_input": bool(labelled)}
     if labelled:
         with stages("check labels"):
             labels = _contacts.check_labels(volume)
@@ -106,7 +107,7 @@ def analyze_volume(
     with stages("morphology"):
         grains = _morph.grain_properties(labels, v, progress=progress)
     with stages("contacts"):
-        con = _contacts.find_contacts(labels, v, connectivity, grains.centroid, min_area_voxels)
+        con = _contacts.find_contacts(labels, v, connectivity, grains.centroid, min_links)
     with stages("fabric and networks"):
         net = _network.contact_network(con, grains.centroid, direction, max_angle_deg)
         fab_n = _fabric.fabric_tensor(con.normal) if len(con) else None

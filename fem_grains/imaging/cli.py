@@ -24,7 +24,9 @@ def register(subparsers) -> None:
     a.add_argument("--dark-solid", action="store_true", help="solid is darker than void")
     a.add_argument("--max-angle", type=float, default=35.0, help="load-transmission angle, degrees")
     a.add_argument("--azimuth", type=float, default=0.0, help="vertical plane of the roses, degrees")
-    a.add_argument("--min-contact-area", type=int, default=4, help="smallest contact kept, voxel faces")
+    a.add_argument("--min-contact-links", "--min-contact-area", type=int, default=4, dest="min_contact_links",
+                   help="smallest contact kept, in voxel links of the connectivity (6: shared faces; 26: face, "
+                        "edge or corner neighbours); 4 drops pairs across gaps above about one voxel")
     a.add_argument("--shape", default=None, help="raw files: nz,ny,nx")
     a.add_argument("--dtype", default=None, help="raw files: uint8, uint16, float32, ...")
     a.add_argument("--byte-order", choices=("little", "big"), default="little", help="raw files")
@@ -58,7 +60,7 @@ def _analyze(args) -> int:
     s = analyze_volume(
         vol.data, vol.voxel_size, out, labelled=args.labelled, connectivity=args.connectivity, T=args.T,
         level=args.level, threshold_method=args.threshold, bright_solid=not args.dark_solid,
-        max_angle_deg=args.max_angle, azimuth_deg=args.azimuth, min_area_voxels=args.min_contact_area,
+        max_angle_deg=args.max_angle, azimuth_deg=args.azimuth, min_links=args.min_contact_links,
         plots=not args.no_plots, progress=not args.quiet,
     )
     t = s["table_2_4"]

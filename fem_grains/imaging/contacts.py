@@ -8,16 +8,37 @@ contact region: several separate regions between the same pair are separate cont
 
 For each contact:
 
-* ``area_voxels``: number of voxel faces shared by the two grains (the thesis's "area in
-  voxels"); ``area_m2``: ``area_voxels * v^2 / (|nx| + |ny| + |nz|)``, which corrects the
-  staircase over-count of an oblique flat contact (a plane of unit normal n is crossed by
-  ``|n|_1`` voxel faces per unit area);
+* ``n_links``: number of voxel links of the connectivity in use (at 6 a link is a shared voxel
+  face; at 26 any face, edge or corner neighbour pair); ``area_voxels``: number of voxel faces
+  shared by the two grains (the thesis's "area in voxels", 0 for a contact made only of edge
+  or corner links);
+* ``area_m2``: ``n_links * v^2 / sum_o |o . n|`` over the half-neighbourhood offsets ``o`` of
+  the connectivity: a flat interface of unit normal ``n`` is crossed by ``|o . n|`` links of
+  offset ``o`` per unit area (one voxel per unit volume), so the estimate is unbiased for a flat
+  contact of any orientation. At 6-connectivity it is ``area_voxels * v^2 / |n|_1``, the
+  staircase correction of the face count; at 26 the sum is 9 (<100>), 8.49 (<110>) or
+  8.66 (<111>). Small contacts between curved grains are over-estimated, because the links
+  also bridge the sub-voxel gap around the neck: measured bias in ``docs/imaging.md``;
 * normal: least-squares plane through the link midpoints (the eigenvector of their covariance
   with the smallest eigenvalue), oriented from grain ``a`` to ``b``; contacts too small for a
   plane (fewer than 3 links or collinear) fall back to the mean link direction, which is where
   the 6-connectivity bias towards the axes comes from;
 * branch vector: unit vector from the centroid of ``a`` to that of ``b``;
 * ``alpha_deg``: the angle between normal and branch vector as orientations, in [0, 90].
+
+The filter counts links of the connectivity in use, so it means the same at 6 and 26: a link
+exists only where the two grains' voxels are neighbours, i.e. where the binary gap is below the
+link length (1, sqrt 2, sqrt 3 voxels). Two spheres of radius ``R`` (voxels) whose surfaces are
+``g`` voxels apart along ``n`` are joined by about ``N(g) = (pi R / 2) sum_o max(0, |o . n| - g)^2``
+links (the gap at a distance ``rho`` from the axis is ``g + rho^2 / R``; offset ``o`` bridges it
+over ``|o . n| - gap`` per unit area). A region is kept when it has at least ``min_links`` links
+(default 4: noise fragments) and at least ``min_links_per_radius * R`` (default 0.8, about
+``N(1 voxel)``), ``R = 2 r_a r_b / (r_a + r_b)`` from the grains' equivalent-sphere radii. The
+count of a sphere pair scales with ``R``, so the scaled threshold puts the cut-off at a gap of
+about one voxel for every grain size: a fixed count does not (measured on exact partial-volume
+pairs along <111> at a 1.5 voxel gap: up to 3 links at R = 10, 9 at R = 20, 15 at R = 30; at a
+0.5 voxel gap at least 6 links at R = 5 and 25 at R = 10; ``tests/imaging/test_contact_filter.py``).
+The point contacts along <111> that only 26-connectivity sees (0 shared faces) are kept.
 
 Coordinates are ``(x, y, z)`` with voxel ``[k, j, i]`` at ``(i, j, k) * voxel_size``.
 """
@@ -89,8 +110,8 @@ class Contacts:
     ----------
     a, b : int arrays, labels with ``a < b``
     region : int array, index of the separate contact region of that pair (0, 1, ...)
-    area_voxels : int array, voxel faces shared
-    area_m2 : float array
+    area_voxels : int array, voxel faces shared (0 for edge/corner-only contacts)
+    area_m2 : float array, ``n_links`` converted to an area for a flat contact of this normal
     normal : (M, 3) unit normal (x, y, z), from a to b
     point : (M, 3) contact centre (mean of the link midpoints), metres
     n_links : int array, number of voxel links of the contact
@@ -135,7 +156,8 @@ def find_contacts(
     voxel_size: float,
     connectivity: int = 26,
     centroids: np.ndarray | None = None,
-    min_area_voxels: int = 4,
+    min_links: int = 4,
+    min_links_per_radius: float = 0.8,
 ) -> Contacts:
     """Find grain-to-grain contacts, their areas and least-squares-plane normals.
 
@@ -150,11 +172,14 @@ def find_contacts(
     centroids
         (N, 3) grain centroids (x, y, z) in metres, row ``i`` for label ``i + 1``; used for the
         branch vectors and alpha (computed from ``labels`` when None).
-    min_area_voxels
-        Contact regions sharing fewer voxel faces are dropped (>= 0). The default 4 (a 2 x 2
-        voxel patch) drops contacts below the resolution of a segmented image: on synthetic
-        packings with partial-volume blur every true contact shares > 50 faces while the
-        spurious ones (edge/corner touches across a one-voxel gap, noise fragments) share <= 2.
+    min_links, min_links_per_radius
+        A contact region is kept when it has at least ``min_links`` voxel links of this
+        connectivity (at 6 a link is a shared face) and at least ``min_links_per_radius * R``,
+        with ``R = 2 r_a r_b / (r_a + r_b)`` from the grains' equivalent-sphere radii in voxels
+        (both >= 0; 0 and 0 keep every region). The defaults drop pairs across gaps above about
+        one voxel (0.8 R links: the expected count of a sphere pair at a gap of 0.8 voxel along
+        <100> to 1.05 voxels along <111>) and noise fragments, and keep every contact that the
+        image resolves at a gap up to 0.5 voxel; see the module docstring.
 
     Returns
     -------
@@ -163,8 +188,10 @@ def find_contacts(
     v = _check_voxel(voxel_size)
     lab = check_labels(labels, allow_gaps=True)
     offs = neighbour_offsets(connectivity)
-    if int(min_area_voxels) < 0:
-        raise InputError(f"min_area_voxels must be >= 0, got {min_area_voxels}")
+    if int(min_links) < 0:
+        raise InputError(f"min_links (smallest contact kept, voxel links) must be >= 0, got {min_links}")
+    if not float(min_links_per_radius) >= 0:
+        raise InputError(f"min_links_per_radius must be >= 0, got {min_links_per_radius}")
     n = int(lab.max())
     shape = lab.shape
     contact_vox = np.zeros(shape, bool)
@@ -210,7 +237,6 @@ def find_contacts(
     is_face = (np.abs(offs_arr).sum(1) == 1)[ok]
     cnt = np.bincount(inv, minlength=nreg).astype(np.float64)
     faces = np.bincount(inv, weights=is_face.astype(float), minlength=nreg)
-    keep = faces >= min_area_voxels
     mean = np.stack([np.bincount(inv, weights=mid[:, d], minlength=nreg) for d in range(3)], 1) / cnt[:, None]
     dvec = np.stack([np.bincount(inv, weights=unit[:, d], minlength=nreg) for d in range(3)], 1)
     rel = mid - mean[inv]
@@ -236,7 +262,11 @@ def find_contacts(
     first = np.r_[True, pair_key[1:] != pair_key[:-1]]
     start = np.maximum.accumulate(np.where(first, np.arange(nreg), 0))
     region = np.arange(nreg) - start
-    area_m2 = faces * v * v / np.abs(normal).sum(1)
+    # the filter: links of the connectivity in use, absolute and per voxel of the pair's radius
+    r_eq = np.cbrt(3.0 * np.bincount(lab.ravel(), minlength=n + 1) / (4.0 * np.pi))
+    r_pair = 2.0 * r_eq[a_lab] * r_eq[b_lab] / np.maximum(r_eq[a_lab] + r_eq[b_lab], 1e-300)
+    keep = (cnt >= int(min_links)) & (cnt >= float(min_links_per_radius) * r_pair)
+    area_m2 = cnt * v * v / np.abs(normal @ off_xyz.T).sum(1)  # links per unit area of a flat contact
     point = mean * v
     if centroids is None:
         from fem_grains.imaging.morphology import centroids as _centroids

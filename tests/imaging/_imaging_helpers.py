@@ -17,3 +17,50 @@ def match_labels(true, seg):
     maj = c >= 0.5 * vs[si]
     s2t[si[maj]] = ti[maj]
     return s2t, np.unique(ti[both]), np.unique(si[both])
+
+
+def sphere_pair_fractions(radius, direction, gap, shift=(0.0, 0.0, 0.0), n_sub=6, margin=3):
+    """Exact partial-volume image of two spheres: each voxel's covered fraction of either.
+
+    The spheres (radius in voxels) have their surfaces ``gap`` voxels apart (negative: they
+    overlap) along ``direction`` (x, y, z); voxel ``[k, j, i]`` covers ``[i, i + 1) x [j, j + 1)
+    x [k, k + 1)``, the first centre sits at ``margin + radius + shift``. The fraction of the
+    voxels cut by a surface is counted on ``n_sub^3`` sub-voxel points; the others are 0 or 1.
+
+    Returns
+    -------
+    (2, nz, ny, nx) float array: the fraction of each voxel inside sphere 1 and sphere 2.
+    """
+    d = np.asarray(direction, float)
+    d = d / np.linalg.norm(d)
+    c1 = np.zeros(3)
+    c2 = (2.0 * radius + gap) * d
+    lo = np.minimum(c1, c2) - radius - margin
+    n = np.ceil(np.maximum(c1, c2) + radius + margin - lo).astype(int)
+    off = -lo + np.asarray(shift, float)
+    z, y, x = np.meshgrid(*(np.arange(m) + 0.5 for m in n[::-1]), indexing="ij")
+    s = (np.arange(n_sub) + 0.5) / n_sub - 0.5
+    out = np.zeros((2,) + x.shape)
+    half_diag = 0.5 * np.sqrt(3.0)
+    for g, c in enumerate((c1 + off, c2 + off)):
+        dist = np.sqrt((x - c[0]) ** 2 + (y - c[1]) ** 2 + (z - c[2]) ** 2)
+        f = (dist < radius - half_diag).astype(float)
+        cut = np.flatnonzero(np.abs(dist - radius) <= half_diag)
+        ex, ey, ez = x.flat[cut] - c[0], y.flat[cut] - c[1], z.flat[cut] - c[2]
+        inside = np.zeros(cut.size)
+        for dz in s:
+            for dy in s:
+                for dx in s:
+                    inside += (ex + dx) ** 2 + (ey + dy) ** 2 + (ez + dz) ** 2 < radius * radius
+        f.flat[cut] = inside / n_sub**3
+        out[g] = f
+    return out
+
+
+def fraction_labels(fractions):
+    """Exact labels of a partial-volume image: a voxel belongs to the grain covering >= half of it."""
+    lab = np.zeros(fractions.shape[1:], np.int32)
+    for g in range(fractions.shape[0]):
+        others = np.delete(fractions, g, axis=0).max(0) if fractions.shape[0] > 1 else 0.0
+        lab[(fractions[g] >= 0.5) & (fractions[g] > others)] = g + 1
+    return lab

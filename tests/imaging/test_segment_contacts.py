@@ -77,15 +77,15 @@ def test_six_connectivity_misses_oblique_contacts():
     true = set(map(tuple, bcc.pairs.tolist()))
     rec = {}
     for conn in (6, 26):
-        c = contacts.find_contacts(bcc.labels, bcc.voxel_size, conn, min_area_voxels=0)
+        c = contacts.find_contacts(bcc.labels, bcc.voxel_size, conn, min_links=0)
         rec[conn] = len(true & set(map(tuple, c.pairs.tolist()))) / len(true)
     assert rec[26] == 1.0
     assert rec[6] < 0.1  # measured 0: the bias is all-or-nothing here
     # the oblique normals that 6-connectivity does see on an FCC array sit near <110> anyway,
     # so its roses over-weight the axis-aligned contacts of a random packing
     fcc = synthetic.lattice_packing("fcc", 2, 30, gap_vox=0.6, noise=0)
-    c6 = contacts.find_contacts(fcc.labels, fcc.voxel_size, 6, min_area_voxels=0)
-    c26 = contacts.find_contacts(fcc.labels, fcc.voxel_size, 26, min_area_voxels=0)
+    c6 = contacts.find_contacts(fcc.labels, fcc.voxel_size, 6, min_links=0)
+    c26 = contacts.find_contacts(fcc.labels, fcc.voxel_size, 26, min_links=0)
     assert len(c6.pairs) < 0.5 * len(c26.pairs)
 
 
@@ -154,7 +154,7 @@ def test_irregular_and_ellipsoid_generators_have_consistent_truth():
         s = gen((80, 80, 80), diameter_vox=24, seed=3)
         assert s.pairs.shape[0] == s.normals.shape[0] == s.areas.shape[0] > 5
         np.testing.assert_allclose(np.linalg.norm(s.normals, axis=1), 1.0, atol=1e-9)
-        c = contacts.find_contacts(s.labels, s.voxel_size, 26, min_area_voxels=0)
+        c = contacts.find_contacts(s.labels, s.voxel_size, 26, min_links=0)
         found = set(map(tuple, c.pairs.tolist()))
         true = set(map(tuple, s.pairs.tolist()))
         # truth pairs come from the implicit functions; the label adjacency must agree for
