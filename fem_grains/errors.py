@@ -55,3 +55,54 @@ def check_positive(value, what: str, where: str = "", *, allow_zero: bool = Fals
         need = ">= 0" if allow_zero else "> 0"
         raise InputError(f"{prefix}{what} must be finite and {need}, got {value!r}")
     return v
+
+
+def one_line(text) -> str:
+    """``text`` (an exception or a string) on one line: what the command line prints."""
+    return " ".join(str(text).split())
+
+
+def check_input_file(path, what: str):
+    """``path`` as a :class:`~pathlib.Path`, or an :class:`InputError` unless it is a non-empty file.
+
+    Parameters
+    ----------
+    path
+        The file.
+    what
+        What it should hold (``"TIFF stack"``, ``"mesh"``), named in the message.
+    """
+    from pathlib import Path
+
+    p = Path(path)
+    if not p.exists():
+        raise InputError(f"{what} {p}: no such file")
+    if not p.is_file():
+        raise InputError(f"{what} {p}: not a file")
+    if p.stat().st_size == 0:
+        raise InputError(f"{what} {p}: the file is empty")
+    return p
+
+
+class reading:  # noqa: N801  (used as a context manager: ``with reading(path, "mesh"):``)
+    """Context manager around the library call that parses a file: any error it raises (a
+    corrupt, truncated or foreign file makes tifffile, numpy, h5py, gmsh or dolfinx raise
+    their own exceptions) becomes one :class:`InputError` naming the file and the problem.
+
+    An :class:`InputError` raised inside passes unchanged; so do KeyboardInterrupt and
+    SystemExit (not Exceptions).
+    """
+
+    def __init__(self, path, what: str):
+        self.path, self.what = path, what
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, kind, err, tb):
+        if err is None or isinstance(err, InputError) or not isinstance(err, Exception):
+            return False
+        why = "the file is too large for memory" if isinstance(err, MemoryError) else \
+            f"{type(err).__name__}: {one_line(err)}"
+        raise InputError(f"{self.what} {self.path}: cannot read it; the file is corrupt, truncated or of "
+                         f"another format ({why})") from None

@@ -127,11 +127,14 @@ def load_scene(name_or_path: str | Path) -> dict:
     """
     path = _resolve(name_or_path)
     try:
-        scene = tomllib.loads(path.read_text())
+        text = path.read_text()
+        scene = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise InputError(f"{path}: invalid TOML: {err}") from None
     except UnicodeDecodeError:
         raise InputError(f"{path}: not a text file") from None
+    if not text.strip():
+        raise InputError(f"scene {path}: the file is empty")
     scene[SOURCE_KEY] = str(path)
     return scene
 
@@ -354,10 +357,11 @@ def check_table(
 def scene_module(scene: Mapping[str, Any]):
     """The module that checks and runs a scene of this ``type`` (:data:`SCENE_TYPES`)."""
     kind = scene.get("type")
+    where = f"scene {scene[SOURCE_KEY]}: " if scene.get(SOURCE_KEY) else ""
     if kind is None:
-        raise InputError(f"scene has no 'type' (one of {', '.join(SCENE_TYPES)})")
-    if kind not in SCENE_TYPES:
-        raise InputError(f"type = {kind!r}: unknown scene type{suggest(str(kind), list(SCENE_TYPES))}; "
+        raise InputError(f"{where}scene has no 'type' (one of {', '.join(SCENE_TYPES)})")
+    if not isinstance(kind, str) or kind not in SCENE_TYPES:
+        raise InputError(f"{where}type = {kind!r}: unknown scene type{suggest(str(kind), list(SCENE_TYPES))}; "
                          f"use one of {', '.join(SCENE_TYPES)}")
     try:
         return importlib.import_module(SCENE_TYPES[kind])

@@ -21,7 +21,7 @@ import numpy as np
 import numpy.typing as npt
 from mpi4py import MPI
 
-from fem_grains.errors import InputError
+from fem_grains.errors import InputError, check_input_file, one_line, reading
 
 
 @dataclass
@@ -169,15 +169,36 @@ def from_gmsh_model(comm: MPI.Comm = MPI.COMM_WORLD, rank: int = 0, gdim: int = 
     return _finish(data.mesh, data.cell_tags, "gmsh model")
 
 
+def _validate_msh(path: Path) -> None:
+    """A non-empty gmsh file that starts with ``$MeshFormat`` (ASCII and binary .msh alike)."""
+    check_input_file(path, "mesh")
+    with open(path, "rb") as f:
+        head = f.read(64).lstrip()
+    if not head.startswith(b"$MeshFormat"):
+        raise InputError(f"mesh {path}: not a gmsh .msh file (no $MeshFormat header; first bytes {head[:8]!r})")
+
+
 def read_msh(path: str | Path, comm: MPI.Comm = MPI.COMM_WORLD, rank: int = 0) -> MultiBodyMesh:
-    """Read a multi-body mesh from a gmsh ``.msh`` file (one physical volume per body)."""
+    """Read a multi-body mesh from a gmsh ``.msh`` file (one physical volume per body).
+
+    The file is checked first (:func:`_validate_msh`, on every rank); gmsh parses it with its
+    terminal output off, and its error on a truncated or corrupt file becomes an InputError.
+    """
     path = Path(path)
-    if not path.is_file():
-        raise InputError(f"mesh file not found: {path}")
+    _validate_msh(path)
+    if comm.rank == rank:
+        import gmsh
+
+        if not gmsh.isInitialized():
+            gmsh.initialize(interruptible=False)
+        gmsh.option.setNumber("General.Terminal", 0)  # read_from_msh reuses this session
     try:
         data = dolfinx.io.gmsh.read_from_msh(str(path), comm, rank, gdim=3)
     except Exception as err:  # gmsh raises bare Exceptions on corrupt files
-        raise InputError(f"cannot read mesh {path}: {err}") from None
+        if comm.rank == rank and gmsh.isInitialized():
+            gmsh.finalize()  # read_from_msh leaves it open on an error
+        raise InputError(f"mesh {path}: gmsh cannot read it as a multi-body mesh (corrupt, truncated, or "
+                         f"without a physical volume per body): {one_line(err)}") from None
     return _finish(data.mesh, data.cell_tags, str(path))
 
 
@@ -232,12 +253,38 @@ def write_xdmf(mbm: MultiBodyMesh, path: str | Path) -> Path:
     return path
 
 
+def _validate_xdmf(path: Path) -> None:
+    """An XDMF file as :func:`write_xdmf` writes it: XML with an ``Xdmf`` root whose heavy data
+    (``file.h5:/dataset``) exist and open (checked with h5py, which keeps the HDF5 library's
+    diagnostics off the terminal, before dolfinx reads them)."""
+    import xml.etree.ElementTree as ET
+
+    import h5py
+
+    check_input_file(path, "XDMF mesh")
+    try:
+        root = ET.parse(path).getroot()
+    except ET.ParseError as err:
+        raise InputError(f"XDMF mesh {path}: not valid XML, the file is corrupt or truncated ({err})") from None
+    if root.tag != "Xdmf":
+        raise InputError(f"XDMF mesh {path}: the XML root is <{root.tag}>, not <Xdmf>")
+    items = [d.text.strip() for d in root.iter("DataItem") if d.get("Format") == "HDF" and d.text]
+    if not items:
+        raise InputError(f"XDMF mesh {path}: no HDF5 data items (the mesh is not in the file)")
+    for item in items:
+        name, _, dataset = item.partition(":")
+        h5 = path.parent / name
+        check_input_file(h5, "XDMF heavy data")
+        with reading(h5, "HDF5 file"), h5py.File(h5, "r") as f:
+            if dataset not in f:
+                raise InputError(f"XDMF mesh {path}: {h5} has no dataset {dataset!r}")
+
+
 def read_xdmf(path: str | Path, comm: MPI.Comm = MPI.COMM_WORLD) -> MultiBodyMesh:
-    """Read a mesh written by :func:`write_xdmf`."""
+    """Read a mesh written by :func:`write_xdmf` (checked first by :func:`_validate_xdmf`)."""
     path = Path(path)
-    if not path.is_file():
-        raise InputError(f"mesh file not found: {path}")
-    with dolfinx.io.XDMFFile(comm, str(path), "r") as xdmf:
+    _validate_xdmf(path)
+    with reading(path, "XDMF mesh"), dolfinx.io.XDMFFile(comm, str(path), "r") as xdmf:
         mesh = xdmf.read_mesh(name="grains")
         cell_tags = xdmf.read_meshtags(mesh, name="body")
     return _finish(mesh, cell_tags, str(path))

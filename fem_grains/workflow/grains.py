@@ -668,14 +668,16 @@ def _checkpoint_hash(path: Path) -> str | None:
     """The scene hash stored in a checkpoint's ``meta`` attribute (rank 0; None if absent)."""
     import h5py
 
-    try:
-        with h5py.File(path, "r") as h:
-            meta = h.attrs.get("meta")
-    except OSError as err:
-        raise InputError(f"cannot read checkpoint {path}: {err}") from None
-    if meta is None:
-        return None
-    meta = json.loads(meta.decode() if isinstance(meta, bytes) else str(meta) or "null")
+    from fem_grains.errors import check_input_file, reading
+
+    check_input_file(path, "checkpoint")
+    with reading(path, "checkpoint"), h5py.File(path, "r") as h:
+        if "format" not in h.attrs:
+            raise InputError(f"checkpoint {path}: not a fem-grains checkpoint (no 'format' attribute)")
+        meta = h.attrs.get("meta")
+        if meta is None:
+            return None
+        meta = json.loads(meta.decode() if isinstance(meta, bytes) else str(meta) or "null")
     return None if not meta else meta.get("scene_hash")
 
 
