@@ -79,8 +79,8 @@ def accuracy() -> dict:
     bcc = synthetic.lattice_packing("bcc", 2, 30, gap_vox=0.3, noise=0)
     tb = set(map(tuple, bcc.pairs.tolist()))
     out["bcc_point_contacts_recall"] = {
-        str(k): len(tb & set(map(tuple, contacts.find_contacts(bcc.labels, bcc.voxel_size, k,
-                                                                min_links=0).pairs.tolist()))) / len(tb)
+        str(k): len(tb & set(map(tuple, contacts.find_contacts(bcc.labels, bcc.voxel_size, k).pairs.tolist())))
+        / len(tb)
         for k in (6, 26)}
     f = synthetic.lattice_packing("fcc", 3, 30)
     cf = contacts.find_contacts(f.labels, f.voxel_size, 26)

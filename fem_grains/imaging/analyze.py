@@ -179,16 +179,16 @@ def _write_plots(out, g, c, net, mip, filt, kept, v, az):
     from fem_grains.imaging import plots
 
     big = np.where(g.volume_voxels[c.a - 1] >= g.volume_voxels[c.b - 1], c.a, c.b) - 1  # larger grain
-    plots.rose_plot(out / "rose_normals_area.png", c.normal, c.area_voxels, "contact area (voxels)",
+    plots.rose_plot(out / "rose_normals_area.png", c.normal, c.area_vox2, "contact area (voxel^2)",
                     "contact normals (CNV)", az)
-    plots.rose_plot(out / "rose_branch_area.png", c.branch, c.area_voxels, "contact area (voxels)",
+    plots.rose_plot(out / "rose_branch_area.png", c.branch, c.area_vox2, "contact area (voxel^2)",
                     "branch vectors (BV)", az)
     # alpha shaded by EI, S and CA (Fig. 2-8): alpha as a direction on the half plane
     al = np.radians(c.alpha_deg)
     avec = np.stack([np.cos(al), np.zeros_like(al), np.sin(al)], 1)
     plots.rose_plot(out / "rose_alpha_ei.png", avec, g.ei[big], "EI", "alpha (deg), shaded by EI")
     plots.rose_plot(out / "rose_alpha_sphericity.png", avec, g.sphericity[big], "S", "alpha, shaded by S")
-    plots.rose_plot(out / "rose_alpha_area.png", avec, c.area_voxels, "CA (voxels)", "alpha, shaded by CA")
+    plots.rose_plot(out / "rose_alpha_area.png", avec, c.area_vox2, "CA (voxel^2)", "alpha, shaded by CA")
     plots.rose_plot(out / "rose_major_axis_ei.png", g.axes[:, :, 0], g.ei, "EI", "grain major axes")
     plots.network_distributions(out / "networks.png", g, c, net)
     plots.projections(out / "vectorial_volume.png", mip, filt, kept, v)

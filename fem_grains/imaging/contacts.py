@@ -31,14 +31,19 @@ exists only where the two grains' voxels are neighbours, i.e. where the binary g
 link length (1, sqrt 2, sqrt 3 voxels). Two spheres of radius ``R`` (voxels) whose surfaces are
 ``g`` voxels apart along ``n`` are joined by about ``N(g) = (pi R / 2) sum_o max(0, |o . n| - g)^2``
 links (the gap at a distance ``rho`` from the axis is ``g + rho^2 / R``; offset ``o`` bridges it
-over ``|o . n| - gap`` per unit area). A region is kept when it has at least ``min_links`` links
-(default 4: noise fragments) and at least ``min_links_per_radius * R`` (default 0.8, about
-``N(1 voxel)``), ``R = 2 r_a r_b / (r_a + r_b)`` from the grains' equivalent-sphere radii. The
-count of a sphere pair scales with ``R``, so the scaled threshold puts the cut-off at a gap of
-about one voxel for every grain size: a fixed count does not (measured on exact partial-volume
-pairs along <111> at a 1.5 voxel gap: up to 3 links at R = 10, 9 at R = 20, 15 at R = 30; at a
-0.5 voxel gap at least 6 links at R = 5 and 25 at R = 10; ``tests/imaging/test_contact_filter.py``).
-The point contacts along <111> that only 26-connectivity sees (0 shared faces) are kept.
+over ``|o . n| - gap`` per unit area), i.e. an area ``N(g) / sum_o |o . n|`` that grows with
+``R``. A region is kept when it has at least ``min_links`` links (default 4: noise fragments)
+and an area of at least ``min_area_per_radius * R`` voxel^2 (default 0.12: the area of a sphere
+pair at a gap of 0.72 voxel along <100>, 0.95 along <110>, 0.98 along <111> at 26; at 6 the
+same 0.72 along <100>, 0.37 along <111> where face links bridge at most 0.58 voxel), with ``R = 2 r_a r_b / (r_a + r_b)`` from the grains' equivalent-sphere radii.
+Scaled by ``R``, the cut-off sits at a gap of about one voxel for every grain size; a fixed
+count does not (measured on exact partial-volume pairs along <111> at a 1.5 voxel gap: up to 3
+links at R = 10, 9 at R = 20, 15 at R = 30; at a 0.5 voxel gap at least 6 links at R = 5 and 25
+at R = 10; ``tests/imaging/test_contact_filter.py``). The point contacts along <111> that only
+26-connectivity sees (0 shared faces) are kept. After a partial-volume blur a gap of 1.5 voxels
+can look like one of a voxel: on the blurred sphere packings of ``tests/imaging`` 2-3 of ~235
+pairs at a 1.5 voxel gap are kept (precision 98.7-99.2 %; with a face count, 100 %, but none of
+the <111> point contacts).
 
 Coordinates are ``(x, y, z)`` with voxel ``[k, j, i]`` at ``(i, j, k) * voxel_size``.
 """
@@ -138,6 +143,13 @@ class Contacts:
         return int(self.a.shape[0])
 
     @property
+    def area_vox2(self) -> np.ndarray:
+        """Contact areas in voxel units (``area_m2 / voxel_size^2``): the "area in voxels" of
+        the plots and the vectorial volume, counted from the links of the connectivity in use
+        (a point contact along <111> has 0 shared faces but a non-zero area)."""
+        return self.area_m2 / (self.voxel_size * self.voxel_size)
+
+    @property
     def pairs(self) -> np.ndarray:
         """Unique contacting label pairs (K, 2), ``a < b``, sorted."""
         if len(self) == 0:
@@ -157,7 +169,7 @@ def find_contacts(
     connectivity: int = 26,
     centroids: np.ndarray | None = None,
     min_links: int = 4,
-    min_links_per_radius: float = 0.8,
+    min_area_per_radius: float = 0.12,
 ) -> Contacts:
     """Find grain-to-grain contacts, their areas and least-squares-plane normals.
 
@@ -172,14 +184,15 @@ def find_contacts(
     centroids
         (N, 3) grain centroids (x, y, z) in metres, row ``i`` for label ``i + 1``; used for the
         branch vectors and alpha (computed from ``labels`` when None).
-    min_links, min_links_per_radius
+    min_links, min_area_per_radius
         A contact region is kept when it has at least ``min_links`` voxel links of this
-        connectivity (at 6 a link is a shared face) and at least ``min_links_per_radius * R``,
-        with ``R = 2 r_a r_b / (r_a + r_b)`` from the grains' equivalent-sphere radii in voxels
-        (both >= 0; 0 and 0 keep every region). The defaults drop pairs across gaps above about
-        one voxel (0.8 R links: the expected count of a sphere pair at a gap of 0.8 voxel along
-        <100> to 1.05 voxels along <111>) and noise fragments, and keep every contact that the
-        image resolves at a gap up to 0.5 voxel; see the module docstring.
+        connectivity (at 6 a link is a shared face) and an area (``area_m2 / v^2``, from the
+        links) of at least ``min_area_per_radius * R`` voxel^2, with ``R = 2 r_a r_b / (r_a + r_b)``
+        from the grains' equivalent-sphere radii in voxels (both >= 0; 0 and 0 keep every
+        region). The defaults drop noise fragments and pairs across gaps above about one voxel
+        (the area of a sphere pair is 0.12 R at a gap of 0.72 voxel along <100> to 0.98 voxel
+        along <111>), and keep every contact that the image resolves at a gap up to 0.5 voxel;
+        see the module docstring.
 
     Returns
     -------
@@ -190,8 +203,8 @@ def find_contacts(
     offs = neighbour_offsets(connectivity)
     if int(min_links) < 0:
         raise InputError(f"min_links (smallest contact kept, voxel links) must be >= 0, got {min_links}")
-    if not float(min_links_per_radius) >= 0:
-        raise InputError(f"min_links_per_radius must be >= 0, got {min_links_per_radius}")
+    if not float(min_area_per_radius) >= 0:
+        raise InputError(f"min_area_per_radius must be >= 0, got {min_area_per_radius}")
     n = int(lab.max())
     shape = lab.shape
     contact_vox = np.zeros(shape, bool)
@@ -262,11 +275,12 @@ def find_contacts(
     first = np.r_[True, pair_key[1:] != pair_key[:-1]]
     start = np.maximum.accumulate(np.where(first, np.arange(nreg), 0))
     region = np.arange(nreg) - start
-    # the filter: links of the connectivity in use, absolute and per voxel of the pair's radius
+    area_vox2 = cnt / np.abs(normal @ off_xyz.T).sum(1)  # links per unit area of a flat contact
+    area_m2 = area_vox2 * v * v
+    # the filter: links of the connectivity in use, and area per voxel of the pair's radius
     r_eq = np.cbrt(3.0 * np.bincount(lab.ravel(), minlength=n + 1) / (4.0 * np.pi))
     r_pair = 2.0 * r_eq[a_lab] * r_eq[b_lab] / np.maximum(r_eq[a_lab] + r_eq[b_lab], 1e-300)
-    keep = (cnt >= int(min_links)) & (cnt >= float(min_links_per_radius) * r_pair)
-    area_m2 = cnt * v * v / np.abs(normal @ off_xyz.T).sum(1)  # links per unit area of a flat contact
+    keep = (cnt >= int(min_links)) & (area_vox2 >= float(min_area_per_radius) * r_pair)
     point = mean * v
     if centroids is None:
         from fem_grains.imaging.morphology import centroids as _centroids

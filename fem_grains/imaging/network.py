@@ -142,8 +142,8 @@ def vectorial_volume(
     voxel_size: float,
 ) -> np.ndarray:
     """The vectorial volume (ch. 2.4.4): segments between the centroids of the grains of each
-    selected contact, drawn into a volume of ``shape`` with intensity = contact area (voxel
-    faces); where segments cross, the larger area wins.
+    selected contact, drawn into a volume of ``shape`` with intensity = contact area (voxel^2,
+    :attr:`Contacts.area_vox2`); where segments cross, the larger area wins.
 
     Parameters
     ----------
@@ -169,7 +169,7 @@ def vectorial_volume(
         return vv
     p0 = centroids[contacts.a[sel] - 1] / voxel_size
     p1 = centroids[contacts.b[sel] - 1] / voxel_size
-    val = contacts.area_voxels[sel].astype(np.float32)
+    val = contacts.area_vox2[sel].astype(np.float32)
     nstep = np.maximum(np.ceil(2 * np.linalg.norm(p1 - p0, axis=1)).astype(int), 1) + 1
     seg = np.repeat(np.arange(sel.size), nstep)
     t = np.arange(seg.size) - np.repeat(np.cumsum(nstep) - nstep, nstep)

@@ -102,11 +102,11 @@ def network_distributions(path: str | Path, grains, contacts, network) -> Path:
         elif name == "truss network":
             cm = network.contact_truss
         if cm.any():
-            v = np.sort(contacts.area_voxels[cm])
+            v = np.sort(contacts.area_vox2[cm])
             axs[2].step(v, np.arange(1, v.size + 1) / v.size, where="post", label=name)
     axs[0].set_xlabel("intermediate axis length (um)")
     axs[1].set_xlabel("coordination number")
-    axs[2].set_xlabel("contact area (voxel faces)")
+    axs[2].set_xlabel("contact area (voxel$^2$)")
     axs[2].set_xscale("log")
     for ax in axs[:3]:
         ax.set_ylabel("cumulative fraction")

@@ -77,15 +77,15 @@ def test_six_connectivity_misses_oblique_contacts():
     true = set(map(tuple, bcc.pairs.tolist()))
     rec = {}
     for conn in (6, 26):
-        c = contacts.find_contacts(bcc.labels, bcc.voxel_size, conn, min_links=0)
+        c = contacts.find_contacts(bcc.labels, bcc.voxel_size, conn)  # default filter (>= 4 links, area >= 0.12 R)
         rec[conn] = len(true & set(map(tuple, c.pairs.tolist()))) / len(true)
     assert rec[26] == 1.0
     assert rec[6] < 0.1  # measured 0: the bias is all-or-nothing here
     # the oblique normals that 6-connectivity does see on an FCC array sit near <110> anyway,
     # so its roses over-weight the axis-aligned contacts of a random packing
     fcc = synthetic.lattice_packing("fcc", 2, 30, gap_vox=0.6, noise=0)
-    c6 = contacts.find_contacts(fcc.labels, fcc.voxel_size, 6, min_links=0)
-    c26 = contacts.find_contacts(fcc.labels, fcc.voxel_size, 26, min_links=0)
+    c6 = contacts.find_contacts(fcc.labels, fcc.voxel_size, 6)
+    c26 = contacts.find_contacts(fcc.labels, fcc.voxel_size, 26)
     assert len(c6.pairs) < 0.5 * len(c26.pairs)
 
 
@@ -100,9 +100,14 @@ def test_multiple_regions_are_separate_contacts():
     assert len(c) == 2 and list(c.region) == [0, 1]
     # a flat face normal to x: plane fit must give +x exactly (points are coplanar)
     np.testing.assert_allclose(np.abs(c.normal[:, 0]), 1.0, atol=1e-9)
-    # 4 x 16 faces each, normal along an axis, so area_m2 = faces * v^2 exactly
-    assert list(c.area_voxels) == [64, 64]
-    np.testing.assert_allclose(c.area_m2, 64e-12)
+    # 4 x 16 faces each, normal along an axis: at 26 the 9 link offsets crossing the plane give
+    # (16 + 2 * 15) * (4 + 4 + 3) = 506 links (the diagonal ones are cut at the patch's edges),
+    # area_m2 = n_links v^2 / 9; at 6 a link is a face and area_m2 = faces * v^2 exactly
+    assert list(c.area_voxels) == [64, 64] and list(c.n_links) == [506, 506]
+    np.testing.assert_allclose(c.area_m2, 506e-12 / 9, rtol=1e-12)
+    c6 = contacts.find_contacts(lab, 1e-6, 6)
+    assert list(c6.n_links) == [64, 64]
+    np.testing.assert_allclose(c6.area_m2, 64e-12, rtol=1e-12)
 
 
 def test_fcc_fabric_isotropic():
