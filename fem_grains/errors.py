@@ -1,4 +1,7 @@
-"""Exceptions that the command line turns into one clear message (never a deep traceback)."""
+"""Exceptions that the command line turns into one clear message (never a deep traceback), and the
+checks every reader shares (:func:`check_positive`, :func:`check_input_file`, :func:`reading`)."""
+
+from contextlib import contextmanager
 
 
 class FemGrainsError(Exception):
@@ -84,25 +87,21 @@ def check_input_file(path, what: str):
     return p
 
 
-class reading:  # noqa: N801  (used as a context manager: ``with reading(path, "mesh"):``)
+@contextmanager
+def reading(path, what: str):
     """Context manager around the library call that parses a file: any error it raises (a
     corrupt, truncated or foreign file makes tifffile, numpy, h5py, gmsh or dolfinx raise
     their own exceptions) becomes one :class:`InputError` naming the file and the problem.
 
     An :class:`InputError` raised inside passes unchanged; so do KeyboardInterrupt and
-    SystemExit (not Exceptions).
+    SystemExit (not Exceptions). Usage: ``with reading(path, "TIFF stack"): data = imread(path)``.
     """
-
-    def __init__(self, path, what: str):
-        self.path, self.what = path, what
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, kind, err, tb):
-        if err is None or isinstance(err, InputError) or not isinstance(err, Exception):
-            return False
+    try:
+        yield
+    except InputError:
+        raise
+    except Exception as err:
         why = "the file is too large for memory" if isinstance(err, MemoryError) else \
             f"{type(err).__name__}: {one_line(err)}"
-        raise InputError(f"{self.what} {self.path}: cannot read it; the file is corrupt, truncated or of "
-                         f"another format ({why})") from None
+        raise InputError(f"{what} {path}: cannot read it; the file is corrupt, truncated or of another "
+                         f"format ({why})") from None

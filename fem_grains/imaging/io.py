@@ -136,11 +136,11 @@ def _read_tiff_stack(p: Path) -> tuple[np.ndarray, float | None]:
     import tifffile
 
     _validate_magic(p, "TIFF stack", _TIFF_MAGIC)
-    with _tifffile_errors(p, "TIFF stack"), reading(p, "TIFF stack"), tifffile.TiffFile(p) as tf:
+    with _TifffileErrors(p, "TIFF stack"), reading(p, "TIFF stack"), tifffile.TiffFile(p) as tf:
         return tf.asarray(), _tiff_voxel(tf)
 
 
-class _tifffile_errors(logging.Handler):  # noqa: N801  (a context manager)
+class _TifffileErrors(logging.Handler):
     """tifffile logs (instead of raising) a truncated file's lost pages and returns the others:
     catch its ERROR records while reading ``path`` and raise them as one InputError."""
 
@@ -176,7 +176,7 @@ def _read_tiff_folder(p: Path) -> np.ndarray:
     slices = []
     for f in files:
         _validate_magic(f, "TIFF slice", _TIFF_MAGIC)
-        with _tifffile_errors(f, "TIFF slice"), reading(f, "TIFF slice"):
+        with _TifffileErrors(f, "TIFF slice"), reading(f, "TIFF slice"):
             s = tifffile.imread(f)
         if s.ndim != 2:
             raise InputError(f"TIFF slice {f}: not 2D (shape {s.shape})")

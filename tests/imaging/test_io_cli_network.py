@@ -103,7 +103,8 @@ def _column_contacts():
     n = d / np.linalg.norm(d, axis=1)[:, None]
     pt = 0.5 * (cen[a - 1] + cen[b - 1])
     k = len(pairs)
-    c = contacts.Contacts(a, b, np.zeros(k, int), np.full(k, 10), np.full(k, 1e-10), n, pt,
+    # 10 faces, area 10 voxel^2 (voxel size 1 m): the vectorial volume draws area_m2 / v^2
+    c = contacts.Contacts(a, b, np.zeros(k, int), np.full(k, 10), np.full(k, 10.0), n, pt,
                           np.full(k, 10), n, np.zeros(k), 26, 1.0)
     return c, cen
 
