@@ -77,7 +77,7 @@ def _write(tmp_path, reader, kind):
     if reader == "npy":
         f = tmp_path / "junk.npy"
         if kind == "wrong":
-            f.write_bytes(_npy_bytes(np.ones((6, 6, 6), complex)))
+            f.write_bytes(_npy_bytes(RNG.random((6, 6, 6))))  # reals, not labels
         else:
             f.write_bytes(_content(kind, _npy_bytes(GOOD.astype(np.int32))))
         return f, ["mesh", str(f), "--voxel-size", "5um", "--out", str(tmp_path / "out"), "--quiet"]

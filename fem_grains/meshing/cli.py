@@ -129,7 +129,10 @@ def run_mesh(args: argparse.Namespace) -> int:
         contact_shrink=args.contact_shrink,
         min_voxels=args.min_voxels,
     ).validate()
-    labels = check_labels(data, voxel)
+    try:
+        labels = check_labels(data, voxel)
+    except InputError as err:
+        raise InputError(f"{args.labels}: {err}") from None
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the same facts are printed below and in quality.json
         result = mesh_labels(labels, voxel, params, select=args.labels_only, jobs=args.jobs, progress=not args.quiet)
