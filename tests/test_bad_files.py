@@ -1,6 +1,6 @@
 """Every reader answers a broken file with one line on stderr naming the file and exit status 2,
-never a traceback (issue 13, "Bad input"): TIFF stack and folder, npy, raw, h5 (image analyze,
-mesh), msh and xdmf meshes, TOML scene and checkpoint (run), each fed an empty, a truncated and
+never a traceback (issue 13, "Bad input"): TIFF stack and folder, npy, raw, h5 (image analyze;
+npy also mesh), msh and xdmf meshes, TOML scene and checkpoint (run), each fed an empty, a truncated and
 a random-bytes file and one of a wrong dtype or shape, through ``fem_grains.cli.main``.
 """
 
@@ -81,6 +81,13 @@ def _write(tmp_path, reader, kind):
         else:
             f.write_bytes(_content(kind, _npy_bytes(GOOD.astype(np.int32))))
         return f, ["mesh", str(f), "--voxel-size", "5um", "--out", str(tmp_path / "out"), "--quiet"]
+    if reader == "npy_image":
+        f = tmp_path / "junk.npy"
+        if kind == "wrong":
+            f.write_bytes(_npy_bytes(np.ones((6, 6, 6), complex)))  # not booleans, integers or reals
+        else:
+            f.write_bytes(_content(kind, _npy_bytes(GOOD.astype(np.float32))))
+        return f, analyze + [str(f)] + opts
     if reader == "raw":
         f = tmp_path / "bad.raw"
         f.write_bytes(b"\0" * 216 if kind == "wrong" else _content(kind, GOOD.tobytes()))
@@ -126,7 +133,7 @@ def _write(tmp_path, reader, kind):
     raise AssertionError(reader)
 
 
-READERS = ["tiff", "tiff_folder", "npy", "raw", "h5", "msh", "xdmf", "scene", "checkpoint"]
+READERS = ["tiff", "tiff_folder", "npy", "npy_image", "raw", "h5", "msh", "xdmf", "scene", "checkpoint"]
 
 
 @pytest.mark.parametrize("kind", ["empty", "truncated", "random", "wrong"])
