@@ -29,21 +29,26 @@ For each contact:
 The filter counts links of the connectivity in use, so it means the same at 6 and 26: a link
 exists only where the two grains' voxels are neighbours, i.e. where the binary gap is below the
 link length (1, sqrt 2, sqrt 3 voxels). Two spheres of radius ``R`` (voxels) whose surfaces are
-``g`` voxels apart along ``n`` are joined by about ``N(g) = (pi R / 2) sum_o max(0, |o . n| - g)^2``
-links (the gap at a distance ``rho`` from the axis is ``g + rho^2 / R``; offset ``o`` bridges it
-over ``|o . n| - gap`` per unit area), i.e. an area ``N(g) / sum_o |o . n|`` that grows with
-``R``. A region is kept when it has at least ``min_links`` links (default 4: noise fragments)
-and an area of at least ``min_area_per_radius * R`` voxel^2 (default 0.12: the area of a sphere
-pair at a gap of 0.72 voxel along <100>, 0.95 along <110>, 0.98 along <111> at 26; at 6 the
-same 0.72 along <100>, 0.37 along <111> where face links bridge at most 0.58 voxel), with ``R = 2 r_a r_b / (r_a + r_b)`` from the grains' equivalent-sphere radii.
-Scaled by ``R``, the cut-off sits at a gap of about one voxel for every grain size; a fixed
-count does not (measured on exact partial-volume pairs along <111> at a 1.5 voxel gap: up to 3
-links at R = 10, 9 at R = 20, 15 at R = 30; at a 0.5 voxel gap at least 6 links at R = 5 and 25
-at R = 10; ``tests/imaging/test_contact_filter.py``). The point contacts along <111> that only
-26-connectivity sees (0 shared faces) are kept. After a partial-volume blur a gap of 1.5 voxels
-can look like one of a voxel: on the blurred sphere packings of ``tests/imaging`` 2-3 of ~235
-pairs at a 1.5 voxel gap are kept (precision 98.7-99.2 %; with a face count, 100 %, but none of
-the <111> point contacts).
+``g`` voxels apart along ``n`` are joined by about
+
+    N(g) = (pi R / 2) sum_o max(0, |o . n| - g)^2
+
+links (the gap at a distance ``rho`` from the axis is ``g + rho^2 / R``; offset ``o`` bridges
+it over ``|o . n| - gap`` per unit area), i.e. an area ``N(g) / sum_o |o . n|`` that grows
+with ``R``. A region is kept when it has at least ``min_links`` links (default 4: noise
+fragments) and an area of at least ``min_area_per_radius * R`` voxel^2 (default 0.12: the area
+of a sphere pair at a gap of 0.72 voxel along <100>, 0.95 along <110>, 0.98 along <111> at 26;
+at 6 the same 0.72 along <100>, 0.37 along <111> where face links bridge at most 0.58 voxel),
+with ``R = 2 r_a r_b / (r_a + r_b)`` from the grains' equivalent-sphere radii (the gap between
+two spheres is ``rho^2 / R`` above its minimum). Scaled by ``R``, the cut-off sits at a gap of
+about one voxel for every grain size; a fixed count does not (measured on exact partial-volume
+pairs along <111> at a 1.5 voxel gap: up to 3 links at R = 10, 9 at R = 20, 15 at R = 30; at a
+0.5 voxel gap at least 6 links at R = 5 and 25 at R = 10;
+``tests/imaging/test_contact_filter.py`` checks the cut-off at R = 5 to 30). The point contacts
+along <111> that only 26-connectivity sees (0 shared faces) are kept. After a partial-volume
+blur a gap of 1.5 voxels can look like one of a voxel: on the blurred sphere packings of
+``tests/imaging`` 2-3 of ~235 pairs at a 1.5 voxel gap are kept (precision 98.7-99.2 %; with a
+face count, 100 %, but none of the <111> point contacts).
 
 Coordinates are ``(x, y, z)`` with voxel ``[k, j, i]`` at ``(i, j, k) * voxel_size``.
 """

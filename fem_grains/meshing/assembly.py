@@ -175,7 +175,8 @@ def _validate_msh(path: Path) -> None:
     with open(path, "rb") as f:
         head = f.read(64).lstrip()
     if not head.startswith(b"$MeshFormat"):
-        raise InputError(f"mesh {path}: not a gmsh .msh file (no $MeshFormat header; first bytes {head[:8]!r})")
+        raise InputError(f"mesh {path}: not a gmsh .msh file (no $MeshFormat header; "
+                         f"first bytes {head[:8]!r})")
 
 
 def read_msh(path: str | Path, comm: MPI.Comm = MPI.COMM_WORLD, rank: int = 0) -> MultiBodyMesh:
@@ -265,7 +266,8 @@ def _validate_xdmf(path: Path) -> None:
     try:
         root = ET.parse(path).getroot()
     except ET.ParseError as err:
-        raise InputError(f"XDMF mesh {path}: not valid XML, the file is corrupt or truncated ({err})") from None
+        raise InputError(f"XDMF mesh {path}: not valid XML, the file is corrupt or truncated "
+                         f"({err})") from None
     if root.tag != "Xdmf":
         raise InputError(f"XDMF mesh {path}: the XML root is <{root.tag}>, not <Xdmf>")
     items = [d.text.strip() for d in root.iter("DataItem") if d.get("Format") == "HDF" and d.text]
