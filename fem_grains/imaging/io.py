@@ -196,7 +196,7 @@ def _read_raw(p: Path, shape, dtype, byte_order: str, offset: int) -> np.ndarray
     try:
         dt = np.dtype(dtype).newbyteorder("<" if byte_order == "little" else ">")
     except TypeError:
-        raise InputError(f"unknown dtype {dtype!r}") from None
+        raise InputError(f"raw file {p}: unknown dtype {dtype!r}") from None
     if dt.kind not in "biuf":
         raise InputError(f"raw file {p}: dtype {dtype!r} is not a boolean, integer or real type")
     shp = tuple(int(s) for s in shape)
