@@ -1,4 +1,7 @@
-"""Exceptions that the command line turns into one clear message (never a deep traceback)."""
+"""Exceptions that the command line turns into one clear message (never a deep traceback), and the
+checks every reader shares (:func:`check_positive`, :func:`check_input_file`, :func:`reading`)."""
+
+from contextlib import contextmanager
 
 
 class FemGrainsError(Exception):
@@ -55,3 +58,50 @@ def check_positive(value, what: str, where: str = "", *, allow_zero: bool = Fals
         need = ">= 0" if allow_zero else "> 0"
         raise InputError(f"{prefix}{what} must be finite and {need}, got {value!r}")
     return v
+
+
+def one_line(text) -> str:
+    """``text`` (an exception or a string) on one line: what the command line prints."""
+    return " ".join(str(text).split())
+
+
+def check_input_file(path, what: str):
+    """``path`` as a :class:`~pathlib.Path`, or an :class:`InputError` unless it is a non-empty file.
+
+    Parameters
+    ----------
+    path
+        The file.
+    what
+        What it should hold (``"TIFF stack"``, ``"mesh"``), named in the message.
+    """
+    from pathlib import Path
+
+    p = Path(path)
+    if not p.exists():
+        raise InputError(f"{what} {p}: no such file")
+    if not p.is_file():
+        raise InputError(f"{what} {p}: not a file")
+    if p.stat().st_size == 0:
+        raise InputError(f"{what} {p}: the file is empty")
+    return p
+
+
+@contextmanager
+def reading(path, what: str):
+    """Context manager around the library call that parses a file: any error it raises (a
+    corrupt, truncated or foreign file makes tifffile, numpy, h5py, gmsh or dolfinx raise
+    their own exceptions) becomes one :class:`InputError` naming the file and the problem.
+
+    An :class:`InputError` raised inside passes unchanged; so do KeyboardInterrupt and
+    SystemExit (not Exceptions). Usage: ``with reading(path, "TIFF stack"): data = imread(path)``.
+    """
+    try:
+        yield
+    except InputError:
+        raise
+    except Exception as err:
+        why = "the file is too large for memory" if isinstance(err, MemoryError) else \
+            f"{type(err).__name__}: {one_line(err)}"
+        raise InputError(f"{what} {path}: cannot read it; the file is corrupt, truncated or of another "
+                         f"format ({why})") from None

@@ -39,7 +39,7 @@ def analyze_volume(
     azimuth_deg: float = 0.0,
     slab_vox: int = 50,
     section_vox: int = 60,
-    min_area_voxels: int = 4,
+    min_links: int = 4,
     plots: bool = True,
     progress: bool = True,
 ) -> dict:
@@ -70,8 +70,9 @@ def analyze_volume(
         Vertical plane of the rose diagrams.
     slab_vox, section_vox
         Slab thickness of the projections and section size of the column density (voxels).
-    min_area_voxels
-        Smallest contact kept (voxel faces).
+    min_links
+        Smallest contact kept, in voxel links of ``connectivity`` (a shared face at 6; a face,
+        edge or corner neighbour pair at 26); see :func:`~fem_grains.imaging.contacts.find_contacts`.
     plots
         Write the PNGs.
     progress
@@ -86,7 +87,7 @@ def analyze_volume(
     v = _segment._check_voxel(voxel_size)
     stages = Stages(progress)
     summary: dict = {"voxel_size_m": v, "shape": list(np.shape(volume)), "connectivity": connectivity,
-                     "labelled_input": bool(labelled)}
+                     "min_contact_links": int(min_links), "labelled_input": bool(labelled)}
     if labelled:
         with stages("check labels"):
             labels = _contacts.check_labels(volume)
@@ -106,7 +107,7 @@ def analyze_volume(
     with stages("morphology"):
         grains = _morph.grain_properties(labels, v, progress=progress)
     with stages("contacts"):
-        con = _contacts.find_contacts(labels, v, connectivity, grains.centroid, min_area_voxels)
+        con = _contacts.find_contacts(labels, v, connectivity, grains.centroid, min_links)
     with stages("fabric and networks"):
         net = _network.contact_network(con, grains.centroid, direction, max_angle_deg)
         fab_n = _fabric.fabric_tensor(con.normal) if len(con) else None
@@ -178,16 +179,16 @@ def _write_plots(out, g, c, net, mip, filt, kept, v, az):
     from fem_grains.imaging import plots
 
     big = np.where(g.volume_voxels[c.a - 1] >= g.volume_voxels[c.b - 1], c.a, c.b) - 1  # larger grain
-    plots.rose_plot(out / "rose_normals_area.png", c.normal, c.area_voxels, "contact area (voxels)",
+    plots.rose_plot(out / "rose_normals_area.png", c.normal, c.area_vox2, "contact area (voxel^2)",
                     "contact normals (CNV)", az)
-    plots.rose_plot(out / "rose_branch_area.png", c.branch, c.area_voxels, "contact area (voxels)",
+    plots.rose_plot(out / "rose_branch_area.png", c.branch, c.area_vox2, "contact area (voxel^2)",
                     "branch vectors (BV)", az)
     # alpha shaded by EI, S and CA (Fig. 2-8): alpha as a direction on the half plane
     al = np.radians(c.alpha_deg)
     avec = np.stack([np.cos(al), np.zeros_like(al), np.sin(al)], 1)
     plots.rose_plot(out / "rose_alpha_ei.png", avec, g.ei[big], "EI", "alpha (deg), shaded by EI")
     plots.rose_plot(out / "rose_alpha_sphericity.png", avec, g.sphericity[big], "S", "alpha, shaded by S")
-    plots.rose_plot(out / "rose_alpha_area.png", avec, c.area_voxels, "CA (voxels)", "alpha, shaded by CA")
+    plots.rose_plot(out / "rose_alpha_area.png", avec, c.area_vox2, "CA (voxel^2)", "alpha, shaded by CA")
     plots.rose_plot(out / "rose_major_axis_ei.png", g.axes[:, :, 0], g.ei, "EI", "grain major axes")
     plots.network_distributions(out / "networks.png", g, c, net)
     plots.projections(out / "vectorial_volume.png", mip, filt, kept, v)
