@@ -7,8 +7,11 @@ one after the other and draws them side by side:
 * normal loading: two deformable spheres (``hertz2``, Fig. 4-1/4-3) against Hertz, Eq. 4-2;
 * tangential loading at F_N = 5 N, mu = 0.22 (``mindlin``) against Eq. 4-3 (Fig. 4-4);
 * torsion at F_N = 40 N (``torsion``) against Deresiewicz, Eq. 4-4, and Lubkin (Fig. 4-5);
-* rolling at F_N = 70 N (Fig. 4-6, Johnson's creep, Eqs. 4-5/4-6): not implemented yet (see
-  docs/contact_cases.md); the panel says so.
+* rolling with creep at F_N = 70 N (``rolling``, Fig. 4-6) against Johnson's creep law,
+  Eq. 4-5. This is one elastic sphere rolled on a rigid flat: the flat's normal-tangential
+  coupling and the rolling radius put the rolling moment tens of per cent of mu F_N R away from
+  Eq. 4-5, which holds for two identical bodies (docs/contact_cases.md explains the offsets; the
+  set-up with two identical bodies is issue 20's).
 """
 
 # %% [markdown]
@@ -41,7 +44,7 @@ t0 = time.perf_counter()
 # ## 2. Normal loading: two spheres (Eq. 4-2)
 
 # %%
-from fem_grains.validation import hertz2, mindlin, torsion
+from fem_grains.validation import hertz2, mindlin, rolling, torsion
 
 p = hertz2.Hertz2Params(mr=args.mr)
 p.h_contact = p.contact_size * f
@@ -67,7 +70,19 @@ r_m = torsion.run_torsion(p, comm, progress=True)
 print(torsion.CASE.summary_line(r_m))
 
 # %% [markdown]
-# ## 5. The figure
+# ## 5. Rolling with creep at constant normal force (Eq. 4-5)
+#
+# The sphere's centre advances while it turns at a prescribed creep ratio (its surface slips
+# relative to pure rolling); the servo holds F_N = 70 N. Two creep ratios keep the demo short.
+
+# %%
+p = rolling.RollingParams(mr=args.mr, creep_ratios=(0.25, 0.5))
+p.h_contact = p.contact_size * f
+r_r = rolling.run_rolling(p, comm, progress=True)
+print(rolling.CASE.summary_line(r_r))
+
+# %% [markdown]
+# ## 6. The figure
 
 # %%
 import matplotlib
@@ -103,12 +118,21 @@ ax.set_xlabel("twist angle (rad)")
 ax.set_ylabel("M_T (N mm)")
 ax.set_title("Fig. 4-5: torsion, F_N = 40 N")
 ax.legend()
+s, sc, pr = r_r["series"], r_r["scalars"], r_r["params"]
 ax = axs[1, 1]
-ax.text(0.5, 0.5, "Fig. 4-6 (rolling, Johnson creep,\nEqs. 4-5/4-6): not implemented yet",
-        ha="center", va="center", transform=ax.transAxes)
-ax.set_axis_off()
+scale = pr["mu"] * pr["Fn"] * pr["R"]
+th, xi = np.asarray(s["roll_angle"]), np.asarray(s["creep_ratio"])
+for k, x in enumerate(sc["creep_ratio"]):
+    m = np.isclose(xi, x)
+    ax.plot(th[m], np.asarray(s["rolling_moment"])[m] / scale, ".", color=f"C{k}", ms=3, label=f"uFE, creep {x:.2e}")
+    ax.plot(th[m], np.asarray(s["rolling_moment_johnson"])[m] / scale, "-", color=f"C{k}", lw=0.8,
+            label="Johnson, Eq. 4-5" if k == 0 else None)
+ax.set_xlabel("roll angle (rad)")
+ax.set_ylabel("M_R / (mu F_N R)")
+ax.set_title(f"Fig. 4-6: rolling, F_N = 70 N (RMS {100 * sc['rms_moment_vs_johnson']:.0f} % on a rigid flat)")
+ax.legend(fontsize=8)
 fig.suptitle(f"Contact laws of one elastic sphere, MR = {args.mr} ({time.perf_counter() - t0:.0f} s)")
 fig.tight_layout()
 fig.savefig(out / "ch4_contact_laws.png", dpi=130)
-(out / "ch4_contact_laws.json").write_text(json.dumps({"hertz2": r_n, "mindlin": r_t, "torsion": r_m}))
+(out / "ch4_contact_laws.json").write_text(json.dumps({"hertz2": r_n, "mindlin": r_t, "torsion": r_m, "rolling": r_r}))
 print(f"figure: {out / 'ch4_contact_laws.png'}")
