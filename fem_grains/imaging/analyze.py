@@ -84,7 +84,7 @@ def analyze_volume(
         The summary (the content of ``summary.json``) with an extra ``"_data"`` entry holding
         the Python objects (labels, grains, contacts, network).
     """
-    v = _segment._check_voxel(voxel_size)
+    v = _segment.check_voxel_size(voxel_size)
     stages = Stages(progress)
     summary: dict = {"voxel_size_m": v, "shape": list(np.shape(volume)), "connectivity": connectivity,
                      "min_contact_links": int(min_links), "labelled_input": bool(labelled)}

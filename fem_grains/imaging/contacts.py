@@ -61,7 +61,7 @@ import numpy as np
 from scipy import ndimage
 
 from fem_grains.errors import InputError
-from fem_grains.imaging.segment import _check_voxel, _shifted, check_volume
+from fem_grains.imaging.segment import check_voxel_size, shifted_views, check_volume
 
 __all__ = ["Contacts", "find_contacts", "neighbour_offsets", "check_labels"]
 
@@ -203,7 +203,7 @@ def find_contacts(
     -------
     Contacts
     """
-    v = _check_voxel(voxel_size)
+    v = check_voxel_size(voxel_size)
     lab = check_labels(labels, allow_gaps=True)
     offs = neighbour_offsets(connectivity)
     if int(min_links) < 0:
@@ -215,7 +215,7 @@ def find_contacts(
     contact_vox = np.zeros(shape, bool)
     parts = []  # per offset: (flat index of p, label p, label q, offset id)
     for k, off in enumerate(offs):
-        A, B = _shifted(lab, off)
+        A, B = shifted_views(lab, off)
         m = (A != B) & (A > 0) & (B > 0)
         if not m.any():
             continue

@@ -21,7 +21,7 @@ from scipy import ndimage
 
 from fem_grains.errors import InputError
 from fem_grains.imaging.contacts import check_labels
-from fem_grains.imaging.segment import _check_voxel
+from fem_grains.imaging.segment import check_voxel_size
 
 __all__ = ["GrainTable", "moments", "centroids", "surface_areas", "grain_properties", "border_labels"]
 
@@ -57,7 +57,7 @@ def moments(labels: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def centroids(labels: np.ndarray, voxel_size: float) -> np.ndarray:
     """Centroids (N, 3) of labels 1..N in metres, (x, y, z); NaN for absent labels."""
-    v = _check_voxel(voxel_size)
+    v = check_voxel_size(voxel_size)
     cnt, s1, _ = moments(labels)
     with np.errstate(invalid="ignore", divide="ignore"):
         return s1 / cnt[:, None] * v
@@ -87,7 +87,7 @@ def surface_areas(labels: np.ndarray, voxel_size: float, smooth_sigma: float = 1
 
     from fem_grains.imaging.progress import Progress
 
-    v = _check_voxel(voxel_size)
+    v = check_voxel_size(voxel_size)
     lab = np.asarray(labels)
     n = int(lab.max())
     out = np.full(n, np.nan)
@@ -183,7 +183,7 @@ def grain_properties(
     -------
     GrainTable
     """
-    v = _check_voxel(voxel_size)
+    v = check_voxel_size(voxel_size)
     if not density > 0:
         raise InputError(f"density must be positive, got {density}")
     lab = check_labels(labels)

@@ -67,7 +67,7 @@ def check_volume(image: np.ndarray, name: str = "image") -> np.ndarray:
     return arr
 
 
-def _check_voxel(voxel_size: float) -> float:
+def check_voxel_size(voxel_size: float) -> float:
     try:
         v = float(voxel_size)
     except (TypeError, ValueError):
@@ -245,7 +245,7 @@ def distance_map(solid: np.ndarray, voxel_size: float = 1.0) -> np.ndarray:
     """
     from fem_grains.imaging._kernels import edt
 
-    v = _check_voxel(voxel_size)
+    v = check_voxel_size(voxel_size)
     m = np.ascontiguousarray(check_volume(solid, "solid"), dtype=bool)
     out = edt(m)  # exact (Felzenszwalb-Huttenlocher lower envelopes, compiled), voxels
     if v != 1.0:
@@ -329,7 +329,7 @@ def _face_offsets():
     return [(1, 0, 0), (0, 1, 0), (0, 0, 1)]
 
 
-def _shifted(arr, off):
+def shifted_views(arr, off):
     """Views ``arr[p]`` and ``arr[p + off]`` over all p where both exist."""
     src = tuple(slice(0, arr.shape[i] - o) if o >= 0 else slice(-o, None) for i, o in enumerate(off))
     dst = tuple(slice(o, None) if o >= 0 else slice(0, arr.shape[i] + o) for i, o in enumerate(off))
@@ -400,11 +400,11 @@ def watershed(
     # passes between adjacent basins: highest min(D_p, D_q) over touching voxel pairs
     la_all, lb_all, s_all = [], [], []
     for off in _face_offsets() + ([] if connectivity == 6 else [(1, 1, 0), (1, -1, 0), (1, 0, 1), (1, 0, -1), (0, 1, 1), (0, 1, -1)]):
-        A, B = _shifted(basins, off)
+        A, B = shifted_views(basins, off)
         m = (A != B) & (A > 0) & (B > 0)
         if not m.any():
             continue
-        DA, DB = _shifted(D, off)
+        DA, DB = shifted_views(D, off)
         la, lb, sv = _pairs_with_max(A[m], B[m], np.minimum(DA[m], DB[m]).astype(np.float64), n)
         la_all.append(la), lb_all.append(lb), s_all.append(sv)
     if la_all:
@@ -460,7 +460,7 @@ def segment(
     threshold : ThresholdResult
         Both thresholds and the one used.
     """
-    _check_voxel(voxel_size)
+    check_voxel_size(voxel_size)
     img = check_volume(image)
     if not 0 <= T < 1 or not 0 <= level < 1:
         raise InputError(f"watershed T and level must be in [0, 1), got T={T}, level={level}")

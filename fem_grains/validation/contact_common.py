@@ -76,13 +76,13 @@ class ContactSphereParams(SphereParams):
         return self.h_contact if self.h_contact is not None else self.hertz()[0] / 8.0
 
 
-def _validate_friction(mu: float, needs: str) -> None:
+def validate_friction(mu: float, needs: str) -> None:
     """InputError unless mu > 0; ``needs`` names what mu = 0 leaves nothing of."""
     if not mu > 0:
         raise InputError(f"this case needs mu > 0 (--mu; with mu = 0 there is {needs})")
 
 
-def _validate_core(r_core: float | None, R: float) -> None:
+def validate_core(r_core: float | None, R: float) -> None:
     """InputError unless a given rigid core radius lies in (0, R)."""
     if r_core is not None and not (0 < r_core < R):
         raise InputError(f"the rigid core must be smaller than its sphere: r_core = {r_core} m, R = {R} m")

@@ -169,7 +169,7 @@ def run_hertz2(p: Hertz2Params, comm: MPI.Comm = MPI.COMM_WORLD, out_dir=None, p
             "contact_radius": float(a),
             "max_penetration_fraction": float(np.max(-hist.array("contact_min_gap")[in_range] / delta_tot[in_range]))
             if np.any(in_range) else 0.0,
-            "max_kinetic_to_internal": _ke_deformation_ratio(hist, np.asarray(ke_rigid), in_range),
+            "max_kinetic_to_internal": ke_deformation_ratio(hist, np.asarray(ke_rigid), in_range),
             "energy_balance_residual": energy_residual(en),
             "wall_two_spheres_s": wall2,
             "wall_plate_s": rec_plate["wall_s"] if rec_plate else None,
@@ -178,7 +178,7 @@ def run_hertz2(p: Hertz2Params, comm: MPI.Comm = MPI.COMM_WORLD, out_dir=None, p
     )
 
 
-def _ke_deformation_ratio(hist, ke_rigid, mask) -> float:
+def ke_deformation_ratio(hist, ke_rigid, mask) -> float:
     """Largest (kinetic - rigid translation of the upper sphere) / internal over the range."""
     ke, ie = hist.array("kinetic") - ke_rigid, hist.array("internal")
     m = mask & (ie > 0)

@@ -246,11 +246,11 @@ def run_hertz_cycle(p: HertzCycleParams, comm: MPI.Comm = MPI.COMM_WORLD, out_di
     """
     from fem_grains.solver.materials.hardening import elastic_perfectly_plastic, linear_hardening
     from fem_grains.solver.materials import J2Plastic, LinearElastic
-    from fem_grains.validation.hertz_plastic import HertzPlasticParams, _mesh
+    from fem_grains.validation.hertz_plastic import HertzPlasticParams, sphere_mesh
 
     p.validate()
     t0 = time.perf_counter()
-    mbm = _mesh(HertzPlasticParams(E=p.E, nu=p.nu, rho=p.rho, R=p.R, mr=p.mr, h_contact=p.h_contact,
+    mbm = sphere_mesh(HertzPlasticParams(E=p.E, nu=p.nu, rho=p.rho, R=p.R, mr=p.mr, h_contact=p.h_contact,
                                    refine_radius=p.refine_radius, delta_max=p.delta_max,
                                    delta_min=0.5 * p.delta_max), comm)
     hard = (elastic_perfectly_plastic(p.yield_stress) if p.plastic_modulus == 0

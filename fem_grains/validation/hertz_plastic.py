@@ -262,7 +262,7 @@ def run_sphere(
     return SphereRun(solver, hist, top.force_factor, t_end, time.perf_counter() - t0)
 
 
-def _mesh(p: HertzPlasticParams, comm: MPI.Comm):
+def sphere_mesh(p: HertzPlasticParams, comm: MPI.Comm):
     from fem_grains.validation.hertz import HertzParams, build_sphere_octant
 
     r_ref = p.refine_radius if p.refine_radius is not None else 1.3 * math.sqrt(2.5 * p.R * p.delta_max)
@@ -320,7 +320,7 @@ def run_hertz_plastic(p: HertzPlasticParams, comm: MPI.Comm = MPI.COMM_WORLD, ou
 
     p.validate()
     t0 = time.perf_counter()
-    mbm = _mesh(p, comm)
+    mbm = sphere_mesh(p, comm)
     t_mesh = time.perf_counter() - t0
     down = (0.0, 0.0, -1.0)
     grid = np.linspace(0.0, p.delta_max, p.n_grid)

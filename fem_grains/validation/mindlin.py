@@ -57,7 +57,7 @@ import numpy as np
 from mpi4py import MPI
 
 from fem_grains.errors import InputError
-from fem_grains.validation.contact_common import ContactSphereParams, _validate_friction
+from fem_grains.validation.contact_common import ContactSphereParams, validate_friction
 from fem_grains.validation.framework import (Case, Curve, curve_chart, energy_residual, make_record, override, param,
                                              params_record, validate_fields)
 
@@ -102,7 +102,7 @@ class MindlinParams(ContactSphereParams):
 
     def validate(self) -> None:
         validate_fields(self, "mindlin")
-        _validate_friction(self.mu, "no tangential force")
+        validate_friction(self.mu, "no tangential force")
         if not (self.slide_ratio > 1):
             raise InputError(f"slide_ratio must be > 1 to reach sliding, got {self.slide_ratio}")
         if self.flat == "deformable" and not (self.block_factor >= 1.5 * self.shell_factor):
@@ -155,7 +155,7 @@ def run_mindlin(p: MindlinParams, comm: MPI.Comm = MPI.COMM_WORLD, out_dir=None,
     from fem_grains.solver.materials import LinearElastic
     from fem_grains.solver import build_model
     from fem_grains.validation.contact_common import build_mesh, rms_rel, smooth
-    from fem_grains.validation.hertz2 import _ke_deformation_ratio
+    from fem_grains.validation.hertz2 import ke_deformation_ratio
 
     p.validate()
     t0 = time.perf_counter()
@@ -284,7 +284,7 @@ def run_mindlin(p: MindlinParams, comm: MPI.Comm = MPI.COMM_WORLD, out_dir=None,
             # elastic sphere on a rigid flat otherwise; see docs/contact_cases.md
             "dundurs_beta": 0.0 if deformable else (1 - 2 * p.nu) / (2 * (1 - p.nu)),
             "frictional_dissipation": en.friction,
-            "max_kinetic_to_internal": _ke_deformation_ratio(hist, np.asarray(ke_rigid), loaded),
+            "max_kinetic_to_internal": ke_deformation_ratio(hist, np.asarray(ke_rigid), loaded),
             "energy_balance_residual": energy_residual(en),
         },
         solver=solver.report(),

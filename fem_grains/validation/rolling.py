@@ -48,7 +48,7 @@ import numpy as np
 from mpi4py import MPI
 
 from fem_grains.errors import InputError
-from fem_grains.validation.contact_common import ContactSphereParams, _validate_core, _validate_friction
+from fem_grains.validation.contact_common import ContactSphereParams, validate_core, validate_friction
 from fem_grains.validation.framework import (Case, energy_residual, make_record, override, param, params_record, pyplot,
                                              validate_fields)
 
@@ -86,8 +86,8 @@ class RollingParams(ContactSphereParams):
 
     def validate(self) -> None:
         validate_fields(self, "rolling")
-        _validate_friction(self.mu, "no traction")
-        _validate_core(self.r_core, self.R)
+        validate_friction(self.mu, "no traction")
+        validate_core(self.r_core, self.R)
         xi = np.asarray(self.creep_ratios, dtype=float)
         if xi.ndim != 1 or xi.size == 0 or not np.all(np.isfinite(xi)) or np.any(xi <= 0):
             raise InputError(f"creep_ratios must be a non-empty list of numbers > 0, got {self.creep_ratios}")

@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 from mpi4py import MPI
 
-from fem_grains.validation.contact_common import ContactSphereParams, _validate_core, _validate_friction
+from fem_grains.validation.contact_common import ContactSphereParams, validate_core, validate_friction
 from fem_grains.validation.framework import (Case, Curve, curve_chart, energy_residual, make_record, override,
                                              param, params_record, validate_fields)
 
@@ -64,8 +64,8 @@ class TorsionParams(ContactSphereParams):
 
     def validate(self) -> None:
         validate_fields(self, self.case_name)
-        _validate_friction(self.mu, "no twisting moment")
-        _validate_core(self.r_core, self.R)
+        validate_friction(self.mu, "no twisting moment")
+        validate_core(self.r_core, self.R)
 
     @property
     def core(self) -> float:
