@@ -1,8 +1,22 @@
-"""What the explicit solver needs from anything that adds forces besides the bodies' stiffness.
+"""The protocol of everything that acts on the bodies besides their own stiffness.
 
-Rigid platens, deformable-deformable contact, rigid cores and servo-controlled walls are all
-:class:`Interaction` objects. Each one adds its nodal forces to the force vector every step and
-keeps local (this rank's) energy accumulators, which the solver sums across ranks at checks:
+Rigid platens, deformable-deformable contact, rigid cores, servo-controlled walls, prescribed
+motions and moving mirror planes are all :class:`Interaction` objects. An interaction sees the
+solver only through a :class:`SolverView` (read-only arrays and the geometry getters it needs),
+never the solver itself, and hands back what it computes through declared outputs:
+
+* :meth:`Interaction.constrained_dofs` -- the local dofs it drives (taken out of the dynamics;
+  the loop builds its ``free`` mask from these and the symmetry planes);
+* :meth:`Interaction.prescribe` -- before the update from t to t + dt, the velocities of those
+  dofs;
+* :meth:`Interaction.apply` -- its nodal forces at t, added to the force vector ``f``;
+* :meth:`Interaction.record` -- its history columns at a record step.
+
+Each one declares the hooks it implements (``hooks``: the loop calls only those), the state a
+checkpoint must hold (``state_fields``) and the collective communication it performs in every
+step (``step_collectives``, a description per collective; the solver lists them all in
+:meth:`~fem_grains.solver.time.explicit.ExplicitSolver.step_collectives`). It keeps local (this
+rank's) energy accumulators, which the solver sums across ranks at checks:
 
 * ``stored``: energy held now in its penalty springs (J),
 * ``dissipated``: cumulative frictional dissipation (J),
@@ -14,21 +28,195 @@ E_K + E_U + sum(stored) + sum(dissipated) + damping = sum(work).
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 
+import dolfinx.la
 import numpy as np
 import numpy.typing as npt
+from mpi4py import MPI
+
+from fem_grains.errors import InputError
 
 _ACCUMULATORS = ("stored", "dissipated", "work")
 
+#: The hooks an interaction may implement (the methods of the same names).
+HOOKS = ("prescribe", "apply", "stiffness", "record")
+
+
+def read_only(a: npt.NDArray) -> npt.NDArray:
+    """A view of ``a`` that cannot be written through (the array itself stays writable)."""
+    v = a.view()
+    v.flags.writeable = False
+    return v
+
+
+class SolverClock:
+    """The solver's time and step, read by the view (written by the solver only)."""
+
+    __slots__ = ("t", "dt")
+
+    def __init__(self, t: float = 0.0, dt: float | None = None):
+        self.t, self.dt = t, dt
+
+
+@dataclass(frozen=True, eq=False)
+class SolverView:
+    """What an interaction may read of the solver: arrays are read-only views (flat, interleaved
+    x, y, z per local node, owned nodes first, then ghosts); SI units.
+
+    Attributes
+    ----------
+    comm
+        The model's communicator.
+    n_owned, n_local
+        Owned and local (owned + ghost) node counts of this rank.
+    x0
+        (3 n_local,) reference coordinates, m.
+    u, v
+        (3 n_local,) displacement (m) and velocity (m/s) of the solver, current values.
+    mass
+        (3 n_local,) lumped mass of every dof (kg), the one the update divides by: the physical
+        mass at :meth:`~Interaction.attach`, the scaled one once the solver is prepared (mass
+        scaling raises it in place).
+    node_body
+        (n_local,) body id of every node.
+    cells
+        (m, 4) local node indices of the owned cells.
+    cell_volume
+        (m,) cell volumes, m^3.
+    cell_modulus
+        (m,) Young's modulus of every owned cell, Pa (sizes penalties).
+    body_ids
+        Ids of the bodies of the model.
+    size
+        Largest global extent of the model, m.
+    symmetry
+        The solver's symmetry planes (:class:`~fem_grains.solver.boundaries.Symmetry`).
+    mbm
+        The multi-body mesh (topology and facet tags; read it, never modify it).
+    travel
+        Largest platen travel the scene expects, m (selects candidate contact nodes).
+    """
+
+    comm: MPI.Comm
+    n_owned: int
+    n_local: int
+    x0: npt.NDArray[np.float64]
+    u: npt.NDArray[np.float64]
+    v: npt.NDArray[np.float64]
+    mass: npt.NDArray[np.float64]
+    node_body: npt.NDArray[np.int32]
+    cells: npt.NDArray[np.int32]
+    cell_volume: npt.NDArray[np.float64]
+    cell_modulus: npt.NDArray[np.float64]
+    body_ids: tuple[int, ...]
+    size: float
+    symmetry: tuple
+    mbm: object
+    travel: float
+    _clock: SolverClock
+    _surface_nodes: Callable
+    _surface_triangles: Callable
+    _new_vector: Callable
+    _global_ids: Callable
+
+    @property
+    def t(self) -> float:
+        """Current time of the solver, s."""
+        return self._clock.t
+
+    @property
+    def dt(self) -> float | None:
+        """Time step, s (None before the solver is prepared)."""
+        return self._clock.dt
+
+    def surface_nodes(self, bodies: list[int] | None = None) -> npt.NDArray[np.int32]:
+        """Owned local nodes on the exterior surface of the given bodies (default all)."""
+        return self._surface_nodes(bodies)
+
+    def surface_triangles(self, bodies: list[int] | None = None) -> npt.NDArray[np.int32]:
+        """(k, 3) local nodes of the exterior triangles of the given bodies (default all)."""
+        return self._surface_triangles(bodies)
+
+    def new_vector(self) -> dolfinx.la.Vector:
+        """A zeroed ghosted vector of the model's space (for accumulations across ranks)."""
+        return self._new_vector()
+
+    def global_node_ids(self, nodes: npt.NDArray) -> npt.NDArray[np.int64]:
+        """Global ids of the given local nodes."""
+        return self._global_ids(np.asarray(nodes, dtype=np.int32)).astype(np.int64)
+
+    def _nodal_sums(self, area: bool) -> dolfinx.la.Vector:
+        """Per local node: surface area (A_i, a third of each exterior triangle), nodal volume
+        V_i and E_i V_i, accumulated across ranks through the three components of one ghosted
+        vector."""
+        x0 = self.x0.reshape(-1, 3)
+        acc = self.new_vector()
+        a3 = acc.array.reshape(-1, 3)
+        if area:
+            tris = self.surface_triangles()
+            p = x0[tris]
+            tri_area = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+            a3[:, 0] = np.bincount(tris.ravel(), np.repeat(tri_area / 3.0, 3), minlength=self.n_local)
+        a3[:, 1] = np.bincount(self.cells.ravel(), np.repeat(self.cell_volume / 4.0, 4), minlength=self.n_local)
+        a3[:, 2] = np.bincount(self.cells.ravel(), np.repeat(self.cell_modulus * self.cell_volume / 4.0, 4),
+                               minlength=self.n_local)
+        acc.scatter_reverse(dolfinx.la.InsertMode.add)
+        acc.scatter_forward()
+        return acc
+
+    def penalty_stiffness(self, nodes: npt.NDArray, scale: float = 1.0, surface: bool = True) -> npt.NDArray:
+        """The one penalty of the code: k_i = s E_i A_i^2 / V_i (N/m) for the given local nodes.
+
+        A_i is the node's tributary exterior area (a third of each surface triangle), V_i its
+        nodal volume, E_i the volume-weighted modulus of the cells around it (the LS-DYNA
+        segment stiffness): k_i / m_i = s E A_i^2 / (rho V_i^2) ~ s c^2 / h^2 stays comparable
+        with the element eigenfrequencies, so the stable step (Eq. 3-5) can be reduced for it.
+        ``surface=False`` (springs tying interior nodes, e.g. a rigid core) takes the area of a
+        cube of the nodal volume, A_i = V_i^(2/3), i.e. k_i = s E_i V_i^(1/3). Collective.
+        """
+        if not (np.isfinite(scale) and scale > 0):
+            raise InputError(f"penalty scale must be > 0, got {scale}")
+        a3 = self._nodal_sums(area=surface).array.reshape(-1, 3)
+        v_node, ev_node = a3[nodes, 1], a3[nodes, 2]
+        if surface:
+            return scale * ((ev_node / v_node) * a3[nodes, 0] ** 2 / v_node)
+        return scale * ((ev_node / v_node) * np.cbrt(v_node))
+
+
+def solver_view(model, symmetry, travel: float, u, v, mass, clock: SolverClock) -> SolverView:
+    """The view of a solver on ``model`` (used by the solver; u, v, mass its own arrays)."""
+    imap = model.V.dofmap.index_map
+    n_local = len(model.x0) // 3
+    return SolverView(
+        comm=model.comm, n_owned=int(model.n_owned), n_local=n_local, x0=read_only(model.x0),
+        u=read_only(u), v=read_only(v), mass=read_only(mass), node_body=read_only(model.node_body),
+        cells=read_only(model.cells), cell_volume=read_only(model.vol),
+        cell_modulus=read_only(np.array([m.E for m in model.materials], dtype=np.float64)[model.mat]),
+        body_ids=tuple(int(b) for b in model.mbm.body_ids), size=float(model.size()), symmetry=tuple(symmetry),
+        mbm=model.mbm, travel=float(travel), _clock=clock, _surface_nodes=model.surface_nodes,
+        _surface_triangles=model.surface_triangles, _new_vector=model.new_vector,
+        _global_ids=imap.local_to_global,
+    )
+
 
 class Interaction:
-    """Base class; subclasses override what they need.
+    """Base class of the protocol; subclasses override the hooks they name in ``hooks``.
 
     Attributes
     ----------
     name
         Unique label (prefix of its history columns).
+    hooks
+        The hooks it implements, a subset of :data:`HOOKS` (``"stiffness"`` covers
+        :meth:`stiffness_action` and :meth:`penalty_nodes`): the loop calls only these. A hook
+        overridden but not declared, or declared but not overridden, is an InputError when the
+        solver is built.
+    step_collectives
+        One description per collective communication it performs in every step (inside
+        :meth:`prescribe` or :meth:`apply`); its record-step collectives are not listed (the
+        records are collective by contract).
     stored, dissipated, work
         Local energy accumulators described in the module docstring.
     state_fields
@@ -38,6 +226,8 @@ class Interaction:
     """
 
     name: str = "interaction"
+    hooks: tuple[str, ...] = ()
+    step_collectives: tuple[str, ...] = ()
     state_fields: tuple[str, ...] = ()
 
     def __init__(self) -> None:
@@ -45,23 +235,31 @@ class Interaction:
         self.dissipated = 0.0
         self.work = 0.0
 
-    def attach(self, solver) -> None:
-        """Called once by the solver before the first step (select nodes, size penalties)."""
+    def attach(self, view: SolverView) -> None:
+        """Called once by the solver before the first step (select nodes, size penalties);
+        ``view`` stays valid (its arrays follow the solver's) for the whole run."""
+
+    def constrained_dofs(self) -> npt.NDArray[np.int64]:
+        """Local dofs whose velocity this interaction prescribes (called once after
+        :meth:`attach`); the loop takes them out of the dynamics. Default: none."""
+        return np.zeros(0, np.int64)
 
     def penalty_nodes(self) -> tuple[npt.NDArray[np.int32], npt.NDArray[np.float64]]:
         """Owned local nodes carrying penalty springs and their stiffness (N/m), for the stable
-        step and for contact mass scaling. Default: none."""
+        step and for contact mass scaling (hook ``"stiffness"``). Default: none."""
         return np.zeros(0, np.int32), np.zeros(0)
 
     def stiffness_action(self, x: npt.NDArray, y: npt.NDArray) -> None:
-        """y -= K_c x for all its penalty springs closed (for the stable-step estimate)."""
+        """y -= K_c x for all its penalty springs closed (for the stable-step estimate; hook
+        ``"stiffness"``)."""
+
+    def prescribe(self, f: npt.NDArray, t: float, dt: float) -> npt.NDArray[np.float64]:
+        """Before the update from t to t + dt: the velocities of :meth:`constrained_dofs` over
+        the step (``f`` is the complete force at t, ghosts accumulated; read-only)."""
+        return np.zeros(0)
 
     def apply(self, u: npt.NDArray, f: npt.NDArray, t: float, dt: float) -> None:
         """Add the forces at time t (displacement u, flat local arrays) to ``f``."""
-
-    def prescribe(self, v: npt.NDArray, f: npt.NDArray, t: float, dt: float) -> None:
-        """Before the update from t to t + dt: set the velocity of dofs this interaction drives
-        (``f`` is the complete force at t, ghosts accumulated)."""
 
     def record(self, comm) -> dict[str, float]:
         """Global values for the history at a record step (collective)."""
@@ -90,8 +288,6 @@ class Interaction:
             A field missing, or an array whose shape differs from this run's (another mesh or
             another node selection).
         """
-        from fem_grains.errors import InputError
-
         keys = _ACCUMULATORS + self.state_fields
         missing = [k for k in keys if k not in d]
         if missing:
@@ -108,3 +304,20 @@ class Interaction:
                     raise InputError(f"interaction {self.name!r}: checkpoint state {key!r} should be a number, "
                                      f"got shape {val.shape}")
                 setattr(self, key, type(cur)(val.item()))
+
+
+_HOOK_METHODS = {"prescribe": ("prescribe",), "apply": ("apply",), "stiffness": ("stiffness_action", "penalty_nodes"),
+                 "record": ("record",)}
+
+
+def check_hooks(p: Interaction) -> None:
+    """InputError unless ``p.hooks`` names exactly the hooks its class overrides."""
+    bad = [h for h in p.hooks if h not in HOOKS]
+    if bad:
+        raise InputError(f"interaction {p.name!r}: unknown hooks {bad} (known: {list(HOOKS)})")
+    cls = type(p)
+    overridden = {h for h, methods in _HOOK_METHODS.items()
+                  if any(getattr(cls, m) is not getattr(Interaction, m) for m in methods)}
+    if overridden != set(p.hooks):
+        raise InputError(f"interaction {p.name!r} ({cls.__name__}): declares hooks {sorted(p.hooks)} but implements "
+                         f"{sorted(overridden)}; list in `hooks` exactly the hooks it overrides")

@@ -7,7 +7,7 @@ two-sphere formula (Eq. 4-2 with R* = R/2, E* = E / (2 (1 - nu^2))) gives the sa
 
 Model: one octant (x, y >= 0) of each sphere, meeting at the origin; the lower sphere's equator
 z = -R is a symmetry plane (fixed u_z), the upper sphere's equator z = +R is tied to a rigid
-plate (:class:`~fem_grains.solver.boundaries.drivers.RigidCore` in plane mode, u_z only) that moves down by
+plate (:class:`~fem_grains.solver.boundaries.rigid_core.RigidCore` in plane mode, u_z only) that moves down by
 2 delta at constant speed. The spheres start a small gap g0 apart; the plate accelerates the upper
 sphere smoothly to that speed while the gap closes (a smooth ramp through the contact would
 accelerate the whole upper sphere as a rigid body during loading: its inertia force, about 20 %

@@ -1,7 +1,7 @@
 """Validation case ``mindlin``: tangential loading at constant normal force (ch. 4.2.3, Fig. 4-4).
 
 An elastic sphere is pressed against a flat to F_N = 5 N (mu = 0.22; first by a prescribed
-approach, then held by a servo, :class:`~fem_grains.solver.boundaries.drivers.ServoPlane`), then the flat
+approach, then held by a servo, :class:`~fem_grains.solver.boundaries.servo.ServoPlane`), then the flat
 is moved tangentially (x) by a smooth ramp to ``slide_ratio`` times the sliding displacement
 delta_t,max of Eq. 4-3. The tangential force-displacement curve is compared with Mindlin &
 Deresiewicz, Eq. 4-3.
@@ -27,7 +27,7 @@ Two flats (``flat``):
 
 Model: a quarter sphere (y >= 0, z >= 0; the loading is symmetric about y = 0): symmetry plane
 y = 0 (the block's too), the equator z = 0 a symmetry plane in z (as in ``hertz``) and tied in x
-to a rigid base (:class:`~fem_grains.solver.boundaries.drivers.RigidCore`, plane mode) that carries the
+to a rigid base (:class:`~fem_grains.solver.boundaries.rigid_core.RigidCore`, plane mode) that carries the
 tangential reaction.
 
 Tangential displacement. Eq. 4-3's delta_t is the relative displacement of points far from the

@@ -4,7 +4,7 @@ An elastic sphere, held by a fixed rigid core (App. B, Fig. B-3), is pressed by 
 frictional platen to F_N = 70 N (approach, then a servo) and the platen is then rolled over
 it: in the sphere's frame a flat rolling on a sphere is a plane that turns by the roll angle
 theta about an axis through the sphere's centre, its material turning about the current
-contact point (pure rolling), :class:`~fem_grains.solver.boundaries.drivers.RollingPlane`. Rolling the
+contact point (pure rolling), :class:`~fem_grains.solver.boundaries.rolling.RollingPlane`. Rolling the
 sphere itself (rotating the core) would spin the whole sphere at finite angle, which the
 small-strain solver cannot do and whose inertia would load the contact dynamically; holding the
 sphere and rolling the massless platen is the same contact problem (as in ``torsion``).

@@ -216,6 +216,7 @@ class PairForces(Interaction):
     """
 
     name = "pairs"
+    hooks = ("record",)
 
     def __init__(self, contact, pairs: np.ndarray, horizontal: np.ndarray, n_bodies: int):
         super().__init__()
@@ -223,8 +224,8 @@ class PairForces(Interaction):
         self.pair_keys = pairs[:, 0] * self._nb + pairs[:, 1]
         self.h_keys = self.pair_keys[horizontal]
 
-    def attach(self, solver) -> None:
-        self._node_body = solver.model.node_body
+    def attach(self, view) -> None:
+        self._node_body = view.node_body
         self._slave_nodes = self.contact.nodes  # BodyContact's slaves: st.slave indexes them
 
     def record(self, comm) -> dict[str, float]:

@@ -1,9 +1,9 @@
 """Validation case ``torsion``: twisting moment-angle at constant normal force (ch. 4.2.4, Fig. 4-5).
 
 An elastic sphere is pressed by a rigid frictional platen to F_N = 40 N (prescribed approach,
-then a servo, :class:`~fem_grains.solver.boundaries.drivers.ServoPlane`); the sphere is held by a rigid
+then a servo, :class:`~fem_grains.solver.boundaries.servo.ServoPlane`); the sphere is held by a rigid
 core tied to the nodes within ``r_core`` of its centre (App. B, Fig. B-3;
-:class:`~fem_grains.solver.boundaries.drivers.RigidCore`) while the platen is twisted about the contact
+:class:`~fem_grains.solver.boundaries.rigid_core.RigidCore`) while the platen is twisted about the contact
 normal (twisting the core instead would spin the whole sphere: its rotational inertia, I alpha
 ~ 40 times the contact moment at the default twist rate, loads the contact dynamically). The
 twisting moment on the platen is compared with

@@ -66,7 +66,7 @@ def simulate_appb(p: TorsionAppBParams, material, a_mesh: float, h_contact: floa
         Prescribed platen advance of the approach phase (m).
     normal_force
         None: the platen is held after the approach (displacement control, Sec. B.2); a force
-        (N): a servo holds it after the approach (:class:`~fem_grains.solver.boundaries.drivers.ServoPlane`).
+        (N): a servo holds it after the approach (:class:`~fem_grains.solver.boundaries.servo.ServoPlane`).
 
     Returns
     -------

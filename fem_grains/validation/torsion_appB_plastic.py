@@ -2,7 +2,7 @@
 
 The App. B sphere (D = 2.2 mm, E = 63 GPa, nu = 0.3, mu = 0.22, rigid core of radius R/4, Fig.
 B-3) is given J2 plasticity with isotropic linear hardening (Table B-2: yield 100 MPa, hardening
-modulus E_t = 20 GPa). A servo (:class:`~fem_grains.solver.boundaries.drivers.ServoPlane`) holds the normal
+modulus E_t = 20 GPa). A servo (:class:`~fem_grains.solver.boundaries.servo.ServoPlane`) holds the normal
 force of the rigid frictional platen at 95 N (the thesis found its 47 um approach by trial and
 error), then the platen is twisted by 0.04 rad. The same run is made with the elastic sphere at
 the same servo force, each on a mesh refined for its own contact radius (the model and the

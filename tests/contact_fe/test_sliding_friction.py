@@ -17,7 +17,7 @@ from mpi4py import MPI
 from fem_grains.errors import InputError
 from fem_grains.meshing import assembly
 from fem_grains.solver.contact import BodyContact
-from fem_grains.solver.boundaries.drivers import BodyForce, RigidCore, smoothstep
+from fem_grains.solver.boundaries import BodyForce, RigidCore, smoothstep
 from fem_grains.solver.time import ExplicitSolver, Settings
 from fem_grains.solver.materials import LinearElastic
 from fem_grains.solver import build_model

@@ -2,10 +2,12 @@
 symmetry planes and body forces. Each is an :class:`~fem_grains.solver.interaction.Interaction`
 (symmetry planes are constraints read by the solver)."""
 
-from fem_grains.solver.boundaries.drivers import BodyForce, RigidCore, RollingPlane, ServoPlane, rotation_matrix
-from fem_grains.solver.boundaries.platens import RigidPlane, linear_ramp, smooth_ramp
+from fem_grains.solver.boundaries.body_force import BodyForce
+from fem_grains.solver.boundaries.platens import RigidPlane, linear_ramp, smooth_ramp, smoothstep
 from fem_grains.solver.boundaries.prescribed import PrescribedMotion
-from fem_grains.solver.boundaries.servo import MovingMirrorPlane, ServoControl, ServoWall
+from fem_grains.solver.boundaries.rigid_core import RigidCore, rotation_matrix
+from fem_grains.solver.boundaries.rolling import RollingPlane
+from fem_grains.solver.boundaries.servo import MovingMirrorPlane, ServoControl, ServoPlane, ServoWall
 from fem_grains.solver.boundaries.symmetry import Symmetry
 
 __all__ = [
@@ -22,4 +24,5 @@ __all__ = [
     "linear_ramp",
     "rotation_matrix",
     "smooth_ramp",
+    "smoothstep",
 ]

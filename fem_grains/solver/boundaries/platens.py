@@ -1,29 +1,42 @@
 """Rigid flat platens: analytic planes in node-to-surface penalty contact with the bodies.
 
-The contact law is :func:`fem_grains.solver.contact.rigid_plane_contact` (penalty normal force,
-optional Coulomb friction with an elastic stick predictor, ch. 3.2.3 and 4.2); with ``mu = 0``
-(the default) the platen is frictionless.
+The contact law is the plane law of :mod:`fem_grains.solver.contact.node_to_surface` (penalty
+normal force, optional Coulomb friction with an elastic stick predictor, ch. 3.2.3 and 4.2),
+evaluated by one fused compiled pass over the candidate nodes
+(:func:`~fem_grains.solver.contact.plane_contact_nodes`); with ``mu = 0`` (the default) the
+platen is frictionless. Every plane boundary (servo platens, rolling platens, servo walls) goes
+through :meth:`RigidPlane.contact`.
 
 A platen is the plane through ``point + motion(t)`` with unit ``normal`` pointing toward the
 bodies. The penalty of each surface node is scaled from the stiffness of the elements under it,
 k_i = s E A_i^2 / V_i (A_i tributary surface area, V_i nodal volume; the LS-DYNA-style segment
-stiffness), so that k_i / m_i = s E A_i^2 / (rho V_i^2) ~ s c^2 / h^2 stays comparable with the
-element eigenfrequencies and the stable step can be reduced for it (Eq. 3-5).
+stiffness, :meth:`~fem_grains.solver.interaction.SolverView.penalty_stiffness`), so that
+k_i / m_i = s E A_i^2 / (rho V_i^2) ~ s c^2 / h^2 stays comparable with the element
+eigenfrequencies and the stable step can be reduced for it (Eq. 3-5).
+
+Motions: :func:`linear_ramp` (constant speed) and :func:`smooth_ramp` (the smoothstep
+3 s^2 - 2 s^3 of :func:`smoothstep`, zero speed at both ends: the quasi-static choice). SI units.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 
-import dolfinx.la
 import numpy as np
-from mpi4py import MPI
 import numpy.typing as npt
+from mpi4py import MPI
 
 from fem_grains.errors import InputError
-from fem_grains.solver.interaction import Interaction
 from fem_grains.solver.contact.node_to_surface import plane_contact_nodes
-from fem_grains.solver.model import DiscreteModel
+from fem_grains.solver.interaction import Interaction, SolverView
+
+__all__ = ["RigidPlane", "linear_ramp", "smooth_ramp", "smoothstep"]
+
+
+def smoothstep(s: float) -> float:
+    """3 s^2 - 2 s^3 on [0, 1] (zero rate at both ends), clipped outside."""
+    s = min(max(s, 0.0), 1.0)
+    return s * s * (3.0 - 2.0 * s)
 
 
 def linear_ramp(direction: npt.ArrayLike, distance: float, duration: float) -> Callable[[float], np.ndarray]:
@@ -39,8 +52,7 @@ def smooth_ramp(direction: npt.ArrayLike, distance: float, duration: float) -> C
     d = d / np.linalg.norm(d)
 
     def motion(t: float) -> np.ndarray:
-        s = min(max(t / duration, 0.0), 1.0)
-        return d * distance * s * s * (3.0 - 2.0 * s)
+        return d * distance * smoothstep(t / duration)
 
     return motion
 
@@ -77,6 +89,7 @@ class RigidPlane(Interaction):
         friction slip. Default: no spin.
     """
 
+    hooks = ("apply", "stiffness", "record")
     state_fields = ("history_ft", "gap", "pressure_area", "_x_last", "_p_last", "_t_last", "_reaction", "_moment",
                     "_angle", "_n_active")
 
@@ -118,63 +131,42 @@ class RigidPlane(Interaction):
         """Current point of the plane."""
         return self.point + np.asarray(self.motion(t), dtype=np.float64)
 
-    def attach(self, solver) -> None:
+    def attach(self, view: SolverView) -> None:
         """Select candidate surface nodes, compute their penalty stiffness and the force factor.
 
         The platen force is reported for the full (unreduced) model: each symmetry plane of the
         solver whose normal is perpendicular to the platen's normal mirrors part of its contact.
         """
-        model, travel = solver.model, solver.travel
-        self.force_factor = float(2 ** sum(abs(self.normal[s.axis]) < 1e-12 for s in solver.symmetry))
-        x0 = model.x0.reshape(-1, 3)
-        nodes = model.surface_nodes(self.bodies)
+        self.force_factor = float(2 ** sum(abs(self.normal[s.axis]) < 1e-12 for s in view.symmetry))
+        x0 = view.x0.reshape(-1, 3)
+        nodes = view.surface_nodes(self.bodies)
         gap0 = (x0[nodes] - self.point) @ self.normal
-        size = model.size()
-        reach = self.reach if self.reach is not None else travel + 0.1 * size
+        size = view.size
+        reach = self.reach if self.reach is not None else view.travel + 0.1 * size
         tol = -1e-9 * max(size, 1e-30)
         inside = gap0 < tol
-        n_in = model.comm.allreduce(int(np.count_nonzero(inside)))
+        n_in = view.comm.allreduce(int(np.count_nonzero(inside)))
         if n_in:
-            worst = model.comm.allreduce(float(-gap0.min()) if len(gap0) else 0.0, op=MPI.MAX)
+            worst = view.comm.allreduce(float(-gap0.min()) if len(gap0) else 0.0, op=MPI.MAX)
             raise InputError(
                 f"platen {self.name!r} starts inside the bodies: {n_in} surface node(s) behind it, "
                 f"up to {worst:.3e} m deep"
             )
         self.nodes = nodes[gap0 < reach].astype(np.int32)
-        self.k = self.penalty_scale * self._segment_stiffness(model, self.nodes)
+        self.k = view.penalty_stiffness(self.nodes, self.penalty_scale)
         self.gap = np.zeros(len(self.nodes))
         self.pressure_area = np.zeros(len(self.nodes))
-        self._x0 = model.x0
-        self._t_last = solver.t
-        self._p_last = self.position(solver.t)
+        self._x0 = view.x0
+        self._comm = view.comm
+        self._t_last = view.t
+        self._p_last = self.position(view.t)
         self._reaction = np.zeros(3)
         self._moment = np.zeros(3)
-        self._angle = 0.0 if self.spin is None else float(self.spin(solver.t))
+        self._angle = 0.0 if self.spin is None else float(self.spin(view.t))
         self._n_active = 0
         self.history_ft = np.zeros((len(self.nodes), 3))
         self._x_last = x0[self.nodes].copy()
         self._kt = self.tangential_scale * self.k
-
-    @staticmethod
-    def _segment_stiffness(model: DiscreteModel, nodes: npt.NDArray) -> npt.NDArray:
-        """E A_i^2 / V_i for the given owned nodes (accumulated across ranks)."""
-        x0 = model.x0.reshape(-1, 3)
-        n_local = len(x0)
-        tris = model.surface_triangles()
-        p = x0[tris]
-        area = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
-        e_cell = np.array([m.E for m in model.materials])[model.mat]
-        # per node: tributary area, nodal volume and volume-weighted E, summed over ranks through
-        # the three components of one ghosted vector
-        acc = model.new_vector()
-        a3 = acc.array.reshape(-1, 3)
-        a3[:, 0] = np.bincount(tris.ravel(), np.repeat(area / 3.0, 3), minlength=n_local)
-        a3[:, 1] = np.bincount(model.cells.ravel(), np.repeat(model.vol / 4.0, 4), minlength=n_local)
-        a3[:, 2] = np.bincount(model.cells.ravel(), np.repeat(e_cell * model.vol / 4.0, 4), minlength=n_local)
-        acc.scatter_reverse(dolfinx.la.InsertMode.add)
-        acc.scatter_forward()
-        a_node, v_node, ev_node = a3[nodes, 0], a3[nodes, 1], a3[nodes, 2]
-        return (ev_node / v_node) * a_node**2 / v_node
 
     def stiffness_action(self, x: npt.NDArray, y: npt.NDArray) -> None:
         """y -= K_c x for the penalty springs of all candidate nodes (as if all were closed);
@@ -191,31 +183,38 @@ class RigidPlane(Interaction):
     def penalty_nodes(self) -> tuple[npt.NDArray[np.int32], npt.NDArray[np.float64]]:
         return self.nodes, (np.maximum(self.k, self._kt) if self.mu > 0 else self.k)
 
-    def apply(self, u: npt.NDArray, f: npt.NDArray, t: float, dt: float) -> None:
-        """Add the contact forces at time t to ``f``; accumulate the platen's work (trapezoid)."""
-        p_old = self._p_last
-        p = self.position(t)
-        r_old = self._reaction
-        m_old = self._moment
-        d_angle = 0.0
-        if self.spin is not None:
-            angle = float(self.spin(t))
-            d_angle = angle - self._angle
-            self._angle = angle
+    def contact(self, u: npt.NDArray, f: npt.NDArray, p: npt.NDArray, n: npt.NDArray, sdu: npt.NDArray,
+                d_rot: npt.NDArray) -> None:
+        """The plane law at the plane through ``p`` with normal ``n``, whose material moved by
+        ``sdu + d_rot x (x - p)`` over the step (translation at ``p`` and rotation increment,
+        linearised): forces into ``f``, reaction and moment about ``p`` on the plane, gaps,
+        normal forces, energies, and the work of the plane over the step (trapezoid)."""
+        r_old, m_old = self._reaction, self._moment
         reaction, moment = np.empty(3), np.empty(3)
         # one compiled pass over the candidate nodes (no per-step input checks or temporaries)
         diss, stored, n_act = plane_contact_nodes(
-            self._x0, u, self.nodes, self._x_last, p, self.normal, p - p_old, d_angle, self.k, self._kt,
+            self._x0, u, self.nodes, self._x_last, p, n, sdu, d_rot, self.k, self._kt,
             self.mu, self.history_ft, f, self.gap, self.pressure_area, reaction, moment)
         self._reaction = reaction
         self._moment = moment
         self.stored = stored
         self.dissipated += diss
         self._n_active = int(n_act)
-        # work done by the platen on the system: minus the force on it along its displacement
-        self.work += -0.5 * float((r_old + self._reaction) @ (p - p_old))
-        if d_angle:
-            self.work += -0.5 * float((m_old + self._moment) @ self.normal) * d_angle
+        # work done by the platen on the system: minus the force (and moment) on it along its
+        # material's motion
+        self.work += -0.5 * float((r_old + reaction) @ sdu)
+        if d_rot.any():
+            self.work += -0.5 * float((m_old + moment) @ d_rot)
+
+    def apply(self, u: npt.NDArray, f: npt.NDArray, t: float, dt: float) -> None:
+        """Add the contact forces at time t to ``f``; accumulate the platen's work (trapezoid)."""
+        p = self.position(t)
+        d_angle = 0.0
+        if self.spin is not None:
+            angle = float(self.spin(t))
+            d_angle = angle - self._angle
+            self._angle = angle
+        self.contact(u, f, p, self.normal, p - self._p_last, d_angle * self.normal)
         self._p_last = p
         self._t_last = t
 

@@ -1,32 +1,55 @@
-"""Stress-controlled boundaries of a triaxial sample (ch. 4.3): servo walls and moving mirror planes.
+"""Force- and stress-controlled boundaries (ch. 4.2, 4.3, App. B): one servo law, servo platens
+and walls, and moving mirror planes.
 
-A triaxial test holds the lateral boundaries at the confining stress sigma_3 while the axial one
-moves at a prescribed strain rate (after an isotropic compression). Two kinds of boundary:
-
-* :class:`ServoWall` -- a frictionless rigid wall (a :class:`~fem_grains.solver.boundaries.platens.RigidPlane`)
-  whose position is servo-controlled so that its compressive force follows ``stress(t) * area()``,
-  the area following the sample (the other walls' positions); optionally switched to
-  displacement control at ``switch_time`` (the axial wall after the isotropic stage);
+* :class:`ServoControl` -- the one servo law of the code (below), used by every servo-controlled
+  kinematic boundary;
+* :class:`ServoPlane` -- a rigid platen moved toward the body by a prescribed approach first
+  (displacement control, smoothstep), then held at a constant normal force by the servo, while
+  its tangential displacement and its spin are imposed (Mindlin tangential loading, Eq. 4-3;
+  torsion, Eq. 4-4 and App. B); :class:`~fem_grains.solver.boundaries.rolling.RollingPlane`
+  rolls one;
+* :class:`ServoWall` -- a frictionless rigid wall of a triaxial sample held at the confining
+  stress sigma_3 (force ``stress(t) * area()``, the area following the sample), optionally
+  switched to displacement control at ``switch_time`` (the axial wall after the isotropic
+  stage);
 * :class:`MovingMirrorPlane` -- a mirror (symmetry) plane ``x_axis = value`` of the model whose
   nodes share one normal displacement: a rigid plate of the mass of its nodes, loaded by
-  ``stress(t) * area()`` (an exact traction resultant, no gain needed) or with a prescribed
-  advance (like :class:`~fem_grains.solver.interaction.PrescribedMotion` with one component);
-  the force of the sample on its nodes over the current face area is the stress. With the six
-  faces of the FCC unit cell as such planes the model is the infinite array.
+  ``stress(t) * area()`` (an exact traction resultant, no servo needed) or with a prescribed
+  advance. With the six faces of the FCC unit cell as such planes the model is the infinite
+  array.
 
-The wall servo: ``d(t + dt) = d(t) + (dt / tau) (F_target - F) / k_servo``, with ``k_servo`` the
-sample's stiffness dF/dd at the wall. :func:`fem_grains.theory.fcc_face_stiffness` estimates it from the Hertz
-contact stiffness of the FCC contacts at the target stress (the gain is reported in the history
-and the summary): with ``k_servo`` at or above the true stiffness the servo relaxes the force
-error with a time constant of at least ``tau`` and does not overshoot; a wall moving at speed v
-lags by ``k_servo tau v`` in force. Within one step the force answers the wall's motion through
-its active penalty springs, much stiffer than the sample at first contact: the gain is raised to
-``2 (dt / tau) k_penalty`` when that is larger (one step then corrects at most half the error;
-measured: without it a wall touching 13 pole nodes of MR 0.45 spheres diverged in 500 steps).
-The wall's speed is bounded by ``max_speed``.
+The servo law
+-------------
+A servo boundary is kinematic: each step the loop hands it the time, it sets its advance d
+toward the sample, and the contact answers with the force F(d, t). Quasi-statically
+dF = k dd - r dt, with k the contact's stiffness and r the rate at which the force relaxes at a
+held position (a yielding body, a twisted or rolled contact redistributing its tractions). The
+law is a proportional-integral control of the force error e = F* - F (F measured at the
+previous step, F* the target), on the boundary's velocity:
+
+    dd = (dt / k_g) (e / tau + I),      I <- I + dt e / (4 tau^2),      |dd| <= max_speed dt.
+
+With k_g = k the error obeys e'' + e' / tau + e / (4 tau^2) = r' : a critically damped loop of
+time constant 2 tau, which holds the target exactly under a constant relaxation rate r (the
+integral I tends to r; a purely proportional law, I = 0, lags by e = r tau: the App. B sphere
+with a hardening modulus of 1 MPa lost 30 % of its 95 N that way) and by 4 tau^2 r' under a
+changing one. A gain k_g above the true stiffness (an elastic estimate on a yielding body)
+slows the loop and makes it underdamped (damping ratio sqrt(k / k_g)) but keeps it exact in
+the mean; below it the loop is faster than tau. ``tau`` must be several wave transit times
+of the body, so that the body follows the boundary quasi-statically. The gain is
+
+    k_g = max(k_servo, 2 (dt / tau) k_active),
+
+``k_servo`` the caller's estimate of the quasi-static stiffness (e.g. the Hertz tangent
+3 F / (2 delta), or :func:`fem_grains.theory.fcc_face_stiffness` for a wall of the FCC array)
+and ``k_active`` the stiffness of the boundary's active penalty springs, measured every step:
+within one step the force answers the boundary's own motion through those springs, much stiffer
+than the sample at first contact, and the second term keeps one step's correction below half
+the error (measured: without it a wall touching 13 pole nodes of MR 0.45 spheres diverged in
+500 steps). The integral is not advanced while the speed bound clips the motion (no wind-up).
 
 Energy: each boundary's ``work`` is the work of its reaction along its displacement (trapezoid
-rule), so the solver's balance (Eq. 3-6) closes with it.
+rule), so the solver's balance (Eq. 3-6) closes with it. SI units.
 """
 
 from __future__ import annotations
@@ -38,70 +61,188 @@ import numpy as np
 import numpy.typing as npt
 
 from fem_grains.errors import InputError
-from fem_grains.solver.interaction import Interaction
-from fem_grains.solver.boundaries.platens import RigidPlane
+from fem_grains.solver.boundaries.platens import RigidPlane, smoothstep
+from fem_grains.solver.interaction import Interaction, SolverView
 
-__all__ = ["ServoControl", "ServoWall", "MovingMirrorPlane"]
+__all__ = ["ServoControl", "ServoPlane", "ServoWall", "MovingMirrorPlane"]
 
 
 class ServoControl:
-    """The stress servo shared by the boundaries: target, gain, time constant, speed limit.
+    """The servo law (module docstring): PI control of a kinematic boundary's force.
 
     Parameters
     ----------
-    stress
-        Target compressive stress (Pa) as a function of time; must be > 0 where it is used at
-        ``t > 0`` (checked at ``t_check``).
+    target
+        Target compressive stress (Pa) as a function of time, or, with ``area=None``, the
+        target compressive force (N); must be > 0 at ``t_check``.
     area
-        ``area() -> float``: the current area (m^2) of the boundary (following the sample).
+        ``area() -> float``: the current area (m^2) of the boundary (following the sample);
+        None: ``target`` is a force.
     k_servo
-        Gain: the boundary's stiffness dF/dd (N/m), e.g. :func:`fem_grains.theory.fcc_face_stiffness`.
+        Gain: the boundary's quasi-static stiffness dF/dd (N/m).
     tau
-        Time constant of the servo (s); a few periods of the sample's slowest mode.
+        Time constant of the servo (s); several wave transit times of the body.
     max_speed
         Largest boundary speed (m/s).
     switch_time
-        From this time on the boundary is displacement-controlled: ``d = d(switch_time) +
-        displacement(t)`` (``displacement`` given to the boundary).
+        From this time on the boundary is displacement-controlled (``displacement`` given to
+        the boundary).
     t_check
-        Time at which ``stress`` is checked to be > 0 (the end of the loading ramp).
+        Time at which ``target`` is checked to be > 0 (default ``switch_time`` or 1 s).
+
+    Attributes
+    ----------
+    integral
+        The integral term I (N/s), part of the owning boundary's checkpoint state.
     """
 
-    def __init__(self, stress: Callable[[float], float], area: Callable[[], float], k_servo: float, tau: float,
-                 max_speed: float = math.inf, switch_time: float | None = None, t_check: float | None = None):
+    def __init__(self, target: Callable[[float], float], area: Callable[[], float] | None, k_servo: float,
+                 tau: float, max_speed: float = math.inf, switch_time: float | None = None,
+                 t_check: float | None = None):
         for name, v in (("k_servo", k_servo), ("tau", tau), ("max_speed", max_speed)):
             if not (v > 0):
                 raise InputError(f"servo {name} must be > 0, got {v}")
-        target = float(stress(t_check if t_check is not None else (switch_time or 1.0)))
-        if not (math.isfinite(target) and target > 0):
-            raise InputError(f"servo target stress must be > 0 (compressive), got {target} Pa")
-        self.stress, self.area = stress, area
+        self.target, self.area = target, area
+        unit = "N" if area is None else "Pa"
+        value = float(target(t_check if t_check is not None else (switch_time or 1.0)))
+        if not (math.isfinite(value) and value > 0):
+            raise InputError(f"servo target must be > 0 (compressive), got {value} {unit}")
         self.k_servo, self.tau, self.max_speed = float(k_servo), float(tau), float(max_speed)
         self.switch_time = switch_time
+        self.integral = 0.0
+
+    def target_force(self, t: float) -> float:
+        """The target compressive force at t (N)."""
+        if self.area is None:
+            return float(self.target(t))
+        return float(self.target(t)) * float(self.area())
 
     def step(self, force: float, t: float, dt: float, k_contact: float = 0.0) -> tuple[float, float]:
         """Advance of the boundary (m, toward the sample) over [t, t + dt] and the target force.
 
-        ``k_contact`` (N/m) is the stiffness with which the force answers the boundary's own
-        motion within a step (a wall's active penalty springs): the gain used is
-        ``max(k_servo, 2 (dt / tau) k_contact)``, so that one step corrects at most half the force
-        error (a stiff first contact would otherwise make the loop diverge).
+        ``force`` is the compressive force measured at t (N); ``k_contact`` (N/m) the stiffness
+        of the boundary's active penalty springs (module docstring). Updates :attr:`integral`.
         """
-        target = float(self.stress(t)) * float(self.area())
-        k = max(self.k_servo, 2.0 * (dt / self.tau) * k_contact)
-        dd = (dt / self.tau) * (target - force) / k
+        target = self.target_force(t)
+        tau = self.tau
+        k = max(self.k_servo, 2.0 * (dt / tau) * k_contact)
+        err = target - force
+        dd = (dt / k) * (err / tau + self.integral)
         lim = self.max_speed * dt
+        if abs(dd) <= lim:
+            self.integral += dt * err / (4.0 * tau * tau)
         return min(max(dd, -lim), lim), target
 
 
-class ServoWall(RigidPlane):
+class _ServoState:
+    """The servo integral as an attribute of the boundary that owns the servo (checkpoints)."""
+
+    @property
+    def _servo_integral(self) -> float:
+        return 0.0 if self.servo is None else self.servo.integral
+
+    @_servo_integral.setter
+    def _servo_integral(self, value: float) -> None:
+        if self.servo is not None:
+            self.servo.integral = float(value)
+
+    def _measure(self, normal: npt.NDArray) -> None:
+        """One reduction: the compressive force on the plane and the stiffness of its active
+        springs, full model (the servo's input at the next step)."""
+        k_act = float(self.k[self.gap < 0].sum()) if len(self.k) else 0.0
+        local = np.array([float(-self._reaction @ normal), k_act])
+        glob = np.empty(2)
+        self._comm.Allreduce(local, glob)
+        self._last_force, self._k_active = glob * self.force_factor
+
+
+class ServoPlane(_ServoState, RigidPlane):
+    """A rigid platen: prescribed approach, then constant normal force, with tangential motion.
+
+    Phase 1 (``0 <= t <= t_approach``): the platen advances along its normal by
+    ``approach * smoothstep(t / t_approach)`` (displacement control). Phase 2: the servo
+    (:class:`ServoControl`) moves it along the normal so that its compressive force follows
+    ``normal_force(t)``. The tangential displacement ``tangential(t)`` (a 3-vector; its normal
+    part is ignored) and the spin are imposed throughout; with ``mu > 0`` they drag the body
+    through friction.
+
+    Parameters
+    ----------
+    name, point, normal, bodies, penalty_scale, reach, mu, tangential_scale, spin
+        As for :class:`~fem_grains.solver.boundaries.platens.RigidPlane` (``spin``: a twist of
+        the platen about its normal).
+    approach
+        Phase-1 advance toward the body, m (e.g. the Hertz approach of the target force).
+    t_approach
+        Duration of phase 1, s.
+    normal_force
+        Target compressive force of the full model (N) as a function of time, for t > t_approach;
+        a number means a constant.
+    k_servo
+        Quasi-static normal stiffness used as the servo's gain (N/m), e.g. the Hertz tangent
+        3 F / (2 delta).
+    tau
+        Servo time constant, s (several wave transit times for a quasi-static run).
+    tangential
+        Tangential platen displacement (3,) in m as a function of time; default none.
+    max_speed
+        Bound of the servo's speed (m/s); default none.
+    """
+
+    hooks = ("apply", "stiffness", "record")
+    step_collectives = ("allreduce (sum) of the platen's compressive force and active penalty stiffness (servo input)",)
+    state_fields = RigidPlane.state_fields + ("_dn", "_last_force", "_k_active", "_servo_integral")
+
+    def __init__(self, name, point, normal, approach: float, t_approach: float,
+                 normal_force: float | Callable[[float], float], k_servo: float, tau: float,
+                 tangential: Callable[[float], np.ndarray] | None = None, bodies=None,
+                 penalty_scale: float = 1.0, reach: float | None = None, mu: float = 0.0,
+                 tangential_scale: float = 1.0, spin: Callable[[float], float] | None = None,
+                 max_speed: float = math.inf):
+        super().__init__(name, point, normal, None, bodies, penalty_scale, reach, mu, tangential_scale, spin)
+        for label, v in (("approach", approach), ("t_approach", t_approach), ("k_servo", k_servo), ("tau", tau)):
+            if not (np.isfinite(v) and v > 0):
+                raise InputError(f"servo platen {name!r}: {label} must be > 0, got {v}")
+        self.approach, self.t_approach = float(approach), float(t_approach)
+        self.normal_force = normal_force if callable(normal_force) else (lambda t, F=float(normal_force): F)
+        self.servo = ServoControl(self.normal_force, None, k_servo, tau, max_speed=max_speed,
+                                  t_check=self.t_approach)
+        self.k_servo, self.tau = self.servo.k_servo, self.servo.tau
+        self.tangential = tangential or (lambda t: np.zeros(3))
+        self._dn = 0.0
+        self._last_force = 0.0
+        self._k_active = 0.0
+        self.motion = self._motion
+
+    def _motion(self, t: float) -> np.ndarray:
+        tan = np.asarray(self.tangential(t), dtype=np.float64)
+        tan = tan - (tan @ self.normal) * self.normal
+        return tan + self._dn * self.normal
+
+    def _advance(self, t: float, dt: float) -> None:
+        """The normal advance at t: the approach ramp, then the servo (from the force measured
+        at the previous step; nothing moves when t is not a new time, e.g. a run call's first
+        force evaluation)."""
+        if t <= self.t_approach:
+            self._dn = self.approach * smoothstep(t / self.t_approach)
+        elif t > self._t_last:
+            self._dn += self.servo.step(self._last_force, self._t_last, dt, self._k_active)[0]
+
+    def apply(self, u: npt.NDArray, f: npt.NDArray, t: float, dt: float) -> None:
+        """Update the normal position (ramp or servo), then apply the platen contact."""
+        self._advance(t, dt)
+        super().apply(u, f, t, dt)
+        self._measure(self.normal)
+
+
+class ServoWall(_ServoState, RigidPlane):
     """A frictionless rigid wall held at a target mean stress, optionally switched to strain control.
 
     Parameters
     ----------
     name, point, normal
-        As :class:`~fem_grains.solver.boundaries.platens.RigidPlane` (``normal`` points into the sample).
-        A wall that starts inside a sphere is an InputError (from RigidPlane).
+        As :class:`~fem_grains.solver.boundaries.platens.RigidPlane` (``normal`` points into the
+        sample). A wall that starts inside a sphere is an InputError (from RigidPlane).
     servo
         :class:`ServoControl` (None: displacement control from the start).
     displacement
@@ -115,7 +256,10 @@ class ServoWall(RigidPlane):
     and ``<name>_k_servo`` (N/m).
     """
 
-    state_fields = RigidPlane.state_fields + ("advance", "_switch_advance", "_target")
+    hooks = ("apply", "stiffness", "record")
+    step_collectives = ("allreduce (sum) of the wall's compressive force and active penalty stiffness (servo input)",)
+    state_fields = RigidPlane.state_fields + ("advance", "_switch_advance", "_target", "_last_force", "_k_active",
+                                              "_servo_integral")
 
     def __init__(self, name: str, point: npt.ArrayLike, normal: npt.ArrayLike, servo: ServoControl | None = None,
                  displacement: Callable[[float], float] | None = None, bodies: list[int] | None = None,
@@ -128,6 +272,8 @@ class ServoWall(RigidPlane):
         self.advance = 0.0
         self._switch_advance = math.nan
         self._target = 0.0
+        self._last_force = 0.0
+        self._k_active = 0.0
 
     def _motion(self, t: float) -> np.ndarray:
         return self.advance * self.normal
@@ -136,25 +282,29 @@ class ServoWall(RigidPlane):
         s = self.servo
         return s is not None and (s.switch_time is None or t < s.switch_time)
 
-    def prescribe(self, v, f, t, dt) -> None:
-        """Move the wall for the step t -> t + dt (servo from the reaction at t, or prescribed)."""
-        if self._servo_on(t):
-            force = float(self._comm.allreduce(float(-self._reaction @ self.normal)))
-            k_act = float(self._comm.allreduce(float(self.k[self.gap < 0].sum()) if len(self.k) else 0.0))
-            dd, self._target = self.servo.step(force * self.force_factor, t, dt, k_act * self.force_factor)
+    def _advance(self, t: float, dt: float) -> None:
+        """Move the wall for the step that ends at t (servo from the force at the previous step,
+        or prescribed); nothing moves when t is not a new time."""
+        t_prev = self._t_last
+        if not t > t_prev:
+            return
+        if self._servo_on(t_prev):
+            dd, self._target = self.servo.step(self._last_force, t_prev, dt, self._k_active)
             self.advance += dd
         else:
             if math.isnan(self._switch_advance):
                 self._switch_advance = self.advance
             t0 = 0.0 if self.servo is None else self.servo.switch_time
-            self.advance = self._switch_advance + float(self.displacement(t + dt)) - float(self.displacement(t0))
+            self.advance = self._switch_advance + float(self.displacement(t)) - float(self.displacement(t0))
 
-    def attach(self, solver) -> None:
-        super().attach(solver)
-        self._comm = solver.comm
+    def apply(self, u: npt.NDArray, f: npt.NDArray, t: float, dt: float) -> None:
+        """Move the wall (servo or prescribed), then apply the wall contact."""
+        self._advance(t, dt)
+        super().apply(u, f, t, dt)
+        self._measure(self.normal)
 
     def area(self) -> float:
-        return math.nan if self.servo is None else float(self.servo.area())
+        return math.nan if self.servo is None or self.servo.area is None else float(self.servo.area())
 
     def record(self, comm) -> dict[str, float]:
         out = super().record(comm)
@@ -185,7 +335,7 @@ class MovingMirrorPlane(Interaction):
       ``switch_time`` on if a stress is also given (the axial face after the isotropic stage).
 
     The cut faces in this plane are not contact surfaces: list the plane's reference position in
-    the solver's ``symmetry`` too (:class:`~fem_grains.solver.time.explicit.Symmetry` ``(axis, value)``:
+    the solver's ``symmetry`` too (:class:`~fem_grains.solver.boundaries.Symmetry` ``(axis, value)``:
     :class:`~fem_grains.solver.contact.body_contact.BodyContact` leaves out the triangles lying in a
     symmetry plane); this plane then drives those dofs.
 
@@ -212,6 +362,8 @@ class MovingMirrorPlane(Interaction):
         Relative tolerance of the node selection.
     """
 
+    hooks = ("prescribe", "record")
+    step_collectives = ("allreduce (sum) of the normal force of the sample on the plane and of the plate's mass",)
     state_fields = ("advance", "_v", "_switch_advance", "_target", "_static", "_r_prev", "_du_prev", "_t")
 
     def __init__(self, name: str, axis: int, value: float, outward: int,
@@ -241,20 +393,22 @@ class MovingMirrorPlane(Interaction):
         self._target = 0.0
         self._t = 0.0
 
-    def attach(self, solver) -> None:
-        m = solver.model
-        x0 = m.x0.reshape(-1, 3)[: m.n_owned]
-        nodes = np.flatnonzero(np.abs(x0[:, self.axis] - self.value) <= self.tol * m.size())
-        if solver.comm.allreduce(len(nodes)) == 0:
+    def attach(self, view: SolverView) -> None:
+        x0 = view.x0.reshape(-1, 3)[: view.n_owned]
+        nodes = np.flatnonzero(np.abs(x0[:, self.axis] - self.value) <= self.tol * view.size)
+        if view.comm.allreduce(len(nodes)) == 0:
             raise InputError(f"mirror plane {self.name!r} ({'xyz'[self.axis]} = {self.value:.6e} m) holds no node")
         self.dofs = 3 * nodes + self.axis
-        solver.free[self.dofs] = 0
-        self._solver = solver
-        self._comm = solver.comm
+        self._view = view
+        self._comm = view.comm
         self._static = 0.0
         self._r_prev = np.zeros(len(self.dofs))
         self._du_prev = np.zeros(len(self.dofs))
-        self._t = solver.t
+        self._t = view.t
+
+    def constrained_dofs(self) -> npt.NDArray[np.int64]:
+        """The normal dofs of the plane's nodes (driven by the plate)."""
+        return self.dofs
 
     def _loaded(self, t: float) -> bool:
         return self.stress is not None and (self.switch_time is None or t < self.switch_time)
@@ -265,17 +419,21 @@ class MovingMirrorPlane(Interaction):
 
     def mass(self) -> float:
         """Mass of the plate (its nodes' lumped mass, scaled if the model is), kg (global)."""
-        return float(self._comm.allreduce(float(self._solver.mass[self.dofs].sum())))
+        return float(self._comm.allreduce(float(self._view.mass[self.dofs].sum())))
 
-    def prescribe(self, v, f, t, dt) -> None:
+    def prescribe(self, f, t, dt) -> npt.NDArray[np.float64]:
         """Velocity of the plane's dofs over [t, t + dt]: from its load (central difference) or prescribed."""
-        sol = self._solver
         old = self.advance
-        self._static = float(self._comm.allreduce(float(f[self.dofs].sum())))
+        mass = self._view.mass[self.dofs]
+        # one reduction: the force of the sample on the plate and the plate's mass
+        local = np.array([float(f[self.dofs].sum()), float(mass.sum())])
+        glob = np.empty(2)
+        self._comm.Allreduce(local, glob)
+        self._static = float(glob[0])
         if self._loaded(t):
             self._target = float(self.stress(t)) * float(self._area())
             # M_p a_p = sum f_i + F_ext along +axis; the load pushes toward the sample (-outward)
-            a_p = (self._static - self.outward * self._target) / self.mass()
+            a_p = (self._static - self.outward * self._target) / float(glob[1])
             self._v += dt * a_p
             new = old - self.outward * self._v * dt
         else:
@@ -285,16 +443,15 @@ class MovingMirrorPlane(Interaction):
             new = self._switch_advance + float(self.displacement(t + dt)) - float(self.displacement(t0))
             self._v = -self.outward * (new - old) / dt
         v_new = self._v
-        mass = sol.mass[self.dofs]
         # support reaction R = M a - F on the driven dofs (a from the change of velocity), its
         # work by the trapezoid rule over the increment that ended at t (as PrescribedMotion);
         # under a load, sum R = F_ext exactly
-        r = mass * (v_new - v[self.dofs]) / dt - f[self.dofs]
+        r = mass * (v_new - self._view.v[self.dofs]) / dt - f[self.dofs]
         self.work += 0.5 * float((r + self._r_prev) @ self._du_prev)
         self._r_prev, self._du_prev = r, np.full(len(self.dofs), v_new * dt)
-        v[self.dofs] = v_new
         self.advance = new
         self._t = t + dt
+        return np.full(len(self.dofs), v_new)
 
     def area(self) -> float:
         return math.nan if self._area is None else float(self._area())

@@ -141,6 +141,12 @@ class BodyContact(Interaction):
         Symmetry multiplier of the reported force (e.g. 4 for a quarter model).
     """
 
+    hooks = ("apply", "stiffness", "record")
+    step_collectives = ("allreduce (logical or) of the candidate-list rebuild flag (more than one rank)",
+                        "alltoallv of the halo's surface positions and increments (alltoall and gathers "
+                        "when the halo is rebuilt)",
+                        "alltoallv returning the contact forces on halo nodes to their owners")
+
     def __init__(
         self,
         name: str = "contact",
@@ -176,17 +182,16 @@ class BodyContact(Interaction):
         self.last = None
 
     # ------------------------------------------------------------------ set-up
-    def attach(self, solver) -> None:
+    def attach(self, view) -> None:
         """Build the surface arrays, the penalties, the first halo, and check the initial
-        configuration (collective)."""
+        configuration (collective); ``view`` is the solver's
+        :class:`~fem_grains.solver.interaction.SolverView`."""
         from fem_grains.solver.contact.node_to_surface import SurfaceContact
-        from fem_grains.solver.boundaries.platens import RigidPlane
         from fem_grains.solver.contact.halo import SurfaceHalo, canonical_triangles
 
-        model = solver.model
-        comm = model.comm
+        comm = view.comm
         self.comm = comm
-        ids = sorted(int(b) for b in model.mbm.body_ids)
+        ids = sorted(view.body_ids)
         if self.pairs is not None:
             missing = sorted({b for p in self.pairs for b in p} - set(ids))
             if missing:
@@ -194,30 +199,30 @@ class BodyContact(Interaction):
                                  f"(bodies: {ids})")
             if any(a == b for a, b in self.pairs):
                 raise InputError(f"contact {self.name!r}: a pair names the same body twice (no self-contact)")
-        x0 = model.x0.reshape(-1, 3)
+        x0 = view.x0.reshape(-1, 3)
         n_local = len(x0)
-        size = model.size()
-        tris = oriented_surface_triangles(model)
-        tris = tris[~symmetry_plane_triangles(x0, tris, solver.symmetry, size)]
+        size = view.size
+        tris = oriented_surface_triangles(view)  # the view has the model's mesh getters
+        tris = tris[~symmetry_plane_triangles(x0, tris, view.symmetry, size)]
         # slaves: owned nodes on a contact triangle of any rank (a node's triangles may all
         # lie in cells of another rank)
-        flag = model.new_vector()
+        flag = view.new_vector()
         f3 = flag.array.reshape(-1, 3)
         f3[np.unique(tris), 0] = 1.0
         flag.scatter_reverse(dolfinx.la.InsertMode.add)
-        slaves = np.flatnonzero(f3[: model.n_owned, 0] > 0).astype(np.int64)
+        slaves = np.flatnonzero(f3[: view.n_owned, 0] > 0).astype(np.int64)
         others = np.setdiff1d(np.unique(tris), slaves)
         surf = np.concatenate([slaves, others]).astype(np.int64)
         lut = np.full(n_local, -1, dtype=np.int64)
         lut[surf] = np.arange(len(surf))
-        gid_all = model.V.dofmap.index_map.local_to_global(np.arange(n_local, dtype=np.int32)).astype(np.int64)
+        gid_all = view.global_node_ids(np.arange(n_local, dtype=np.int32))
         gid = gid_all[surf]
         tri_c = canonical_triangles(lut[tris], gid)
-        tri_body = model.node_body[tris[:, 0]].astype(np.int64)
+        tri_body = view.node_body[tris[:, 0]].astype(np.int64)
         self.nodes = slaves.astype(np.int32)
         self._surf = surf
         self._x0c = np.ascontiguousarray(x0[surf])
-        self.k_n = self.penalty_scale * RigidPlane._segment_stiffness(model, self.nodes)
+        self.k_n = view.penalty_stiffness(self.nodes, self.penalty_scale)
         if comm.allreduce(len(slaves)) == 0:
             raise InputError(f"contact {self.name!r}: the model has no contact surface")
         edges = np.linalg.norm(x0[tris[:, [1, 2, 0]]] - x0[tris], axis=2).ravel()
@@ -245,10 +250,10 @@ class BodyContact(Interaction):
         self.contact = None
         if len(slaves):
             self.contact = SurfaceContact(
-                self._xc, np.arange(len(slaves)), self._tri, model.node_body[slaves], self._tri_body,
+                self._xc, np.arange(len(slaves)), self._tri, view.node_body[slaves], self._tri_body,
                 self.k_n, mu=self.mu, k_t=self.tangential_scale * self.k_n, pairs=self.pairs,
                 search_radius=self._radius, skin=self._skin, body_ids=ids,
-                node_area=self._node_area(model, tris, slaves), tri_rank=self._tri_rank)
+                node_area=self._node_area(view, tris, slaves), tri_rank=self._tri_rank)
         err = None
         if self.contact is not None:
             try:

@@ -780,14 +780,16 @@ def _rigid_kernel(x, du, sdu, sdu_per_node, gap, normal, kn, kt, mu, history, fo
 
 
 @njit(cache=True, nogil=True)
-def plane_contact_nodes(x0, u, nodes, x_last, p, n, sdu, d_angle, kn, kt, mu, history, f, gap, fn_out,
+def plane_contact_nodes(x0, u, nodes, x_last, p, n, sdu, d_rot, kn, kt, mu, history, f, gap, fn_out,
                         reaction, moment):  # pragma: no cover - compiled
     """The plane law on the solver's own arrays, fused (gather, geometry, law, scatter).
 
     For the nodes ``nodes`` of the flat interleaved arrays ``x0`` (reference coordinates) and
     ``u``: current position, increment since ``x_last`` (updated), gap ``(x - p) . n``, the
     law of :func:`rigid_plane_contact` with the plane's material moving by
-    ``sdu + d_angle n x (x - p)`` (translation and linearised spin), forces added into ``f``.
+    ``sdu + d_rot x (x - p)`` (translation at ``p`` and linearised rotation increment ``d_rot``,
+    a 3-vector: a spin ``d_angle n`` about the normal, a roll about an in-plane axis), forces
+    added into ``f``.
     ``reaction``/``moment`` receive the force on the plane and its moment about ``p``.
     Returns (dissipation, stored energy, active contacts).
     """
@@ -795,6 +797,7 @@ def plane_contact_nodes(x0, u, nodes, x_last, p, n, sdu, d_angle, kn, kt, mu, hi
     stored = 0.0
     n_act = 0
     n0, n1, n2 = n[0], n[1], n[2]
+    w0, w1, w2 = d_rot[0], d_rot[1], d_rot[2]
     for d in range(3):
         reaction[d] = 0.0
         moment[d] = 0.0
@@ -820,10 +823,10 @@ def plane_contact_nodes(x0, u, nodes, x_last, p, n, sdu, d_angle, kn, kt, mu, hi
             history[i, 2] = 0.0
             fn_out[i] = 0.0
             continue
-        # slip increment relative to the plane's material point (n x (x - p) for the spin)
-        r0 = du0 - sdu[0] - d_angle * (n1 * pz - n2 * py)
-        r1 = du1 - sdu[1] - d_angle * (n2 * px - n0 * pz)
-        r2 = du2 - sdu[2] - d_angle * (n0 * py - n1 * px)
+        # slip increment relative to the plane's material point (d_rot x (x - p) for a rotation)
+        r0 = du0 - sdu[0] - (w1 * pz - w2 * py)
+        r1 = du1 - sdu[1] - (w2 * px - w0 * pz)
+        r2 = du2 - sdu[2] - (w0 * py - w1 * px)
         f0, f1, f2, fn, ft0, ft1, ft2, dd, sl = _law_one(
             g, n0, n1, n2, r0, r1, r2, kn[i], kt[i], mu, history[i, 0], history[i, 1], history[i, 2])
         history[i, 0] = ft0

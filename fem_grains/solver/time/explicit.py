@@ -37,7 +37,7 @@ from fem_grains.solver.kernels import (
     min_jacobian,
 )
 from fem_grains.solver.model import DiscreteModel
-from fem_grains.solver.interaction import Interaction
+from fem_grains.solver.interaction import Interaction, SolverClock, check_hooks, solver_view
 from fem_grains.solver.boundaries.symmetry import Symmetry
 from fem_grains.solver.time.stability import MassScaling, StableStep, critical_time_step, selective_mass_scaling
 
@@ -209,27 +209,32 @@ class ExplicitSolver:
         if s.check_every < 1 or s.inversion_check_every < 1:
             raise InputError(f"check_every and inversion_check_every must be >= 1 step, got {s.check_every} "
                              f"and {s.inversion_check_every}")
-        n_local = len(model.x0) // 3
-        x0 = model.x0.reshape(-1, 3)
-        size = model.size()
-        self.free = np.ones(3 * n_local, dtype=np.uint8)
-        for sym in symmetry:
-            on = np.abs(x0[:, sym.axis] - sym.value) <= sym.tol * size
-            self.free[3 * np.flatnonzero(on) + sym.axis] = 0
         self.symmetry = list(symmetry)
         self.travel = travel
         self.t = 0.0
-        for p in self.interactions:
-            p.attach(self)
+        self.dt = None
         self.u = model.new_vector()
         self.v = model.new_vector()
         self.f = model.new_vector()
-        self.mass = model.mass
+        # the mass the update divides by; mass scaling and restores change it in place, so that
+        # the interactions' view of it stays current
+        self.mass = model.mass.copy()
+        self._clock = SolverClock(self.t, self.dt)
+        self.view = solver_view(model, self.symmetry, travel, self.u.array, self.v.array, self.mass, self._clock)
+        for p in self.interactions:
+            check_hooks(p)
+            p.attach(self.view)
+        self._prescribers = [p for p in self.interactions if "prescribe" in p.hooks]
+        self._appliers = [p for p in self.interactions if "apply" in p.hooks]
+        self._stiff = [p for p in self.interactions if "stiffness" in p.hooks]
+        self._recorders = [p for p in self.interactions if "record" in p.hooks]
+        self.free = self._free_dofs()
+        self._own = slice(0, 3 * model.n_owned)
+        self._n_contact = 0
         self.mass_scaling = None
         self.contact_added_mass = 0.0
         self.contact_scaled_nodes = 0
         self.stable: StableStep | None = None
-        self.dt = None
         self.step_count = 0
         self.energies = Energies()
         self.history = History()
@@ -246,8 +251,45 @@ class ExplicitSolver:
         self._mesh_id: dict | None = None
 
     # ------------------------------------------------------------------ set-up
-    def _contact_stiffness(self, x: npt.NDArray, y: npt.NDArray) -> None:
+    def _free_dofs(self) -> npt.NDArray[np.uint8]:
+        """1 for the dofs the dynamics moves, 0 for those held by a symmetry plane (normal
+        component) or driven by an interaction (its :meth:`~Interaction.constrained_dofs`,
+        velocities set by its ``prescribe``). Two interactions driving one dof is an InputError."""
+        v = self.view
+        x0 = v.x0.reshape(-1, 3)
+        free = np.ones(3 * v.n_local, dtype=np.uint8)
+        for sym in self.symmetry:
+            on = np.abs(x0[:, sym.axis] - sym.value) <= sym.tol * v.size
+            free[3 * np.flatnonzero(on) + sym.axis] = 0
+        driven = np.zeros(3 * v.n_local, dtype=np.int32)
+        self._driven = []
         for p in self.interactions:
+            dofs = np.asarray(p.constrained_dofs(), dtype=np.int64)
+            if len(dofs) and "prescribe" not in p.hooks:
+                raise InputError(f"interaction {p.name!r} constrains dofs but has no prescribe hook to drive them")
+            driven[dofs] += 1
+            free[dofs] = 0
+            if "prescribe" in p.hooks:
+                self._driven.append((p, dofs))
+        if np.any(driven > 1):
+            names = [p.name for p in self.interactions if len(p.constrained_dofs())]
+            raise InputError(f"interactions {names} prescribe the same dofs ({int(np.count_nonzero(driven > 1))} "
+                             "dofs driven twice)")
+        return free
+
+    def step_collectives(self) -> list[str]:
+        """Every collective communication of one step (:meth:`step`), in order; a check step
+        (every ``check_every`` steps, and at records) adds one fused allreduce of the energy
+        ledger, the contact count and the stop flag, and records add the interactions' own
+        reductions."""
+        out = [f"{p.name}: {c}" for p, _ in self._driven for c in p.step_collectives]
+        out.append("forward scatter of the displacement to the ghost nodes (neighbour ranks)")
+        out += [f"{p.name}: {c}" for p in self._appliers for c in p.step_collectives]
+        out.append("reverse scatter (add) of the ghost forces to their owners (neighbour ranks)")
+        return out
+
+    def _contact_stiffness(self, x: npt.NDArray, y: npt.NDArray) -> None:
+        for p in self._stiff:
             p.stiffness_action(x, y)
 
     def prepare(self) -> StableStep:
@@ -259,7 +301,7 @@ class ExplicitSolver:
             ratio = stable.dt_element_min / stable.dt_mesh
             target = s.mass_scaling_dt / s.dt_safety
             self.mass_scaling = selective_mass_scaling(self.model, target, ratio)
-            self.mass = self.mass_scaling.mass
+            self.mass[:] = self.mass_scaling.mass
             stable = critical_time_step(
                 self.model, self.free, mass=self.mass, cell_mass_factor=self.mass_scaling.cell_factor,
                 iterations=s.power_iterations, contact_stiffness=self._contact_stiffness,
@@ -279,6 +321,7 @@ class ExplicitSolver:
             dt = s.dt_safety * (stable.dt_contact if s.reduce_dt_for_contact else stable.dt_mesh)
             # rounded down to 3 significant digits: the same step on any number of ranks
             self.dt = _round_down(dt, 3)
+        self._clock.dt = self.dt
         self._inv_m = np.where(self.mass > 0, 1.0 / self.mass, 0.0)
         return stable
 
@@ -286,7 +329,7 @@ class ExplicitSolver:
         """Raise the mass of contact nodes so that k_i / m_i <= beta omega^2 (added mass reported)."""
         mass = self.mass.copy()
         need = np.zeros(len(mass) // 3)
-        for p in self.interactions:
+        for p in self._stiff:
             nodes, k = p.penalty_nodes()
             np.maximum.at(need, nodes, k / (beta * omega**2))
         node_mass = mass[0::3]
@@ -299,7 +342,7 @@ class ExplicitSolver:
         vec = self.model.new_vector()
         vec.array[:] = mass + np.repeat(extra, 3)
         vec.scatter_forward()
-        self.mass = vec.array.copy()
+        self.mass[:] = vec.array
 
     # ------------------------------------------------------------------ forces
     def _material_groups(self) -> list[dict]:
@@ -363,10 +406,45 @@ class ExplicitSolver:
                 e_int += e_rec + w
                 w_pl += w
         self._w_plastic_local = w_pl
-        for p in self.interactions:
+        self._interaction_forces(t)
+        return e_int
+
+    def _interaction_forces(self, t: float) -> None:
+        """The interactions' forces at t added to ``f`` (their ``apply`` hooks, in order), then
+        the reverse scatter (add) of the ghost entries to their owners: f is complete."""
+        u, f = self.u.array, self.f.array
+        for p in self._appliers:
             p.apply(u, f, t, self.dt)
         self.f.scatter_reverse(dolfinx.la.InsertMode.add)
-        return e_int
+
+    # ------------------------------------------------------------------ step
+    def step(self) -> float:
+        """One time step t -> t + dt (Eqs. 3-2 to 3-4); returns this rank's internal energy at t + dt.
+
+        ``f`` must hold the complete force at t (:meth:`run` computes it at the start of a call;
+        the solver must be prepared). Top to bottom:
+
+        1. prescribed motion: every interaction with a ``prescribe`` hook sets the velocity of
+           the dofs it drives over the step (from the force at t);
+        2. central-difference update of the owned dofs (Eqs. 3-2, 3-3 with a = M^-1 F, Eq. 3-4;
+           driven and symmetry dofs keep their velocity), damping work accumulated;
+        3. ghost exchange: forward scatter of the new displacement;
+        4. forces at t + dt (:meth:`compute_forces`): the materials' internal forces, the
+           interactions' ``apply`` hooks, and the reverse scatter (add) of the ghost forces.
+
+        Its collective communication is listed by :meth:`step_collectives`.
+        """
+        dt, f, v = self.dt, self.f.array, self.v.array
+        for p, dofs in self._driven:
+            v[dofs] = p.prescribe(f, self.t, dt)
+        own = self._own
+        self._w_damp += central_difference_update(self.u.array[own], v[own], f[own], self._inv_m[own],
+                                                  self.free[own], dt, self.settings.damping)
+        self.u.scatter_forward()
+        self.t += dt
+        self.step_count += 1
+        self._clock.t = self.t
+        return self.compute_forces(self.t)
 
     # ------------------------------------------------------------------ run
     def run(
@@ -459,55 +537,23 @@ class ExplicitSolver:
         i0, n_steps, record_every = self.step_count - call["start"], call["end"] - call["start"], call["record_every"]
         if i0 >= n_steps:
             return self.history
-        own = slice(0, 3 * self.model.n_owned)
-        mass_own = self.mass[own]
-        u, v = self.u.array, self.v.array
-        free = self.free
         if self._good is None:  # the state we start from is the first good one
             self._good = (self.t, self.step_count, self.u.array.copy(), self.v.array.copy())
         prog = Progress(comm, n_steps - i0, label, enabled=progress)
         pending = sorted(t for t in field_times if t >= self.t - 1e-15) if fields is not None else []
-        acts = self.interactions
         previous = self._catch_stop_signals() if checkpoint is not None else {}
         try:
             for i in range(i0 + 1, n_steps + 1):
-                for p in acts:
-                    p.prescribe(v, self.f.array, self.t, dt)
-                self._w_damp += central_difference_update(
-                    u[own], v[own], self.f.array[own], self._inv_m[own], free[own], dt, s.damping
-                )
-                self.u.scatter_forward()
-                self.t += dt
-                self.step_count += 1
-                e_int = self.compute_forces(self.t)
+                e_int = self.step()
                 check = i % s.check_every == 0 or i == n_steps
                 record = i % record_every == 0 or i == n_steps
                 stop = False
                 if check or record:
-                    en = self.energies
-                    ke_local = kinetic_energy(mass_own, v[own])
-                    local = np.array([ke_local, e_int, self._w_plastic_local, self._w_damp,
-                                      sum(p.stored for p in acts), sum(p.dissipated for p in acts),
-                                      sum(p.work for p in acts), sum(p.n_active() for p in acts),
-                                      float(self._stop_signal is not None)])
-                    glob = np.empty_like(local)
-                    comm.Allreduce(local, glob, op=MPI.SUM)
-                    en.kinetic, en.internal, en.plastic, wd, en.penalty, en.friction, en.external, n_act, stop = glob
-                    en.damping += wd
-                    self._w_damp = 0.0
-                    self._check_stability(i, out_dir)
+                    stop = self._check(e_int, i, out_dir)
                     if record:
-                        rec = {"t": self.t, "step": self.step_count, "kinetic": en.kinetic, "internal": en.internal,
-                               "plastic": en.plastic, "recoverable": en.internal - en.plastic, "penalty": en.penalty,
-                               "friction": en.friction, "damping": en.damping, "external": en.external,
-                               "balance_residual": en.residual(), "n_contact": int(n_act)}
-                        for p in acts:
-                            rec.update(p.record(comm))
-                        self.history.append(**rec)
-                        if on_record is not None:
-                            on_record(self, rec)
+                        self._record(on_record)
                 while pending and self.t >= pending[0] - 0.5 * dt:
-                    fields.write(self.t, u, v, self.cell_stress())
+                    fields.write(self.t, self.u.array, self.v.array, self.cell_stress())
                     pending.pop(0)
                 prog.update(i - i0, f"t={self.t:.3e} s")
                 early = max_steps is not None and i - i0 >= max_steps and i < n_steps
@@ -531,6 +577,38 @@ class ExplicitSolver:
             # it came after the last check of this call: hand it to the previous handler
             signal.raise_signal(signal.Signals[self._stop_signal])
         return self.history
+
+    def _check(self, e_int: float, i: int, out_dir: str | Path | None) -> bool:
+        """The check of a step: one fused allreduce of the energy ledger, the number of active
+        contacts and the stop flag, then the stability checks; returns the global stop flag."""
+        acts = self.interactions
+        own = self._own
+        en = self.energies
+        local = np.array([kinetic_energy(self.mass[own], self.v.array[own]), e_int, self._w_plastic_local,
+                          self._w_damp, sum(p.stored for p in acts), sum(p.dissipated for p in acts),
+                          sum(p.work for p in acts), sum(p.n_active() for p in acts),
+                          float(self._stop_signal is not None)])
+        glob = np.empty_like(local)
+        self.comm.Allreduce(local, glob, op=MPI.SUM)
+        en.kinetic, en.internal, en.plastic, wd, en.penalty, en.friction, en.external, n_act, stop = glob
+        en.damping += wd
+        self._w_damp = 0.0
+        self._n_contact = int(n_act)
+        self._check_stability(i, out_dir)
+        return bool(stop)
+
+    def _record(self, on_record: Callable[["ExplicitSolver", dict], None] | None) -> None:
+        """A history record (after a check): the ledger and every interaction's columns (collective)."""
+        en = self.energies
+        rec = {"t": self.t, "step": self.step_count, "kinetic": en.kinetic, "internal": en.internal,
+               "plastic": en.plastic, "recoverable": en.internal - en.plastic, "penalty": en.penalty,
+               "friction": en.friction, "damping": en.damping, "external": en.external,
+               "balance_residual": en.residual(), "n_contact": self._n_contact}
+        for p in self._recorders:
+            rec.update(p.record(self.comm))
+        self.history.append(**rec)
+        if on_record is not None:
+            on_record(self, rec)
 
     def _catch_stop_signals(self) -> dict:
         """Let SIGTERM and SIGINT only set a flag, read at the next check (main thread only; a
@@ -655,9 +733,10 @@ class ExplicitSolver:
         for g, st in zip(j2, states):
             g["state"] = st
         self.u.array[:], self.v.array[:], self.f.array[:] = u, v, f
-        self.mass = mass
+        self.mass[:] = mass
         self._inv_m = np.where(mass > 0, 1.0 / mass, 0.0)
         self.dt, self.t, self.step_count = float(header["dt"]), float(header["t"]), int(header["step"])
+        self._clock.t, self._clock.dt = self.t, self.dt
         self.stable = None if header["stable"] is None else StableStep(**header["stable"])
         self.contact_added_mass = float(header["contact_added_mass"])
         self.contact_scaled_nodes = int(header["contact_scaled_nodes"])

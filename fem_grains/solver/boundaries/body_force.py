@@ -1,0 +1,64 @@
+"""A uniform acceleration field (gravity) on the bodies, as a solver Interaction.
+
+The force on node i is m_i a(t) with m_i its physical lumped mass (mass added by mass scaling
+carries no weight); its ``work`` is sum_i m_i (a_old + a) / 2 . du_i per step (trapezoid), for
+the energy balance (Eq. 3-6). SI units.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+
+from fem_grains.errors import InputError
+from fem_grains.solver.interaction import Interaction, SolverView
+
+__all__ = ["BodyForce"]
+
+
+class BodyForce(Interaction):
+    """A uniform acceleration field (e.g. gravity) on the physical lumped mass of the bodies.
+
+    Parameters
+    ----------
+    name
+        Label.
+    acceleration
+        (3,) m/s^2, or a function of time giving it.
+    bodies
+        Bodies it acts on (default all).
+    """
+
+    hooks = ("apply",)
+    state_fields = ("_f_old", "_u_old")
+
+    def __init__(self, name: str, acceleration, bodies: list[int] | None = None):
+        super().__init__()
+        self.name = name
+        if callable(acceleration):
+            self.acc = acceleration
+        else:
+            a = np.asarray(acceleration, dtype=np.float64).reshape(-1)
+            if a.shape != (3,) or not np.all(np.isfinite(a)):
+                raise InputError(f"body force {name!r}: acceleration must be a finite 3-vector, got {acceleration}")
+            self.acc = lambda t, a=a: a
+        self.bodies = bodies
+
+    def attach(self, view: SolverView) -> None:
+        own = np.arange(view.n_owned)
+        if self.bodies is not None:
+            own = own[np.isin(view.node_body[own], self.bodies)]
+        self.nodes = own
+        # the physical lumped mass (before any mass scaling: the view's mass at attach)
+        self.m = view.mass.reshape(-1, 3)[own, 0].copy()
+        self._f_old = np.zeros(3)
+        self._u_old = np.zeros((len(own), 3))
+
+    def apply(self, u: npt.NDArray, f: npt.NDArray, t: float, dt: float) -> None:
+        a = np.asarray(self.acc(t), dtype=np.float64)
+        u3 = u.reshape(-1, 3)[self.nodes]
+        f.reshape(-1, 3)[self.nodes] += self.m[:, None] * a
+        # work = sum m_i (a_old + a) / 2 . du_i
+        self.work += float(((0.5 * (self._f_old + a)) * (self.m[:, None] * (u3 - self._u_old))).sum())
+        self._f_old = a
+        self._u_old = u3.copy()
