@@ -16,16 +16,17 @@ Per (size, ranks) one worker process (so that its peak RSS is its own) measures:
    history records), best and total of a few chunks of steps; this is the headline figure.
    ``run_check_cost``: the same in A/B/C form in one process (as is; numpy's OpenBLAS set to one
    thread; energy check only at the end), which isolates the cost of the periodic check.
-2. ``breakdown``: the same step as a loop that mirrors ``ExplicitSolver.run`` (update, forward
-   scatter of u, zero f, internal-force kernel, platen contact, reverse scatter of f), with
-   ``time.perf_counter`` around each part; per-part seconds per step of the fastest of 3
-   chunks, slowest rank. On 2 ranks a
-   second, shorter loop puts a barrier before each scatter, separating load-imbalance waiting from
-   the communication itself.
-3. ``dolfinx``: the same loop with the internal force from ``dolfinx.fem.assemble_vector`` of the
-   UFL form ``-inner(sigma(u), eps(v)) dx`` (coefficients re-packed every step, since u changes;
-   constants packed once), and the same contact, scatters and nodal update. Before timing, the
-   two internal forces are compared on a random displacement (relative difference recorded).
+2. ``breakdown``: :meth:`ExplicitSolver.step` itself in a loop, with ``time.perf_counter``
+   wrapped around its parts (forward scatter of u, the force pass, each interaction's
+   ``apply``, reverse scatter of f; ``update`` and ``internal_force`` are the remainders, the
+   latter including the zeroing of f, so ``zero_f`` is 0); per-part seconds per step of the
+   fastest of 3 chunks, slowest rank. On 2 ranks a second, shorter loop puts a barrier before
+   each scatter, separating load-imbalance waiting from the communication itself.
+3. ``dolfinx``: the same ``step()`` with the internal force from ``dolfinx.fem.assemble_vector``
+   of the UFL form ``-inner(sigma(u), eps(v)) dx`` (on the solver's displacement vector;
+   coefficients re-packed every step, since u changes; constants packed once) in place of the
+   material kernels, and the same contact, scatters and nodal update. Before timing, the two
+   internal forces are compared on a random displacement (relative difference recorded).
 4. Memory: peak RSS of the process (summed over ranks) per cell, with and without the RSS the
    imports already held, and the bytes of the solver's own arrays per cell.
 5. At 1 rank and >= 5e4 cells, a cProfile of ``run`` (top functions by own time).
@@ -147,75 +148,115 @@ def _solver(model: "DiscreteModel", n: int, total_steps: int) -> "ExplicitSolver
     return solver
 
 
-def _timed_loop(solver, u_vec, f_vec, v_arr, internal_force, steps: int, barrier: bool, chunks: int = 3) -> dict:
-    """Mirror of the ``ExplicitSolver.run`` step with a timer around each part, in ``chunks``
-    chunks of ``steps // chunks`` steps; returns the fastest chunk (slowest rank) and all chunks'
-    step times (a shared machine slows chunks at random).
+def _timed_loop(solver, internal_force, steps: int, barrier: bool, chunks: int = 3) -> dict:
+    """``ExplicitSolver.step`` itself with a timer around each part, in ``chunks`` chunks of
+    ``steps // chunks`` steps; returns the fastest chunk (slowest rank) and all chunks' step
+    times (a shared machine slows chunks at random).
 
-    ``internal_force(u, f)`` adds -F_int to ``f``. The solver's energy checks and records are left
-    out (their cost is the difference to ``run``).
+    ``internal_force``: None (the solver's own material kernels) or ``internal_force(u, f)``
+    adding -F_int to ``f`` in their place (the dolfinx assembly). The solver's energy checks and
+    records are left out (their cost is the difference to ``run``).
     """
     n = max(steps // chunks, 1)
-    t = solver.t
-    res = []
-    for _ in range(chunks):
-        out, t = _timed_chunk(solver, u_vec, f_vec, v_arr, internal_force, n, barrier, t)
-        res.append(out)
+    res = [_timed_chunk(solver, internal_force, n, barrier) for _ in range(chunks)]
     best = min(res, key=lambda r: r["step"])
     best["chunk_step_s"] = [r["step"] for r in res]
     best["chunks"] = chunks
     return best
 
 
-def _timed_chunk(solver, u_vec, f_vec, v_arr, internal_force, steps: int, barrier: bool, t: float):
-    """One chunk of :func:`_timed_loop` from time t; returns (per-part seconds per step, new t)."""
-    import dolfinx.la
+class _Timers:
+    """Timers wrapped around the parts of ``solver.step()`` as instance attributes (the step's
+    own code runs unchanged): the ghost scatters (optionally after a barrier, separating
+    load-imbalance waiting from the communication), the force pass (``compute_forces``) and every
+    interaction's ``apply``."""
+
+    def __init__(self, solver, internal_force, barrier: bool):
+        import dolfinx.la
+
+        self.solver, self.parts = solver, dict(compute_forces=0.0, ghost_forward=0.0, contact=0.0,
+                                               ghost_reverse=0.0, wait_forward=0.0, wait_reverse=0.0)
+        pc, comm = time.perf_counter, solver.comm
+        self._wrapped = []
+
+        def wrap(obj, name, key, with_barrier=False):
+            inner = getattr(obj, name)
+
+            def timed(*args):
+                if barrier and with_barrier:
+                    a = pc()
+                    comm.Barrier()
+                    self.parts["wait_forward"] += pc() - a
+                a = pc()
+                out = inner(*args)
+                self.parts[key] += pc() - a
+                return out
+
+            setattr(obj, name, timed)
+            self._wrapped.append((obj, name))
+
+        if internal_force is not None:
+            def compute_forces(t):  # the material kernels replaced, the interactions' part unchanged
+                f = solver.f.array
+                f[:] = 0.0
+                internal_force(solver.u.array, f)
+                solver._interaction_forces(t)
+                return 0.0
+
+            solver.compute_forces = compute_forces
+            self._wrapped.append((solver, "compute_forces"))
+        wrap(solver.u, "scatter_forward", "ghost_forward", with_barrier=True)
+        wrap(solver, "compute_forces", "compute_forces")
+        for p in solver.interactions:
+            wrap(p, "apply", "contact")
+        f_vec = solver.f
+
+        def reverse(mode=dolfinx.la.InsertMode.add, _inner=f_vec.scatter_reverse):
+            if barrier:
+                a = pc()
+                comm.Barrier()
+                self.parts["wait_reverse"] += pc() - a
+            a = pc()
+            _inner(mode)
+            self.parts["ghost_reverse"] += pc() - a
+
+        f_vec.scatter_reverse = reverse
+        self._wrapped.append((f_vec, "scatter_reverse"))
+
+    def remove(self) -> None:
+        for obj, name in self._wrapped:
+            if name in vars(obj):
+                delattr(obj, name)
+
+
+def _timed_chunk(solver, internal_force, steps: int, barrier: bool) -> dict:
+    """One chunk of :func:`_timed_loop`: per-part seconds per step (slowest rank).
+
+    ``internal_force`` = the force pass less the interactions and the reverse scatter (it
+    includes zeroing f, so ``zero_f`` is reported as 0); ``update`` = the step less the force
+    pass and the forward scatter (prescribed motion, the central-difference update, the clock).
+    """
     from mpi4py import MPI
 
-    from fem_grains.solver.kernels import central_difference_update
-
     comm = solver.comm
-    own = slice(0, 3 * solver.model.n_owned)
-    u, f = u_vec.array, f_vec.array
-    inv_m, free, dt = solver._inv_m, solver.free, solver.dt
-    parts = dict(update=0.0, ghost_forward=0.0, zero_f=0.0, internal_force=0.0, contact=0.0,
-                 ghost_reverse=0.0, imbalance_wait=0.0)
+    timers = _Timers(solver, internal_force, barrier)
     pc = time.perf_counter
     comm.Barrier()
     w0, c0 = pc(), time.process_time()
-    for _ in range(steps):
-        a = pc()
-        central_difference_update(u[own], v_arr[own], f[own], inv_m[own], free[own], dt, 0.0)
-        b = pc()
-        if barrier:
-            comm.Barrier()
-            b2 = pc()
-            parts["imbalance_wait"] += b2 - b
-            b = b2
-        u_vec.scatter_forward()
-        t += dt
-        c = pc()
-        f[:] = 0.0
-        d = pc()
-        internal_force(u, f)
-        e = pc()
-        for p in solver.interactions:  # as ExplicitSolver.compute_forces does
-            p.apply(u, f, t, dt)
-        g = pc()
-        if barrier:
-            comm.Barrier()
-            g2 = pc()
-            parts["imbalance_wait"] += g2 - g
-            g = g2
-        f_vec.scatter_reverse(dolfinx.la.InsertMode.add)
-        h = pc()
-        parts["update"] += b - a
-        parts["ghost_forward"] += c - b
-        parts["zero_f"] += d - c
-        parts["internal_force"] += e - d
-        parts["contact"] += g - e
-        parts["ghost_reverse"] += h - g
+    try:
+        for _ in range(steps):
+            solver.step()
+    finally:
+        timers.remove()
     wall, cpu = pc() - w0, time.process_time() - c0
+    t = timers.parts
+    # wall = update + wait_forward + ghost_forward + compute_forces; the force pass holds the
+    # contact, the reverse scatter and its barrier
+    parts = dict(update=wall - t["compute_forces"] - t["ghost_forward"] - t["wait_forward"],
+                 ghost_forward=t["ghost_forward"], zero_f=0.0,
+                 internal_force=t["compute_forces"] - t["contact"] - t["ghost_reverse"] - t["wait_reverse"],
+                 contact=t["contact"], ghost_reverse=t["ghost_reverse"],
+                 imbalance_wait=t["wait_forward"] + t["wait_reverse"])
     comm.Barrier()
     out = {k: comm.allreduce(v / steps, op=MPI.MAX) for k, v in parts.items()}
     out["step"] = comm.allreduce(wall / steps, op=MPI.MAX)
@@ -227,11 +268,12 @@ def _timed_chunk(solver, u_vec, f_vec, v_arr, internal_force, steps: int, barrie
     out["imbalance_wait_share_per_rank"] = comm.allgather(parts["imbalance_wait"] / wall)
     out["cpu_over_wall_min_rank"] = comm.allreduce(cpu / wall, op=MPI.MIN)
     out["steps"] = steps
-    return out, t
+    return out
 
 
-def _dolfinx_force(model):
-    """``internal_force(u, f)`` by dolfinx assembly of -inner(sigma(u), eps(v)) dx, and its u Function."""
+def _dolfinx_force(model, u_vec=None):
+    """``internal_force(u, f)`` by dolfinx assembly of -inner(sigma(u), eps(v)) dx, and its u
+    Function (on the vector ``u_vec`` if given, e.g. the solver's displacement)."""
     import dolfinx.fem
     import ufl
 
@@ -239,7 +281,7 @@ def _dolfinx_force(model):
     mat = model.materials[0]
     lam_v = mat.E * mat.nu / ((1 + mat.nu) * (1 - 2 * mat.nu))
     mu_v = mat.E / (2 * (1 + mat.nu))
-    uf = dolfinx.fem.Function(V)
+    uf = dolfinx.fem.Function(V) if u_vec is None else dolfinx.fem.Function(V, x=u_vec)
     v = ufl.TestFunction(V)
     lam = dolfinx.fem.Constant(model.mbm.mesh, lam_v)
     mu = dolfinx.fem.Constant(model.mbm.mesh, mu_v)
@@ -395,19 +437,18 @@ def worker(cells: int, steps: int, out: Path, chunks: int = 3, run_only: bool = 
     if comm.size == 1 and n_cells >= 5e4:  # before the mirror loops, which leave run()'s energy ledger behind
         rec["cprofile_run"] = _cprofile(solver, max(steps // 2, 20))
 
-    # 2. per-part breakdown of the numba step (the same step, solver's own vectors)
+    # 2. per-part breakdown of ExplicitSolver.step (the solver's own kernels and vectors)
     lam, mu = model.lam_mu
     inv_vol = 1.0 / model.vol
 
     def numba_force(u, f):
         internal_force_elastic(model.cells, model.gv, inv_vol, model.mat, lam, mu, u, f)
 
-    rec["breakdown"] = _timed_loop(solver, solver.u, solver.f, solver.v.array, numba_force, 2 * steps, barrier=False)
+    rec["breakdown"] = _timed_loop(solver, None, 2 * steps, barrier=False)
     if comm.size > 1:
-        rec["breakdown_barriers"] = _timed_loop(solver, solver.u, solver.f, solver.v.array, numba_force,
-                                                max(steps // 2, 20), barrier=True)
+        rec["breakdown_barriers"] = _timed_loop(solver, None, max(steps // 2, 20), barrier=True)
 
-    # 3. dolfinx assembly baseline: same state, same contact, same update
+    # 3. dolfinx assembly baseline: the same step() with the internal force assembled by dolfinx
     assemble_force, uf = _dolfinx_force(model)
     rng = np.random.default_rng(comm.rank)
     uf.x.array[own] = rng.standard_normal(3 * model.n_owned) * 1e-9
@@ -420,12 +461,10 @@ def worker(cells: int, steps: int, out: Path, chunks: int = 3, run_only: bool = 
     diff = comm.allreduce(float(np.abs(f_nb.array[own] - f_dx.array[own]).max()), op=MPI.MAX)
     scale = comm.allreduce(float(np.abs(f_nb.array[own]).max()), op=MPI.MAX)
     rec["force_check_max_rel_diff"] = diff / scale
-    uf.x.array[:] = solver.u.array
-    vb = solver.v.array.copy()
+    uf_solver = _dolfinx_force(model, solver.u)  # the form on the solver's own displacement vector
     fb = model.new_vector()
-    assemble_force(uf.x.array, fb.array)  # FFCx form and pack paths warmed
-    fb.array[:] = solver.f.array
-    rec["dolfinx"] = _timed_loop(solver, uf.x, fb, vb, assemble_force, max(steps, 30), barrier=False)
+    uf_solver[0](solver.u.array, fb.array)  # FFCx form and pack paths warmed
+    rec["dolfinx"] = _timed_loop(solver, uf_solver[0], max(steps, 30), barrier=False)
     rec["memory"]["peak_rss_with_dolfinx_form_per_cell_B"] = comm.allreduce(_rss_kib("VmHWM")) * 1024 / n_cells
     for key in ("breakdown", "dolfinx"):
         rec[key]["cell_steps_per_s"] = n_cells / rec[key]["step"]

@@ -119,7 +119,7 @@ class RollingPlane(ServoPlane):
         self.normal, self.tdir = n, tdir
         self._p_last, self._t_last = p, t
         self._roll_last, self._creep_last, self._dn_last = th, cr, self._dn
-        self._measure(n)
+        self._measure(n, self._dn)
 
     def record(self, comm) -> dict[str, float]:
         r, m_p = np.empty(3), np.empty(3)

@@ -20,33 +20,37 @@ and walls, and moving mirror planes.
 
 The servo law
 -------------
-A servo boundary is kinematic: each step the loop hands it the time, it sets its advance d
-toward the sample, and the contact answers with the force F(d, t). Quasi-statically
-dF = k dd - r dt, with k the contact's stiffness and r the rate at which the force relaxes at a
-held position (a yielding body, a twisted or rolled contact redistributing its tractions). The
-law is a proportional-integral control of the force error e = F* - F (F measured at the
-previous step, F* the target), on the boundary's velocity:
+A servo boundary is kinematic for the solver: each step it sets its advance d toward the
+sample, and the contact answers with the force F(d, t). Quasi-statically dF = k dd - r dt, with
+k the contact's stiffness and r the rate at which the force relaxes at a held position (a
+yielding grain, a twisted or rolled contact redistributing its tractions). But within a step the
+force answers the boundary's own motion through its active penalty springs, K_p dd, with K_p
+thousands of times k on a soft or yielding body (every active node's spring closes by dd at
+once): a kinematic law dd = (dt / tau) (F* - F) / k, exact for the quasi-static stiffness,
+overshoots by K_p dt / (k tau) in one step, and the old law had to bound its gain by
+2 (dt / tau) K_p, which made the App. B sphere with a hardening modulus of 1 MPa (K_p / k ~ 1e4)
+a loop of some 30 transit times: its 95 N fell to 66 N (53 % at worst) during the twist.
 
-    dd = (dt / k_g) (e / tau + I),      I <- I + dt e / (4 tau^2),      |dd| <= max_speed dt.
+The one law here moves the boundary as a rigid plate of a control mass m with a damper, driven
+by the force error and its integral (the measured force F at the previous step, F* the target):
 
-With k_g = k the error obeys e'' + e' / tau + e / (4 tau^2) = r' : a critically damped loop of
-time constant 2 tau, which holds the target exactly under a constant relaxation rate r (the
-integral I tends to r; a purely proportional law, I = 0, lags by e = r tau: the App. B sphere
-with a hardening modulus of 1 MPa lost 30 % of its 95 N that way) and by 4 tau^2 r' under a
-changing one. A gain k_g above the true stiffness (an elastic estimate on a yielding body)
-slows the loop and makes it underdamped (damping ratio sqrt(k / k_g)) but keeps it exact in
-the mean; below it the loop is faster than tau. ``tau`` must be several wave transit times
-of the body, so that the body follows the boundary quasi-statically. The gain is
+    m dv/dt = (F* - F) + I - c v,    dI/dt = (F* - F) / (2 tau),    dd = v dt,    |v| <= max_speed,
+    k_g = min(k_servo, 1.5 k_sec),   m = max(k_g tau^2 / 4, 4 K_p dt^2),   c = 2 sqrt(k_g m),
 
-    k_g = max(k_servo, 2 (dt / tau) k_active),
-
-``k_servo`` the caller's estimate of the quasi-static stiffness (e.g. the Hertz tangent
-3 F / (2 delta), or :func:`fem_grains.theory.fcc_face_stiffness` for a wall of the FCC array)
-and ``k_active`` the stiffness of the boundary's active penalty springs, measured every step:
-within one step the force answers the boundary's own motion through those springs, much stiffer
-than the sample at first contact, and the second term keeps one step's correction below half
-the error (measured: without it a wall touching 13 pole nodes of MR 0.45 spheres diverged in
-500 steps). The integral is not advanced while the speed bound clips the motion (no wind-up).
+integrated by central differences with the solver's step. Against the quasi-static stiffness
+k_g it is a critically damped oscillator of time constant tau / 2; against the penalty springs
+it is a mass m on K_p, a passive system whose explicit update is stable when K_p dt^2 / m <= 1/4
+(the bound on m): the stiff within-step answer decelerates the plate instead of being amplified
+by a gain. The integral I (advanced only within 25 % of the target, so that a large transient
+does not wind it up, and not at the speed bound) takes up a steady relaxation r: under a
+constant r the force tends to F* exactly, where a proportional law lags by c r / k_g = r tau.
+The gain stiffness k_g is the caller's estimate ``k_servo`` (e.g. the Hertz tangent
+3 F / (2 delta), :func:`fem_grains.theory.fcc_face_stiffness` for a wall of the FCC array),
+lowered to 1.5 times the measured secant stiffness k_sec = F_peak / (d(F_peak) - d_contact) of
+the loading envelope: the tangent of a Hertzian contact is 1.5 times its secant and that of a
+fully plastic one (F proportional to the approach) equal to it, so 1.5 k_sec bounds the tangent
+from above for both, and a yielding grain, far softer than the elastic estimate, does not slow
+the loop. ``tau`` must be a few wave transit times of the body (quasi-static loading).
 
 Energy: each boundary's ``work`` is the work of its reaction along its displacement (trapezoid
 rule), so the solver's balance (Eq. 3-6) closes with it. SI units.
@@ -68,7 +72,7 @@ __all__ = ["ServoControl", "ServoPlane", "ServoWall", "MovingMirrorPlane"]
 
 
 class ServoControl:
-    """The servo law (module docstring): PI control of a kinematic boundary's force.
+    """The servo law (module docstring): a damped control mass driven by the force error and its integral.
 
     Parameters
     ----------
@@ -110,6 +114,11 @@ class ServoControl:
         self.k_servo, self.tau, self.max_speed = float(k_servo), float(tau), float(max_speed)
         self.switch_time = switch_time
         self.integral = 0.0
+        self.speed = 0.0
+        self.d_contact = math.nan
+        self.f_peak = 0.0
+        self.k_secant = math.inf
+        self.gain = self.k_servo
 
     def target_force(self, t: float) -> float:
         """The target compressive force at t (N)."""
@@ -117,36 +126,62 @@ class ServoControl:
             return float(self.target(t))
         return float(self.target(t)) * float(self.area())
 
+    def observe(self, force: float, advance: float) -> None:
+        """The force (N) measured at the boundary's advance (m), every step (also under
+        displacement control): the advance at first contact and the secant stiffness
+        F / (d - d_contact) of the loading envelope (updated when the force exceeds its peak
+        so far: a force relaxing at a held or advancing position does not lower it)."""
+        if math.isnan(self.d_contact):
+            if force > 0.0:
+                self.d_contact = advance
+            return
+        travel = advance - self.d_contact
+        if force > self.f_peak and travel > 0.0:
+            self.f_peak = force
+            self.k_secant = force / travel
+
     def step(self, force: float, t: float, dt: float, k_contact: float = 0.0) -> tuple[float, float]:
         """Advance of the boundary (m, toward the sample) over [t, t + dt] and the target force.
 
         ``force`` is the compressive force measured at t (N); ``k_contact`` (N/m) the stiffness
-        of the boundary's active penalty springs (module docstring). Updates :attr:`integral`.
+        of the boundary's active penalty springs (module docstring). Updates :attr:`speed` and
+        :attr:`integral`.
         """
         target = self.target_force(t)
         tau = self.tau
-        k = max(self.k_servo, 2.0 * (dt / tau) * k_contact)
+        k = min(self.k_servo, 1.5 * self.k_secant)
+        # the platen's control mass: a loop of time constant tau / 2 on the contact's stiffness,
+        # and no faster than a quarter of the explicit limit on its own penalty springs
+        m = max(0.25 * k * tau * tau, 4.0 * k_contact * dt * dt)
+        self.gain = k
         err = target - force
-        dd = (dt / k) * (err / tau + self.integral)
-        lim = self.max_speed * dt
-        if abs(dd) <= lim:
-            self.integral += dt * err / (4.0 * tau * tau)
-        return min(max(dd, -lim), lim), target
+        v = self.speed + dt * (err + self.integral - 2.0 * math.sqrt(k * m) * self.speed) / m
+        lim = self.max_speed
+        if abs(v) <= lim and abs(err) <= 0.25 * abs(target):
+            # integrated near the target only (no wind-up in a large transient or at the speed bound)
+            self.integral += dt * err / (2.0 * tau)
+        self.speed = min(max(v, -lim), lim)
+        return self.speed * dt, target
 
 
 class _ServoState:
-    """The servo integral as an attribute of the boundary that owns the servo (checkpoints)."""
+    """The servo's evolving state as attributes of the boundary that owns it (checkpoints), and
+    its per-step measurement."""
 
     @property
-    def _servo_integral(self) -> float:
-        return 0.0 if self.servo is None else self.servo.integral
+    def _servo_state(self) -> npt.NDArray[np.float64]:
+        sv = self.servo
+        if sv is None:
+            return np.zeros(5)
+        return np.array([sv.integral, sv.speed, sv.d_contact, sv.f_peak, sv.k_secant])
 
-    @_servo_integral.setter
-    def _servo_integral(self, value: float) -> None:
+    @_servo_state.setter
+    def _servo_state(self, value: npt.NDArray) -> None:
         if self.servo is not None:
-            self.servo.integral = float(value)
+            sv = self.servo
+            sv.integral, sv.speed, sv.d_contact, sv.f_peak, sv.k_secant = (float(x) for x in value)
 
-    def _measure(self, normal: npt.NDArray) -> None:
+    def _measure(self, normal: npt.NDArray, advance: float) -> None:
         """One reduction: the compressive force on the plane and the stiffness of its active
         springs, full model (the servo's input at the next step)."""
         k_act = float(self.k[self.gap < 0].sum()) if len(self.k) else 0.0
@@ -154,6 +189,8 @@ class _ServoState:
         glob = np.empty(2)
         self._comm.Allreduce(local, glob)
         self._last_force, self._k_active = glob * self.force_factor
+        if self.servo is not None:
+            self.servo.observe(self._last_force, advance)
 
 
 class ServoPlane(_ServoState, RigidPlane):
@@ -191,7 +228,7 @@ class ServoPlane(_ServoState, RigidPlane):
 
     hooks = ("apply", "stiffness", "record")
     step_collectives = ("allreduce (sum) of the platen's compressive force and active penalty stiffness (servo input)",)
-    state_fields = RigidPlane.state_fields + ("_dn", "_last_force", "_k_active", "_servo_integral")
+    state_fields = RigidPlane.state_fields + ("_dn", "_last_force", "_k_active", "_servo_state")
 
     def __init__(self, name, point, normal, approach: float, t_approach: float,
                  normal_force: float | Callable[[float], float], k_servo: float, tau: float,
@@ -232,7 +269,7 @@ class ServoPlane(_ServoState, RigidPlane):
         """Update the normal position (ramp or servo), then apply the platen contact."""
         self._advance(t, dt)
         super().apply(u, f, t, dt)
-        self._measure(self.normal)
+        self._measure(self.normal, self._dn)
 
 
 class ServoWall(_ServoState, RigidPlane):
@@ -259,7 +296,7 @@ class ServoWall(_ServoState, RigidPlane):
     hooks = ("apply", "stiffness", "record")
     step_collectives = ("allreduce (sum) of the wall's compressive force and active penalty stiffness (servo input)",)
     state_fields = RigidPlane.state_fields + ("advance", "_switch_advance", "_target", "_last_force", "_k_active",
-                                              "_servo_integral")
+                                              "_servo_state")
 
     def __init__(self, name: str, point: npt.ArrayLike, normal: npt.ArrayLike, servo: ServoControl | None = None,
                  displacement: Callable[[float], float] | None = None, bodies: list[int] | None = None,
@@ -301,7 +338,7 @@ class ServoWall(_ServoState, RigidPlane):
         """Move the wall (servo or prescribed), then apply the wall contact."""
         self._advance(t, dt)
         super().apply(u, f, t, dt)
-        self._measure(self.normal)
+        self._measure(self.normal, self.advance)
 
     def area(self) -> float:
         return math.nan if self.servo is None or self.servo.area is None else float(self.servo.area())

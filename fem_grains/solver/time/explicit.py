@@ -2,13 +2,18 @@
 
 M a + F_int - F_ext - F_c = 0 (Eq. 3-1) is advanced with half-step velocities (Eqs. 3-2, 3-3)
 and a = M^-1 F (Eq. 3-4). The step is a fraction of the critical step 2 / omega_max (Eq. 3-5),
-estimated globally and reduced for the contact penalty. Each step: internal force (compiled
-kernel) and contact forces into one ghosted vector, reverse scatter (add) of the ghosts, update
-of the owned dofs, forward scatter of the new displacement. Energies are checked every few steps;
-a run that diverges stops with a message naming the cause and the stable value, after writing
-its last good state. A run can write checkpoints (every N steps, after ``max_steps`` steps, on
-SIGTERM) from which :meth:`ExplicitSolver.load_checkpoint` continues bitwise on the same number
-of ranks (docs/checkpoint.md).
+estimated globally and reduced for the contact penalty.
+
+:meth:`ExplicitSolver.step` is the time step alone: prescribed motion (the velocities of the
+dofs the interactions drive), update of the owned dofs, forward scatter of the new displacement
+(ghost exchange), internal forces (the materials' compiled kernels) and the interactions' forces
+into one ghosted vector, reverse scatter (add) of the ghosts. :meth:`ExplicitSolver.run` adds
+around it: energy checks every few steps (one fused allreduce), history records, field output
+and checkpoints. A run that diverges stops with a message naming the cause and the stable
+value, after writing its last good state. A run can write checkpoints (every N steps, after
+``max_steps`` steps, on SIGTERM) from which :meth:`ExplicitSolver.load_checkpoint` continues
+bitwise on the same number of ranks (docs/checkpoint.md). Interactions see the solver through a
+read-only :class:`~fem_grains.solver.interaction.SolverView` (docs/interactions.md).
 """
 
 from __future__ import annotations
