@@ -100,13 +100,16 @@ def test_step_collectives_are_listed_in_order():
     assert [c.split(":")[0] for c in got[1:-1]] == ["top", "contact", "contact", "contact"]
 
 
-def _servo_run(k_true, k_servo, r, tau=1.0, dt=1e-3, t_end=40.0, F_t=95.0, integral=True):
-    """Discrete loop on the plant F = k_true d - r t (contact from d = 0): the force measured at
-    the previous step, as in the boundaries (the approach before the servo made contact at
-    d = 0). Returns times and forces."""
+def _servo_run(k_true, k_servo, r, tau=1.0, dt=1e-3, t_end=40.0, F_t=95.0, F0=20.0, t_drift=5.0,
+               integral=True):
+    """Discrete loop on the plant F = k_true d - r (t - t_drift)+ : an approach under displacement
+    control has brought the force to F0 (the servo has observed it), then the servo holds F_t,
+    the force relaxing at the rate r from t_drift on (the twist of a yielding grain). The force
+    is measured at the previous step, as in the boundaries. Returns times and forces."""
     sv = ServoControl(lambda t: F_t, None, k_servo, tau, t_check=0.0)
-    sv.observe(1e-12, 0.0)  # first contact at d = 0
-    d, F, ts, fs = 0.0, 0.0, [], []
+    for d in np.linspace(0.0, F0 / k_true, 50):  # the approach
+        sv.observe(k_true * d if d > 0 else 1e-12, d)
+    d, F, ts, fs = F0 / k_true, F0, [], []
     n = int(t_end / dt)
     for i in range(n):
         t = i * dt
@@ -114,7 +117,7 @@ def _servo_run(k_true, k_servo, r, tau=1.0, dt=1e-3, t_end=40.0, F_t=95.0, integ
         if not integral:
             sv.integral = 0.0
         d += dd
-        F = k_true * d - r * (t + dt)
+        F = k_true * d - r * max(t + dt - t_drift, 0.0)
         sv.observe(F, d)
         ts.append(t + dt)
         fs.append(F)
@@ -123,20 +126,20 @@ def _servo_run(k_true, k_servo, r, tau=1.0, dt=1e-3, t_end=40.0, F_t=95.0, integ
 
 def test_servo_holds_the_target_of_a_yielding_contact():
     F_t, tau, r = 95.0, 1.0, 10.0  # the force relaxes by 10 N per tau at a held position
-    # exact gain: the integral takes up the relaxation; after the transient from F = 0 (about
-    # 10 tau: the control mass is critically damped with time constant tau / 2, the integral
-    # acts within 25 % of the target) the force holds F* to round-off of the plant
+    # exact gain: the control mass is critically damped with time constant tau, the integral
+    # (from 2 tau on) takes up the relaxation that starts at 5 tau: within 1e-3 of F* 25 tau later
     t, F = _servo_run(k_true=1e6, k_servo=1e6, r=r, tau=tau, F_t=F_t)
-    assert np.max(np.abs(F[t > 20 * tau] / F_t - 1)) < 1e-3
-    assert np.max(F) < 1.05 * F_t  # the integral's anti-wind-up keeps the overshoot small
-    # without the integral the law lags behind the relaxation (the old proportional servo)
-    t, F = _servo_run(k_true=1e6, k_servo=1e6, r=r, tau=tau, F_t=F_t, integral=False)
-    assert F[-1] < F_t * (1 - 0.02)
-    # an elastic estimate 7 times the yielding contact's stiffness: the measured secant of the
-    # loading envelope lowers the gain (the first tau or so runs on the 7-fold gain, 7 times
-    # slower, hence 30 tau instead of 20), and the target is held
-    t, F = _servo_run(k_true=1e6, k_servo=7e6, r=r, tau=tau, F_t=F_t)
     assert np.max(np.abs(F[t > 30 * tau] / F_t - 1)) < 1e-3
+    assert np.max(F) < 1.05 * F_t  # no wind-up overshoot from the first transient
+    # without the integral the law lags behind the relaxation by about r tau (the old
+    # proportional servo's failure)
+    t, F = _servo_run(k_true=1e6, k_servo=1e6, r=r, tau=tau, F_t=F_t, integral=False)
+    assert F[-1] < F_t - 0.5 * r * tau
+    # an elastic estimate 7 times the yielding contact's stiffness: the measured secant of the
+    # loading envelope lowers the gain to 1.5 k_true (underdamped by that factor), and the
+    # target is held within the issue's 1 % 20 tau after the relaxation starts
+    t, F = _servo_run(k_true=1e6, k_servo=7e6, r=r, tau=tau, F_t=F_t)
+    assert np.max(np.abs(F[t > 25 * tau] / F_t - 1)) < 1e-2
 
 
 def test_servo_speed_bound_and_no_windup():

@@ -35,19 +35,21 @@ The one law here moves the boundary as a rigid plate of a control mass m with a 
 by the force error and its integral (the measured force F at the previous step, F* the target):
 
     m dv/dt = (F* - F) + I - c v,    dI/dt = (F* - F) / (2 tau),    dd = v dt,    |v| <= max_speed,
-    k_g = min(k_servo, 1.5 k_sec),   m = max(k_g tau^2 / 4, 4 K_p dt^2),   c = 2 sqrt(k_g m),
+    k_g = min(k_servo, 1.5 k_sec),   m = max(k_g tau^2, K_p dt^2),   c = 2 sqrt(k_g m),
 
 integrated by central differences with the solver's step. Against the quasi-static stiffness
-k_g it is a critically damped oscillator of time constant tau / 2; against the penalty springs
-it is a mass m on K_p, a passive system whose explicit update is stable when K_p dt^2 / m <= 1/4
+k_g it is a critically damped oscillator of time constant tau; against the penalty springs
+it is a mass m on K_p, a passive system whose explicit update is stable when K_p dt^2 / m <= 1
 (the bound on m): the stiff within-step answer decelerates the plate instead of being amplified
-by a gain. The integral I (advanced only within 25 % of the target, so that a large transient
-does not wind it up, and not at the speed bound) takes up a steady relaxation r: under a
+by a gain. The integral I (advanced from 2 tau after the servo's first step, when the control
+mass has settled, and only within 25 % of the target and below the speed bound, so that no
+transient winds it up: on the Mindlin case an earlier integral turned the approach's 7 %
+overshoot into a 2 % undershoot) takes up a steady relaxation r: under a
 constant r the force tends to F* exactly, where a proportional law lags by c r / k_g = r tau.
 The gain stiffness k_g is the caller's estimate ``k_servo`` (e.g. the Hertz tangent
 3 F / (2 delta), :func:`fem_grains.theory.fcc_face_stiffness` for a wall of the FCC array),
 lowered to 1.5 times the measured secant stiffness k_sec = F_peak / (d(F_peak) - d_contact) of
-the loading envelope: the tangent of a Hertzian contact is 1.5 times its secant and that of a
+the loading envelope (once F_peak is a tenth of the target): the tangent of a Hertzian contact is 1.5 times its secant and that of a
 fully plastic one (F proportional to the approach) equal to it, so 1.5 k_sec bounds the tangent
 from above for both, and a yielding grain, far softer than the elastic estimate, does not slow
 the loop. ``tau`` must be a few wave transit times of the body (quasi-static loading).
@@ -96,8 +98,14 @@ class ServoControl:
 
     Attributes
     ----------
-    integral
-        The integral term I (N/s), part of the owning boundary's checkpoint state.
+    speed, integral
+        The boundary's speed v (m/s) and the integral term I (N).
+    d_contact, f_peak, k_secant, t_on
+        Advance at first contact (m), peak force so far (N), the secant stiffness there (N/m)
+        and the time of the servo's first step (s); with ``speed`` and ``integral`` the owning
+        boundary's checkpoint state.
+    gain
+        The gain stiffness k_g of the last step (N/m).
     """
 
     def __init__(self, target: Callable[[float], float], area: Callable[[], float] | None, k_servo: float,
@@ -118,6 +126,7 @@ class ServoControl:
         self.d_contact = math.nan
         self.f_peak = 0.0
         self.k_secant = math.inf
+        self.t_on = math.nan
         self.gain = self.k_servo
 
     def target_force(self, t: float) -> float:
@@ -149,16 +158,22 @@ class ServoControl:
         """
         target = self.target_force(t)
         tau = self.tau
-        k = min(self.k_servo, 1.5 * self.k_secant)
-        # the platen's control mass: a loop of time constant tau / 2 on the contact's stiffness,
-        # and no faster than a quarter of the explicit limit on its own penalty springs
-        m = max(0.25 * k * tau * tau, 4.0 * k_contact * dt * dt)
+        # the measured secant once the loading envelope carries a tenth of the target (below,
+        # the first contact's secant says little about the contact under load)
+        k = min(self.k_servo, 1.5 * self.k_secant) if self.f_peak >= 0.1 * abs(target) else self.k_servo
+        # the platen's control mass: a loop of time constant tau on the contact's stiffness,
+        # and within the explicit limit on its own penalty springs (K_p dt^2 / m <= 1 < 4)
+        m = max(k * tau * tau, k_contact * dt * dt)
         self.gain = k
         err = target - force
         v = self.speed + dt * (err + self.integral - 2.0 * math.sqrt(k * m) * self.speed) / m
         lim = self.max_speed
-        if abs(v) <= lim and abs(err) <= 0.25 * abs(target):
-            # integrated near the target only (no wind-up in a large transient or at the speed bound)
+        if math.isnan(self.t_on):
+            self.t_on = t
+        if abs(v) <= lim and abs(err) <= 0.25 * abs(target) and t - self.t_on >= 2.0 * tau:
+            # integrated once the control mass has settled (2 tau after the servo took over) and
+            # near the target only: no wind-up in the first transient, a large one or at the
+            # speed bound, so the integral takes up the slow relaxation, not the transient
             self.integral += dt * err / (2.0 * tau)
         self.speed = min(max(v, -lim), lim)
         return self.speed * dt, target
@@ -172,14 +187,14 @@ class _ServoState:
     def _servo_state(self) -> npt.NDArray[np.float64]:
         sv = self.servo
         if sv is None:
-            return np.zeros(5)
-        return np.array([sv.integral, sv.speed, sv.d_contact, sv.f_peak, sv.k_secant])
+            return np.zeros(6)
+        return np.array([sv.integral, sv.speed, sv.d_contact, sv.f_peak, sv.k_secant, sv.t_on])
 
     @_servo_state.setter
     def _servo_state(self, value: npt.NDArray) -> None:
         if self.servo is not None:
             sv = self.servo
-            sv.integral, sv.speed, sv.d_contact, sv.f_peak, sv.k_secant = (float(x) for x in value)
+            sv.integral, sv.speed, sv.d_contact, sv.f_peak, sv.k_secant, sv.t_on = (float(x) for x in value)
 
     def _measure(self, normal: npt.NDArray, advance: float) -> None:
         """One reduction: the compressive force on the plane and the stiffness of its active
