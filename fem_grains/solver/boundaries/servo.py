@@ -35,10 +35,10 @@ The one law here moves the boundary as a rigid plate of a control mass m with a 
 by the force error and its integral (the measured force F at the previous step, F* the target):
 
     m dv/dt = (F* - F) + I - c v,    dI/dt = (F* - F) / (2 tau),    dd = v dt,    |v| <= max_speed,
-    k_g = min(k_servo, 1.5 k_sec),   m = max(k_g tau^2, K_p dt^2),   c = 2 sqrt(k_g m),
+    k_g = min(k_servo, 1.5 k_sec),   m = max(k_g tau^2 / 4, K_p dt^2),   c = 2 sqrt(k_g m),
 
 integrated by central differences with the solver's step. Against the quasi-static stiffness
-k_g it is a critically damped oscillator of time constant tau; against the penalty springs
+k_g it is a critically damped oscillator of time constant tau / 2; against the penalty springs
 it is a mass m on K_p, a passive system whose explicit update is stable when K_p dt^2 / m <= 1
 (the bound on m): the stiff within-step answer decelerates the plate instead of being amplified
 by a gain. The integral I (advanced from 2 tau after the servo's first step, when the control
@@ -158,18 +158,18 @@ class ServoControl:
         """
         target = self.target_force(t)
         tau = self.tau
+        if math.isnan(self.t_on):
+            self.t_on = t
         # the measured secant once the loading envelope carries a tenth of the target (below,
         # the first contact's secant says little about the contact under load)
         k = min(self.k_servo, 1.5 * self.k_secant) if self.f_peak >= 0.1 * abs(target) else self.k_servo
-        # the platen's control mass: a loop of time constant tau on the contact's stiffness,
+        # the platen's control mass: a loop of time constant tau / 2 on the contact's stiffness,
         # and within the explicit limit on its own penalty springs (K_p dt^2 / m <= 1 < 4)
-        m = max(k * tau * tau, k_contact * dt * dt)
+        m = max(0.25 * k * tau * tau, k_contact * dt * dt)
         self.gain = k
         err = target - force
         v = self.speed + dt * (err + self.integral - 2.0 * math.sqrt(k * m) * self.speed) / m
         lim = self.max_speed
-        if math.isnan(self.t_on):
-            self.t_on = t
         if abs(v) <= lim and abs(err) <= 0.25 * abs(target) and t - self.t_on >= 2.0 * tau:
             # integrated once the control mass has settled (2 tau after the servo took over) and
             # near the target only: no wind-up in the first transient, a large one or at the
