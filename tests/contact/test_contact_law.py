@@ -78,7 +78,7 @@ def test_flat_punch_pressure_and_penalty_scaling():
     nb = np.r_[np.zeros(len(xs), int), np.ones(len(xm), int)]
     tb = np.r_[np.zeros(len(ts), int), np.ones(len(tm), int)]
     area = node_areas(x, tri, nodes)
-    kn = penalty_stiffness(E, area, h)
+    kn = penalty_stiffness(E, area, area * h)  # nodal volume A h: k = E A / h
     sc = SurfaceContact(x, nodes, tri, nb, tb, k_n=kn, mu=0.2, search_radius=0.02)
     f = np.zeros_like(x)
     res = sc.step(x, np.zeros_like(x), f)

@@ -81,25 +81,29 @@ def node_areas(x: np.ndarray, triangles: np.ndarray, nodes: np.ndarray) -> np.nd
     return vertex_areas(x, tri)[np.asarray(nodes, dtype=np.int64)]
 
 
-def penalty_stiffness(E: float | np.ndarray, area: np.ndarray, h: float | np.ndarray,
+def penalty_stiffness(E: float | np.ndarray, area: np.ndarray, volume: float | np.ndarray,
                       factor: float = 1.0) -> np.ndarray:
-    """Penalty normal stiffness per slave node, ``k_n = factor * E * area / h`` [N/m].
+    """The one penalty law of the code: normal stiffness per node ``k_n = factor E A^2 / V`` [N/m].
 
-    ``E * area / h`` is the axial stiffness of the column of material under the node (area of
-    the node's surface patch, depth one element size ``h``): a penalty of that order keeps the
-    penetration a fraction of the elastic approach and lowers the stable time step only by
-    ``1 / sqrt(1 + factor)`` or so.
+    ``A`` is the node's tributary surface area and ``V`` its nodal volume (a quarter of each cell
+    around it), so ``V / A = h`` is the depth of material under the node and ``E A^2 / V = E A / h``
+    the axial stiffness of that column (the LS-DYNA segment stiffness). Then
+    ``k_n / m = factor E A^2 / (rho V^2) ~ factor c^2 / h^2``: the penalty frequency stays
+    comparable with the element eigenfrequencies, so the stable step (Eq. 3-5) is lowered by a
+    bounded factor, and the penetration is a fraction of the elastic approach. Rigid platens,
+    deformable contact and rigid-core ties all take it
+    (:meth:`~fem_grains.solver.interaction.SolverView.penalty_stiffness`).
 
     Parameters
     ----------
     E : float or (ns,) array
-        Young's modulus [Pa] of the slave body.
+        Young's modulus [Pa] under the node.
     area : (ns,) float array
-        Lumped surface area of each slave node [m^2] (:func:`node_areas`).
-    h : float or (ns,) array
-        Element size under the node [m].
+        Tributary surface area of each node [m^2] (:func:`node_areas`).
+    volume : float or (ns,) array
+        Nodal volume [m^3] (> 0).
     factor : float
-        Scale (> 0).
+        Scale s (> 0).
 
     Returns
     -------
@@ -108,11 +112,11 @@ def penalty_stiffness(E: float | np.ndarray, area: np.ndarray, h: float | np.nda
     """
     area = np.asarray(area, dtype=np.float64)
     if not (np.isfinite(factor) and factor > 0):
-        raise InputError(f"penalty factor must be > 0; got {factor}")
+        raise InputError(f"penalty scale must be > 0, got {factor}")
     if np.any(~np.isfinite(area)) or np.any(area < 0):
         raise InputError("node areas must be finite and >= 0")
     E = np.asarray(E, dtype=np.float64)
-    h = np.asarray(h, dtype=np.float64)
-    if np.any(~(E > 0)) or np.any(~(h > 0)):
-        raise InputError("E and h must be > 0")
-    return factor * E * area / h
+    volume = np.asarray(volume, dtype=np.float64)
+    if np.any(~(E > 0)) or np.any(~(volume > 0)):
+        raise InputError("E and the nodal volumes must be > 0")
+    return factor * E * area * area / volume
