@@ -93,6 +93,10 @@ class MindlinParams(ContactSphereParams):
                                     "platen penalty scale (sphere-block contact: half of it)")
     tangential_scale: float = override(ContactSphereParams, "tangential_scale", 1.0)
     shear_periods: float = param(24.0, "shear phase / (2R/c_d)", check="positive")
+    # the servo sits on the deformable block's far face: the contact force settles through the
+    # block in about 5 servo time constants (tau = 2 T): measured at MR 0.2, F_N off by 1.6 % at
+    # the start of shearing after a hold of 6 T, 0.59 % after 10 T, 0.51 % after 12 T
+    hold_periods: float = override(ContactSphereParams, "hold_periods", 10.0)
     n_records: int = 120
     shell_factor: float = param(4.0, check="positive")
     flat: str = param("deformable", "a block of the sphere's material (beta = 0, the thesis's identical bodies) or "
