@@ -1,6 +1,6 @@
 """Neutral geometry (fem_grains.geometry): input checks, triangle and vertex areas.
 
-The closest-point routines are tested against brute force in tests/contact/test_contact_geometry.py.
+The closest-point routines are tested against brute force in tests/solver/contact/test_contact_geometry.py.
 """
 
 import numpy as np

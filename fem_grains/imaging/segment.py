@@ -119,14 +119,8 @@ def threshold_two_gaussian(image: np.ndarray, bins: int = 256) -> tuple[float, d
     of the fitted two-Gaussian density between the two means.
 
     The fit starts from Otsu's split (weights, means, standard deviations of the two classes)
-    and refines the six parameters by least squares on the histogram.
-
-    Parameters
-    ----------
-    image
-        3D grey image.
-    bins
-        Histogram bins.
+    and refines the six parameters by least squares on the histogram. ``image`` and ``bins`` are
+    as for :func:`threshold_otsu`.
 
     Returns
     -------

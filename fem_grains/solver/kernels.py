@@ -20,7 +20,27 @@ import numpy as np
 from numba import njit
 
 __all__ = ["cell_strain", "central_difference_update", "kinetic_energy", "min_jacobian", "subtract_divergence",
-           "volume_strain"]
+           "volume_gradient", "volume_strain"]
+
+
+@njit(cache=True, fastmath=True, nogil=True, inline="always")
+def volume_gradient(cells, gv, c, u):  # pragma: no cover - compiled
+    """V_e times the displacement gradient du_i/dx_j of cell c, row by row (i = x, y, z)."""
+    h00 = h01 = h02 = h10 = h11 = h12 = h20 = h21 = h22 = 0.0
+    for a in range(4):
+        n = 3 * cells[c, a]
+        gx, gy, gz = gv[c, a, 0], gv[c, a, 1], gv[c, a, 2]
+        ux, uy, uz = u[n], u[n + 1], u[n + 2]
+        h00 += ux * gx
+        h01 += ux * gy
+        h02 += ux * gz
+        h10 += uy * gx
+        h11 += uy * gy
+        h12 += uy * gz
+        h20 += uz * gx
+        h21 += uz * gy
+        h22 += uz * gz
+    return h00, h01, h02, h10, h11, h12, h20, h21, h22
 
 
 @njit(cache=True, fastmath=True, nogil=True, inline="always")
@@ -121,29 +141,16 @@ def min_jacobian(cells, gv, inv_vol, u):  # pragma: no cover - compiled
     cmin = -1
     for c in range(cells.shape[0]):
         s = inv_vol[c]
-        f00 = 1.0
-        f01 = 0.0
-        f02 = 0.0
-        f10 = 0.0
-        f11 = 1.0
-        f12 = 0.0
-        f20 = 0.0
-        f21 = 0.0
-        f22 = 1.0
-        for a in range(4):
-            n = 3 * cells[c, a]
-            gx = gv[c, a, 0] * s
-            gy = gv[c, a, 1] * s
-            gz = gv[c, a, 2] * s
-            f00 += u[n] * gx
-            f01 += u[n] * gy
-            f02 += u[n] * gz
-            f10 += u[n + 1] * gx
-            f11 += u[n + 1] * gy
-            f12 += u[n + 1] * gz
-            f20 += u[n + 2] * gx
-            f21 += u[n + 2] * gy
-            f22 += u[n + 2] * gz
+        h00, h01, h02, h10, h11, h12, h20, h21, h22 = volume_gradient(cells, gv, c, u)
+        f00 = 1.0 + h00 * s
+        f01 = h01 * s
+        f02 = h02 * s
+        f10 = h10 * s
+        f11 = 1.0 + h11 * s
+        f12 = h12 * s
+        f20 = h20 * s
+        f21 = h21 * s
+        f22 = 1.0 + h22 * s
         j = f00 * (f11 * f22 - f12 * f21) - f01 * (f10 * f22 - f12 * f20) + f02 * (f10 * f21 - f11 * f20)
         if j < jmin:
             jmin = j

@@ -100,7 +100,7 @@ def _slide(comm, arrays, partition):
 
 @pytest.mark.parametrize("partition", ["body", "graph"])
 def test_sliding_block_two_ranks_match_serial(partition):
-    """The block sliding on the deformable slab under gravity (tests/contact_fe): histories on
+    """The block sliding on the deformable slab under gravity (tests/solver/contact/test_sliding_friction.py): histories on
     2 ranks equal the serial ones to 1e-8 relative, with the contact across the rank boundary
     (body partition) or wherever the graph partitioner cuts (graph partition)."""
     world = MPI.COMM_WORLD

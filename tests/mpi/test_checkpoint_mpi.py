@@ -1,6 +1,6 @@
 """Checkpoint and restart on 2 ranks: bitwise the uninterrupted 2-rank run; refused on 1 rank.
 
-The scene of tests/solver/test_solver_checkpoint.py (soft J2 cube between frictional platens, servo top
+The scene of tests/solver/io/test_checkpoint.py (soft J2 cube between frictional platens, servo top
 platen) split over two ranks: each rank's per-rank state (ghosted u, v, f, mass, plastic
 state, platen contact history) is gathered to rank 0, written, and scattered back on load, so
 the resumed run repeats the same operations on the same bits and must be equal to the

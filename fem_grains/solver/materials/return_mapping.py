@@ -150,6 +150,17 @@ def j2_point(x0, x1, x2, x3, x4, x5, alpha_n, lam, mu, curve_a, curve_y, curve_h
             c * d0, c * d1, c * d2, c * x3, c * x4, c * x5, d_alpha, dw)
 
 
+@njit(**_JIT_INLINE)
+def store_row(out, i, s0, s1, s2, s3, s4, s5):  # pragma: no cover - compiled
+    """``out[i, :] = (s0, ..., s5)`` (a Voigt row)."""
+    out[i, 0] = s0
+    out[i, 1] = s1
+    out[i, 2] = s2
+    out[i, 3] = s3
+    out[i, 4] = s4
+    out[i, 5] = s5
+
+
 @njit(**_JIT)
 def elastic_stress_kernel(eps, lam, mu, out):
     """``out[i] = C : eps[i]`` for every row (isotropic, tensor shear components)."""
@@ -157,12 +168,7 @@ def elastic_stress_kernel(eps, lam, mu, out):
         s0, s1, s2, s3, s4, s5 = elastic_point(
             eps[i, 0], eps[i, 1], eps[i, 2], eps[i, 3], eps[i, 4], eps[i, 5], lam, mu
         )
-        out[i, 0] = s0
-        out[i, 1] = s1
-        out[i, 2] = s2
-        out[i, 3] = s3
-        out[i, 4] = s4
-        out[i, 5] = s5
+        store_row(out, i, s0, s1, s2, s3, s4, s5)
 
 
 @njit(**_JIT)
@@ -189,12 +195,7 @@ def j2_stress_kernel(eps, eps_p, alpha, w_plastic, lam, mu, curve_a, curve_y, cu
             eps_p[i, 5] += p5
             alpha[i] += da
             w_plastic[i] += dw
-        out[i, 0] = s0
-        out[i, 1] = s1
-        out[i, 2] = s2
-        out[i, 3] = s3
-        out[i, 4] = s4
-        out[i, 5] = s5
+        store_row(out, i, s0, s1, s2, s3, s4, s5)
     return n_plastic
 
 
