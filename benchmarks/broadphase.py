@@ -29,37 +29,15 @@ from pathlib import Path
 
 import numpy as np
 
+from fem_grains.geometry import octahedral_sphere
 from fem_grains.solver.contact import SurfaceContact, candidate_pairs
 
 OUT = Path(__file__).parent / "results"
 
 
-def unit_sphere(n_sub: int) -> tuple[np.ndarray, np.ndarray]:
-    """Subdivided octahedron projected on the unit sphere, outward triangles."""
-    verts = [np.array(v, float) for v in
-             ([1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1])]
-    faces = [(0, 2, 4), (2, 1, 4), (1, 3, 4), (3, 0, 4), (2, 0, 5), (1, 2, 5), (3, 1, 5), (0, 3, 5)]
-    for _ in range(n_sub):
-        cache: dict = {}
-        new = []
-
-        def mid(i, j):
-            key = (min(i, j), max(i, j))
-            if key not in cache:
-                v = verts[i] + verts[j]
-                verts.append(v / np.linalg.norm(v))
-                cache[key] = len(verts) - 1
-            return cache[key]
-        for a, b, c in faces:
-            ab, bc, ca = mid(a, b), mid(b, c), mid(c, a)
-            new += [(a, ab, ca), (ab, b, bc), (ca, bc, c), (ab, bc, ca)]
-        faces = new
-    return np.array(verts), np.array(faces, dtype=np.int64)
-
-
 def lattice(n_bodies: int, overlap: float = 0.01, n_sub: int = 3):
     """n_bodies unit spheres on a cubic lattice (first n of a k^3 lattice)."""
-    xs, ts = unit_sphere(n_sub)
+    xs, ts = octahedral_sphere(n_sub)
     k = int(np.ceil(n_bodies ** (1 / 3)))
     g = np.stack(np.meshgrid(*[np.arange(k)] * 3, indexing="ij"), -1).reshape(-1, 3)[:n_bodies]
     centres = g * (2.0 - overlap)
@@ -86,7 +64,7 @@ def main(argv=None) -> int:
     ap.add_argument("--max-nodes", type=float, default=1e6)
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args(argv)
-    nodes_per = len(unit_sphere(3)[0])
+    nodes_per = len(octahedral_sphere(3)[0])
     sizes = [n for n in (1e3, 3e3, 1e4, 3e4, 1e5, 3e5, 1e6) if n <= args.max_nodes]
     # warm-up (numba compile or cache load) on a small case
     x, tri, nb, tb = lattice(4)
@@ -120,7 +98,7 @@ def main(argv=None) -> int:
     # reused, and the rebuild cost; MR = s / 2R with s the mean surface edge (Eq. 4-1)
     pair_rows = []
     for n_sub in (4, 5, 6):
-        xs, ts = unit_sphere(n_sub)
+        xs, ts = octahedral_sphere(n_sub)
         x = np.vstack([xs, xs + [2.0 - 0.002, 0, 0]])
         tri = np.vstack([ts, ts + len(xs)])
         nb = np.repeat([0, 1], len(xs))

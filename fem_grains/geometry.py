@@ -28,6 +28,8 @@ Region codes returned by the closest-point routines (module constants):
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from numba import njit
 
@@ -47,7 +49,7 @@ __all__ = [
     "validate_points", "validate_index", "validate_triangles", "validate_vector3",
     "validate_unit_vector", "triangle_areas", "vertex_areas", "closest_points_on_triangles",
     "dot3", "closest_on_segment", "closest_point_triangle", "closest_point_indexed",
-    "signed_distance",
+    "signed_distance", "octahedral_sphere",
 ]
 
 
@@ -368,3 +370,35 @@ def closest_points_on_triangles(
     if k:
         _closest_pairs_kernel(pts, x, tri, pp, pt, closest, bary, dist, region)
     return closest, bary, dist, region
+
+
+def octahedral_sphere(n_sub: int, center: Sequence[float] = (0.0, 0.0, 0.0),
+                      radius: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """Triangulated sphere: an octahedron subdivided ``n_sub`` times (each triangle into four),
+    vertices projected onto the sphere; outward oriented.
+
+    Returns ``(x (n, 3) [m], triangles (8 * 4**n_sub, 3) int64)``; used as a test and benchmark
+    surface of known geometry.
+    """
+    if int(n_sub) != n_sub or n_sub < 0:
+        raise InputError(f"n_sub must be an integer >= 0, got {n_sub!r}")
+    verts = [np.array(v, float) for v in
+             ([1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1])]
+    faces = [(0, 2, 4), (2, 1, 4), (1, 3, 4), (3, 0, 4), (2, 0, 5), (1, 2, 5), (3, 1, 5), (0, 3, 5)]
+    for _ in range(int(n_sub)):
+        cache: dict[tuple[int, int], int] = {}
+        new = []
+
+        def mid(i: int, j: int) -> int:
+            key = (min(i, j), max(i, j))
+            if key not in cache:
+                v = verts[i] + verts[j]
+                verts.append(v / np.linalg.norm(v))
+                cache[key] = len(verts) - 1
+            return cache[key]
+
+        for a, b, c in faces:
+            ab, bc, ca = mid(a, b), mid(b, c), mid(c, a)
+            new += [(a, ab, ca), (ab, b, bc), (ca, bc, c), (ab, bc, ca)]
+        faces = new
+    return np.array(verts) * float(radius) + np.asarray(center, float), np.array(faces, dtype=np.int64)

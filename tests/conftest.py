@@ -28,29 +28,6 @@ def box_arrays(n: int = 4, size: float = 1e-3, seed: int | None = None):
     return x, orient_positive(x, tets)
 
 
-def sphere_surface(n_sub: int, center, radius: float):
-    """Triangulated sphere (an octahedron subdivided ``n_sub`` times, vertices projected onto the
-    sphere), outward oriented: ``(x (n, 3), triangles (m, 3) int64)``, ``8 * 4**n_sub`` triangles."""
-    verts = [np.array(v, float) for v in
-             ([1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1])]
-    faces = [(0, 2, 4), (2, 1, 4), (1, 3, 4), (3, 0, 4), (2, 0, 5), (1, 2, 5), (3, 1, 5), (0, 3, 5)]
-    for _ in range(n_sub):
-        cache, new = {}, []
-
-        def mid(i, j):
-            key = (min(i, j), max(i, j))
-            if key not in cache:
-                v = verts[i] + verts[j]
-                verts.append(v / np.linalg.norm(v))
-                cache[key] = len(verts) - 1
-            return cache[key]
-        for a, b, c in faces:
-            ab, bc, ca = mid(a, b), mid(b, c), mid(c, a)
-            new += [(a, ab, ca), (ab, b, bc), (ca, bc, c), (ab, bc, ca)]
-        faces = new
-    return np.array(verts) * radius + np.asarray(center, float), np.array(faces, dtype=np.int64)
-
-
 @pytest.fixture
 def box_mbm():
     """A jittered unit-millimetre cube as one body on COMM_WORLD."""

@@ -8,7 +8,7 @@ from fem_grains.errors import InputError
 from fem_grains import geometry as geom
 from fem_grains.solver import contact as cg
 
-from tests.conftest import sphere_surface
+from fem_grains.geometry import octahedral_sphere as sphere_surface
 
 
 def _brute_closest(p, a, b, c):

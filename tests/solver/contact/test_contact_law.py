@@ -12,7 +12,7 @@ from fem_grains.solver.contact import (
     rigid_plane_contact,
 )
 
-from tests.conftest import sphere_surface
+from fem_grains.geometry import octahedral_sphere as sphere_surface
 
 
 def _grid(n, h, z, up=True, x0=0.0, y0=0.0):
