@@ -18,7 +18,7 @@ from fem_grains.solver.boundaries import BodyForce, RigidCore
 from fem_grains.solver.time import ExplicitSolver, Settings
 from fem_grains.solver.materials import LinearElastic
 from fem_grains.solver import build_model
-from tests.contact_fe.test_sliding_friction import _gravity, _two_blocks
+from tests.solver.contact.test_sliding_friction import _gravity, _two_blocks
 
 E, NU, RHO, MU = 1e8, 0.3, 2000.0, 0.3
 

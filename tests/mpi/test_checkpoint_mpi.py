@@ -16,7 +16,7 @@ import pytest
 from mpi4py import MPI
 
 from fem_grains.errors import InputError, RunInterrupted
-from tests.solver.test_solver_checkpoint import K_STOP, N_REC, assert_identical, make_solver, make_stacked
+from tests.solver.io.test_checkpoint import K_STOP, N_REC, assert_identical, make_solver, make_stacked
 
 
 def _shared_dir(tmp_path) -> Path:

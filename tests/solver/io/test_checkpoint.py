@@ -211,7 +211,7 @@ def test_sigterm_writes_checkpoint_and_resumes(tmp_path):
 CHILD = textwrap.dedent("""
     import sys, time
     from fem_grains.errors import RunInterrupted
-    from tests.solver.test_solver_checkpoint import N_REC, make_solver
+    from tests.solver.io.test_checkpoint import N_REC, make_solver
 
     def on_record(solver, rec):
         if len(solver.history.array("t")) == 2:
@@ -230,7 +230,7 @@ CHILD = textwrap.dedent("""
 def test_sigterm_from_another_process(tmp_path):
     """A real SIGTERM from outside (as a batch system sends it) to a run in another process."""
     path = tmp_path / "ext.h5"
-    root = Path(__file__).resolve().parents[2]
+    root = Path(__file__).resolve().parents[3]  # the repository root (tests/solver/io/this file)
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")]))
     child = subprocess.Popen([sys.executable, "-c", CHILD, str(path)], cwd=root, env=env,
                              stdout=subprocess.PIPE, text=True)
