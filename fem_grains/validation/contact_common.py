@@ -117,7 +117,7 @@ def rms_rel(y: npt.NDArray, y_ref: npt.NDArray, scale: float) -> float:
 
 def smooth(t: float, t0: float, t1: float) -> float:
     """Smoothstep from 0 at t0 to 1 at t1 (zero rate at both ends): the solver's
-    :func:`~fem_grains.solver.boundaries.drivers.smoothstep` of (t - t0) / (t1 - t0)."""
+    :func:`~fem_grains.solver.boundaries.smoothstep` of (t - t0) / (t1 - t0)."""
     from fem_grains.solver.boundaries import smoothstep
 
     return smoothstep((t - t0) / (t1 - t0))
