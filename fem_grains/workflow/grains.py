@@ -66,7 +66,8 @@ __all__ = ["GrainsScene", "read_scene", "resolve", "run_scene", "OUTPUTS", "QUAS
 #: Files and patterns a run writes into its folder (deleted by ``--overwrite``).
 OUTPUTS = ("history.h5", "history.csv", "grains.csv", "fields*.xdmf", "fields*.h5", "*.png", "scene.json",
            "scene.toml", "labels.tif", "mesh/*", "last_good_state.h5", "checkpoint.h5.tmp",
-           "yield_*/*", "yield_*/mesh/*")  # the sub-runs of a [sweep]
+           "yield_*/*", "yield_*/mesh/*",  # the sub-runs of a [sweep]
+           "report.html", "sections.npz")
 
 #: Quasi-static check of ch. 3.3.2: largest kinetic / internal energy accepted as quasi-static.
 QUASI_STATIC_LIMIT = 0.01
@@ -523,6 +524,10 @@ def _run_one(s: GrainsScene, out: Path, comm, resume: bool, max_steps, progress:
         # a resumed run appends its remaining field times to the interrupted run's file
         append = status[0] == "resume" and (out / "fields.xdmf").is_file()
         fields = FieldWriter(out / "fields.xdmf", model, append=append)
+    if s.output.plots:  # the stress on two sections at the field times, for sections.png
+        from fem_grains.workflow.report import SectionRecorder
+
+        fields = SectionRecorder(solver, fields, out, t_end, resume=status[0] == "resume")
     monitor = _Monitor(solver, probe, names, height, t_end, s.output.progress_every, progress)
     t_solve0 = time.perf_counter()
     try:
@@ -541,7 +546,7 @@ def _run_one(s: GrainsScene, out: Path, comm, resume: bool, max_steps, progress:
     run = dict(height=height, area=area, t_load=t_load, t_end=t_end, transit=transit, damping=damping,
                t_mesh=t_mesh, t_solve=t_solve, t_start=t_start, cpu_start=cpu_start, scene_hash=h,
                probe_names=names, probe_labels=None if probe is None else probe.labels.tolist(),
-               probe_points=pts.tolist())
+               probe_points=pts.tolist(), sections=fields if s.output.plots else None)
     return _finish(s, out, solver, acts, made, run)
 
 
@@ -654,6 +659,10 @@ def _finish(s: GrainsScene, out: Path, solver, acts, made: dict, run: dict) -> d
         summary["timings_s"]["cpu_rank0"] = time.process_time() - run["cpu_start"]
         summary = _finite(summary)
         (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    if s.output.plots:  # sections.png, chains.png, grains3d.png, report.html; summary["chains"]
+        from fem_grains.workflow.report import write_pictures
+
+        summary = write_pictures(out, solver, acts, stats, summary, run["sections"])
     return comm.bcast(summary, root=0)
 
 
