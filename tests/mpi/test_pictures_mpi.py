@@ -1,5 +1,6 @@
 """The run pictures' data on 2 ranks equal the serial ones: the field-time sections gathered to
-rank 0 (areas, grain outlines, stresses), the grain centroids and the surface triangles.
+rank 0 (areas, grain outlines, stresses), the grain centroids, the surface triangles and the
+grain-pair contact forces of chains.png (gathered nodal contacts).
 
 Both runs hold the same field whatever the partition (u is a function of the reference
 coordinates, tests.analysis.test_grains.set_motion); only the order of the polygons and of
@@ -10,6 +11,7 @@ would change them by a whole element (~1e-1 relative).
 
 import fem_grains  # noqa: F401
 import numpy as np
+import pytest
 from mpi4py import MPI
 
 from fem_grains.analysis.sections import section_areas, section_outlines
@@ -63,3 +65,65 @@ def test_sections_centroids_and_surfaces_two_ranks_match_serial(tmp_path):
         assert np.allclose(per_grain, per_grain_s, rtol=1e-12, atol=0), name
     # the planes pass through the centre of the two boxes: both cut both grains
     assert all(f[4][1] > 0 and f[4][2] > 0 for f in fs)
+
+
+def _pressed_blocks(comm, partition):
+    """The block of tests.solver.contact.test_sliding_friction pressed 2 um into the slab by a
+    rigid translation (no internal force: the force vector is the contact force alone)."""
+    from fem_grains.meshing import assembly
+    from fem_grains.solver import build_model
+    from fem_grains.solver.contact import BodyContact
+    from fem_grains.solver.materials import LinearElastic
+    from fem_grains.solver.time import ExplicitSolver, Settings
+    from tests.solver.contact.test_sliding_friction import _two_blocks
+
+    x, c, b = _two_blocks() if comm.rank == 0 else (None, None, None)
+    mbm = assembly.from_arrays(comm, x, c, b, partition=partition)
+    mat = LinearElastic(1e8, 0.3, 2000.0)
+    model = build_model(mbm, {1: mat, 2: mat})
+    contact = BodyContact("contact", mu=0.3)
+    s = ExplicitSolver(model, [contact], settings=Settings(contact_mass_ratio=None))
+    top = model.node_body == 2
+    u = np.zeros((len(top), 3))
+    u[top] = [0.3e-6, 0.0, -2e-6]
+    s.u.array[:] = u.ravel()
+    s.u.scatter_forward()
+    s.compute_forces(0.0)
+    return s, contact
+
+
+def contact_pair_check(comm, partition="graph"):
+    """Grain-pair forces from the nodal contacts (gathered to rank 0) against the force vector."""
+    from fem_grains.analysis.chains import pair_contact_forces
+    from fem_grains.workflow.report import _nodal_contacts
+
+    s, contact = _pressed_blocks(comm, partition)
+    model = s.model
+    own = model.n_owned
+    f = s.f.array.reshape(-1, 3)[:own]
+    on1 = np.empty(3)
+    comm.Allreduce(np.ascontiguousarray(f[model.node_body[:own] == 1].sum(axis=0)), on1, op=MPI.SUM)
+    n_active = comm.allreduce(contact.n_active())
+    rows = _nodal_contacts(model, [contact])
+    if comm.rank != 0:
+        assert rows is None
+        return None
+    pf = pair_contact_forces(*rows)
+    assert pf.pairs.tolist() == [[1, 2]] and pf.n_nodes.tolist() == [n_active] and n_active > 10
+    # the resultant on grain 1 is what the force vector holds on grain 1's nodes (both ways)
+    assert np.allclose(pf.force[0], on1, rtol=0, atol=1e-10 * np.abs(on1).max())
+    # the block is pressed down: grain 1 (the slab) is pushed down, with friction along +x
+    assert on1[2] < 0 and on1[0] > 0
+    # the normal forces add up to the vertical resultant (flat contact, normals along z)
+    assert pf.normal_force[0] == pytest.approx(-on1[2], rel=1e-6)
+    return pf
+
+
+def test_contact_pairs_two_ranks_match_serial():
+    world = MPI.COMM_WORLD
+    par = contact_pair_check(world, partition="body")  # every contact crosses the rank boundary
+    ser = contact_pair_check(MPI.COMM_SELF)
+    if world.rank == 0:
+        assert par.n_nodes.tolist() == ser.n_nodes.tolist()
+        assert np.allclose(par.force, ser.force, rtol=0, atol=1e-12 * np.abs(ser.force).max())
+        assert par.normal_force[0] == pytest.approx(ser.normal_force[0], rel=1e-12)

@@ -103,3 +103,13 @@ def test_report_renders_in_headless_chromium(tmp_path):
     rgb = img[..., :3]
     blue = np.all(np.abs(rgb - np.array([0x1F, 0x77, 0xB4]) / 255) < 0.08, axis=2)
     assert blue.sum() > 5 * 70 * 180 * 0.9  # five pictures at their natural size
+
+
+def test_grain_pair_forces_of_a_pressed_block_match_the_force_vector():
+    """The nodal contacts of the solver's BodyContact, mapped to grain pairs (serial; the 2-rank
+    version is tests/mpi/test_pictures_mpi.py)."""
+    from mpi4py import MPI
+
+    from tests.mpi.test_pictures_mpi import contact_pair_check
+
+    contact_pair_check(MPI.COMM_SELF)
