@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import html
 import json
-import math
 import time
 from pathlib import Path
 from typing import Any
@@ -32,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from fem_grains.analysis.sections import PlaneSection, concatenate_sections, plane_section, plot_sections
+from fem_grains.workflow.grains import _finite
 
 __all__ = ["SectionRecorder", "write_pictures", "write_report", "PICTURES"]
 
@@ -276,26 +276,12 @@ def write_pictures(out_dir: str | Path, solver, acts, stats: dict | None, summar
     if surfaces is not None and len(surfaces[0]):
         files.append(plot_grain_surfaces(surfaces[0], surfaces[1], ids, vm, out / "grains3d.png",
                                          title=f"{title}\ngrains at the end, coloured by their mean von Mises stress").name)
-    summary["chains"] = _json_ready(chains)
+    summary["chains"] = _finite(chains)
     summary["files"] = list(summary.get("files", [])) + files + ["report.html"]
     summary.setdefault("timings_s", {})["pictures"] = time.perf_counter() - t0
-    (out / "summary.json").write_text(json.dumps(_json_ready(summary), indent=1))
+    (out / "summary.json").write_text(json.dumps(_finite(summary), indent=1))
     write_report(out, summary)
     return summary
-
-
-def _json_ready(v: Any) -> Any:
-    if isinstance(v, dict):
-        return {k: _json_ready(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_json_ready(x) for x in v]
-    if isinstance(v, (np.floating, float)):
-        return float(v) if math.isfinite(v) else None
-    if isinstance(v, np.integer):
-        return int(v)
-    if isinstance(v, np.bool_):
-        return bool(v)
-    return v
 
 
 # ------------------------------------------------------------------------- report.html

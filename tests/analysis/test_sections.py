@@ -102,7 +102,7 @@ def test_outlines_of_two_bodies_and_pieces():
     x1, c1 = box_mesh(3)
     x2 = x1 + [1.0, 0, 0]
     x = np.concatenate([x1, x2])
-    cells = np.concatenate([c1, c2 := c1 + len(x1)])
+    cells = np.concatenate([c1, c1 + len(x1)])
     sec = plane_section(x, cells, (0, 0, 0.37), (0, 0, 1))
     assert section_areas(sec).sum() == pytest.approx(2.0, rel=1e-12)
     assert outline_length(sec) == pytest.approx(8.0, rel=1e-12)
@@ -117,7 +117,6 @@ def test_outlines_of_two_bodies_and_pieces():
     own = [plane_section(x, p, (0, 0, 0.37), (0, 0, 1), node_ids=np.arange(len(x)) + k * len(x))
            for k, p in enumerate(pieces)]
     assert outline_length(concatenate_sections(own)) > 8.0 + 0.1
-    del c2
 
 
 def test_plane_axes_and_bad_input(tmp_path):

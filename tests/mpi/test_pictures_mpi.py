@@ -16,15 +16,8 @@ from mpi4py import MPI
 
 from fem_grains.analysis.sections import section_areas, section_outlines
 from fem_grains.workflow.report import SectionRecorder, _grain_centroids, _surface_triangles
-from tests.analysis.test_grains import A, set_motion, two_boxes
-
-
-def _state(comm):
-    s = two_boxes(comm)
-    set_motion(s)
-    x = s.model.x0.reshape(-1, 3)
-    s.u.array.reshape(-1, 3)[:] += 2e-7 * np.sin(x[:, [1, 2, 0]] * (7.0 / A))
-    return s
+from tests.analysis.test_grains import A
+from tests.mpi.test_grains_mpi import _state
 
 
 def _figures(rec):
