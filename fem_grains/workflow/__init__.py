@@ -12,4 +12,6 @@ scene in one pass (``read_scene``) and runs the pipeline from those settings (``
 
 :mod:`fem_grains.workflow.plots` draws the thesis's charts of ch. 3.3 from the histories and
 :mod:`fem_grains.workflow.cli` adds the ``run`` and ``scene`` commands.
+:mod:`fem_grains.workflow.report` draws a grains run's pictures (sections, chains, 3-D grains) and
+writes its ``report.html``.
 """
