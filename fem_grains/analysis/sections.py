@@ -275,7 +275,9 @@ def plot_sections(
     row_h = 3.2
     fig_w = sum(row_h * w / max(heights) for w in widths) + 1.6
     fig, axes = plt.subplots(len(frames), ncol, figsize=(min(fig_w, 16), row_h * len(frames) + 0.6),
-                             squeeze=False, gridspec_kw={"width_ratios": widths}, layout="constrained")
+                             squeeze=False, gridspec_kw={"width_ratios": widths})
+    # a fixed layout (matplotlib's constrained layout doubles the drawing time)
+    fig.subplots_adjust(left=0.07, right=0.84, bottom=0.06, top=0.92 if title else 0.95, hspace=0.45, wspace=0.25)
     cmap = plt.get_cmap("jet")
     norm = plt.Normalize(0.0, vmax / 1e6)
     for r, frame in enumerate(frames):
@@ -305,7 +307,8 @@ def plot_sections(
             peak = float(np.max(values)) / 1e6 if len(values) else 0.0
             ax.set_title(f"{frame.get('label', '')}  {name}\npeak {peak:.3g} MPa", fontsize=8)
     sm = plt.cm.ScalarMappable(norm=norm, cmap=cmap)
-    cb = fig.colorbar(sm, ax=axes, extend="max" if vmax_all > vmax else "neither", shrink=0.9, aspect=30)
+    cax = fig.add_axes((0.87, 0.12, 0.02, 0.76))
+    cb = fig.colorbar(sm, cax=cax, extend="max" if vmax_all > vmax else "neither")
     cb.set_label(f"von Mises stress (MPa)\nscale to the {clip_percentile:g}th percentile, max {vmax_all / 1e6:.3g} MPa",
                  fontsize=8)
     cb.ax.tick_params(labelsize=7)

@@ -87,5 +87,5 @@ def plot_grain_surfaces(
     cb = fig.colorbar(sm, ax=ax, shrink=0.65, pad=0.1)
     cb.set_label(label, fontsize=8)
     ax.set_title(title, fontsize=9)
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.02, right=0.98, bottom=0.04, top=0.94)
     return save_figure(fig, path)
