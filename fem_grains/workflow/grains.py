@@ -546,7 +546,7 @@ def _run_one(s: GrainsScene, out: Path, comm, resume: bool, max_steps, progress:
     run = dict(height=height, area=area, t_load=t_load, t_end=t_end, transit=transit, damping=damping,
                t_mesh=t_mesh, t_solve=t_solve, t_start=t_start, cpu_start=cpu_start, scene_hash=h,
                probe_names=names, probe_labels=None if probe is None else probe.labels.tolist(),
-               probe_points=pts.tolist(), sections=fields if s.output.plots else None)
+               probe_points=pts.tolist())
     return _finish(s, out, solver, acts, made, run)
 
 
@@ -662,7 +662,7 @@ def _finish(s: GrainsScene, out: Path, solver, acts, made: dict, run: dict) -> d
     if s.output.plots:  # sections.png, chains.png, grains3d.png, report.html; summary["chains"]
         from fem_grains.workflow.report import write_pictures
 
-        summary = write_pictures(out, solver, acts, stats, summary, run["sections"])
+        summary = write_pictures(out, solver, acts, stats, summary)
     return comm.bcast(summary, root=0)
 
 

@@ -33,7 +33,7 @@ import numpy as np
 from fem_grains.analysis.sections import PlaneSection, concatenate_sections, plane_section, plot_sections
 from fem_grains.workflow.grains import _finite
 
-__all__ = ["SectionRecorder", "write_pictures", "write_report", "PICTURES"]
+__all__ = ["SectionRecorder", "plot_section_frames", "write_pictures", "write_report", "PICTURES"]
 
 #: The pictures of a run, in the order the report shows them, with their captions.
 PICTURES = {
@@ -135,13 +135,21 @@ class SectionRecorder:
 
     def plot(self, path: str | Path, title: str = "") -> Path | None:
         """``sections.png`` from the frames kept (rank 0; None elsewhere or without frames)."""
-        if self.comm.rank != 0 or not self.frames:
+        if self.comm.rank != 0:
             return None
-        rows = []
-        for f in self.frames:
-            frac = f["t"] / self.t_end if self.t_end > 0 else 0.0
-            rows.append({"label": f"t = {frac:.2f} t_end:", "sections": [(n, s, v) for n, s, v, _ in f["sections"]]})
-        return plot_sections(rows, path, title=title)
+        return plot_section_frames(self.frames, self.t_end, path, title)
+
+
+def plot_section_frames(frames: list[dict], t_end: float, path: str | Path, title: str = "") -> Path | None:
+    """``sections.png`` from the frames of a :class:`SectionRecorder` (or ``sections.npz``):
+    one row per field time, labelled as a fraction of ``t_end``; None without frames."""
+    if not frames:
+        return None
+    rows = []
+    for f in frames:
+        frac = f["t"] / t_end if t_end and t_end > 0 else 0.0
+        rows.append({"label": f"t = {frac:.2f} t_end:", "sections": [(n, s, v) for n, s, v, _ in f["sections"]]})
+    return plot_sections(rows, path, title=title)
 
 
 def _write_frames(path: Path, frames: list[dict]) -> None:
@@ -225,8 +233,7 @@ def _surface_triangles(model, u: np.ndarray) -> tuple[np.ndarray, np.ndarray] | 
     return np.concatenate([a[1] for a in allp]).reshape(-1, 3, 3)[first], np.concatenate([a[2] for a in allp])[first]
 
 
-def write_pictures(out_dir: str | Path, solver, acts, stats: dict | None, summary: dict,
-                   sections: SectionRecorder | None = None) -> dict:
+def write_pictures(out_dir: str | Path, solver, acts, stats: dict | None, summary: dict) -> dict:
     """``sections.png``, ``chains.png``, ``grains3d.png`` and ``report.html`` of a finished run
     (collective); rank 0 adds the ``chains`` block, the files and ``timings_s.pictures`` to the
     summary and writes ``summary.json`` again.
@@ -242,9 +249,10 @@ def write_pictures(out_dir: str | Path, solver, acts, stats: dict | None, summar
         :func:`~fem_grains.analysis.grains.grain_statistics` of the end state (rank 0; None on
         the others): ``label`` and ``von_mises_mean``.
     summary
-        The run's summary (rank 0's is the one written).
-    sections
-        The recorder of the field-time sections, if any.
+        The run's summary (rank 0's is the one written; ``run_time_s`` labels the times).
+
+    The sections are those a :class:`SectionRecorder` kept in ``out_dir/sections.npz`` (none:
+    no ``sections.png``).
 
     Returns
     -------
@@ -262,9 +270,11 @@ def write_pictures(out_dir: str | Path, solver, acts, stats: dict | None, summar
     centroids = _grain_centroids(model, u, labels)
     contacts = _nodal_contacts(model, acts)
     surfaces = _surface_triangles(model, u)
-    png = sections.plot(out / "sections.png", title=summary.get("title", "")) if sections is not None else None
     if model.comm.rank != 0:
         return summary
+    frames = _read_frames(out / _SECTIONS_FILE) if (out / _SECTIONS_FILE).is_file() else []
+    t_end = summary.get("run_time_s") or (frames[-1]["t"] if frames else 0.0)
+    png = plot_section_frames(frames, t_end, out / "sections.png", title=summary.get("title") or "")
     files = [png.name] if png is not None else []
     title = summary.get("title") or ""
     vm = np.asarray(stats["von_mises_mean"], dtype=np.float64)

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from fem_grains.workflow.report import PICTURES, write_report
+from tests.workflow.test_run import tiny  # noqa: F401  (the fixture: one tiny run through the CLI)
 
 SUMMARY = {
     "title": "a <test> run",
@@ -113,3 +114,22 @@ def test_grain_pair_forces_of_a_pressed_block_match_the_force_vector():
     from tests.mpi.test_pictures_mpi import contact_pair_check
 
     contact_pair_check(MPI.COMM_SELF)
+
+
+def test_a_run_folder_has_the_pictures_and_a_report_whose_links_resolve(tiny):
+    """The tiny oedometer of tests/workflow/test_run.py through the command line."""
+    _, out, summary = tiny
+    for name in ("sections.png", "chains.png", "grains3d.png", "report.html", "sections.npz"):
+        assert (out / name).is_file(), name
+        assert name == "sections.npz" or name in summary["files"], name
+    ch = summary["chains"]
+    assert ch["n_force_chain_grains"] == ch["n_stress_chain_grains"] == len(ch["force_chain_grains"])
+    assert summary["timings_s"]["pictures"] > 0
+    # the sections of every field time (0, 0.5, 1)
+    with np.load(out / "sections.npz") as d:
+        assert len(d["times"]) == 3
+    parser = _Links()
+    parser.feed((out / "report.html").read_text())
+    assert "sections.png" in parser.links and "scene.toml" in parser.links
+    for link in parser.links:
+        assert (out / link).is_file(), f"broken link {link}"
