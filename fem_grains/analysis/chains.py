@@ -18,6 +18,10 @@ Array-in/array-out tools, serial (gather the nodal contacts to one rank first), 
 * :func:`chain_summary`: all of it as one JSON-ready block; :func:`plot_chains`: the picture of
   both networks between the grain centroids.
 
+Solver-level helpers (collective under MPI): :func:`gather_nodal_contacts` (the nodal contacts
+of a solver's :class:`~fem_grains.solver.contact.BodyContact`, gathered to rank 0) and
+:func:`grain_centroids`.
+
 Contacts with rigid walls or platens are not grain-pair contacts and are left out.
 """
 
@@ -28,11 +32,13 @@ from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
+from mpi4py import MPI
 
 from fem_grains.errors import InputError
+from fem_grains.solver.contact import BodyContact
 
 __all__ = ["PairForces", "ForceChains", "pair_contact_forces", "force_chains", "stress_chains", "chain_overlap",
-           "chain_summary", "plot_chains"]
+           "chain_summary", "plot_chains", "gather_nodal_contacts", "grain_centroids"]
 
 #: Strong-chain threshold of ch. 7.3.5: 3 x the mean normal contact force.
 STRONG_FACTOR = 3.0
@@ -338,3 +344,54 @@ def plot_chains(
         fig.suptitle(title, fontsize=9)
     fig.subplots_adjust(left=0.02, right=0.95, bottom=0.04, top=0.88, wspace=0.12)
     return save_figure(fig, path)
+
+
+# ================================================================== solver level (collective)
+def grain_centroids(model, u: npt.ArrayLike, labels: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    """Volume-weighted centroids (m) of the grains ``labels`` (sorted body ids) in the
+    configuration x0 + u of a :class:`~fem_grains.solver.model.DiscreteModel`, on every rank
+    (collective: owned cells, one allreduce; the cell centroids weighted by the reference
+    volumes)."""
+    labels = np.asarray(labels, dtype=np.int64)
+    x = model.x0.reshape(-1, 3) + np.asarray(u).reshape(-1, 3)
+    c = x[model.cells].mean(axis=1)
+    g = np.searchsorted(labels, model.cell_body)
+    n = len(labels)
+    local = np.column_stack([np.bincount(g, model.vol, minlength=n)]
+                            + [np.bincount(g, model.vol * c[:, k], minlength=n) for k in range(3)])
+    glob = np.empty_like(local)
+    model.comm.Allreduce(np.ascontiguousarray(local), glob, op=MPI.SUM)
+    return glob[:, 1:] / np.maximum(glob[:, :1], 1e-300)
+
+
+def gather_nodal_contacts(model, interactions) -> tuple[npt.NDArray, ...] | None:
+    """The active grain-grain nodal contacts of the last step, gathered to rank 0 (collective).
+
+    Parameters
+    ----------
+    model
+        The :class:`~fem_grains.solver.model.DiscreteModel`.
+    interactions
+        The solver's interactions; every :class:`~fem_grains.solver.contact.BodyContact` among
+        them contributes its last :class:`~fem_grains.solver.contact.node_to_surface.ContactStep`.
+
+    Returns
+    -------
+    tuple or None
+        On rank 0 the arguments of :func:`pair_contact_forces`: slave grain, master grain,
+        normal force (N) and force on the slave (N) of each nodal contact (found once, by the
+        rank owning its slave node); None on the other ranks.
+    """
+    rows = [np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), np.zeros((0, 3))]
+    parts = [rows]
+    for p in interactions:
+        st = getattr(p, "last", None) if isinstance(p, BodyContact) else None
+        if st is not None and st.n_active:
+            slave_body = model.node_body[np.asarray(p.nodes)[st.slave]].astype(np.int64)
+            parts.append([slave_body, np.asarray(st.master_body, np.int64), np.asarray(st.fn),
+                          np.asarray(st.force).reshape(-1, 3)])
+    mine = [np.concatenate([q[k] for q in parts]) for k in range(4)]
+    allp = model.comm.gather(mine, root=0)
+    if model.comm.rank != 0:
+        return None
+    return tuple(np.concatenate([q[k] for q in allp]) for k in range(4))

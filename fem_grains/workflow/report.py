@@ -183,41 +183,6 @@ def _read_frames(path: Path) -> list[dict]:
 
 
 # ------------------------------------------------------------------------- end of the run
-def _grain_centroids(model, u: np.ndarray, labels: np.ndarray) -> np.ndarray:
-    """Volume-weighted centroids of the grains in the configuration x0 + u (collective)."""
-    from mpi4py import MPI
-
-    x = model.x0.reshape(-1, 3) + np.asarray(u).reshape(-1, 3)
-    c = x[model.cells].mean(axis=1)
-    g = np.searchsorted(labels, model.cell_body)
-    n = len(labels)
-    local = np.column_stack([np.bincount(g, model.vol, minlength=n)]
-                            + [np.bincount(g, model.vol * c[:, k], minlength=n) for k in range(3)])
-    glob = np.empty_like(local)
-    model.comm.Allreduce(np.ascontiguousarray(local), glob, op=MPI.SUM)
-    return glob[:, 1:] / np.maximum(glob[:, :1], 1e-300)
-
-
-def _nodal_contacts(model, acts) -> tuple[np.ndarray, ...] | None:
-    """Slave grain, master grain, normal force and force of every active grain-grain nodal
-    contact of the last step, gathered to rank 0 (collective; None elsewhere)."""
-    from fem_grains.solver.contact import BodyContact
-
-    rows = [np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), np.zeros((0, 3))]
-    parts = [rows]
-    for p in acts:
-        st = getattr(p, "last", None) if isinstance(p, BodyContact) else None
-        if st is not None and st.n_active:
-            slave_body = model.node_body[np.asarray(p.nodes)[st.slave]].astype(np.int64)
-            parts.append([slave_body, np.asarray(st.master_body, np.int64), np.asarray(st.fn),
-                          np.asarray(st.force).reshape(-1, 3)])
-    mine = [np.concatenate([q[k] for q in parts]) for k in range(4)]
-    allp = model.comm.gather(mine, root=0)
-    if model.comm.rank != 0:
-        return None
-    return tuple(np.concatenate([q[k] for q in allp]) for k in range(4))
-
-
 def _surface_triangles(model, u: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     """Deformed exterior triangles and their grain, each once, gathered to rank 0."""
     tris = model.surface_triangles().astype(np.int64)
@@ -259,7 +224,8 @@ def write_pictures(out_dir: str | Path, solver, acts, stats: dict | None, summar
     dict
         The summary (rank 0: with the additions).
     """
-    from fem_grains.analysis.chains import chain_summary, pair_contact_forces, plot_chains
+    from fem_grains.analysis.chains import (chain_summary, gather_nodal_contacts, grain_centroids,
+                                            pair_contact_forces, plot_chains)
     from fem_grains.analysis.surfaces import plot_grain_surfaces
 
     t0 = time.perf_counter()
@@ -267,8 +233,8 @@ def write_pictures(out_dir: str | Path, solver, acts, stats: dict | None, summar
     model = solver.model
     u = solver.u.array
     labels = np.asarray(model.mbm.body_ids, dtype=np.int64)
-    centroids = _grain_centroids(model, u, labels)
-    contacts = _nodal_contacts(model, acts)
+    centroids = grain_centroids(model, u, labels)
+    contacts = gather_nodal_contacts(model, acts)
     surfaces = _surface_triangles(model, u)
     if model.comm.rank != 0:
         return summary

@@ -15,7 +15,8 @@ import pytest
 from mpi4py import MPI
 
 from fem_grains.analysis.sections import section_areas, section_outlines
-from fem_grains.workflow.report import SectionRecorder, _grain_centroids, _surface_triangles
+from fem_grains.analysis.chains import grain_centroids
+from fem_grains.workflow.report import SectionRecorder, _surface_triangles
 from tests.analysis.test_grains import A
 from tests.mpi.test_grains_mpi import _state
 
@@ -40,8 +41,8 @@ def test_sections_centroids_and_surfaces_two_ranks_match_serial(tmp_path):
     rs = SectionRecorder(ser, None, tmp_path, t_end=1.0)  # each rank's own folder
     for r, s in ((rp, par), (rs, ser)):
         r.record(0.5, s.u.array, s.cell_stress())
-    cp = _grain_centroids(par.model, par.u.array, np.array([1, 2]))
-    cs = _grain_centroids(ser.model, ser.u.array, np.array([1, 2]))
+    cp = grain_centroids(par.model, par.u.array, np.array([1, 2]))
+    cs = grain_centroids(ser.model, ser.u.array, np.array([1, 2]))
     assert np.max(np.abs(cp - cs)) <= 1e-12 * A
     tp, ts = _surface_triangles(par.model, par.u.array), _surface_triangles(ser.model, ser.u.array)
     if world.rank != 0:
@@ -87,8 +88,7 @@ def _pressed_blocks(comm, partition):
 
 def contact_pair_check(comm, partition="graph"):
     """Grain-pair forces from the nodal contacts (gathered to rank 0) against the force vector."""
-    from fem_grains.analysis.chains import pair_contact_forces
-    from fem_grains.workflow.report import _nodal_contacts
+    from fem_grains.analysis.chains import gather_nodal_contacts, pair_contact_forces
 
     s, contact = _pressed_blocks(comm, partition)
     model = s.model
@@ -97,7 +97,7 @@ def contact_pair_check(comm, partition="graph"):
     on1 = np.empty(3)
     comm.Allreduce(np.ascontiguousarray(f[model.node_body[:own] == 1].sum(axis=0)), on1, op=MPI.SUM)
     n_active = comm.allreduce(contact.n_active())
-    rows = _nodal_contacts(model, [contact])
+    rows = gather_nodal_contacts(model, [contact])
     if comm.rank != 0:
         assert rows is None
         return None
