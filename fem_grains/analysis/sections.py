@@ -262,11 +262,12 @@ def plot_sections(
     vmax = vmax if vmax > 0 else (vmax_all if vmax_all > 0 else 1.0)
     unit, scale = length_unit
     origin = np.zeros(3)  # in-plane coordinates of the points themselves: axis-aligned cuts show x, y, z
-    # panel widths from the first frame's extents (same planes at every time)
+    # panel c shows the c-th section of every frame: its box holds them all
     widths, heights, boxes = [], [], []
-    for name, sec, _ in frames[0]["sections"]:
-        ax_uv = plane_axes(sec.normal)
-        uv = to_plane(sec.vertices.reshape(-1, 3), origin, ax_uv) * scale if len(sec) else np.zeros((1, 2))
+    for c in range(ncol):
+        pts = [to_plane(sec.vertices.reshape(-1, 3), origin, plane_axes(sec.normal)) * scale
+               for f in frames if c < len(f["sections"]) for _, sec, _ in [f["sections"][c]] if len(sec)]
+        uv = np.concatenate(pts) if pts else np.zeros((1, 2))
         lo, hi = uv.min(axis=0), uv.max(axis=0)
         pad = 0.03 * float((hi - lo).max() or 1.0)
         boxes.append((lo - pad, hi + pad))
@@ -295,7 +296,7 @@ def plot_sections(
                 ax.add_collection(pc)
                 seg = to_plane(section_outlines(sec), origin, ax_uv) * scale
                 ax.add_collection(LineCollection(seg, colors="k", linewidths=0.6))
-            lo, hi = boxes[c] if c < len(boxes) else ((-1, -1), (1, 1))
+            lo, hi = boxes[c]
             ax.set_xlim(lo[0], hi[0])
             ax.set_ylim(lo[1], hi[1])
             ax.set_aspect("equal")
