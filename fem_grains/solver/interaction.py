@@ -40,8 +40,9 @@ from fem_grains.errors import InputError
 
 _ACCUMULATORS = ("stored", "dissipated", "work")
 
-#: The hooks an interaction may implement (the methods of the same names).
-HOOKS = ("prescribe", "apply", "stiffness", "record")
+#: The hooks an interaction may implement (the methods of the same names; ``time_step`` is
+#: :meth:`Interaction.stable_time_step`, for an interaction that owns and advances dofs of its own).
+HOOKS = ("prescribe", "apply", "stiffness", "record", "time_step")
 
 
 def read_only(a: npt.NDArray) -> npt.NDArray:
@@ -250,6 +251,12 @@ class Interaction:
         """y -= K_c x for all its penalty springs closed (for the stable-step estimate; hook
         ``"stiffness"``)."""
 
+    def stable_time_step(self) -> float:
+        """Critical step (s) of the dofs this interaction owns and advances itself (outside the
+        model's mesh, e.g. a membrane), with its penalty springs closed (hook ``"time_step"``);
+        the solver's step is at most ``dt_safety`` times the smallest of these and its own."""
+        return float("inf")
+
     def prescribe(self, f: npt.NDArray, t: float, dt: float) -> npt.NDArray[np.float64]:
         """Before the update from t to t + dt: the velocities of :meth:`constrained_dofs` over
         the step (``f`` is the complete force at t, ghosts accumulated; read-only)."""
@@ -304,7 +311,7 @@ class Interaction:
 
 
 _HOOK_METHODS = {"prescribe": ("prescribe",), "apply": ("apply",), "stiffness": ("stiffness_action", "penalty_nodes"),
-                 "record": ("record",)}
+                 "record": ("record",), "time_step": ("stable_time_step",)}
 
 
 def check_hooks(p: Interaction) -> None:

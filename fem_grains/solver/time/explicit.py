@@ -25,7 +25,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import dolfinx.la
@@ -43,7 +43,8 @@ from fem_grains.solver.materials import CellGroup, group_cells
 from fem_grains.solver.model import DiscreteModel
 from fem_grains.solver.interaction import Interaction, SolverClock, check_hooks, solver_view
 from fem_grains.solver.boundaries.symmetry import Symmetry
-from fem_grains.solver.time.stability import MassScaling, StableStep, critical_time_step, selective_mass_scaling
+from fem_grains.solver.time.stability import (MassScaling, StableStep, critical_time_step, interaction_time_step,
+                                              selective_mass_scaling)
 
 
 @dataclass
@@ -317,11 +318,13 @@ class ExplicitSolver:
                 cell_mass_factor=None if self.mass_scaling is None else self.mass_scaling.cell_factor,
                 iterations=s.power_iterations, contact_stiffness=self._contact_stiffness,
             )
+        dt_own, limiting = interaction_time_step(self.interactions, self.comm)
+        stable = replace(stable, dt_interactions=dt_own, limiting_interaction=limiting)
         self.stable = stable
         if s.dt is not None:
             self.dt = s.dt
         else:
-            dt = s.dt_safety * (stable.dt_contact if s.reduce_dt_for_contact else stable.dt_mesh)
+            dt = s.dt_safety * min(stable.dt_contact if s.reduce_dt_for_contact else stable.dt_mesh, dt_own)
             # rounded down to 3 significant digits: the same step on any number of ranks
             self.dt = _round_down(dt, 3)
         self._clock.dt = self.dt
@@ -775,6 +778,10 @@ class ExplicitSolver:
             cause = (f"the time step {self.dt:.4e} s is above the stable limit {st.dt_mesh:.4e} s of the mesh "
                      f"(Eq. 3-5; limiting element: cell {st.limiting_cell} of body {st.limiting_body}); "
                      f"use dt <= {self.settings.dt_safety * st.dt_mesh:.4e} s")
+        elif self.dt > st.dt_interactions:
+            cause = (f"the time step {self.dt:.4e} s is above the stable step {st.dt_interactions:.4e} s of the dofs "
+                     f"that interaction {st.limiting_interaction!r} advances (use dt <= "
+                     f"{self.settings.dt_safety * st.dt_interactions:.4e} s)")
         elif self.dt > st.dt_contact:
             cause = (f"the contact penalty is too stiff for the time step {self.dt:.4e} s: with the penalty "
                      f"springs the stable step is {st.dt_contact:.4e} s; reduce the penalty scale or the step "
@@ -808,6 +815,8 @@ class ExplicitSolver:
                        dt_element_bound=st.dt_element_min, limiting_cell=st.limiting_cell,
                        limiting_body=st.limiting_body, power_iterations=st.iterations,
                        power_residual=st.residual)
+            if math.isfinite(st.dt_interactions):
+                out.update(dt_critical_interactions=st.dt_interactions, limiting_interaction=st.limiting_interaction)
         out.update(contact_mass_ratio=self.settings.contact_mass_ratio,
                    contact_added_mass_fraction=self.contact_added_mass,
                    contact_mass_scaled_nodes=self.contact_scaled_nodes)

@@ -10,7 +10,8 @@ material protocol, :func:`~fem_grains.solver.materials.initial_stiffness_action`
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import dolfinx.la
@@ -53,12 +54,22 @@ class StableStep:
     limiting_rank: int
     iterations: int
     residual: float
+    dt_interactions: float = float("inf")
+    limiting_interaction: str = ""
 
     def describe(self) -> str:
+        own = (f", {self.limiting_interaction} {self.dt_interactions:.4g} s"
+               if math.isfinite(self.dt_interactions) else "")
         return (
             f"critical dt {self.dt_contact:.4g} s (mesh alone {self.dt_mesh:.4g} s, element bound "
-            f"{self.dt_element_min:.4g} s at cell {self.limiting_cell} of body {self.limiting_body})"
+            f"{self.dt_element_min:.4g} s at cell {self.limiting_cell} of body {self.limiting_body}{own})"
         )
+
+    @property
+    def dt_critical(self) -> float:
+        """The critical step of the run: the mesh with its contact springs, and the dofs that
+        interactions own (:func:`interaction_time_step`), s."""
+        return min(self.dt_contact, self.dt_interactions)
 
 
 def element_frequencies(model: DiscreteModel, mass_factor: npt.NDArray | None = None) -> npt.NDArray:
@@ -123,6 +134,19 @@ def critical_time_step(
         dt_mesh=2.0 / omega, dt_contact=2.0 / omega_c, omega_max=omega, dt_element_min=dt_e,
         limiting_cell=cell, limiting_body=body, limiting_rank=rank, iterations=it, residual=float(res),
     )
+
+
+def interaction_time_step(interactions: Sequence, comm: MPI.Comm) -> tuple[float, str]:
+    """The smallest critical step (Eq. 3-5) of the dofs that interactions own and advance
+    themselves (hook ``"time_step"``, e.g. the membrane's nodes), and the name of the one that
+    sets it; ``(inf, "")`` without any. The minimum over the ranks (collective)."""
+    best = (math.inf, "")
+    for p in interactions:
+        if "time_step" in p.hooks:
+            dt = float(p.stable_time_step())
+            if dt < best[0]:
+                best = (dt, p.name)
+    return min(comm.allgather(best))
 
 
 @dataclass(frozen=True)

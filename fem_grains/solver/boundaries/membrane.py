@@ -1,0 +1,628 @@
+"""The flexible membrane of a triaxial test (thesis ch. 7.2): a body of its own, outside the
+grains' dolfinx mesh, that carries the confining pressure and touches the grains.
+
+Method
+------
+* **Elements.** Constant-strain triangles in a total-Lagrangian **Green-strain** formulation
+  (large rotations, small strains): per triangle the in-plane deformation gradient
+  F = sum_a x_a (grad_0 N_a)^T (3 x 2, gradients in an orthonormal frame of the reference
+  triangle), Green strain E = (F^T F - I) / 2, plane-stress St Venant-Kirchhoff stress
+  S = E_m / (1 - nu^2) [(1 - nu) E + nu tr(E) I], nodal forces f_a = -A_0 t F S grad_0 N_a,
+  strain energy A_0 t S : E / 2. Green strain was chosen over a co-rotational CST because it
+  needs no polar decomposition and its energy is exact (the work check of the ``membrane``
+  validation case closes to round-off); under uniform strain it reproduces the thin-cylinder
+  closed form to O(strain) (the difference is reported by that case). Bending is left out:
+  under the confining pressure the membrane is held against the grains, and a pure membrane
+  loaded by an external pressure is stable wherever it rests on them; where it would wrinkle
+  (compressive hoop stress with no support) the triangles fold without a bending stiffness,
+  which the inversion check below stops (not seen in the shipped scenes).
+* **Pressure.** A follower pressure p(t) on the outer side: each triangle's current area vector
+  N = (x_b - x_a) x (x_c - x_a) / 2 (outward) gives -p N / 3 to each of its nodes, so the load
+  acts on the deformed area along the deformed normal. Its work is accumulated by the
+  trapezoidal rule; the enclosed volume follows from the divergence theorem over the membrane
+  and the two flat platens, V = (1/2) sum_t (c_x N_x + c_y N_y) (c the triangle's centroid: the
+  platens, normal to z, add nothing to this form).
+* **Ends.** The first and the last ring follow the platens' rims: ``ends="fixed"`` ties all
+  three displacement components to the platen (the rubber clamped by O-rings),
+  ``ends="sliding"`` only the axial one (the rims slide radially on frictionless platens: the
+  ``membrane`` validation case). The work of the rims on the membrane is accumulated.
+* **Dynamics.** Lumped mass rho t A / 3 per node, the solver's own central-difference kernel
+  (:func:`~fem_grains.solver.kernels.central_difference_update`, Eqs. 3-2 to 3-4) with the
+  membrane's own mass-proportional damping (reported). The membrane nodes are not dofs of the
+  dolfinx mesh: :class:`MembraneInteraction` owns them and advances them inside its ``apply``
+  hook, from the force at the previous step, exactly as the solver advances its own, so both
+  move from t to t + dt on the forces at t. Its critical step (power iteration on its own
+  lumped system, the contact springs on its nodes closed) enters the global step through the
+  interaction's ``time_step`` hook (:func:`~fem_grains.solver.time.stability.interaction_time_step`).
+* **Contact with the grains**, both ways, with the one penalty law and Coulomb friction of
+  grain-grain contact (:class:`~fem_grains.solver.contact.node_to_surface.SurfaceContact`):
+  grain surface nodes against membrane triangles and membrane nodes against grain surface
+  triangles. Penalties from :func:`~fem_grains.solver.contact.penalty.penalty_stiffness`:
+  a membrane node k = s E_m A^2 / (A t) (the column of membrane under it); a grain node the
+  smaller of its own segment stiffness and that of the membrane column under its area (the
+  softer side bounds the penalty, so the light membrane nodes do not shorten the step).
+
+Energy (Eq. 3-6): ``stored`` = membrane strain + kinetic energy + contact springs,
+``dissipated`` = membrane damping + friction, ``work`` = pressure work + work of the rims.
+
+Checks: thickness, E, rho > 0 and -1 < nu < 0.5 before anything (InputError); grains that
+start outside the membrane are an InputError naming them; during the run an inverted membrane
+triangle (its normal turned by more than 90 degrees, a fold) or a grain node beyond the membrane
+stops the run (:class:`~fem_grains.errors.InstabilityError` naming the step, the element and
+the grain). SI units throughout.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+import numpy.typing as npt
+from numba import njit
+
+from fem_grains.errors import InputError, InstabilityError, check_positive
+from fem_grains.meshing.membrane import CylinderSurface
+from fem_grains.solver.interaction import Interaction
+from fem_grains.solver.kernels import central_difference_update, kinetic_energy
+
+__all__ = ["Membrane", "MembraneInteraction", "MEMBRANE_BODY_OFFSET"]
+
+#: The membrane's body id in contact is the largest grain id plus this.
+MEMBRANE_BODY_OFFSET = 1
+
+
+@njit(cache=True, fastmath=True, nogil=True)
+def _membrane_forces(x, tri, grad, a0t, k_plane, nu, pressure, n_ref, a0, f, fp):  # pragma: no cover - compiled
+    """Internal (Green strain, plane-stress St Venant-Kirchhoff) and follower-pressure forces of
+    every triangle, added to ``f``; the pressure forces alone written to ``fp`` (zeroed here).
+
+    Returns (strain energy, enclosed volume, smallest N . n_ref / A_0, its triangle).
+    """
+    n = x.shape[0]
+    for i in range(n):
+        fp[i, 0] = 0.0
+        fp[i, 1] = 0.0
+        fp[i, 2] = 0.0
+    energy = 0.0
+    vol = 0.0
+    worst = np.inf
+    worst_e = -1
+    c_shear = k_plane * (1.0 - nu)
+    for e in range(tri.shape[0]):
+        a, b, c = tri[e, 0], tri[e, 1], tri[e, 2]
+        # F = sum_a x_a grad_a^T (3 x 2)
+        f00 = x[a, 0] * grad[e, 0, 0] + x[b, 0] * grad[e, 1, 0] + x[c, 0] * grad[e, 2, 0]
+        f10 = x[a, 1] * grad[e, 0, 0] + x[b, 1] * grad[e, 1, 0] + x[c, 1] * grad[e, 2, 0]
+        f20 = x[a, 2] * grad[e, 0, 0] + x[b, 2] * grad[e, 1, 0] + x[c, 2] * grad[e, 2, 0]
+        f01 = x[a, 0] * grad[e, 0, 1] + x[b, 0] * grad[e, 1, 1] + x[c, 0] * grad[e, 2, 1]
+        f11 = x[a, 1] * grad[e, 0, 1] + x[b, 1] * grad[e, 1, 1] + x[c, 1] * grad[e, 2, 1]
+        f21 = x[a, 2] * grad[e, 0, 1] + x[b, 2] * grad[e, 1, 1] + x[c, 2] * grad[e, 2, 1]
+        e11 = 0.5 * (f00 * f00 + f10 * f10 + f20 * f20 - 1.0)
+        e22 = 0.5 * (f01 * f01 + f11 * f11 + f21 * f21 - 1.0)
+        e12 = 0.5 * (f00 * f01 + f10 * f11 + f20 * f21)
+        s11 = k_plane * (e11 + nu * e22)
+        s22 = k_plane * (e22 + nu * e11)
+        s12 = c_shear * e12
+        w = a0t[e]
+        energy += 0.5 * w * (s11 * e11 + s22 * e22 + 2.0 * s12 * e12)
+        # first Piola-Kirchhoff P = F S (3 x 2)
+        p00 = f00 * s11 + f01 * s12
+        p10 = f10 * s11 + f11 * s12
+        p20 = f20 * s11 + f21 * s12
+        p01 = f00 * s12 + f01 * s22
+        p11 = f10 * s12 + f11 * s22
+        p21 = f20 * s12 + f21 * s22
+        for q in range(3):
+            node = tri[e, q]
+            g0 = grad[e, q, 0]
+            g1 = grad[e, q, 1]
+            f[node, 0] -= w * (p00 * g0 + p01 * g1)
+            f[node, 1] -= w * (p10 * g0 + p11 * g1)
+            f[node, 2] -= w * (p20 * g0 + p21 * g1)
+        # follower pressure on the outer side, area vector of the deformed triangle
+        ux, uy, uz = x[b, 0] - x[a, 0], x[b, 1] - x[a, 1], x[b, 2] - x[a, 2]
+        vx, vy, vz = x[c, 0] - x[a, 0], x[c, 1] - x[a, 1], x[c, 2] - x[a, 2]
+        nx = 0.5 * (uy * vz - uz * vy)
+        ny = 0.5 * (uz * vx - ux * vz)
+        nz = 0.5 * (ux * vy - uy * vx)
+        cx = (x[a, 0] + x[b, 0] + x[c, 0]) / 3.0
+        cy = (x[a, 1] + x[b, 1] + x[c, 1]) / 3.0
+        vol += 0.5 * (cx * nx + cy * ny)
+        px, py, pz = -pressure * nx / 3.0, -pressure * ny / 3.0, -pressure * nz / 3.0
+        for q in range(3):
+            node = tri[e, q]
+            fp[node, 0] += px
+            fp[node, 1] += py
+            fp[node, 2] += pz
+        turn = (nx * n_ref[e, 0] + ny * n_ref[e, 1] + nz * n_ref[e, 2]) / a0[e]
+        if turn < worst:
+            worst = turn
+            worst_e = e
+    for i in range(n):
+        f[i, 0] += fp[i, 0]
+        f[i, 1] += fp[i, 1]
+        f[i, 2] += fp[i, 2]
+    return energy, vol, worst, worst_e
+
+
+@njit(cache=True, fastmath=True, nogil=True)
+def _dot(a, b):  # pragma: no cover - compiled
+    s = 0.0
+    for i in range(a.shape[0]):
+        s += a[i] * b[i]
+    return s
+
+
+def reference_gradients(x: npt.NDArray, tri: npt.NDArray) -> tuple[npt.NDArray, npt.NDArray, npt.NDArray]:
+    """Shape-function gradients of every reference triangle in an orthonormal in-plane frame
+    (m, 3, 2), its area A_0 (m,) and unit normal (m, 3). InputError for a degenerate triangle."""
+    p = x[tri]
+    d1 = p[:, 1] - p[:, 0]
+    d2 = p[:, 2] - p[:, 0]
+    n = np.cross(d1, d2)
+    nn = np.linalg.norm(n, axis=1)
+    l1 = np.linalg.norm(d1, axis=1)
+    if np.any(nn <= 1e-12 * l1 ** 2):
+        raise InputError(f"membrane: {int(np.count_nonzero(nn <= 1e-12 * l1 ** 2))} degenerate triangle(s)")
+    n_hat = n / nn[:, None]
+    e1 = d1 / l1[:, None]
+    e2 = np.cross(n_hat, e1)
+    # local coordinates of the corners: (0, 0), (l1, 0), (d2.e1, d2.e2)
+    a2, b2 = np.einsum("ij,ij->i", d2, e1), np.einsum("ij,ij->i", d2, e2)
+    det = l1 * b2
+    # inverse of D0 = [[l1, a2], [0, b2]]
+    inv = np.zeros((len(tri), 2, 2))
+    inv[:, 0, 0] = 1.0 / l1
+    inv[:, 0, 1] = -a2 / det
+    inv[:, 1, 1] = l1 / det
+    grad = np.empty((len(tri), 3, 2))
+    grad[:, 1] = inv[:, 0, :]
+    grad[:, 2] = inv[:, 1, :]
+    grad[:, 0] = -(grad[:, 1] + grad[:, 2])
+    # gradients with respect to the in-plane reference coordinates along (e1, e2): the kernel's
+    # F = sum_a x_a grad_a^T (3 x 2) maps them to the current 3D positions
+    return np.ascontiguousarray(grad), 0.5 * nn, np.ascontiguousarray(n_hat)
+
+
+class Membrane:
+    """The membrane body: reference mesh, material, mass, state and energy ledger.
+
+    Parameters
+    ----------
+    surface
+        The triangulated cylinder (:func:`~fem_grains.meshing.membrane.cylinder_surface`).
+    thickness
+        Wall thickness t, m (> 0; scene default 0.3 mm).
+    E, nu
+        Young's modulus (Pa, > 0) and Poisson's ratio (-1 < nu < 0.5); the thesis's latex
+        membrane: 125 MPa, 0.49.
+    rho
+        Density, kg/m^3 (> 0; natural latex about 930).
+    ends
+        ``"fixed"`` (the rims follow the platens in every component) or ``"sliding"`` (axial
+        component only).
+    damping
+        Mass-proportional damping of the membrane nodes, 1/s (>= 0).
+
+    Attributes
+    ----------
+    u, v, f
+        (n, 3) displacement (m), half-step velocity (m/s), total force at the current time (N).
+    strain_energy, kinetic, damping_work, pressure_work, rim_work
+        Energy ledger, J.
+    volume
+        Enclosed volume at the last force evaluation (membrane + platens), m^3.
+    worst_turn, worst_element
+        Smallest N . n_ref / A_0 over the triangles (< 0: turned inside out) and its triangle.
+    """
+
+    def __init__(self, surface: CylinderSurface, thickness: float, E: float, nu: float, rho: float = 930.0,
+                 ends: str = "fixed", damping: float = 0.0):
+        where = "membrane"
+        self.thickness = check_positive(thickness, "thickness (m)", where)
+        self.E = check_positive(E, "Young's modulus E (Pa)", where)
+        self.rho = check_positive(rho, "density rho (kg/m^3)", where)
+        self.damping = check_positive(damping, "damping (1/s)", where, allow_zero=True)
+        try:
+            nu = float(nu)
+        except (TypeError, ValueError):
+            raise InputError(f"membrane: Poisson's ratio nu {nu!r} is not a number") from None
+        if not (-1.0 < nu < 0.5):
+            raise InputError(f"membrane: Poisson's ratio nu must be in (-1, 0.5), got {nu}")
+        if ends not in ("fixed", "sliding"):
+            raise InputError(f"membrane: ends must be 'fixed' or 'sliding', got {ends!r}")
+        self.nu, self.ends, self.surface = nu, ends, surface
+        self.x0 = np.ascontiguousarray(surface.x, dtype=np.float64)
+        self.tri = np.ascontiguousarray(surface.triangles, dtype=np.int64)
+        self.grad, self.a0, self.n_ref = reference_gradients(self.x0, self.tri)
+        self.a0t = self.a0 * self.thickness
+        self.k_plane = self.E / (1.0 - self.nu ** 2)
+        n = len(self.x0)
+        self.n = n
+        self.node_area = np.bincount(self.tri.ravel(), np.repeat(self.a0 / 3.0, 3), minlength=n)
+        self.node_mass = self.rho * self.thickness * self.node_area
+        self.mass = np.repeat(self.node_mass, 3)
+        self.bottom, self.top = surface.bottom, surface.top
+        self.free = np.ones(3 * n, dtype=np.uint8)
+        ends_nodes = np.concatenate([self.bottom, self.top])
+        comps = (0, 1, 2) if ends == "fixed" else (2,)
+        for c in comps:
+            self.free[3 * ends_nodes + c] = 0
+        self.driven = np.flatnonzero(self.free == 0)
+        self.inv_m = np.where(self.free > 0, 1.0 / self.mass, 0.0)
+        self.u = np.zeros((n, 3))
+        self.v = np.zeros((n, 3))
+        self.f = np.zeros((n, 3))
+        self.fp = np.zeros((n, 3))
+        self._x = self.x0.copy()
+        self._du = np.zeros((n, 3))
+        self._fp_old = np.zeros((n, 3))
+        self._f_driven_old = np.zeros(len(self.driven))
+        self.strain_energy = 0.0
+        self.kinetic = 0.0
+        self.damping_work = 0.0
+        self.pressure_work = 0.0
+        self.rim_work = 0.0
+        self.volume = self.enclosed_volume()
+        self.worst_turn, self.worst_element = 1.0, -1
+        self.pressure = 0.0
+
+    # ------------------------------------------------------------------ geometry
+    @property
+    def x(self) -> npt.NDArray[np.float64]:
+        """(n, 3) current positions, m."""
+        return self.x0 + self.u
+
+    def enclosed_volume(self, x: npt.NDArray | None = None) -> float:
+        """Volume enclosed by the membrane and the two platens (normal to z), m^3: the divergence
+        theorem V = (1/2) sum_t (c_x N_x + c_y N_y) over the membrane triangles."""
+        x = self.x if x is None else x
+        p = x[self.tri]
+        n = 0.5 * np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+        c = p.mean(axis=1)
+        return float(0.5 * np.sum(c[:, 0] * n[:, 0] + c[:, 1] * n[:, 1]))
+
+    def radius_profile(self) -> tuple[npt.NDArray, npt.NDArray]:
+        """Mean radius (m) of every ring against its mean height (m): the barrelling profile."""
+        s = self.surface
+        x = self.x.reshape(s.n_rings, s.n_theta, 3)
+        r = np.hypot(x[..., 0] - s.center[0], x[..., 1] - s.center[1]).mean(axis=1)
+        return x[..., 2].mean(axis=1), r
+
+    # ------------------------------------------------------------------ stepping
+    def compute_forces(self, pressure: float) -> None:
+        """Total force at the current state: internal + follower pressure (outer side) in ``f``;
+        pressure part in ``fp``; energy, volume and the inversion measure updated."""
+        self.f[:] = 0.0
+        self.pressure = float(pressure)
+        np.add(self.x0, self.u, out=self._x)
+        e, vol, worst, we = _membrane_forces(self._x, self.tri, self.grad, self.a0t, self.k_plane, self.nu,
+                                             self.pressure, self.n_ref, self.a0, self.f, self.fp)
+        self.strain_energy, self.volume, self.worst_turn, self.worst_element = float(e), float(vol), float(worst), int(we)
+
+    def advance(self, dt: float, rim_bottom: npt.NDArray, rim_top: npt.NDArray) -> None:
+        """Central-difference update t -> t + dt from the force ``f`` at t (Eqs. 3-2 to 3-4);
+        the rims take the displacements ``rim_bottom`` / ``rim_top`` (3-vectors, m; only z is
+        used with sliding ends)."""
+        u, v = self.u.reshape(-1), self.v.reshape(-1)
+        self._fp_old[:] = self.fp
+        self._f_driven_old[:] = self.f.reshape(-1)[self.driven]
+        u_old = u.copy()
+        self.damping_work += central_difference_update(u, v, self.f.reshape(-1), self.inv_m, self.free, dt,
+                                                       self.damping)
+        u3 = self.u
+        if self.ends == "fixed":
+            u3[self.bottom] = rim_bottom
+            u3[self.top] = rim_top
+        else:
+            u3[self.bottom, 2] = rim_bottom[2]
+            u3[self.top, 2] = rim_top[2]
+        d = self.driven
+        v[d] = (u[d] - u_old[d]) / dt
+        self._du[:] = (u - u_old).reshape(-1, 3)
+        self._stepped = True
+
+    def close_step(self) -> None:
+        """After the forces at the new state are complete (contact added): the pressure and rim
+        work of the step (trapezoidal rule) and the kinetic energy."""
+        if getattr(self, "_stepped", False):
+            du = self._du.reshape(-1)
+            self.pressure_work += 0.5 * float(np.dot((self._fp_old + self.fp).reshape(-1), du))
+            d = self.driven
+            self.rim_work += -0.5 * float(np.dot(self._f_driven_old + self.f.reshape(-1)[d], du[d]))
+            self._stepped = False
+        self.kinetic = kinetic_energy(self.mass * self.free, self.v.reshape(-1))
+
+    def stable_time_step(self, node_springs: npt.NDArray | None = None, iterations: int = 200) -> float:
+        """Critical step 2 / omega_max of the membrane's lumped system (Eq. 3-5) by power iteration
+        on the stiffness linearised at the reference state, with ``node_springs`` (N/m, per
+        node, all directions) closed; the Rayleigh quotient guarded by its residual as in
+        :func:`~fem_grains.solver.time.stability.critical_time_step`."""
+        n = self.n
+        springs = np.zeros(n) if node_springs is None else np.asarray(node_springs, dtype=np.float64)
+        k3 = np.repeat(springs, 3)
+        free = self.free.astype(np.float64)
+        scale = 1e-7 * self.surface.radius
+        f = np.zeros((n, 3))
+        fp = np.zeros((n, 3))
+        xs = np.sin(np.arange(3 * n) * 12.9898 + 0.3) * free
+        theta, theta_old, res = 0.0, 0.0, np.inf
+        for it in range(1, iterations + 1):
+            xs /= math.sqrt(float(np.dot(xs * xs, self.mass)))
+            f[:] = 0.0
+            _membrane_forces(self.x0 + scale * xs.reshape(-1, 3), self.tri, self.grad, self.a0t, self.k_plane,
+                             self.nu, 0.0, self.n_ref, self.a0, f, fp)
+            kx = (-f.reshape(-1) / scale + k3 * xs) * free
+            theta = float(np.dot(xs, kx))
+            ax = kx / self.mass
+            r = ax - theta * xs
+            res = math.sqrt(float(np.dot(r * r, self.mass))) / max(theta, 1e-300)
+            xs = ax
+            if it % 10 == 0:
+                if abs(theta - theta_old) <= 1e-4 * theta:
+                    break
+                theta_old = theta
+        lam = theta * (1.0 + min(res, 0.05))
+        return 2.0 / math.sqrt(lam)
+
+    def ledger(self) -> dict[str, float]:
+        """The membrane's energies, J."""
+        return {"strain": self.strain_energy, "kinetic": self.kinetic, "damping": self.damping_work,
+                "pressure_work": self.pressure_work, "rim_work": self.rim_work}
+
+    # ------------------------------------------------------------------ checkpoint
+    def state(self) -> dict[str, npt.NDArray | float]:
+        return {"u": self.u.copy(), "v": self.v.copy(), "f": self.f.copy(), "fp": self.fp.copy(),
+                "damping_work": self.damping_work, "pressure_work": self.pressure_work, "rim_work": self.rim_work}
+
+    def load_state(self, d) -> None:
+        for key in ("u", "v", "f", "fp"):
+            a = np.asarray(d[key], dtype=np.float64)
+            if a.shape != (self.n, 3):
+                raise InputError(f"membrane: checkpoint state {key!r} has shape {a.shape}, this membrane "
+                                 f"has {(self.n, 3)} (another element size?)")
+            getattr(self, key)[:] = a
+        self.damping_work, self.pressure_work, self.rim_work = (float(d[k]) for k in
+                                                                ("damping_work", "pressure_work", "rim_work"))
+        self.close_step()
+
+
+class MembraneInteraction(Interaction):
+    """The membrane in the explicit solver: it owns and advances its nodes, applies the
+    confining pressure and touches the grains (module docstring).
+
+    Parameters
+    ----------
+    membrane
+        The :class:`Membrane` body.
+    pressure
+        ``pressure(t)``: confining pressure on the outer side, Pa.
+    rims
+        ``rims(t) -> (bottom, top)``: displacements (3-vectors, m) of the platens' rims at t
+        (e.g. from the platens' positions); default: fixed.
+    mu
+        Coulomb coefficient of grain-membrane contact (the scene's grain-grain mu).
+    penalty_scale, tangential_scale
+        As :class:`~fem_grains.solver.contact.body_contact.BodyContact`.
+    contact
+        False: no contact with the grains (a membrane alone).
+    reach
+        Grain surface nodes whose initial distance from the membrane is below ``reach`` (m) take
+        part in the contact; default a third of the radius.
+    check_every
+        Interval (steps) of the inversion and pass-through checks.
+    name
+        Label (prefix of the history columns).
+    """
+
+    hooks = ("apply", "stiffness", "record", "time_step")
+    step_collectives = ()
+
+    def __init__(self, membrane: Membrane, pressure: Callable[[float], float],
+                 rims: Callable[[float], tuple[npt.NDArray, npt.NDArray]] | None = None, *, mu: float = 0.0,
+                 penalty_scale: float = 1.0, tangential_scale: float = 1.0, contact: bool = True,
+                 reach: float | None = None, check_every: int = 10, name: str = "membrane"):
+        super().__init__()
+        self.name = name
+        self.membrane = membrane
+        self.pressure = pressure
+        self.rims = rims if rims is not None else (lambda t: (np.zeros(3), np.zeros(3)))
+        self.mu = check_positive(mu, "friction coefficient mu", f"interaction {name!r}", allow_zero=True)
+        self.penalty_scale = check_positive(penalty_scale, "penalty_scale", f"interaction {name!r}")
+        self.tangential_scale = check_positive(tangential_scale, "tangential_scale", f"interaction {name!r}")
+        self.with_contact = bool(contact)
+        self.reach = reach
+        self.check_every = int(check_every)
+        self.contact = None
+        self.last = None
+        self._t_last = None
+        self._calls = 0
+        self._friction = 0.0
+        self._penalty = 0.0
+
+    # ------------------------------------------------------------------ set-up
+    def attach(self, view) -> None:
+        """Pick the grain surface near the membrane, size the penalties, check that every grain
+        starts inside the membrane, build the contact (one rank: the membrane is replicated and
+        its contact with grains on several ranks is not yet reconciled)."""
+        from fem_grains.solver.contact.body_contact import oriented_surface_triangles
+        from fem_grains.solver.contact.node_to_surface import SurfaceContact
+        from fem_grains.solver.contact.penalty import penalty_stiffness
+
+        mem = self.membrane
+        s = mem.surface
+        self._t_last = view.t
+        self._view = view
+        mem.compute_forces(self.pressure(view.t))
+        mem.close_step()
+        self._k_membrane = np.zeros(mem.n)
+        self.grain_nodes = np.zeros(0, np.int64)
+        self._k_grain = np.zeros(0)
+        if not self.with_contact:
+            return
+        if view.comm.size > 1:
+            raise InputError(f"interaction {self.name!r}: membrane-grain contact runs on one MPI rank for now "
+                             f"(got {view.comm.size}); run the scene serially")
+        x0 = view.x0.reshape(-1, 3)
+        nodes = view.surface_nodes().astype(np.int64)
+        xn = x0[nodes]
+        r = np.hypot(xn[:, 0] - s.center[0], xn[:, 1] - s.center[1])
+        # every grain must start inside the membrane and between its ends
+        z_lo, z_hi = s.z0, s.z0 + s.height
+        out = (r >= s.radius) | (xn[:, 2] < z_lo) | (xn[:, 2] > z_hi)
+        if np.any(out):
+            bodies = np.unique(view.node_body[nodes[out]])
+            worst = float(np.max(r[out] - s.radius))
+            raise InputError(f"interaction {self.name!r}: {int(out.sum())} surface node(s) of grain(s) "
+                             f"{bodies[:10].tolist()}{' ...' if len(bodies) > 10 else ''} start outside the membrane "
+                             f"(radius {s.radius:.4g} m, z in [{z_lo:.4g}, {z_hi:.4g}] m; up to "
+                             f"{max(worst, 0.0):.3e} m beyond the radius)")
+        reach = self.reach if self.reach is not None else s.radius / 3.0
+        sel = r > s.radius - reach
+        g_nodes = nodes[sel]
+        tris = oriented_surface_triangles(view)
+        lut = np.full(len(x0), -1, np.int64)
+        lut[g_nodes] = np.arange(len(g_nodes))
+        tris = tris[np.all(lut[tris] >= 0, axis=1)]
+        n_g = len(g_nodes)
+        body_ids = sorted(int(b) for b in view.body_ids)
+        self.body = body_ids[-1] + MEMBRANE_BODY_OFFSET
+        # penalties: the one law; the softer side (the membrane column) bounds a grain node's
+        e_g, a_g, v_g = view.penalty_geometry(g_nodes.astype(np.int32))
+        k_g = penalty_stiffness(e_g, a_g, v_g, self.penalty_scale)
+        k_cap = penalty_stiffness(mem.E, a_g, np.maximum(a_g, 1e-300) * mem.thickness, self.penalty_scale)
+        self._k_grain = np.minimum(k_g, k_cap)
+        self._k_membrane = penalty_stiffness(mem.E, mem.node_area, mem.node_area * mem.thickness, self.penalty_scale)
+        k = np.concatenate([self._k_grain, self._k_membrane])
+        xc0 = np.concatenate([x0[g_nodes], mem.x0])
+        tri_all = np.concatenate([lut[tris], mem.tri + n_g])
+        tri_body = np.concatenate([view.node_body[tris[:, 0]].astype(np.int64), np.full(len(mem.tri), self.body)])
+        node_body = np.concatenate([view.node_body[g_nodes].astype(np.int64), np.full(mem.n, self.body)])
+        grains = sorted(set(int(b) for b in view.node_body[g_nodes]))
+        edges = np.linalg.norm(x0[tris[:, [1, 2, 0]]] - x0[tris], axis=2).ravel() if len(tris) else np.zeros(0)
+        fine = min(float(np.percentile(edges, 5)) if edges.size else s.element_size, s.element_size)
+        self._radius = 0.25 * fine
+        self.grain_nodes = g_nodes
+        self._x0c = xc0
+        self._xc = xc0.copy()
+        self._xc_prev = xc0.copy()
+        self._duc = np.zeros_like(xc0)
+        self._fc = np.zeros_like(xc0)
+        area = np.concatenate([a_g, mem.node_area])
+        if grains:
+            self.contact = SurfaceContact(
+                xc0, np.arange(len(xc0)), tri_all, node_body, tri_body, k, mu=self.mu,
+                k_t=self.tangential_scale * k, pairs=[(b, self.body) for b in grains], search_radius=self._radius,
+                skin=self._radius, body_ids=body_ids + [self.body], node_area=area)
+            self.contact.check_initial_penetration(xc0, 1e-3 * s.element_size)
+        self._grain_of_node = view.node_body[g_nodes].astype(np.int64)
+
+    # ------------------------------------------------------------------ stable step
+    def stable_time_step(self) -> float:
+        """The membrane's critical step with its contact springs closed: on each membrane node
+        its own spring and that of the grain nodes facing it, both passes (4 k as
+        :class:`~fem_grains.solver.contact.body_contact.BodyContact`, twice)."""
+        springs = 8.0 * np.maximum(self._k_membrane, self.tangential_scale * self._k_membrane) if self.with_contact \
+            else None
+        return self.membrane.stable_time_step(springs)
+
+    def penalty_nodes(self) -> tuple[npt.NDArray[np.int32], npt.NDArray[np.float64]]:
+        """Grain nodes in contact with the membrane and the bound 4 k of their penalty."""
+        return self.grain_nodes.astype(np.int32), 4.0 * np.maximum(self._k_grain, self.tangential_scale * self._k_grain)
+
+    def stiffness_action(self, x: npt.NDArray, y: npt.NDArray) -> None:
+        """y -= 4 k x at the grain nodes that touch the membrane."""
+        if len(self.grain_nodes) == 0:
+            return
+        _, k = self.penalty_nodes()
+        y.reshape(-1, 3)[self.grain_nodes] -= k[:, None] * x.reshape(-1, 3)[self.grain_nodes]
+
+    # ------------------------------------------------------------------ stepping
+    def apply(self, u: npt.NDArray, f: npt.NDArray, t: float, dt: float) -> None:
+        """Advance the membrane to t (when t is a new time), its forces at t, the contact with
+        the grains at t (forces into ``f`` and the membrane's)."""
+        mem = self.membrane
+        if t > self._t_last:
+            bottom, top = self.rims(t)
+            mem.advance(t - self._t_last, np.asarray(bottom, dtype=np.float64), np.asarray(top, dtype=np.float64))
+            self._t_last = t
+        mem.compute_forces(self.pressure(t))
+        st = None
+        if self.contact is not None:
+            n_g = len(self.grain_nodes)
+            xc = self._xc
+            xc[:n_g] = self._x0c[:n_g] + u.reshape(-1, 3)[self.grain_nodes]
+            xc[n_g:] = mem.x0 + mem.u
+            np.subtract(xc, self._xc_prev, out=self._duc)
+            self._xc_prev[:] = xc
+            fc = self._fc
+            fc[:] = 0.0
+            st = self.contact.step(xc, self._duc, fc)
+            f.reshape(-1, 3)[self.grain_nodes] += fc[:n_g]
+            mem.f += fc[n_g:]
+            self._penalty = st.stored_energy
+            self._friction += st.dissipation
+            self.last = st
+        mem.close_step()
+        self.stored = mem.strain_energy + mem.kinetic + self._penalty
+        self.dissipated = mem.damping_work + self._friction
+        self.work = mem.pressure_work + mem.rim_work
+        self._calls += 1
+        if self._calls % self.check_every == 0:
+            self._check(t)
+
+    def _check(self, t: float) -> None:
+        """Stop on an inverted (folded) membrane triangle or a grain node beyond the membrane."""
+        mem = self.membrane
+        if mem.worst_turn <= 0.0:
+            raise InstabilityError(f"membrane element {mem.worst_element} inverted at t = {t:.4e} s (step "
+                                   f"{self._calls}): its normal turned by more than 90 degrees (a fold); "
+                                   "reduce the load rate or refine the membrane")
+        if len(self.grain_nodes) == 0:
+            return
+        s = mem.surface
+        x = self._xc[: len(self.grain_nodes)]
+        xm = mem.x0 + mem.u
+        z_b, z_t = xm[mem.bottom, 2].mean(), xm[mem.top, 2].mean()
+        ring = np.clip(np.rint((x[:, 2] - z_b) / max(z_t - z_b, 1e-300) * (s.n_rings - 1)), 0, s.n_rings - 1)
+        th = np.arctan2(x[:, 1] - s.center[1], x[:, 0] - s.center[0]) % (2 * np.pi)
+        col = np.rint(th / (2 * np.pi) * s.n_theta - 0.5 * (ring % 2)).astype(np.int64) % s.n_theta
+        near = ring.astype(np.int64) * s.n_theta + col
+        rm = np.hypot(xm[near, 0] - s.center[0], xm[near, 1] - s.center[1])
+        rg = np.hypot(x[:, 0] - s.center[0], x[:, 1] - s.center[1])
+        beyond = rg - rm > 0.5 * s.element_size + 4.0 * self._radius
+        if np.any(beyond):
+            i = int(np.argmax(rg - rm))
+            raise InstabilityError(f"grain {int(self._grain_of_node[i])} passed through the membrane at t = {t:.4e} s "
+                                   f"(step {self._calls}): its surface node {int(self.grain_nodes[i])} is "
+                                   f"{rg[i] - rm[i]:.3e} m outside membrane node {int(near[i])}; stiffen the contact "
+                                   "penalty or refine the membrane")
+
+    def n_active(self) -> int:
+        return 0 if self.last is None else int(self.last.n_active)
+
+    def record(self, comm) -> dict[str, float]:
+        mem = self.membrane
+        z, r = mem.radius_profile()
+        return {f"{self.name}_volume": mem.volume, f"{self.name}_pressure": mem.pressure,
+                f"{self.name}_mean_radius": float(r.mean()), f"{self.name}_max_radius": float(r.max()),
+                f"{self.name}_strain_energy": mem.strain_energy, f"{self.name}_kinetic": mem.kinetic,
+                f"{self.name}_n_active": float(self.n_active())}
+
+    # ------------------------------------------------------------------ checkpoint
+    def state(self) -> dict[str, npt.NDArray | float]:
+        out = {"stored": self.stored, "dissipated": self.dissipated, "work": self.work, "t_last": self._t_last,
+               "friction": self._friction, "calls": float(self._calls)}
+        out.update({f"m_{k}": v for k, v in self.membrane.state().items()})
+        if self.contact is not None:
+            out["xc_prev"] = self._xc_prev.copy()
+        return out
+
+    def load_state(self, d) -> None:
+        """Restore :meth:`state` (the friction history of membrane contacts restarts empty)."""
+        self.stored, self.dissipated, self.work = float(d["stored"]), float(d["dissipated"]), float(d["work"])
+        self._t_last, self._friction, self._calls = float(d["t_last"]), float(d["friction"]), int(d["calls"])
+        self.membrane.load_state({k[2:]: v for k, v in d.items() if k.startswith("m_")})
+        if self.contact is not None:
+            self._xc_prev[:] = np.asarray(d["xc_prev"])

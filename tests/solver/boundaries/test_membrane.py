@@ -1,0 +1,113 @@
+"""The membrane body (solver/boundaries/membrane.py): kernel consistency, objectivity, the
+cylinder's volume, the stable step and bad input."""
+
+import math
+
+import numpy as np
+import pytest
+
+from fem_grains.errors import InputError
+from fem_grains.meshing.membrane import cylinder_surface
+from fem_grains.solver.boundaries.membrane import Membrane, _membrane_forces
+
+
+def _membrane(**kw):
+    surf = cylinder_surface(5e-3, 6e-3, 1.5e-3)
+    args = dict(thickness=0.3e-3, E=125e6, nu=0.49, rho=930.0)
+    args.update(kw)
+    return Membrane(surf, **args)
+
+
+def _forces(mem, x, p=0.0):
+    f = np.zeros_like(x)
+    fp = np.zeros_like(x)
+    e, vol, worst, _ = _membrane_forces(x, mem.tri, mem.grad, mem.a0t, mem.k_plane, mem.nu, p, mem.n_ref, mem.a0,
+                                        f, fp)
+    return f, e, vol
+
+
+def test_mesh_is_outward_and_encloses_the_polygon_volume():
+    s = cylinder_surface(5e-3, 6e-3, 1e-3)
+    p = s.x[s.triangles]
+    n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    radial = p.mean(axis=1) * np.array([1.0, 1.0, 0.0])
+    assert np.all(np.einsum("ij,ij->i", n, radial) > 0)
+    mem = Membrane(s, 0.3e-3, 125e6, 0.49)
+    # every ring is a regular n-gon: the prism volume up to the staggered facets' O(h^2) sag
+    v_poly = 0.5 * s.n_theta * s.radius ** 2 * math.sin(2 * math.pi / s.n_theta) * s.height
+    assert mem.enclosed_volume() == pytest.approx(v_poly, rel=2e-3)
+    assert mem.enclosed_volume() < math.pi * s.radius ** 2 * s.height
+
+
+def test_forces_are_minus_the_energy_gradient():
+    mem = _membrane()
+    rng = np.random.default_rng(3)
+    x = mem.x0 * (1.0 + 0.01 * rng.standard_normal(mem.x0.shape))
+    f, e, _ = _forces(mem, x)
+    i, c = 7, 1
+    h = 1e-9
+    xp, xm = x.copy(), x.copy()
+    xp[i, c] += h
+    xm[i, c] -= h
+    de = (_forces(mem, xp)[1] - _forces(mem, xm)[1]) / (2 * h)
+    # central difference of a smooth quartic energy: relative truncation ~ (h / strain scale)^2
+    assert f[i, c] == pytest.approx(-de, rel=1e-5)
+
+
+def test_rigid_rotation_is_stress_free_and_uniform_stretch_exact():
+    mem = _membrane()
+    a = 1.1  # a large rotation (63 degrees) about a tilted axis
+    k = np.array([1.0, 2.0, 0.5]) / np.linalg.norm([1.0, 2.0, 0.5])
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    Q = np.eye(3) + math.sin(a) * K + (1 - math.cos(a)) * K @ K
+    f, e, _ = _forces(mem, mem.x0 @ Q.T + 1e-3)
+    scale = mem.E * mem.thickness * mem.surface.element_size  # force of a unit strain on one edge
+    assert np.abs(f).max() < 1e-9 * scale
+    assert e < 1e-12 * mem.E * mem.a0t.sum()
+    # a uniform axial stretch lam: E_zz = lam + lam^2/2 in every triangle whose edges lie in
+    # planes through the axis or on rings -> energy = V t k E_zz^2 / 2 up to the facets' tilt
+    lam = 0.01
+    x = mem.x0.copy()
+    x[:, 2] *= 1 + lam
+    ezz = lam + 0.5 * lam ** 2
+    _, e, _ = _forces(mem, x)
+    assert e == pytest.approx(0.5 * mem.k_plane * ezz ** 2 * mem.a0t.sum(), rel=2e-2)
+
+
+def test_pressure_force_follows_the_deformed_area():
+    mem = _membrane()
+    x = mem.x0 * np.array([1.2, 1.2, 1.0])
+    f, _, vol = _forces(mem, x, p=1e5)
+    f0, _, _ = _forces(mem, x, p=0.0)
+    fp = f - f0
+    # total radial pressure force on the deformed surface: p times its lateral area, inward
+    r_hat = x * np.array([1, 1, 0]) / np.hypot(x[:, 0], x[:, 1])[:, None]
+    lateral = 1e5 * vol * 2 / (1.2 * mem.surface.radius)  # p * (2 V / r) = p * lateral area of a prism
+    assert -np.sum(fp * r_hat) == pytest.approx(lateral, rel=1e-2)
+    assert abs(fp.sum(axis=0)).max() < 1e-9 * lateral
+
+
+def test_stable_step_against_the_plate_wave_bound():
+    mem = _membrane()
+    dt = mem.stable_time_step()
+    c = math.sqrt(mem.E / (mem.rho * (1 - mem.nu ** 2)))
+    h = mem.surface.element_size
+    # a lumped CST: omega_max between the 1D bound 2 c / h and a few times it
+    assert 0.2 * h / c < dt < h / c
+    # springs on the nodes can only shorten it
+    assert mem.stable_time_step(np.full(mem.n, 1e6)) < dt
+
+
+@pytest.mark.parametrize("kw, word", [({"thickness": 0.0}, "thickness"), ({"thickness": -1e-3}, "thickness"),
+                                      ({"nu": 0.5}, "nu"), ({"nu": 0.6}, "nu"), ({"E": 0.0}, "E"),
+                                      ({"rho": -1.0}, "rho"), ({"ends": "glued"}, "ends")])
+def test_bad_membrane_input(kw, word):
+    with pytest.raises(InputError, match=word):
+        _membrane(**kw)
+
+
+def test_bad_surface_input():
+    with pytest.raises(InputError, match="element size"):
+        cylinder_surface(1e-3, 1e-3, 2e-3)
+    with pytest.raises(InputError, match="radius"):
+        cylinder_surface(0.0, 1e-3, 1e-4)
