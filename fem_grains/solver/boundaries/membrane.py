@@ -404,7 +404,12 @@ class MembraneInteraction(Interaction):
     mu
         Coulomb coefficient of grain-membrane contact (the scene's grain-grain mu).
     penalty_scale, tangential_scale
-        As :class:`~fem_grains.solver.contact.body_contact.BodyContact`.
+        As :class:`~fem_grains.solver.contact.body_contact.BodyContact`: the scale s of the one
+        law k = s E A^2 / V on both sides. Default 10: the membrane's column E_m A / t is soft,
+        and with s = 1 the penetration p t / (s E_m) lets the membrane's own hoop stiffness
+        (E_m t / R^2 against s E_m / t) carry about (t / R)^2 / s of the confining pressure
+        (4 % for t / R = 0.2); at s = 10 it is 0.4 %, and the membrane's step with these springs
+        (s E_m / (rho t^2)) stays above the grains' in the shipped scenes (reported).
     contact
         False: no contact with the grains (a membrane alone).
     reach
@@ -421,7 +426,7 @@ class MembraneInteraction(Interaction):
 
     def __init__(self, membrane: Membrane, pressure: Callable[[float], float],
                  rims: Callable[[float], tuple[npt.NDArray, npt.NDArray]] | None = None, *, mu: float = 0.0,
-                 penalty_scale: float = 1.0, tangential_scale: float = 1.0, contact: bool = True,
+                 penalty_scale: float = 10.0, tangential_scale: float = 1.0, contact: bool = True,
                  reach: float | None = None, check_every: int = 10, name: str = "membrane"):
         super().__init__()
         self.name = name
@@ -470,14 +475,17 @@ class MembraneInteraction(Interaction):
         r = np.hypot(xn[:, 0] - s.center[0], xn[:, 1] - s.center[1])
         # every grain must start inside the membrane and between its ends
         z_lo, z_hi = s.z0, s.z0 + s.height
-        out = (r >= s.radius) | (xn[:, 2] < z_lo) | (xn[:, 2] > z_hi)
+        r_in = s.radius * math.cos(math.pi / s.n_theta)  # the facets' inscribed radius
+        tol = 1e-9 * s.height
+        out = (r >= r_in) | (xn[:, 2] < z_lo - tol) | (xn[:, 2] > z_hi + tol)
         if np.any(out):
             bodies = np.unique(view.node_body[nodes[out]])
-            worst = float(np.max(r[out] - s.radius))
+            beyond = max(float(np.max(r[out] - r_in)), float(np.max(z_lo - xn[out, 2])),
+                         float(np.max(xn[out, 2] - z_hi)))
             raise InputError(f"interaction {self.name!r}: {int(out.sum())} surface node(s) of grain(s) "
                              f"{bodies[:10].tolist()}{' ...' if len(bodies) > 10 else ''} start outside the membrane "
-                             f"(radius {s.radius:.4g} m, z in [{z_lo:.4g}, {z_hi:.4g}] m; up to "
-                             f"{max(worst, 0.0):.3e} m beyond the radius)")
+                             f"(inscribed radius of its facets {r_in:.4g} m, z in [{z_lo:.4g}, {z_hi:.4g}] m; up to "
+                             f"{beyond:.3e} m outside)")
         reach = self.reach if self.reach is not None else s.radius / 3.0
         sel = r > s.radius - reach
         g_nodes = nodes[sel]
@@ -496,7 +504,8 @@ class MembraneInteraction(Interaction):
         self._k_membrane = penalty_stiffness(mem.E, mem.node_area, mem.node_area * mem.thickness, self.penalty_scale)
         k = np.concatenate([self._k_grain, self._k_membrane])
         xc0 = np.concatenate([x0[g_nodes], mem.x0])
-        tri_all = np.concatenate([lut[tris], mem.tri + n_g])
+        # as a contact master the membrane faces the grains: its triangles turned inward
+        tri_all = np.concatenate([lut[tris], mem.tri[:, [0, 2, 1]] + n_g])
         tri_body = np.concatenate([view.node_body[tris[:, 0]].astype(np.int64), np.full(len(mem.tri), self.body)])
         node_body = np.concatenate([view.node_body[g_nodes].astype(np.int64), np.full(mem.n, self.body)])
         grains = sorted(set(int(b) for b in view.node_body[g_nodes]))
@@ -510,11 +519,18 @@ class MembraneInteraction(Interaction):
         self._duc = np.zeros_like(xc0)
         self._fc = np.zeros_like(xc0)
         area = np.concatenate([a_g, mem.node_area])
+        # slaves: the grain nodes and the membrane's nodes off the rims (a rim sits on the
+        # platen's edge, where the platen holds the grains; it would push on their corners)
+        rim = np.zeros(mem.n, bool)
+        rim[mem.bottom] = rim[mem.top] = True
+        slaves = np.concatenate([np.arange(n_g), n_g + np.flatnonzero(~rim)])
+        self._slaves = slaves
         if grains:
             self.contact = SurfaceContact(
-                xc0, np.arange(len(xc0)), tri_all, node_body, tri_body, k, mu=self.mu,
-                k_t=self.tangential_scale * k, pairs=[(b, self.body) for b in grains], search_radius=self._radius,
-                skin=self._radius, body_ids=body_ids + [self.body], node_area=area)
+                xc0, slaves, tri_all, node_body[slaves], tri_body, k[slaves], mu=self.mu,
+                k_t=self.tangential_scale * k[slaves], pairs=[(b, self.body) for b in grains],
+                search_radius=self._radius, skin=self._radius, body_ids=body_ids + [self.body],
+                node_area=area[slaves])
             self.contact.check_initial_penetration(xc0, 1e-3 * s.element_size)
         self._grain_of_node = view.node_body[g_nodes].astype(np.int64)
 
