@@ -357,3 +357,60 @@ def fcc_octant_sample(n: int, m: int, k: int, R: float = 1.1e-3, mr: float = 0.0
     box = np.array([[0.0, 0.0, 0.0], [n * h + R, m * h + R, k * h + R]])
     return FccMesh(np.concatenate(xs), np.concatenate(cs), np.concatenate(bs), np.array(centres),
                    np.arange(1, len(g) + 1, dtype=np.int32), box, parts, len(base["full"][1]))
+
+
+def cylinder_dense_sites(n_spheres: int, R: float, solid_fraction: float = 0.5, aspect: float = 2.0,
+                         gap: float = 0.0, seed: int = 0, iterations: int = 300
+                         ) -> tuple[npt.NDArray[np.float64], float, float]:
+    """A dense random packing of ``n_spheres`` uniform spheres filling a cylinder (axis z).
+
+    The cylinder of height ``aspect`` x its diameter holds the spheres at ``solid_fraction``;
+    random centres inside it are relaxed by staged growth (radii 0.6 -> 1) and pairwise overlap
+    removal (each overlapping pair pushed apart along its centre line by half the overlap plus
+    ``gap``), the centres clamped inside the cylinder after every sweep. Returns the centres (m),
+    the cylinder's radius and height (m); every sphere lies inside it, ``gap`` from its wall.
+    """
+    if int(n_spheres) != n_spheres or n_spheres < 2:
+        raise InputError(f"need at least 2 spheres, got {n_spheres}")
+    if not (0.05 <= solid_fraction <= 0.6):
+        raise InputError(f"solid fraction in a cylinder must be in [0.05, 0.6], got {solid_fraction}")
+    if not (R > 0 and gap >= 0 and aspect > 0):
+        raise InputError(f"need R > 0, gap >= 0 and aspect > 0, got R={R}, gap={gap}, aspect={aspect}")
+    n = int(n_spheres)
+    volume = n * 4.0 / 3.0 * math.pi * R ** 3 / solid_fraction
+    rc = (volume / (2.0 * math.pi * aspect)) ** (1.0 / 3.0)
+    hc = 2.0 * aspect * rc
+    if rc < R + gap or hc < 2 * (R + gap):
+        raise InputError(f"the cylinder (radius {rc:.3g} m) is too small for spheres of radius {R:.3g} m")
+    rng = np.random.default_rng(seed)
+    r = (rc - R - gap) * np.sqrt(rng.uniform(0, 1, n))
+    th = rng.uniform(0, 2 * math.pi, n)
+    pos = np.column_stack([r * np.cos(th), r * np.sin(th), rng.uniform(R + gap, hc - R - gap, n)])
+    iu, ju = np.triu_indices(n, 1)
+
+    def clamp(p, rad):
+        rr = np.hypot(p[:, 0], p[:, 1])
+        lim = rc - rad - gap
+        s = np.where(rr > lim, lim / np.maximum(rr, 1e-300), 1.0)
+        p[:, :2] *= s[:, None]
+        p[:, 2] = np.clip(p[:, 2], rad + gap, hc - rad - gap)
+
+    worst = np.inf
+    for scale in list(np.linspace(0.6, 1.0, 9)) + [1.0] * 3:
+        rad = R * scale
+        for _ in range(iterations):
+            d = pos[ju] - pos[iu]
+            dist = np.linalg.norm(d, axis=1)
+            over = 2 * rad + gap * scale - dist
+            hit = over > 0
+            worst = float(over[hit].max()) if hit.any() else 0.0
+            if worst <= 1e-6 * R:
+                break
+            push = (0.5 * over[hit] / np.maximum(dist[hit], 1e-300))[:, None] * d[hit]
+            np.subtract.at(pos, iu[hit], push)
+            np.add.at(pos, ju[hit], push)
+            clamp(pos, rad)
+    if worst > 1e-3 * R:
+        raise InputError(f"could not place {n} spheres in the cylinder at solid fraction {solid_fraction} "
+                         f"(overlap {worst:.3e} m left); lower it")
+    return pos, rc, hc

@@ -55,6 +55,7 @@ the grain). SI units throughout.
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
 
 import numpy as np
@@ -257,6 +258,7 @@ class Membrane:
         self.fp = np.zeros((n, 3))
         self._x = self.x0.copy()
         self._du = np.zeros((n, 3))
+        self._u_old = np.zeros(3 * n)
         self._fp_old = np.zeros((n, 3))
         self._f_driven_old = np.zeros(len(self.driven))
         self.strain_energy = 0.0
@@ -308,7 +310,8 @@ class Membrane:
         u, v = self.u.reshape(-1), self.v.reshape(-1)
         self._fp_old[:] = self.fp
         self._f_driven_old[:] = self.f.reshape(-1)[self.driven]
-        u_old = u.copy()
+        u_old = self._u_old
+        u_old[:] = u
         self.damping_work += central_difference_update(u, v, self.f.reshape(-1), self.inv_m, self.free, dt,
                                                        self.damping)
         u3 = self.u
@@ -320,7 +323,7 @@ class Membrane:
             u3[self.top, 2] = rim_top[2]
         d = self.driven
         v[d] = (u[d] - u_old[d]) / dt
-        self._du[:] = (u - u_old).reshape(-1, 3)
+        np.subtract(u, u_old, out=self._du.reshape(-1))
         self._stepped = True
 
     def close_step(self) -> None:
@@ -427,7 +430,7 @@ class MembraneInteraction(Interaction):
     def __init__(self, membrane: Membrane, pressure: Callable[[float], float],
                  rims: Callable[[float], tuple[npt.NDArray, npt.NDArray]] | None = None, *, mu: float = 0.0,
                  penalty_scale: float = 10.0, tangential_scale: float = 1.0, contact: bool = True,
-                 reach: float | None = None, check_every: int = 10, name: str = "membrane"):
+                 reach: float | None = None, check_every: int = 50, name: str = "membrane"):
         super().__init__()
         self.name = name
         self.membrane = membrane
@@ -445,6 +448,8 @@ class MembraneInteraction(Interaction):
         self._calls = 0
         self._friction = 0.0
         self._penalty = 0.0
+        #: wall time spent in :meth:`apply` (membrane update, forces and its contact), s
+        self.time_s = 0.0
 
     # ------------------------------------------------------------------ set-up
     def attach(self, view) -> None:
@@ -558,6 +563,7 @@ class MembraneInteraction(Interaction):
     def apply(self, u: npt.NDArray, f: npt.NDArray, t: float, dt: float) -> None:
         """Advance the membrane to t (when t is a new time), its forces at t, the contact with
         the grains at t (forces into ``f`` and the membrane's)."""
+        t_wall = time.perf_counter()
         mem = self.membrane
         if t > self._t_last:
             bottom, top = self.rims(t)
@@ -587,6 +593,7 @@ class MembraneInteraction(Interaction):
         self._calls += 1
         if self._calls % self.check_every == 0:
             self._check(t)
+        self.time_s += time.perf_counter() - t_wall
 
     def _check(self, t: float) -> None:
         """Stop on an inverted (folded) membrane triangle or a grain node beyond the membrane."""

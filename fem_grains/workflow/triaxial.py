@@ -1,0 +1,445 @@
+"""Scene type ``triaxial``: grains in a flexible membrane between rigid platens, isotropic then
+axial compression under constant confinement (thesis ch. 7).
+
+Pipeline of :func:`run_scene`:
+
+1. **grains**: a dense random packing of spheres filling a cylinder
+   (:func:`fem_grains.meshing.packings.cylinder_dense_sites`), each meshed by gmsh at the
+   meshing ratio MR (:func:`fem_grains.meshing.primitives.mesh_spheres`). (Grains from an
+   image, labels or meshes, as the ``grains`` scene type reads them, are not wired in yet.)
+2. **membrane** (:class:`~fem_grains.solver.boundaries.membrane.MembraneInteraction`): a
+   triangulated cylinder just outside the packing (the facets' inscribed radius touches the
+   cylinder the spheres fill), its own element size (smaller than the grains' elements, as the
+   thesis's), thickness and material from ``[membrane]``, follower confining pressure on its
+   outer side, rims fixed to the platens' rims, contact with the grains both ways with the
+   grains' friction.
+3. **platens**: two frictionless rigid platens (:class:`~fem_grains.solver.boundaries.ServoWall`,
+   the one servo law :class:`~fem_grains.solver.boundaries.ServoControl`) servo-controlled to the
+   confining pressure during the isotropic stage (the pressure rises by a smoothstep over
+   ``iso_periods`` transit times T = H / c of the sample, then is held ``hold_periods``); then the
+   top platen moves down at a constant axial strain rate (smooth start) to
+   ``loading.axial_strain`` over ``shear_periods``, the bottom one held, the membrane pressure
+   kept.
+4. **outputs** (``summary.json``, ``triaxial.csv``, ``triaxial.png``, ``roses.png``):
+   deviatoric stress q = sigma_a - sigma_r and q / p' (p' = (sigma_a + 2 sigma_r) / 3) against
+   the axial strain; the volumetric strain from the volume enclosed by the membrane and the
+   platens (divergence theorem); the barrelling profile (membrane radius against height) at the
+   ``output.strains``; the volume-averaged grain stress (1/V) sum_grains int sigma dV (V the
+   enclosed volume) against the boundary stress (-sigma_r, -sigma_r, -F_platen / A_platen, 0, 0, 0;
+   tension positive as the solver's stress; Voigt [xx, yy, zz, yz, xz, xy]) at the end of the
+   isotropic stage and at every record; the contact normals (directions of the nodal contact
+   forces of the active grain-grain contact nodes) as rose diagrams in the XY, XZ and YZ planes
+   with their fabric tensor at the ``output.strains``.
+
+Not done here (issue 14): the force-balance scatter between two strain levels, force chains
+against stress chains (a marked place below takes the chain analysis of issue 13), 2-rank runs
+(the membrane's contact runs on one rank), grains from images.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fem_grains.errors import InputError
+from fem_grains.scene import REQUIRED, prepare_output_dir, read_settings, scene_hash, setting, settings_dict, table
+
+__all__ = ["TriaxialScene", "read_scene", "run_scene", "OUTPUTS", "fabric_tensor"]
+
+OUTPUTS = ("summary.json", "triaxial.csv", "triaxial.png", "roses.png", "scene.json", "last_good_state.h5")
+
+_POS = dict(lo=0.0, open_lo=True)
+
+
+@dataclass(frozen=True)
+class Sample:
+    """``[sample]``: the synthetic packing that fills the cylinder."""
+
+    n_grains: int = setting("int", 40, lo=2, doc="number of spherical grains")
+    grain_radius: float = setting("length", 0.25e-3, **_POS, doc="grain radius")
+    solid_fraction: float = setting("float", 0.45, 0.05, 0.6, doc="solid fraction of the cylinder")
+    aspect: float = setting("float", 2.0, **_POS, doc="height / diameter of the specimen (thesis 22 / 11 mm)")
+    gap: float = setting("length", 1e-6, lo=0.0, doc="smallest gap between grains and to the membrane")
+    seed: int = setting("int", 1, doc="packing seed")
+
+
+@dataclass(frozen=True)
+class Mesh:
+    """``[mesh]``: element sizes."""
+
+    mr: float = setting("float", 0.35, 0.0, 1.0, open_lo=True, open_hi=True, doc="grain MR = s/2R (Eq. 4-1)")
+    membrane_element_size: float | None = setting("length", None, **_POS,
+                                                  doc="membrane element size (default 0.7 x the grain element)")
+
+
+@dataclass(frozen=True)
+class Material:
+    """``[material]``: the grains (thesis ch. 7: E = 70 GPa, nu = 0.3, rho = 2500)."""
+
+    E: float = setting("pressure", 70e9, **_POS, doc="Young's modulus")
+    nu: float = setting("float", 0.3, -1.0, 0.5, open_lo=True, open_hi=True, doc="Poisson's ratio")
+    rho: float = setting("float", 2500.0, **_POS, doc="density, kg/m^3")
+
+
+@dataclass(frozen=True)
+class MembraneSettings:
+    """``[membrane]``: the latex membrane (thesis: E = 125 MPa, nu = 0.49; thickness ours)."""
+
+    thickness: float = setting("length", 0.3e-3, **_POS, doc="wall thickness (> 0)")
+    E: float = setting("pressure", 125e6, **_POS, doc="Young's modulus")
+    nu: float = setting("float", 0.49, -1.0, 0.5, open_lo=True, open_hi=True, doc="Poisson's ratio (< 0.5)")
+    rho: float = setting("float", 930.0, **_POS, doc="density, kg/m^3 (natural latex)")
+    penalty_scale: float = setting("float", 10.0, **_POS, doc="penalty scale of grain-membrane contact")
+    damping_ratio: float = setting("float", 0.5, lo=0.0, doc="membrane damping / critical of its breathing mode")
+
+
+@dataclass(frozen=True)
+class Contact:
+    """``[contact]``: grain-grain (and grain-membrane) friction and penalty."""
+
+    mu: float = setting("float", 0.28, 0.0, 1.0, open_hi=True, doc="friction coefficient (thesis 0.28)")
+    penalty_scale: float = setting("float", 1.0, **_POS, doc="penalty scale of grain contacts and platens")
+
+
+@dataclass(frozen=True)
+class Loading:
+    """``[loading]``: isotropic compression to the confining pressure, then axial compression."""
+
+    confining_pressure: float = setting("pressure", 100e3, **_POS, doc="confining pressure (> 0)")
+    axial_strain: float = setting("float", 0.10, 0.0, 0.25, open_lo=True, doc="target axial strain")
+    iso_periods: float = setting("float", 150.0, **_POS, doc="isotropic ramp / T (T = H / c)")
+    hold_periods: float = setting("float", 50.0, lo=0.0, doc="hold at the confining pressure / T")
+    shear_periods: float = setting("float", 600.0, **_POS, doc="axial stage / T")
+    servo_tau_periods: float = setting("float", 20.0, **_POS, doc="servo time constant / T")
+
+
+@dataclass(frozen=True)
+class Numerics:
+    """``[numerics]``: damping, records."""
+
+    damping_per_load_time: float = setting("float", 4.0, lo=0.0, doc="alpha x total loading time")
+    dt_safety: float = setting("float", 0.9, 0.0, 1.0, open_lo=True, doc="fraction of the critical step")
+    n_records: int = setting("int", 100, lo=10, doc="history records")
+
+
+@dataclass(frozen=True)
+class Output:
+    """``[output]``: snapshots."""
+
+    strains: list[float] = setting("floats", [0.025, 0.055, 0.075, 0.095], lo=0.0,
+                                   doc="axial strains of the rose diagrams and barrelling profiles")
+
+
+@dataclass(frozen=True)
+class TriaxialScene:
+    """A resolved ``triaxial`` scene."""
+
+    type: str = setting("str", REQUIRED, choices=("triaxial",), doc="scene type")
+    title: str = setting("str", "", doc="one line shown by fem-grains scene list")
+    sample: Sample = table(Sample)
+    mesh: Mesh = table(Mesh)
+    material: Material = table(Material)
+    membrane: MembraneSettings = table(MembraneSettings)
+    contact: Contact = table(Contact)
+    loading: Loading = table(Loading)
+    numerics: Numerics = table(Numerics)
+    output: Output = table(Output)
+
+
+def read_scene(scene: dict) -> tuple[TriaxialScene, list[str]]:
+    """The scene validated in one pass (every problem listed)."""
+    problems: list[str] = []
+    s = read_settings(TriaxialScene, scene, "", problems)
+    if problems:
+        return s, problems
+    # the platens must be able to reach the target: the top one travels eps_a H, which must
+    # leave the sample more than a grain's diameter
+    h = 2.0 * s.sample.aspect * _cylinder_radius(s)
+    if s.loading.axial_strain * h >= h - 2.0 * s.sample.grain_radius:
+        problems.append(f"loading.axial_strain = {s.loading.axial_strain}: the platens cannot travel "
+                        f"{s.loading.axial_strain * h:.3g} m in a sample {h:.3g} m high")
+    return s, problems
+
+
+def _cylinder_radius(s: TriaxialScene) -> float:
+    v = s.sample.n_grains * 4.0 / 3.0 * math.pi * s.sample.grain_radius ** 3 / s.sample.solid_fraction
+    return (v / (2.0 * math.pi * s.sample.aspect)) ** (1.0 / 3.0)
+
+
+def fabric_tensor(normals: np.ndarray) -> np.ndarray:
+    """Fabric tensor <n (x) n> of unit vectors (3 x 3; trace 1); zeros without any."""
+    n = np.asarray(normals, dtype=float).reshape(-1, 3)
+    if len(n) == 0:
+        return np.zeros((3, 3))
+    return np.einsum("ki,kj->ij", n, n) / len(n)
+
+
+def _voigt_diag_error(avg: np.ndarray, bnd: np.ndarray) -> list[float]:
+    return [float(avg[i] / bnd[i] - 1.0) if bnd[i] != 0 else math.nan for i in range(3)]
+
+
+class _Recorder:
+    """History of the test and the snapshots at the chosen strains (on_record of the solver)."""
+
+    def __init__(self, s: TriaxialScene, solver, walls, membrane, contact, h0: float, v0: float, a_platen: float,
+                 t_iso_end: float):
+        self.s, self.solver, self.walls, self.mem, self.contact = s, solver, walls, membrane, contact
+        self.h0, self.v0, self.a_platen, self.t_iso_end = h0, v0, a_platen, t_iso_end
+        self.rows: list[dict] = []
+        self.snapshots: list[dict] = []
+        self.pending = sorted(s.output.strains)
+        self.iso: dict | None = None
+
+    def __call__(self, sol, rec: dict) -> None:
+        bottom, top = self.walls
+        m = self.mem.membrane
+        eps_a = (top.advance + bottom.advance) / self.h0
+        f_top = rec[f"{top.name}_force"]
+        sig_a = f_top / self.a_platen
+        sig_r = m.pressure
+        vol = m.volume
+        sigma = sol.cell_stress()
+        avg = (sigma * sol.model.vol[:, None]).sum(axis=0) / vol
+        bnd = np.array([-sig_r, -sig_r, -sig_a, 0.0, 0.0, 0.0])
+        p = (sig_a + 2.0 * sig_r) / 3.0
+        q = sig_a - sig_r
+        row = {"t": sol.t, "step": sol.step_count, "axial_strain": eps_a,
+               "volumetric_strain": (self.v0 - vol) / self.v0, "sigma_a": sig_a, "sigma_r": sig_r, "q": q,
+               "p": p, "q_over_p": q / p if p > 0 else math.nan, "volume": vol,
+               "kinetic": rec["kinetic"], "internal": rec["internal"], "balance_residual": rec["balance_residual"],
+               "n_contact": rec["n_contact"]}
+        row.update({f"average_grain_stress_{c}": float(v) for c, v in zip(("xx", "yy", "zz", "yz", "xz", "xy"), avg)})
+        row.update({f"boundary_stress_{c}": float(v) for c, v in zip(("xx", "yy", "zz", "yz", "xz", "xy"), bnd)})
+        self.rows.append(row)
+        if self.iso is None and sol.t >= self.t_iso_end - 0.5 * sol.dt:
+            self.iso = {"t": sol.t, "average_grain_stress": avg.tolist(), "boundary_stress": bnd.tolist(),
+                        "difference": (avg - bnd).tolist(), "rel_error_diagonal": _voigt_diag_error(avg, bnd),
+                        "kinetic_to_internal": rec["kinetic"] / max(rec["internal"], 1e-300)}
+        while self.pending and eps_a >= self.pending[0]:
+            self.snapshots.append(self.snapshot(self.pending.pop(0), eps_a))
+
+    def snapshot(self, target: float, eps_a: float) -> dict:
+        z, r = self.mem.membrane.radius_profile()
+        st = self.contact.last
+        normals = np.zeros((0, 3))
+        if st is not None and st.n_active:
+            f = st.force[st.fn > 0]
+            normals = f / np.linalg.norm(f, axis=1)[:, None]
+        # LEAD: force chains against stress chains (issue 13, fem_grains.analysis.chains by the
+        # helper "pictures") are wired in here after the merge: the contact step ``st`` (slave
+        # nodes, master bodies, nodal forces) and ``self.solver.cell_stress()`` at this strain.
+        return {"target_strain": target, "axial_strain": eps_a, "profile_z": z.tolist(), "profile_r": r.tolist(),
+                "n_active_nodes": int(len(normals)), "normals": normals.tolist(),
+                "fabric_tensor": fabric_tensor(normals).tolist()}
+
+
+def _build(s: TriaxialScene, comm, log):
+    from fem_grains.meshing import assembly
+    from fem_grains.meshing.membrane import cylinder_surface
+    from fem_grains.meshing.packings import cylinder_dense_sites
+    from fem_grains.meshing.primitives import SphereSpec, mesh_spheres
+    from fem_grains.solver import build_model
+    from fem_grains.solver.boundaries import ServoControl, ServoWall
+    from fem_grains.solver.boundaries.membrane import Membrane, MembraneInteraction
+    from fem_grains.solver.boundaries.platens import smoothstep
+    from fem_grains.solver.contact import BodyContact
+    from fem_grains.solver.materials import LinearElastic
+    from fem_grains.solver.time import ExplicitSolver, Settings
+    from fem_grains.theory import fcc_face_stiffness
+
+    sm, ld = s.sample, s.loading
+    R = sm.grain_radius
+    x = cells = body = None
+    dims = None
+    if comm.rank == 0:
+        centres, rc, hc = cylinder_dense_sites(sm.n_grains, R, sm.solid_fraction, sm.aspect, sm.gap, sm.seed)
+        log(f"packing: {sm.n_grains} grains in a cylinder of radius {rc:.4g} m, height {hc:.4g} m")
+        x, cells, body = mesh_spheres([SphereSpec(R, s.mesh.mr, center=tuple(c)) for c in centres])
+        dims = (rc, hc)
+    rc, hc = comm.bcast(dims, root=0)
+    mbm = assembly.from_arrays(comm, x, cells, body)
+    mat = LinearElastic(s.material.E, s.material.nu, s.material.rho, name="grain")
+    model = build_model(mbm, {int(b): mat for b in mbm.body_ids})
+    c = mat.wave_speed
+    T = hc / c
+    t_iso = ld.iso_periods * T
+    t_shear0 = t_iso + ld.hold_periods * T
+    t_end = t_shear0 + ld.shear_periods * T
+    ms = s.membrane
+    h_grain = 2.0 * R * s.mesh.mr
+    h_m = s.mesh.membrane_element_size or 0.7 * h_grain
+    n_theta = max(8, math.ceil(2 * math.pi * rc / h_m))
+    rm = rc / math.cos(math.pi / n_theta) * (1.0 + 1e-4)
+    surf = cylinder_surface(rm, hc, h_m)
+    omega_b = math.sqrt(ms.E / (ms.rho * (1 - ms.nu ** 2))) / rm
+    membrane = Membrane(surf, ms.thickness, ms.E, ms.nu, ms.rho, ends="fixed",
+                        damping=2.0 * ms.damping_ratio * omega_b)
+    sigma3 = ld.confining_pressure
+
+    def stress(t: float) -> float:
+        return sigma3 * smoothstep(t / t_iso)
+
+    a_platen = 0.5 * surf.n_theta * rm ** 2 * math.sin(2 * math.pi / surf.n_theta)
+    rate = ld.axial_strain / (ld.shear_periods * T)
+    t_acc = 0.1 * ld.shear_periods * T
+
+    def axial(t: float) -> float:
+        # constant strain rate reached smoothly over t_acc (zero at the switch)
+        u = max(t - t_shear0, 0.0)
+        return rate * hc * ((u ** 2 / (2 * t_acc)) if u < t_acc else (u - 0.5 * t_acc))
+
+    k_servo = fcc_face_stiffness(sigma3, R, s.material.E, s.material.nu, math.sqrt(a_platen))
+    tau = ld.servo_tau_periods * T
+    v_max = 20.0 * rate * hc + hc * 1e-3 / T
+    walls = []
+    for name, z, normal, disp in (("bottom", 0.0, (0, 0, 1.0), lambda t: 0.0), ("top", hc, (0, 0, -1.0), axial)):
+        ctl = ServoControl(stress, lambda: a_platen, k_servo, tau, max_speed=v_max, switch_time=t_shear0,
+                           t_check=t_iso)
+        walls.append(ServoWall(name, (0.0, 0.0, z), normal, servo=ctl, displacement=disp,
+                               penalty_scale=s.contact.penalty_scale))
+    bottom, top = walls
+
+    def rims(t: float):
+        return bottom.position(t) - bottom.point, top.position(t) - top.point
+
+    contact = BodyContact("contact", mu=s.contact.mu, penalty_scale=s.contact.penalty_scale)
+    mem = MembraneInteraction(membrane, stress, rims, mu=s.contact.mu, penalty_scale=ms.penalty_scale)
+    settings = Settings(dt_safety=s.numerics.dt_safety, damping=s.numerics.damping_per_load_time / t_end)
+    solver = ExplicitSolver(model, [bottom, top, contact, mem], settings=settings, travel=ld.axial_strain * hc)
+    return dict(solver=solver, walls=walls, membrane=mem, contact=contact, hc=hc, rc=rc, rm=rm, a_platen=a_platen,
+                t_iso=t_iso, t_shear0=t_shear0, t_end=t_end, T=T, n_cells=model.n_global_cells())
+
+
+def run_scene(settings: TriaxialScene, out_dir: Path, comm=None, resume: bool = False,
+              max_steps: int | None = None, progress: bool = True) -> dict:
+    """Run a resolved ``triaxial`` scene into ``out_dir``; returns the summary (module docstring)."""
+    import sys
+
+    from mpi4py import MPI
+
+    if not isinstance(settings, TriaxialScene):
+        raise TypeError(f"run_scene needs the resolved scene, got {type(settings).__name__}")
+    comm = MPI.COMM_WORLD if comm is None else comm
+    if resume:
+        raise InputError("triaxial: --resume is not supported yet (the membrane contact history is not "
+                         "checkpointed); rerun")
+    s = settings
+    out = Path(out_dir)
+    h = scene_hash(s)
+    if comm.rank == 0:
+        prepare_output_dir(out, resume=False)
+        (out / "scene.json").write_text(json.dumps(dict(settings_dict(s), scene_hash=h), indent=1, default=str))
+
+    def log(msg: str) -> None:
+        if progress and comm.rank == 0:
+            sys.stderr.write(msg + "\n")
+
+    t0 = time.perf_counter()
+    b = _build(s, comm, log)
+    solver, mem = b["solver"], b["membrane"]
+    st = solver.prepare()
+    log(f"triaxial: {b['n_cells']} cells, membrane {mem.membrane.n} nodes; {st.describe()}; dt {solver.dt:.3g} s")
+    v0 = mem.membrane.volume
+    recorder = _Recorder(s, solver, b["walls"], mem, b["contact"], b["hc"], v0, b["a_platen"], b["t_shear0"])
+    t_setup = time.perf_counter() - t0
+    n_steps_total = int(math.ceil(b["t_end"] / solver.dt))
+    records = max(10, s.numerics.n_records)
+    t1 = time.perf_counter()
+    solver.run(b["t_end"], n_records=records, on_record=recorder, out_dir=out, progress=progress, label="triaxial",
+               max_steps=max_steps)
+    wall = time.perf_counter() - t1
+    if not recorder.rows or recorder.rows[-1]["step"] != solver.step_count:
+        # a run stopped before its next record (--max-steps): record the state it stopped at
+        en = solver.energies
+        rec = {"kinetic": en.kinetic, "internal": en.internal, "balance_residual": en.residual(),
+               "n_contact": solver._n_contact}
+        for wl in b["walls"]:
+            rec.update(wl.record(comm))
+        recorder(solver, rec)
+    rows = recorder.rows
+    summary: dict[str, Any] = {
+        "type": "triaxial", "scene_hash": h, "steps": solver.step_count, "steps_planned": n_steps_total,
+        "t": solver.t, "stopped_early": bool(solver.stopped_early), "wall_s": wall, "setup_s": t_setup,
+        "n_grains": s.sample.n_grains, "n_cells": b["n_cells"], "membrane_nodes": mem.membrane.n,
+        "sample_radius": b["rc"], "sample_height": b["hc"], "membrane_radius": b["rm"],
+        "transit_time": b["T"], "t_isotropic_end": b["t_shear0"], "solver": solver.report(),
+        "membrane_time_s": mem.time_s, "membrane_time_fraction": mem.time_s / max(wall, 1e-300),
+    }
+    if rows:
+        last = rows[-1]
+        summary.update(
+            axial_strain=last["axial_strain"], volumetric_strain=last["volumetric_strain"], q=last["q"],
+            q_over_p=last["q_over_p"],
+            average_grain_stress=[last[f"average_grain_stress_{c}"] for c in ("xx", "yy", "zz", "yz", "xz", "xy")],
+            boundary_stress=[last[f"boundary_stress_{c}"] for c in ("xx", "yy", "zz", "yz", "xz", "xy")],
+            max_kinetic_to_internal_after_isotropic=max(
+                (r["kinetic"] / max(r["internal"], 1e-300) for r in rows if r["t"] >= b["t_shear0"]), default=None),
+        )
+    summary["isotropic_stage"] = recorder.iso
+    summary["snapshots"] = [{k: v for k, v in snap.items() if k != "normals"} for snap in recorder.snapshots]
+    summary["force_chains_vs_stress_chains"] = None  # LEAD: from fem_grains.analysis.chains (issue 13)
+    if comm.rank == 0:
+        if rows:
+            with open(out / "triaxial.csv", "w", newline="") as fh:
+                w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+                w.writeheader()
+                w.writerows(rows)
+            _plot(rows, recorder.snapshots, out / "triaxial.png", b["rc"])
+        if recorder.snapshots:
+            _roses(recorder.snapshots, out / "roses.png")
+        (out / "summary.json").write_text(json.dumps(summary, indent=1, default=str))
+    return summary
+
+
+def _plot(rows: list[dict], snaps: list[dict], path: Path, r0: float) -> Path:
+    from fem_grains.analysis.plots import pyplot, save_figure
+
+    plt = pyplot()
+    col = {k: np.array([r[k] for r in rows]) for k in rows[0]}
+    ea = 100 * col["axial_strain"]
+    fig, ax = plt.subplots(2, 2, figsize=(10, 7.5))
+    ax[0, 0].plot(ea, col["q"] / 1e3, "b-")
+    ax[0, 0].set_ylabel("q = sigma_a - sigma_r (kPa)")
+    ax[0, 1].plot(ea, col["q_over_p"], "r-")
+    ax[0, 1].set_ylabel("q / p'")
+    ax[1, 0].plot(ea, 100 * col["volumetric_strain"], "g-")
+    ax[1, 0].set_ylabel("volumetric strain (%, compression +)")
+    for a in (ax[0, 0], ax[0, 1], ax[1, 0]):
+        a.set_xlabel("axial strain (%)")
+    for sn in snaps:
+        ax[1, 1].plot(1e3 * (np.asarray(sn["profile_r"]) - r0), 1e3 * np.asarray(sn["profile_z"]),
+                      label=f"{100 * sn['axial_strain']:.1f} %")
+    ax[1, 1].set_xlabel("membrane radius - sample radius (mm)")
+    ax[1, 1].set_ylabel("height (mm)")
+    ax[1, 1].set_title("barrelling profile (cf. Fig. 7-2)", fontsize=9)
+    if snaps:
+        ax[1, 1].legend(fontsize=8)
+    fig.suptitle("triaxial compression with a flexible membrane (cf. Fig. 7-3)")
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
+def _roses(snaps: list[dict], path: Path) -> Path:
+    from fem_grains.analysis.plots import pyplot, save_figure
+
+    plt = pyplot()
+    planes = (("XY", 0, 1), ("XZ", 0, 2), ("YZ", 1, 2))
+    fig = plt.figure(figsize=(3.2 * 3, 3.0 * len(snaps)))
+    for i, sn in enumerate(snaps):
+        n = np.asarray(sn["normals"]).reshape(-1, 3)
+        for j, (name, a, b) in enumerate(planes):
+            ax = fig.add_subplot(len(snaps), 3, 3 * i + j + 1, projection="polar")
+            ang = np.arctan2(n[:, b], n[:, a]) % np.pi  # a normal and its opposite are one direction
+            hist, edges = np.histogram(np.concatenate([ang, ang + np.pi]), bins=36, range=(0, 2 * np.pi))
+            ax.bar(edges[:-1], hist, width=2 * np.pi / 36, align="edge", alpha=0.7)
+            ax.set_yticklabels([])
+            ax.set_title(f"{name}, eps_a {100 * sn['axial_strain']:.1f} %, {sn['n_active_nodes']} nodes", fontsize=8)
+    fig.tight_layout()
+    return save_figure(fig, path)

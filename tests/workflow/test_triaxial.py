@@ -1,0 +1,62 @@
+"""Scene type ``triaxial``: the scene keys, bad input before stepping, a few steps' outputs."""
+
+import json
+
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+from fem_grains.scene import apply_overrides, load_scene
+from fem_grains.workflow import triaxial
+
+
+def _read(*sets):
+    scene = load_scene("triaxial")
+    if sets:
+        scene = apply_overrides(scene, list(sets))
+    return triaxial.read_scene(scene)
+
+
+def test_shipped_scenes_are_valid_and_take_the_issue_keys():
+    s, problems = _read("loading.confining_pressure=200kPa", "loading.axial_strain=0.01")
+    assert not problems
+    assert s.loading.confining_pressure == 200e3 and s.loading.axial_strain == 0.01
+    s, problems = triaxial.read_scene(load_scene("triaxial_3158"))
+    assert not problems and s.sample.n_grains == 3158
+
+
+@pytest.mark.parametrize("key, word", [("membrane.thickness=0", "membrane.thickness"),
+                                       ("membrane.thickness=-1mm", "membrane.thickness"),
+                                       ("membrane.nu=0.5", "membrane.nu"),
+                                       ("loading.confining_pressure=0", "confining_pressure"),
+                                       ("loading.confining_pressure=-5kPa", "confining_pressure"),
+                                       ("loading.axial_strain=0.3", "axial_strain")])
+def test_bad_input_is_listed_before_stepping(key, word):
+    _, problems = _read(key)
+    assert any(word in p for p in problems), problems
+
+
+def test_unreachable_axial_strain():
+    _, problems = _read("sample.aspect=0.1", "loading.axial_strain=0.25")
+    assert any("cannot travel" in p for p in problems), problems
+
+
+def test_fabric_tensor():
+    n = np.array([[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0], [0, 0, -1.0]])
+    f = triaxial.fabric_tensor(n)
+    assert np.trace(f) == pytest.approx(1.0)
+    assert f[2, 2] == pytest.approx(0.5) and f[0, 1] == 0.0
+
+
+def test_a_few_steps_give_every_output(tmp_path):
+    if MPI.COMM_WORLD.size > 1:
+        pytest.skip("the membrane contact runs on one rank")
+    s, problems = _read("sample.n_grains=10", "sample.solid_fraction=0.25", "mesh.mr=0.5",
+                        "numerics.n_records=10")
+    assert not problems
+    summary = triaxial.run_scene(s, tmp_path, max_steps=20, progress=False)
+    assert summary["stopped_early"] and summary["steps"] == 20
+    assert len(summary["average_grain_stress"]) == 6 and len(summary["boundary_stress"]) == 6
+    assert json.loads((tmp_path / "summary.json").read_text())["type"] == "triaxial"
+    assert (tmp_path / "triaxial.csv").exists() and (tmp_path / "triaxial.png").exists()
+    assert summary["solver"]["limiting_interaction"] == "membrane"
