@@ -262,6 +262,8 @@ def _build(s: TriaxialScene, comm, log):
         centres, rc, hc = cylinder_dense_sites(sm.n_grains, R, sm.solid_fraction, sm.aspect, sm.gap, sm.seed)
         log(f"packing: {sm.n_grains} grains in a cylinder of radius {rc:.4g} m, height {hc:.4g} m")
         x, cells, body = mesh_spheres([SphereSpec(R, s.mesh.mr, center=tuple(c)) for c in centres])
+        # the membrane rests on the outermost grains (their mesh nodes lie on the spheres)
+        rc = float(np.max(np.hypot(x[:, 0], x[:, 1]))) + sm.gap
         dims = (rc, hc)
     rc, hc = comm.bcast(dims, root=0)
     mbm = assembly.from_arrays(comm, x, cells, body)

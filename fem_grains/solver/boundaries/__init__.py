@@ -3,6 +3,7 @@ symmetry planes and body forces. Each is an :class:`~fem_grains.solver.interacti
 (symmetry planes are constraints read by the solver)."""
 
 from fem_grains.solver.boundaries.body_force import BodyForce
+from fem_grains.solver.boundaries.membrane import Membrane, MembraneInteraction
 from fem_grains.solver.boundaries.platens import RigidPlane, linear_ramp, smooth_ramp, smoothstep
 from fem_grains.solver.boundaries.prescribed import PrescribedMotion
 from fem_grains.solver.boundaries.rigid_core import RigidCore, rotation_matrix
@@ -12,6 +13,8 @@ from fem_grains.solver.boundaries.symmetry import Symmetry
 
 __all__ = [
     "BodyForce",
+    "Membrane",
+    "MembraneInteraction",
     "MovingMirrorPlane",
     "PrescribedMotion",
     "RigidCore",

@@ -88,3 +88,14 @@ def test_fold_and_passage_stop_the_run():
 def test_grain_outside_the_membrane_is_refused():
     with pytest.raises(InputError, match="outside the membrane"):
         _solver(lambda t: 1e5, grain_scale=1.01)
+
+
+def test_a_grain_through_the_membrane_is_named():
+    solver, inter, mem = _solver(lambda t: 1e5)
+    solver.run(20 * solver.prepare().dt_mesh * 0.5, n_records=1, progress=False)
+    n_g = len(inter.grain_nodes)
+    k = int(np.argmax(np.hypot(*inter._xc[:n_g, :2].T)))
+    # carry one grain surface node a millimetre beyond the membrane (what a too-soft penalty lets happen)
+    inter._xc[k, :2] *= 1.0 + 1e-3 / RG
+    with pytest.raises(InstabilityError, match=r"grain 1 passed through the membrane"):
+        inter._check(solver.t)
