@@ -208,6 +208,13 @@ class _Recorder:
         sigma = sol.cell_stress()
         avg = (sigma * sol.model.vol[:, None]).sum(axis=0) / vol
         bnd = np.array([-sig_r, -sig_r, -sig_a, 0.0, 0.0, 0.0])
+        # the boundary tractions the grains actually receive: membrane contact forces and the
+        # platens' reactions, (1/V) sym(sum f (x) x) (equal to the grains' average at equilibrium)
+        mom = self.mem.grain_force_moment()
+        mom[2, 2] += -rec[f"{top.name}_force"] * top.position(sol.t)[2] + rec[f"{bottom.name}_force"] * \
+            bottom.position(sol.t)[2]
+        mom = 0.5 * (mom + mom.T) / vol
+        bnd_c = np.array([mom[0, 0], mom[1, 1], mom[2, 2], mom[1, 2], mom[0, 2], mom[0, 1]])
         p = (sig_a + 2.0 * sig_r) / 3.0
         q = sig_a - sig_r
         row = {"t": sol.t, "step": sol.step_count, "axial_strain": eps_a,
@@ -217,9 +224,13 @@ class _Recorder:
                "n_contact": rec["n_contact"]}
         row.update({f"average_grain_stress_{c}": float(v) for c, v in zip(("xx", "yy", "zz", "yz", "xz", "xy"), avg)})
         row.update({f"boundary_stress_{c}": float(v) for c, v in zip(("xx", "yy", "zz", "yz", "xz", "xy"), bnd)})
+        row.update({f"boundary_traction_stress_{c}": float(v)
+                    for c, v in zip(("xx", "yy", "zz", "yz", "xz", "xy"), bnd_c)})
         self.rows.append(row)
         if self.iso is None and sol.t >= self.t_iso_end - 0.5 * sol.dt:
             self.iso = {"t": sol.t, "average_grain_stress": avg.tolist(), "boundary_stress": bnd.tolist(),
+                        "boundary_traction_stress": bnd_c.tolist(),
+                        "rel_error_diagonal_vs_tractions": _voigt_diag_error(avg, bnd_c),
                         "difference": (avg - bnd).tolist(), "rel_error_diagonal": _voigt_diag_error(avg, bnd),
                         "kinetic_to_internal": rec["kinetic"] / max(rec["internal"], 1e-300)}
         while self.pending and eps_a >= self.pending[0]:
@@ -381,6 +392,7 @@ def run_scene(settings: TriaxialScene, out_dir: Path, comm=None, resume: bool = 
             q_over_p=last["q_over_p"],
             average_grain_stress=[last[f"average_grain_stress_{c}"] for c in ("xx", "yy", "zz", "yz", "xz", "xy")],
             boundary_stress=[last[f"boundary_stress_{c}"] for c in ("xx", "yy", "zz", "yz", "xz", "xy")],
+            boundary_traction_stress=[last[f"boundary_traction_stress_{c}"] for c in ("xx", "yy", "zz", "yz", "xz", "xy")],
             max_kinetic_to_internal_after_isotropic=max(
                 (r["kinetic"] / max(r["internal"], 1e-300) for r in rows if r["t"] >= b["t_shear0"]), default=None),
         )

@@ -622,6 +622,19 @@ class MembraneInteraction(Interaction):
                                    f"{rg[i] - rm[i]:.3e} m outside membrane node {int(near[i])}; stiffen the contact "
                                    "penalty or refine the membrane")
 
+    def grain_force_moment(self) -> npt.NDArray[np.float64]:
+        """sum f (x) x (3 x 3, N m) of the membrane's contact forces on the grains at the last
+        step, x the slave node's position: with the other boundary forces, (1/V) times the
+        symmetric part is the boundary side of the volume average of the grains' stress
+        (sum_grains int sigma dV = sum f (x) x at equilibrium)."""
+        st = self.last
+        if st is None or st.n_active == 0:
+            return np.zeros((3, 3))
+        n_g = len(self.grain_nodes)
+        x = self._xc[st.slave]
+        on_grain = np.where((st.slave < n_g)[:, None], st.force, -st.force)
+        return np.einsum("ki,kj->ij", on_grain, x)
+
     def n_active(self) -> int:
         return 0 if self.last is None else int(self.last.n_active)
 

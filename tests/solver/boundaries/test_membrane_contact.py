@@ -68,6 +68,12 @@ def test_membrane_confines_a_grain_isotropically():
     assert avg[0] == pytest.approx(lateral, rel=0.02)
     assert avg[1] == pytest.approx(lateral, rel=0.02)
     assert abs(avg[2]) < 0.03e5  # free ends, no friction: no axial stress
+    # the boundary side of the same average: the membrane's contact forces on the grain,
+    # (1/V) sym(sum f (x) x); equal at equilibrium up to the kinetic terms and the contact
+    # point taken at the slave node (O(penetration / R))
+    m = inter.grain_force_moment()
+    b = 0.5 * (m + m.T) / vol.sum()
+    assert b[0, 0] == pytest.approx(avg[0], rel=0.01) and b[1, 1] == pytest.approx(avg[1], rel=0.01)
     assert abs(avg[3:]).max() < 0.01e5
     last = inter.last
     assert last.n_active > 0
