@@ -414,3 +414,31 @@ def cylinder_dense_sites(n_spheres: int, R: float, solid_fraction: float = 0.5, 
         raise InputError(f"could not place {n} spheres in the cylinder at solid fraction {solid_fraction} "
                          f"(overlap {worst:.3e} m left); lower it")
     return pos, rc, hc
+
+
+def cylinder_fcc_sites(n_spheres: int, R: float, aspect: float = 2.0, gap: float = 0.0
+                       ) -> tuple[npt.NDArray[np.float64], float, float]:
+    """The spheres of an FCC lattice (cubic axes along x, y, z; neighbours ``gap`` apart) that lie
+    inside a cylinder (axis z, height ``aspect`` x its diameter), the cylinder the smallest that
+    holds at least ``n_spheres``: a jammed sample (every sphere touches its neighbours once the
+    gaps close). Returns the centres (m), the cylinder's radius and height (m)."""
+    if int(n_spheres) != n_spheres or n_spheres < 2:
+        raise InputError(f"need at least 2 spheres, got {n_spheres}")
+    if not (R > 0 and gap >= 0 and aspect > 0):
+        raise InputError(f"need R > 0, gap >= 0 and aspect > 0, got R={R}, gap={gap}, aspect={aspect}")
+    scale = 1.0 + gap / (2.0 * R)
+    h = 0.5 * fcc_lattice_constant(R) * scale
+    rc = R * 1.5
+    for _ in range(200):
+        hc = 2.0 * aspect * rc
+        nx, nz = int(math.ceil(rc / h)) + 1, int(math.ceil(hc / h)) + 1
+        g = np.stack(np.meshgrid(np.arange(-nx, nx + 1), np.arange(-nx, nx + 1), np.arange(0, nz + 1),
+                                 indexing="ij"), -1).reshape(-1, 3)
+        g = g[g.sum(axis=1) % 2 == 0] * h
+        g[:, 2] += R + gap
+        keep = (np.hypot(g[:, 0], g[:, 1]) + R + gap <= rc) & (g[:, 2] + R + gap <= hc)
+        if keep.sum() >= n_spheres:
+            pos = g[keep]
+            return pos, rc, hc
+        rc *= 1.02
+    raise InputError(f"could not fit {n_spheres} spheres in an FCC cylinder")

@@ -62,7 +62,9 @@ _POS = dict(lo=0.0, open_lo=True)
 class Sample:
     """``[sample]``: the synthetic packing that fills the cylinder."""
 
-    n_grains: int = setting("int", 40, lo=2, doc="number of spherical grains")
+    packing: str = setting("str", "random", choices=("random", "fcc"),
+                           doc="random (relaxed, loose) or fcc (lattice clipped to the cylinder: jammed)")
+    n_grains: int = setting("int", 40, lo=2, doc="number of spherical grains (fcc: at least this many)")
     grain_radius: float = setting("length", 0.25e-3, **_POS, doc="grain radius")
     solid_fraction: float = setting("float", 0.45, 0.05, 0.6, doc="solid fraction of the cylinder")
     aspect: float = setting("float", 2.0, **_POS, doc="height / diameter of the specimen (thesis 22 / 11 mm)")
@@ -254,7 +256,7 @@ class _Recorder:
 def _build(s: TriaxialScene, comm, log):
     from fem_grains.meshing import assembly
     from fem_grains.meshing.membrane import cylinder_surface
-    from fem_grains.meshing.packings import cylinder_dense_sites
+    from fem_grains.meshing.packings import cylinder_dense_sites, cylinder_fcc_sites
     from fem_grains.meshing.primitives import SphereSpec, mesh_spheres
     from fem_grains.solver import build_model
     from fem_grains.solver.boundaries import ServoControl, ServoWall
@@ -270,13 +272,16 @@ def _build(s: TriaxialScene, comm, log):
     x = cells = body = None
     dims = None
     if comm.rank == 0:
-        centres, rc, hc = cylinder_dense_sites(sm.n_grains, R, sm.solid_fraction, sm.aspect, sm.gap, sm.seed)
-        log(f"packing: {sm.n_grains} grains in a cylinder of radius {rc:.4g} m, height {hc:.4g} m")
+        if sm.packing == "fcc":
+            centres, rc, hc = cylinder_fcc_sites(sm.n_grains, R, sm.aspect, sm.gap)
+        else:
+            centres, rc, hc = cylinder_dense_sites(sm.n_grains, R, sm.solid_fraction, sm.aspect, sm.gap, sm.seed)
+        log(f"packing ({sm.packing}): {len(centres)} grains in a cylinder of radius {rc:.4g} m, height {hc:.4g} m")
         x, cells, body = mesh_spheres([SphereSpec(R, s.mesh.mr, center=tuple(c)) for c in centres])
         # the membrane rests on the outermost grains (their mesh nodes lie on the spheres)
         rc = float(np.max(np.hypot(x[:, 0], x[:, 1]))) + sm.gap
-        dims = (rc, hc)
-    rc, hc = comm.bcast(dims, root=0)
+        dims = (rc, hc, len(centres))
+    rc, hc, n_made = comm.bcast(dims, root=0)
     mbm = assembly.from_arrays(comm, x, cells, body)
     mat = LinearElastic(s.material.E, s.material.nu, s.material.rho, name="grain")
     model = build_model(mbm, {int(b): mat for b in mbm.body_ids})
@@ -327,7 +332,7 @@ def _build(s: TriaxialScene, comm, log):
     settings = Settings(dt_safety=s.numerics.dt_safety, damping=s.numerics.damping_per_load_time / t_end)
     solver = ExplicitSolver(model, [bottom, top, contact, mem], settings=settings, travel=ld.axial_strain * hc)
     return dict(solver=solver, walls=walls, membrane=mem, contact=contact, hc=hc, rc=rc, rm=rm, a_platen=a_platen,
-                t_iso=t_iso, t_shear0=t_shear0, t_end=t_end, T=T, n_cells=model.n_global_cells())
+                t_iso=t_iso, t_shear0=t_shear0, t_end=t_end, T=T, n_cells=model.n_global_cells(), n_grains=n_made)
 
 
 def run_scene(settings: TriaxialScene, out_dir: Path, comm=None, resume: bool = False,
@@ -380,7 +385,7 @@ def run_scene(settings: TriaxialScene, out_dir: Path, comm=None, resume: bool = 
     summary: dict[str, Any] = {
         "type": "triaxial", "scene_hash": h, "steps": solver.step_count, "steps_planned": n_steps_total,
         "t": solver.t, "stopped_early": bool(solver.stopped_early), "wall_s": wall, "setup_s": t_setup,
-        "n_grains": s.sample.n_grains, "n_cells": b["n_cells"], "membrane_nodes": mem.membrane.n,
+        "n_grains": b["n_grains"], "n_cells": b["n_cells"], "membrane_nodes": mem.membrane.n,
         "sample_radius": b["rc"], "sample_height": b["hc"], "membrane_radius": b["rm"],
         "transit_time": b["T"], "t_isotropic_end": b["t_shear0"], "solver": solver.report(),
         "membrane_time_s": mem.time_s, "membrane_time_fraction": mem.time_s / max(wall, 1e-300),

@@ -35,3 +35,16 @@ def test_membrane_surface_rings_and_sizes():
     assert len(s.x) == s.n_theta * s.n_rings and len(s.triangles) == 2 * s.n_theta * (s.n_rings - 1)
     assert np.allclose(s.x[s.bottom, 2], 1e-3) and np.allclose(s.x[s.top, 2], 5e-3)
     assert np.allclose(np.hypot(s.x[:, 0], s.x[:, 1]), 1e-3)
+
+
+def test_fcc_cylinder_is_a_touching_lattice_inside():
+    from fem_grains.meshing.packings import cylinder_fcc_sites
+
+    R, gap = 0.25e-3, 1e-6
+    pos, rc, hc = cylinder_fcc_sites(40, R, 2.0, gap)
+    assert len(pos) >= 40 and hc == pytest.approx(4 * rc)
+    assert np.all(np.hypot(pos[:, 0], pos[:, 1]) + R <= rc + 1e-12)
+    assert np.all(pos[:, 2] - R >= gap - 1e-12) and np.all(pos[:, 2] + R <= hc + 1e-12)
+    d = np.linalg.norm(pos[:, None] - pos[None], axis=2) + np.eye(len(pos))
+    # nearest neighbours exactly 2R + gap apart: jammed once the gaps close
+    assert d.min() == pytest.approx(2 * R + gap, rel=1e-9)
