@@ -313,7 +313,11 @@ def _build(s: TriaxialScene, comm, log):
         u = max(t - t_shear0, 0.0)
         return rate * hc * ((u ** 2 / (2 * t_acc)) if u < t_acc else (u - 0.5 * t_acc))
 
-    k_servo = fcc_face_stiffness(sigma3, R, s.material.E, s.material.nu, math.sqrt(a_platen))
+    # servo gain: the sample's axial stiffness, bounded by a secant modulus of 2000 sigma_3 (a
+    # dense sand's order at 100 kPa): the FCC-face Hertz estimate alone (k ~ 1e6 N/m) lets the
+    # control plate creep at F* / (k tau) before the grains' facets touch the platen
+    k_servo = min(fcc_face_stiffness(sigma3, R, s.material.E, s.material.nu, math.sqrt(a_platen)),
+                  2000.0 * sigma3 * a_platen / hc)
     tau = ld.servo_tau_periods * T
     v_max = 20.0 * rate * hc + hc * 1e-3 / T
     walls = []
