@@ -47,6 +47,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from mpi4py import MPI
 
 from fem_grains.errors import InputError
 from fem_grains.scene import REQUIRED, prepare_output_dir, read_settings, scene_hash, setting, settings_dict, table
@@ -245,12 +246,40 @@ class _Recorder:
         if st is not None and st.n_active:
             f = st.force[st.fn > 0]
             normals = f / np.linalg.norm(f, axis=1)[:, None]
-        # LEAD: force chains against stress chains (issue 13, fem_grains.analysis.chains by the
-        # helper "pictures") are wired in here after the merge: the contact step ``st`` (slave
-        # nodes, master bodies, nodal forces) and ``self.solver.cell_stress()`` at this strain.
         return {"target_strain": target, "axial_strain": eps_a, "profile_z": z.tolist(), "profile_r": r.tolist(),
                 "n_active_nodes": int(len(normals)), "normals": normals.tolist(),
-                "fabric_tensor": fabric_tensor(normals).tolist()}
+                "fabric_tensor": fabric_tensor(normals).tolist(), "chains": self.chains()}
+
+    def chains(self) -> dict | None:
+        """Force chains against stress chains at this strain (ch. 7.3.5, Fig. 7-8; collective).
+
+        :func:`fem_grains.analysis.chains.chain_summary` of the grain-grain contacts (a pair's
+        force is the sum of its nodal contact forces, both ways; membrane and platen contacts
+        are not grain pairs) against each grain's volume-mean von Mises stress, and beside it
+        the grains of the highest volume-mean major principal stress (the most compressive
+        principal value, compression counted positive). None on ranks other than 0.
+        """
+        from fem_grains.analysis.chains import chain_summary, gather_nodal_contacts, pair_contact_forces
+        from fem_grains.solver.materials import von_mises
+
+        model = self.solver.model
+        sigma = self.solver.cell_stress()
+        labels = np.asarray(model.mbm.body_ids, dtype=np.int64)
+        g = np.searchsorted(labels, model.cell_body)
+        full = sigma[:, [0, 5, 4, 5, 1, 3, 4, 3, 2]].reshape(-1, 3, 3)  # Voigt [xx, yy, zz, yz, xz, xy]
+        major = -np.linalg.eigvalsh(full)[:, 0] if len(full) else np.zeros(0)
+        n = len(labels)
+        local = np.column_stack([np.bincount(g, model.vol, minlength=n),
+                                 np.bincount(g, model.vol * von_mises(sigma), minlength=n),
+                                 np.bincount(g, model.vol * major, minlength=n)])
+        glob = np.empty_like(local)
+        model.comm.Allreduce(np.ascontiguousarray(local), glob, op=MPI.SUM)
+        contacts = gather_nodal_contacts(model, [self.contact])
+        if model.comm.rank != 0:
+            return None
+        vol = np.maximum(glob[:, 0], 1e-300)
+        return chain_summary(pair_contact_forces(*contacts), labels, glob[:, 1] / vol,
+                             extra_measures={"major_principal_stress": glob[:, 2] / vol})
 
 
 def _build(s: TriaxialScene, comm, log):
@@ -407,7 +436,9 @@ def run_scene(settings: TriaxialScene, out_dir: Path, comm=None, resume: bool = 
         )
     summary["isotropic_stage"] = recorder.iso
     summary["snapshots"] = [{k: v for k, v in snap.items() if k != "normals"} for snap in recorder.snapshots]
-    summary["force_chains_vs_stress_chains"] = None  # LEAD: from fem_grains.analysis.chains (issue 13)
+    summary["force_chains_vs_stress_chains"] = [
+        {"target_strain": snap["target_strain"], "axial_strain": snap["axial_strain"], **(snap["chains"] or {})}
+        for snap in recorder.snapshots]
     if comm.rank == 0:
         if rows:
             with open(out / "triaxial.csv", "w", newline="") as fh:

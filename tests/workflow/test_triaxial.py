@@ -52,7 +52,7 @@ def test_a_few_steps_give_every_output(tmp_path):
     if MPI.COMM_WORLD.size > 1:
         pytest.skip("the membrane contact runs on one rank")
     s, problems = _read("sample.n_grains=10", "sample.solid_fraction=0.25", "mesh.mr=0.5",
-                        "numerics.n_records=10")
+                        "numerics.n_records=10", "output.strains=[0.0]")
     assert not problems
     summary = triaxial.run_scene(s, tmp_path, max_steps=20, progress=False)
     assert summary["stopped_early"] and summary["steps"] == 20
@@ -60,3 +60,10 @@ def test_a_few_steps_give_every_output(tmp_path):
     assert json.loads((tmp_path / "summary.json").read_text())["type"] == "triaxial"
     assert (tmp_path / "triaxial.csv").exists() and (tmp_path / "triaxial.png").exists()
     assert summary["solver"]["limiting_interaction"] == "membrane"
+    # a snapshot at zero axial strain (the first record): the chain block is there, with its
+    # definition, and every grain it names is one of the sample's
+    chains = summary["force_chains_vs_stress_chains"]
+    assert len(chains) == 1 and chains[0]["target_strain"] == 0.0
+    assert "nodal normal contact forces" in chains[0]["definition"] and "overlap_percent_major_principal_stress" in chains[0]
+    assert set(chains[0]["stress_chain_grains"]) <= set(range(1, 11))
+    assert len(chains[0]["stress_chain_grains"]) == chains[0]["n_force_chain_grains"]
