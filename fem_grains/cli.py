@@ -23,6 +23,7 @@ SUBCOMMAND_MODULES = (
     "fem_grains.meshing.cli",  # mesh LABELS
     "fem_grains.workflow.cli",  # run SCENE, scene show/list
     "fem_grains.workflow.virtualise",  # virtualise PHOTOS
+    "fem_grains.imaging.surface_cli",  # surface synth|analyze MAP
 )
 
 

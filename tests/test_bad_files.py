@@ -130,10 +130,20 @@ def _write(tmp_path, reader, kind):
             _h5(tmp_path / "good.h5", GOOD)
             f.write_bytes(_content(kind, (tmp_path / "good.h5").read_bytes()))
         return f, ["run", "default", "--out", str(out), "--resume", "--quiet"]
+    if reader == "height_map":
+        f = tmp_path / "heights.npy"
+        if kind == "wrong":
+            bad = np.zeros((16, 16))
+            bad[5, 5] = np.nan  # a measurement hole
+            f.write_bytes(_npy_bytes(bad))
+        else:
+            f.write_bytes(_content(kind, _npy_bytes(np.zeros((16, 16)))))
+        return f, ["surface", "analyze", str(f), "--spacing", "1um", "--json", str(tmp_path / "stats.json")]
     raise AssertionError(reader)
 
 
-READERS = ["tiff", "tiff_folder", "npy", "npy_image", "raw", "h5", "msh", "xdmf", "scene", "checkpoint"]
+READERS = ["tiff", "tiff_folder", "npy", "npy_image", "raw", "h5", "msh", "xdmf", "scene", "checkpoint",
+           "height_map"]
 
 
 @pytest.mark.parametrize("kind", ["empty", "truncated", "random", "wrong"])
