@@ -11,7 +11,8 @@ Two patch element sizes on each of two surfaces (issue 16 item 3, "a mesh-conver
   elements do not run here in minutes); h_patch = 4 um (twice the map spacing) and 2 um
   (the map spacing).
 
-Each run writes its record (``rough_contact_<surface>_h<um>.json`` + chart); the summary
+Each run writes its record (``rough_contact_<surface>_h<um>.json`` + chart, and the nodal
+contact forces at the largest load, ``..._field.npz``, for ``demos/ch6_roughness.py``); the summary
 ``rough_contact_convergence.json`` and the chart ``rough_contact_convergence.png`` (max area
 error over 1-10 N against wall time) go to ``--out``.
 
@@ -24,6 +25,8 @@ import argparse
 import json
 import os
 import platform
+import shutil
+import tempfile
 import time
 import warnings
 from pathlib import Path
@@ -41,6 +44,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results"))
     ap.add_argument("--only", choices=("smooth", "rough"), default=None)
+    ap.add_argument("--reuse", action="store_true", help="take the records already in --out instead of rerunning")
     args = ap.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     m = dict(MAP)
@@ -50,15 +54,21 @@ def main() -> None:
     for surface, h in RUNS:
         if args.only and surface != args.only:
             continue
-        p = RoughContactParams(height_map=str(map_path) if surface == "rough" else None, h_patch=h)
-        t0 = time.perf_counter()
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            rec = run_rough_contact(p, progress=True)
-        rec["params"]["mpi_ranks"] = 1
-        wall = time.perf_counter() - t0
         name = f"rough_contact_{surface}_h{h * 1e6:g}um"
-        (args.out / f"{name}.json").write_text(json.dumps(rec, indent=1))
+        caught = []
+        if args.reuse and (args.out / f"{name}.json").is_file():
+            rec = json.loads((args.out / f"{name}.json").read_text())
+            wall = rec["wall_s"]
+        else:
+            p = RoughContactParams(height_map=str(map_path) if surface == "rough" else None, h_patch=h)
+            t0 = time.perf_counter()
+            with warnings.catch_warnings(record=True) as caught, tempfile.TemporaryDirectory() as tmp:
+                warnings.simplefilter("always")
+                rec = run_rough_contact(p, progress=True, out_dir=tmp)
+                shutil.move(Path(tmp) / "contact_field.npz", args.out / f"{name}_field.npz")
+            rec["params"]["mpi_ranks"] = 1
+            wall = time.perf_counter() - t0
+            (args.out / f"{name}.json").write_text(json.dumps(rec, indent=1))
         CASE.plot(rec, args.out / f"{name}.png")
         sc = rec["scalars"]
         rows.append({"surface": surface, "h_patch": h, "wall_s": wall, "n_cells": sc["n_cells"],
@@ -67,7 +77,7 @@ def main() -> None:
                      "reference": "BEM" if surface == "rough" else "Hertz",
                      "error": sc["max_rel_error_vs_bem"] if surface == "rough" else sc["max_rel_error_vs_hertz"],
                      "mesh_s": sc["mesh_s"], "factor_s": sc["factor_s"], "contact_s": sc["contact_s"],
-                     "warnings": [str(w.message) for w in caught]})
+                     "warnings": [str(w.message) for w in caught] or rec.get("notes", [])})
         print(f"{name}: error {100 * rows[-1]['error']:.2f} % vs {rows[-1]['reference']}, wall {wall:.1f} s")
     summary = {"benchmark": "rough_contact_convergence", "map": MAP, "rows": rows,
                "machine": {"node": platform.node(), "cpus": os.cpu_count(),

@@ -330,7 +330,7 @@ def plot(record: dict, path) -> Path:
                        title=f"Contact area of a {kind} on a rigid flat (cf. Fig. 6-13)",
                        error_title=f"max |FE/BEM - 1| {100 * (sc['max_rel_error_vs_bem'] or float('nan')):.1f} %, "
                                    f"|FE/Hertz - 1| {100 * sc['max_rel_error_vs_hertz']:.1f} %; wall "
-                                   f"{record['wall_s']:.0f} s")
+                                   f"{record['wall_s']:.0f} s", legend={"fontsize": 7})
 
 
 def _summary(record: dict) -> str:
