@@ -239,7 +239,7 @@ def run_rough_contact(p: RoughContactParams, comm: MPI.Comm = MPI.COMM_WORLD, ou
         g = h_rms = None
         h_patch = p.h_patch if p.h_patch is not None else 3e-6
     if a0[0] / h_patch < MIN_POINTS_PER_RADIUS:
-        msg = (f"{p.case_name}: h_patch {h_patch * 1e6:.3g} um gives {a0[0] / h_patch:.1f} elements across the "
+        msg = (f"{p.case_name}: the mesh is coarse for this contact: h_patch {h_patch * 1e6:.3g} um gives {a0[0] / h_patch:.1f} elements across the "
                f"Hertz radius at {forces[0]:g} N (fewer than {MIN_POINTS_PER_RADIUS})")
         warnings.warn(msg, stacklevel=2)
         notes.append(msg)
