@@ -26,7 +26,7 @@ import numpy as np
 
 from fem_grains.errors import InputError, check_positive
 
-__all__ = ["mesh_cap", "window_taper", "apply_heights", "boundary_faces"]
+__all__ = ["apply_heights", "boundary_faces", "check_window_fits", "mesh_cap", "window_taper"]
 
 
 def mesh_cap(R: float, depth: float, window: float, h_patch: float, h_far: float, grading: float = 0.35,
@@ -53,10 +53,7 @@ def mesh_cap(R: float, depth: float, window: float, h_patch: float, h_far: float
     h_far = check_positive(h_far, "far element size (m)", "mesh_cap")
     if depth > R:
         raise InputError(f"mesh_cap: cap depth {depth:.4g} m must not exceed R = {R:.4g} m")
-    rim = math.sqrt(R**2 - (R - depth) ** 2)
-    if window / math.sqrt(2.0) >= 0.9 * rim:
-        raise InputError(f"mesh_cap: the window ({window * 1e6:.1f} um square) is larger than the cap (rim radius "
-                         f"{rim * 1e6:.1f} um at depth {depth * 1e6:.1f} um); use a smaller window or a deeper cap")
+    check_window_fits(R, depth, window, "mesh_cap")
     if h_patch > h_far:
         raise InputError(f"mesh_cap: patch element size {h_patch:.3g} m exceeds the far size {h_far:.3g} m")
     initialized = gmsh.isInitialized()
@@ -91,6 +88,16 @@ def mesh_cap(R: float, depth: float, window: float, h_patch: float, h_far: float
         if not initialized:
             gmsh.finalize()
     return x, cells
+
+
+def check_window_fits(R: float, depth: float, window: float, where: str) -> None:
+    """InputError unless the square window's half-diagonal stays inside 0.9 of the cap's rim
+    radius ``sqrt(R^2 - (R - depth)^2)``."""
+    rim = math.sqrt(R**2 - (R - depth) ** 2)
+    if window / math.sqrt(2.0) >= 0.9 * rim:
+        raise InputError(f"{where}: the window ({window * 1e6:.1f} um square) is larger than the cap (rim radius "
+                         f"{rim * 1e6:.1f} um at depth {depth * 1e6:.1f} um); use a smaller --window or a deeper "
+                         "cap (--depth)")
 
 
 def boundary_faces(cells: np.ndarray) -> np.ndarray:

@@ -9,7 +9,9 @@ nodes' rows and columns removed, and factorised once (Cholesky, MUMPS through PE
 rank). :class:`FlatContactCompliance` is then the operator ``w = C f``: the normal displacement
 into the body (along ``-z``) of the contact candidate nodes under normal nodal forces ``f``
 (N, pushing along ``-z``), the input of the constrained conjugate-gradient contact solver
-:func:`fem_grains.validation.bem_contact.solve_flat_contact` (Polonsky & Keer 1999). SI units.
+:func:`fem_grains.validation.bem_contact.solve_flat_contact` (Polonsky & Keer 1999).
+:meth:`FlatContactCompliance.tangential` gives the same for forces and displacements along x or
+y at a subset of the nodes (Mindlin's uncoupled tangential problem). SI units.
 """
 
 from __future__ import annotations
@@ -123,6 +125,28 @@ class FlatContactCompliance:
 
     def __call__(self, f: np.ndarray) -> np.ndarray:
         return -self.displacement_free(f)[self._zdof]
+
+    def tangential(self, subset: np.ndarray, component: int = 0):
+        """``u = op(q)``: displacements along ``component`` (0: x, 1: y) of the candidate nodes
+        ``subset`` (indices into ``candidates``) under forces ``q`` (N) along the same axis at
+        those nodes (the uncoupled tangential compliance of Mindlin's problem)."""
+        dof = self._free_index(3 * self.candidates[np.asarray(subset)] + int(component))
+
+        def op(q: np.ndarray) -> np.ndarray:
+            b = self._b.getArray()
+            b[:] = 0.0
+            b[dof] = np.asarray(q, dtype=float)
+            self._ksp.solve(self._b, self._u)
+            self.n_solves += 1
+            return self._u.getArray()[dof].copy()
+
+        return op
+
+    def _free_index(self, dofs: np.ndarray) -> np.ndarray:
+        idx = np.searchsorted(self._free, dofs)
+        if np.any(idx >= self._free.size) or np.any(self._free[np.minimum(idx, self._free.size - 1)] != dofs):
+            raise InputError("FlatContactCompliance: a requested dof is clamped")
+        return idx
 
     def close(self) -> None:
         self._ksp.destroy()

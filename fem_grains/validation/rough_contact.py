@@ -33,8 +33,14 @@ argument then has units of sqrt(Pa), not 1; the record's ``pr_as_printed_argumen
 value (about 10^4 at 1 N for g = 0.06, so erf = 1: no roughness effect at all) against the
 corrected one (below 1). Small-load limit of the corrected law: ``A = kappa F / (E* g)``.
 
-Not built (InputError): ``--tangential`` (shearing with friction, Mindlin-Deresiewicz with an
-effective mu), ``--history`` and ``--yield-stress`` (the elastic-plastic VoI).
+``--tangential``: at each normal force the platen shears the contact along x (monotonic, to
+0.98 mu F_N), statically, Mindlin's uncoupled problem (normal forces held, Coulomb's law at each
+node, slip along the load); ``series["tangential"]`` holds per normal force the displacement
+delta_t (m, of the stick nodes against the clamped base), the force (N), Eq. 4-3 with the Hertz
+approach, and ``effective_mu``: the mu of the Eq. 4-3 curve that fits the computed points best.
+By construction sliding sets in at mu F_N; a lower effective mu comes from the curve's shape.
+
+Not built (InputError): ``--history`` and ``--yield-stress`` (the elastic-plastic VoI).
 """
 
 from __future__ import annotations
@@ -101,11 +107,9 @@ class RoughContactParams:
         self.force_list()
         if self.depth > self.R:
             raise InputError(f"{self.case_name}: --depth {self.depth:.4g} m exceeds R = {self.R:.4g} m")
-        rim = math.sqrt(self.R**2 - (self.R - self.depth) ** 2)
-        if self.window / math.sqrt(2.0) >= 0.9 * rim:
-            raise InputError(f"{self.case_name}: the window ({self.window * 1e6:.1f} um square) is larger than the "
-                             f"cap (rim radius {rim * 1e6:.1f} um at --depth {self.depth * 1e6:.1f} um); use a "
-                             "smaller --window or a deeper cap")
+        from fem_grains.meshing.rough_cap import check_window_fits
+
+        check_window_fits(self.R, self.depth, self.window, self.case_name)
         if self.h_patch is not None and self.h_patch > self.h_far:
             raise InputError(f"{self.case_name}: --h-patch exceeds --h-far")
         if self.spacing is not None and self.height_map is None:
@@ -141,6 +145,15 @@ def _window_grid(heights, spacing, window):
     return heights[np.ix_(ix, iy)], gx[ix], gy[iy]
 
 
+def _fit_mu(d, q, F, delta_n, mu, nu) -> float:
+    """The friction coefficient whose Mindlin-Deresiewicz curve fits the points (d, q) best."""
+    from fem_grains import theory
+
+    cands = np.linspace(0.3 * mu, 1.5 * mu, 1201)
+    err = [np.sum((theory.mindlin_deresiewicz_force(d, F, delta_n, m, nu) - q) ** 2) for m in cands]
+    return float(cands[int(np.argmin(err))])
+
+
 def _pr_best_g(force, area, R, e_star, kappa=2.0) -> float:
     """The rms slope g for which Eq. 6-2 (corrected) fits ``area`` best (least squares in log A)."""
     from fem_grains.theory import pastewka_robbins_area
@@ -153,7 +166,36 @@ def _pr_best_g(force, area, R, e_star, kappa=2.0) -> float:
     return float(fine[int(np.argmin(err))])
 
 
-def _solve_fe(p: RoughContactParams, heights, spacing, forces, h_patch, progress):
+#: Tangential load levels, fractions of mu F_N, of the monotonic shear at each normal force.
+SHEAR_LEVELS = (0.1, 0.25, 0.4, 0.55, 0.7, 0.8, 0.9, 0.95, 0.98)
+
+
+def _shear(C, f_nodes, F, mu, tol) -> dict:
+    """Monotonic shear along x at the normal nodal forces ``f_nodes`` (Mindlin's uncoupled
+    problem: the normal forces stay, Coulomb's law node by node, slip collinear with the load).
+
+    At a tangential force Q the nodal forces q, 0 <= q_i <= mu f_i, stick (x-displacement = the
+    platen's delta_t) where q_i < mu f_i and lag (<= delta_t) where they slide. With the
+    reserves r = mu f - q this is the normal problem again: r >= 0, g = -C_t (mu f) + C_t r -
+    (-delta_t) >= 0, r g = 0, sum r = mu F - Q, solved by the same Polonsky-Keer iteration.
+    """
+    from fem_grains.validation.bem_contact import solve_flat_contact
+
+    on = np.flatnonzero(f_nodes > 0)
+    op = C.tangential(on, 0)
+    cap = mu * f_nodes[on]
+    gap0 = -op(cap)
+    r = None
+    disp, force = [0.0], [0.0]
+    for level in SHEAR_LEVELS:
+        q_total = level * mu * F
+        r, alpha, _ = solve_flat_contact(op, gap0, mu * F - q_total, 1.0, tol=tol, p0=r)
+        disp.append(float(-alpha))
+        force.append(float(q_total))
+    return {"normal_force": float(F), "displacement": disp, "force": force}
+
+
+def _solve_fe(p: RoughContactParams, heights, spacing, forces, h_patch, progress, tangential=False):
     """The FE normal loading; returns a dict of arrays and sizes."""
     from fem_grains.geometry import vertex_areas
     from fem_grains.meshing.quality import check_cells
@@ -184,11 +226,13 @@ def _solve_fe(p: RoughContactParams, heights, spacing, forces, h_patch, progress
     C = FlatContactCompliance(x, cells, p.E, p.nu, fixed, cand)
     t_fact = time.perf_counter() - t0 - t_mesh
     gap0 = x[cand, 2].max() - x[cand, 2]
-    area, appr, pmax, its = [], [], [], []
+    area, appr, pmax, its, shear = [], [], [], [], []
     edge_r = half - 1.5 * h_patch
     f_nodes = None
     for F in forces:
         f_nodes, delta, it = solve_flat_contact(C, gap0, F, 1.0, tol=p.tol, p0=f_nodes)
+        if tangential:
+            shear.append(_shear(C, f_nodes, F, p.mu, p.tol))
         on = f_nodes > 0
         if np.any(np.maximum(np.abs(x[cand[on], 0]), np.abs(x[cand[on], 1])) > edge_r):
             raise InputError(f"{p.case_name}: at {F} N the contact reaches the edge of the {p.window * 1e6:.1f} um "
@@ -204,7 +248,7 @@ def _solve_fe(p: RoughContactParams, heights, spacing, forces, h_patch, progress
     C.close()
     return {"area": np.array(area), "approach": np.array(appr), "max_pressure": np.array(pmax), "iterations": its,
             "n_nodes": len(x), "n_cells": len(cells), "n_candidates": int(cand.size), "mesh_s": t_mesh,
-            "factor_s": t_fact, "contact_s": t_contact, "last_field": field_out}
+            "factor_s": t_fact, "contact_s": t_contact, "last_field": field_out, "shear": shear}
 
 
 def run_rough_contact(p: RoughContactParams, comm: MPI.Comm = MPI.COMM_WORLD, out_dir: str | Path | None = None,
@@ -212,10 +256,11 @@ def run_rough_contact(p: RoughContactParams, comm: MPI.Comm = MPI.COMM_WORLD, ou
                       bem: bool = True) -> dict:
     """Run the case (on rank 0; the record is broadcast) and return its record."""
     p.validate()
-    if tangential or history or p.yield_stress is not None:
-        raise InputError(f"{p.case_name}: --tangential, --history and --yield-stress need the explicit "
-                         "frictional / elastic-plastic volume of interest, which is not built yet (issue 16 "
-                         "item 4); run the normal loading without them")
+    if history or p.yield_stress is not None:
+        raise InputError(f"{p.case_name}: --history and --yield-stress need the explicit elastic-plastic "
+                         "volume of interest, which is not built yet (issue 16 item 4); run without them")
+    if tangential and not p.mu > 0:
+        raise InputError(f"{p.case_name}: --tangential needs a friction coefficient --mu > 0")
     forces = p.force_list()
     heights, spacing, form_info = _load_map(p)
     from fem_grains import theory
@@ -246,7 +291,7 @@ def run_rough_contact(p: RoughContactParams, comm: MPI.Comm = MPI.COMM_WORLD, ou
     record = None
     if comm.rank == 0:
         t0 = time.perf_counter()
-        fe = _solve_fe(p, heights, spacing, forces, h_patch, progress)
+        fe = _solve_fe(p, heights, spacing, forces, h_patch, progress, tangential)
         area_hertz = np.pi * a0**2
         t_bem = time.perf_counter()
         if bem:
@@ -269,7 +314,7 @@ def run_rough_contact(p: RoughContactParams, comm: MPI.Comm = MPI.COMM_WORLD, ou
         scalars = {
             "rms_slope": g, "rms_height": h_rms,
             "rms_slope_definition": "finite differences (numpy.gradient) over the window's map points",
-            "effective_mu": None, "effective_mu_note": "needs --tangential (not built)",
+            "effective_mu": None, "effective_mu_note": "needs --tangential",
             "max_rel_error_vs_hertz": float(np.max(np.abs(err_hertz))),
             "max_rel_error_vs_bem": float(np.nanmax(np.abs(err_bem))) if bem else None,
             "contact_area_definition": "projected nodal tributary area of the nodes with contact force > 0",
@@ -289,6 +334,19 @@ def run_rough_contact(p: RoughContactParams, comm: MPI.Comm = MPI.COMM_WORLD, ou
                         "form": form_info}
         else:
             pr = pr_fit = np.full(forces.size, np.nan)
+        series_t = {}
+        if tangential:
+            curves, mus = [], []
+            for sh, F, a in zip(fe["shear"], forces, a0):
+                d = np.asarray(sh["displacement"])
+                md = theory.mindlin_deresiewicz_force(d, F, a**2 / p.R, p.mu, p.nu)  # Eq. 4-3, Hertz delta_n
+                mu_eff = _fit_mu(d, np.asarray(sh["force"]), F, a**2 / p.R, p.mu, p.nu)
+                curves.append(sh | {"force_mindlin": md.tolist(), "effective_mu": mu_eff})
+                mus.append(mu_eff)
+            series_t = {"tangential": curves}
+            scalars |= {"effective_mu": mus, "effective_mu_note": (
+                "mu of the Mindlin-Deresiewicz curve (Eq. 4-3, Hertz delta_n at F_N) fitting the computed "
+                "tangential force-displacement points best (least squares); uncoupled shear, normal forces held")}
         max_err = scalars["max_rel_error_vs_bem"] if (heights is not None and bem) else scalars["max_rel_error_vs_hertz"]
         record = make_record(
             p.case_name, params_record(p, h_patch=h_patch, map_spacing=spacing), max_err, time.perf_counter() - t0,
@@ -298,7 +356,7 @@ def run_rough_contact(p: RoughContactParams, comm: MPI.Comm = MPI.COMM_WORLD, ou
                     "max_pressure_hertz": (1.5 * forces / (np.pi * a0**2)).tolist(),
                     "contact_area_pr": finite_or_none(pr), "contact_area_pr_fit": finite_or_none(pr_fit),
                     "contact_area_bem": finite_or_none(bem_area), "approach_bem": finite_or_none(bem_appr),
-                    "max_pressure_bem": finite_or_none(bem_pmax)},
+                    "max_pressure_bem": finite_or_none(bem_pmax)} | series_t,
             scalars=scalars, notes=notes)
         record["_field"] = fe["last_field"]
     record = comm.bcast(record, root=0)
@@ -326,11 +384,46 @@ def plot(record: dict, path) -> Path:
     curves.append(Curve(a, "ro", f"FE static, h_patch {sc['h_patch'] * 1e6:.3g} um", {"ms": 5}))
     errors = [Curve(a / ah - 1, "k--", "FE vs Hertz"), Curve(a / ab - 1, "b-", "FE vs BEM")]
     kind = "rough map" if record["params"].get("height_map") else "smooth cap"
+    if s.get("tangential"):
+        _tangential_chart(record, Path(path).with_name(Path(path).stem + "_tangential.png"), kind)
     return curve_chart(path, f, curves, errors, xlabel="normal force F_N (N)", ylabel="contact area (um^2)",
                        title=f"Contact area of a {kind} on a rigid flat (cf. Fig. 6-13)",
                        error_title=f"max |FE/BEM - 1| {100 * (sc['max_rel_error_vs_bem'] or float('nan')):.1f} %, "
                                    f"|FE/Hertz - 1| {100 * sc['max_rel_error_vs_hertz']:.1f} %; wall "
                                    f"{record['wall_s']:.0f} s", legend={"fontsize": 7})
+
+
+def _tangential_chart(record: dict, path: Path, kind: str) -> Path:
+    """Tangential force against displacement per normal force, with Eq. 4-3 (cf. Fig. 6-7)."""
+    from fem_grains.analysis.plots import pyplot, save_figure
+
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(6.8, 4.6))
+    mu = record["params"]["mu"]
+    for k, c in enumerate(record["series"]["tangential"]):
+        col = f"C{k}"
+        d = np.asarray(c["displacement"]) * 1e6
+        ax.plot(d, c["force"], "o-", color=col, ms=3,
+                label=f"F_N = {c['normal_force']:g} N (effective mu {c['effective_mu']:.3f})")
+        dd = np.linspace(0, d.max(), 100)
+        ax.plot(dd, theory_md(dd * 1e-6, c["normal_force"], record, mu), "--", color=col, lw=0.9)
+    ax.plot([], [], "k--", lw=0.9, label=f"Mindlin-Deresiewicz Eq. 4-3, mu = {mu:g}")
+    ax.set_xlabel("tangential displacement (um, stick nodes against the clamped base)")
+    ax.set_ylabel("tangential force (N)")
+    ax.set_title(f"Shear of the {kind} (static, uncoupled; cf. Fig. 6-7)", fontsize=9)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
+def theory_md(d, F, record, mu):
+    """Eq. 4-3 at normal force F with the Hertz approach of the record's sphere."""
+    from fem_grains import theory
+
+    pr = record["params"]
+    e_star = pr["E"] / (1 - pr["nu"] ** 2)
+    a = (3 * F * pr["R"] / (4 * e_star)) ** (1 / 3)
+    return theory.mindlin_deresiewicz_force(d, F, a**2 / pr["R"], mu, pr["nu"])
 
 
 def _summary(record: dict) -> str:
@@ -342,6 +435,8 @@ def _summary(record: dict) -> str:
     text += f"max |A/A_Hertz - 1| {100 * sc['max_rel_error_vs_hertz']:.2f} %"
     if sc.get("rms_slope") is not None:
         text += f", rms slope g {sc['rms_slope']:.3f}, rms height {sc['rms_height'] * 1e6:.3f} um, PR best-fit g {sc['pr_best_fit_g']:.3f}"
+    if isinstance(sc.get("effective_mu"), list):
+        text += ", effective mu " + "/".join(f"{m:.3f}" for m in sc["effective_mu"])
     return text + f", {sc['n_cells']} cells, wall {record['wall_s']:.1f} s"
 
 
@@ -349,7 +444,7 @@ CASE = Case(
     "rough_contact", RoughContactParams, run_rough_contact,
     options=("height_map", "spacing", "form", "R", "E", "nu", "mu", "yield_stress", "forces", "window", "taper",
              "h_patch", "h_far", "fine_depth", "grading", "depth", "tol",
-             Switch("--tangential", "shear at each normal force (not built yet)", "tangential"),
+             Switch("--tangential", "shear along x at each normal force (uncoupled, static)", "tangential"),
              Switch("--history", "load, unload, shear an elastic-plastic VoI (not built yet)", "history"),
              Switch("--no-bem", "skip the boundary-element reference", "bem", invert=True)),
     plot=plot, summary=_summary, help="rough/smooth cap on a rigid flat: contact area vs Hertz, BEM, Pastewka-Robbins (ch. 6)",

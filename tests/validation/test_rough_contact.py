@@ -66,7 +66,9 @@ def test_bad_inputs(tmp_path):
     with pytest.raises(InputError, match="forces"):
         _run(forces="1,x")
     with pytest.raises(InputError, match="not built"):
-        run_rough_contact(RoughContactParams(**COARSE), tangential=True)
+        run_rough_contact(RoughContactParams(**COARSE), history=True)
+    with pytest.raises(InputError, match="mu"):
+        run_rough_contact(RoughContactParams(**(COARSE | {"mu": 0.0})), tangential=True)
     with pytest.warns(UserWarning, match="coarse"):
         with pytest.raises(InputError, match="edge"):  # 30 N needs a > 30 um: beyond the window
             run_rough_contact(RoughContactParams(**(COARSE | {"forces": "1,30"})), progress=False)
@@ -83,4 +85,20 @@ def test_cli_record(tmp_path):
     assert rec["series"]["force"] == [1.5]
     assert rec["series"]["contact_area_bem"] == [None]
     assert js.with_suffix(".png").is_file()
-    assert cli.main(["validate", "rough_contact", "--tangential", "--json", str(js)]) == 2
+    assert cli.main(["validate", "rough_contact", "--history", "--json", str(js)]) == 2
+
+
+def test_tangential_smooth_cap():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        rec = run_rough_contact(RoughContactParams(**(COARSE | {"forces": "2"})), progress=False, bem=False,
+                                tangential=True)
+    (c,) = rec["series"]["tangential"]
+    d, q = np.asarray(c["displacement"]), np.asarray(c["force"])
+    assert np.all(np.diff(d) > 0)  # monotonic loading, softening toward sliding
+    assert np.all(np.diff(q) / np.diff(d) <= (q[1] / d[1]) * (1 + 1e-6))
+    assert q[-1] == pytest.approx(0.98 * 0.2 * 2.0, rel=1e-9)
+    # Eq. 4-3 with the Hertz approach; the clamped base (no compliance below it) stiffens the
+    # curve and so raises the fitted mu by ~10 % (measured 0.221 at 1-2 N)
+    assert 0.19 < c["effective_mu"] < 0.24
+    assert rec["scalars"]["effective_mu"] == [c["effective_mu"]]
