@@ -101,7 +101,8 @@ ax.plot(F, np.asarray(rs["contact_area_pr_fit"], dtype=float) * 1e12, "g:",
         label=f"Pastewka-Robbins, best-fit g = {sc['pr_best_fit_g']:.3f}")
 ax.set_xlabel("normal force F_N (N)")
 ax.set_ylabel("contact area (um^2)")
-ax.set_title(f"rms height {sc['rms_height'] * 1e6:.2f} um, H = {MAP['hurst']}, cut-offs "
+ax.set_title(f"rms height {MAP['rms_height'] * 1e6:.2f} um over the map ({sc['rms_height'] * 1e6:.2f} um in the "
+             f"window), H = {MAP['hurst']}, cut-offs "
              f"{MAP['rolloff_wavelength'] * 1e6:g} / {MAP['short_wavelength'] * 1e6:g} um", fontsize=8)
 ax.legend(fontsize=7)
 fig.tight_layout()
