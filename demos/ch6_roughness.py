@@ -15,8 +15,9 @@ and rough, BEM, Hertz, Pastewka & Robbins Eq. 6-2 corrected at the map's own g a
 g, cf. Fig. 6-13). With ``--from DIR`` the records and fields of ``benchmarks/rough_contact.py``
 are plotted instead of recomputed.
 
-Not shown (not built): tangential loading against Mindlin-Deresiewicz (Fig. 6-7) and the loading
-history of an elastic-plastic VoI (Figs. 6-8, 6-9).
+Tangential loading against Mindlin-Deresiewicz (Fig. 6-7): ``fem-grains validate rough_contact
+--tangential`` draws it (``..._tangential.png``; records in benchmarks/results). Not built: the
+loading history of an elastic-plastic VoI (Figs. 6-8, 6-9).
 """
 
 # %%
