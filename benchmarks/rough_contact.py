@@ -45,6 +45,7 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results"))
     ap.add_argument("--only", choices=("smooth", "rough"), default=None)
     ap.add_argument("--reuse", action="store_true", help="take the records already in --out instead of rerunning")
+    ap.add_argument("--h-patch", type=float, default=None, help="only this patch size (um)")
     args = ap.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     m = dict(MAP)
@@ -52,7 +53,7 @@ def main() -> None:
     map_path = write_height_map(hm, args.out / "rough_contact_map.npy", meta=MAP)
     rows = []
     for surface, h in RUNS:
-        if args.only and surface != args.only:
+        if (args.only and surface != args.only) or (args.h_patch and abs(h * 1e6 - args.h_patch) > 1e-9):
             continue
         name = f"rough_contact_{surface}_h{h * 1e6:g}um"
         caught = []
@@ -84,9 +85,10 @@ def main() -> None:
                            "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS")},
                "note": "wall times on a 2-core machine shared by eight sessions (about 4x slower than alone)"}
     path = args.out / "rough_contact_convergence.json"
-    if args.only and path.is_file():  # keep the other surface's rows
+    if path.is_file():  # keep the rows of the runs not redone here
+        done = {(r["surface"], r["h_patch"]) for r in rows}
         old = json.loads(path.read_text())
-        summary["rows"] = [r for r in old["rows"] if r["surface"] != args.only] + rows
+        summary["rows"] = [r for r in old["rows"] if (r["surface"], r["h_patch"]) not in done] + rows
     path.write_text(json.dumps(summary, indent=1))
     chart(summary, args.out / "rough_contact_convergence.png")
 

@@ -25,7 +25,10 @@ Reported per normal force (``series``):
   Eq. 6-2 *corrected* (``pi`` alone under the root, :func:`fem_grains.theory.pastewka_robbins_area`)
   at the map's own rms slope g and kappa = 2; ``contact_area_pr_fit`` at the best-fit g;
 * ``contact_area_bem``: the independent boundary-element solution of the same surface on a
-  half-space (:mod:`fem_grains.validation.bem_contact`, the map's own grid).
+  half-space (:mod:`fem_grains.validation.bem_contact`), on the map's bilinear interpolant (the
+  surface the mesh samples) with ``bem_refine`` cells per map spacing (default 2);
+  ``contact_area_bem_map_grid`` on the map's own grid (its cell count overestimates the area by
+  ~5 % at 1 N, ~3 % at 10 N against 4 cells per spacing for the benchmark map).
 
 ``max_rel_error`` is the FE area against the BEM (rough map) or against Hertz (smooth cap).
 Eq. 6-2 as printed puts ``sqrt(pi E* g)`` in the denominator of the erf's argument: that
@@ -89,6 +92,8 @@ class RoughContactParams:
     fine_depth: float = param(10e-6, "depth below the pole meshed at h_patch", unit="length", check="positive")
     grading: float = param(0.25, "element size increase per unit distance beyond the fine zone", check=(0.0, 2.0))
     depth: float = param(150e-6, "depth of the cap (its clamped base)", unit="length", check="positive")
+    bem_refine: int = param(2, "BEM cells per map spacing, on the bilinear interpolant of the map (1: the map's "
+                                  "own grid)", check=(0.5, 16.5))
     tol: float = param(1e-8, "contact solver tolerance (relative change of the force distribution)",
                        check="positive")
     extra: dict = field(default_factory=dict)
@@ -152,6 +157,22 @@ def _fit_mu(d, q, F, delta_n, mu, nu) -> float:
     cands = np.linspace(0.3 * mu, 1.5 * mu, 1201)
     err = [np.sum((theory.mindlin_deresiewicz_force(d, F, delta_n, m, nu) - q) ** 2) for m in cands]
     return float(cands[int(np.argmin(err))])
+
+
+def _bilinear_window(heights, spacing, window, refine: int):
+    """The map's bilinear interpolant on a grid of ``spacing / refine`` over the window (centred
+    on the pole): (heights, coordinates). The surface the FE mesh samples, resolved finer."""
+    from scipy.interpolate import RegularGridInterpolator
+
+    from fem_grains.imaging.surface import grid_coordinates
+
+    gx, gy = grid_coordinates(heights.shape, spacing)
+    dx = spacing / refine
+    n = int(math.floor(window / dx + 1e-9)) + 1
+    x = (np.arange(n) - 0.5 * (n - 1)) * dx
+    X, Y = np.meshgrid(x, x, indexing="ij")
+    h = RegularGridInterpolator((gx, gy), heights)(np.stack([X.ravel(), Y.ravel()], axis=1)).reshape(n, n)
+    return h, x
 
 
 def _pr_best_g(force, area, R, e_star, kappa=2.0) -> float:
@@ -300,7 +321,15 @@ def run_rough_contact(p: RoughContactParams, comm: MPI.Comm = MPI.COMM_WORLD, ou
 
             if heights is not None:
                 taper = window_taper(wx[:, None], wy[None, :], p.window, p.taper)
-                res = rough_sphere_bem(win_h, win_h.shape, spacing, p.R, p.E, p.nu, forces, taper=taper, tol=p.tol)
+                res_map = rough_sphere_bem(win_h, win_h.shape, spacing, p.R, p.E, p.nu, forces, taper=taper,
+                                           tol=p.tol)
+                bem_map_area = res_map.contact_area
+                res = res_map
+                if p.bem_refine > 1:
+                    fine_h, fx = _bilinear_window(heights, spacing, p.window, int(p.bem_refine))
+                    taper = window_taper(fx[:, None], fx[None, :], p.window, p.taper)
+                    res = rough_sphere_bem(fine_h, fine_h.shape, fx[1] - fx[0], p.R, p.E, p.nu, forces, taper=taper,
+                                           tol=p.tol)
             else:
                 dx = min(h_patch, a0[0] / 20.0)  # a smooth half-space is cheap: resolve it (~1 % area)
                 n = int(round(p.window / dx)) + 1
@@ -308,6 +337,8 @@ def run_rough_contact(p: RoughContactParams, comm: MPI.Comm = MPI.COMM_WORLD, ou
             bem_area, bem_appr, bem_pmax = res.contact_area, res.approach, res.max_pressure
         else:
             bem_area = bem_appr = bem_pmax = np.full(forces.size, np.nan)
+        if not (bem and heights is not None):
+            bem_map_area = np.full(forces.size, np.nan)
         t_bem = time.perf_counter() - t_bem
         err_hertz = fe["area"] / area_hertz - 1.0
         err_bem = fe["area"] / bem_area - 1.0
@@ -355,7 +386,8 @@ def run_rough_contact(p: RoughContactParams, comm: MPI.Comm = MPI.COMM_WORLD, ou
                     "approach_hertz": (a0**2 / p.R).tolist(),
                     "max_pressure_hertz": (1.5 * forces / (np.pi * a0**2)).tolist(),
                     "contact_area_pr": finite_or_none(pr), "contact_area_pr_fit": finite_or_none(pr_fit),
-                    "contact_area_bem": finite_or_none(bem_area), "approach_bem": finite_or_none(bem_appr),
+                    "contact_area_bem": finite_or_none(bem_area),
+                    "contact_area_bem_map_grid": finite_or_none(bem_map_area), "approach_bem": finite_or_none(bem_appr),
                     "max_pressure_bem": finite_or_none(bem_pmax)} | series_t,
             scalars=scalars, notes=notes)
         record["_field"] = fe["last_field"]
@@ -443,7 +475,7 @@ def _summary(record: dict) -> str:
 CASE = Case(
     "rough_contact", RoughContactParams, run_rough_contact,
     options=("height_map", "spacing", "form", "R", "E", "nu", "mu", "yield_stress", "forces", "window", "taper",
-             "h_patch", "h_far", "fine_depth", "grading", "depth", "tol",
+             "h_patch", "h_far", "fine_depth", "grading", "depth", "bem_refine", "tol",
              Switch("--tangential", "shear along x at each normal force (uncoupled, static)", "tangential"),
              Switch("--history", "load, unload, shear an elastic-plastic VoI (not built yet)", "history"),
              Switch("--no-bem", "skip the boundary-element reference", "bem", invert=True)),
