@@ -410,6 +410,8 @@ def plot(record: dict, path) -> Path:
     pr, prf = as_float_array(s["contact_area_pr"]) * 1e12, as_float_array(s["contact_area_pr_fit"]) * 1e12
     sc = record["scalars"]
     curves = [Curve(ah, "k--", "Hertz pi a0^2 (Eq. 6-1)"), Curve(ab, "bs-", "BEM, half-space (same surface)", {"ms": 4})]
+    if s.get("contact_area_bem_map_grid") is not None:
+        curves.append(Curve(as_float_array(s["contact_area_bem_map_grid"]) * 1e12, "c:", "BEM on the map's own grid"))
     if sc.get("rms_slope") is not None:
         curves += [Curve(pr, "g-", f"Pastewka-Robbins (Eq. 6-2 corr.), g = {sc['rms_slope']:.3f}"),
                    Curve(prf, "g:", f"Pastewka-Robbins, best-fit g = {sc['pr_best_fit_g']:.3f}")]
