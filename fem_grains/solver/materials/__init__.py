@@ -16,6 +16,8 @@ One concept per module:
   E = 63 GPa, nu = 0.22 / 0.3, rho = 2500 kg/m^3);
 - :mod:`~fem_grains.solver.materials.j2`: :class:`J2Plastic`, von Mises plasticity with
   piecewise-linear isotropic hardening, radial return (ch. 3.3.1, 3.3.3, 4.3.3, 5, App. B.3);
+- :mod:`~fem_grains.solver.materials.damage`: :class:`DamageMaterial`, isotropic elastic-damage
+  with tensile cracking and compressive crushing, Christensen strengths, crack band (App. C);
 - :mod:`~fem_grains.solver.materials.hardening` (the curves) and
   :mod:`~fem_grains.solver.materials.return_mapping` (the compiled point kernels);
 - :mod:`~fem_grains.solver.materials.invariants`: I1, J2 and the von Mises stress.
@@ -39,9 +41,11 @@ from fem_grains.solver.materials.base import (
 from fem_grains.solver.materials.elastic import LinearElastic, initial_stiffness_action, internal_force_elastic
 from fem_grains.solver.materials.invariants import stress_invariants, von_mises
 from fem_grains.solver.materials.j2 import J2Plastic, internal_force_j2
+from fem_grains.solver.materials.damage import DamageMaterial, internal_force_damage
 
 __all__ = [
     "CellGroup",
+    "DamageMaterial",
     "J2Plastic",
     "LinearElastic",
     "Material",
@@ -50,6 +54,7 @@ __all__ = [
     "check_spec_keys",
     "group_cells",
     "initial_stiffness_action",
+    "internal_force_damage",
     "internal_force_elastic",
     "internal_force_j2",
     "material_from_mapping",

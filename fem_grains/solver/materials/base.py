@@ -287,8 +287,10 @@ def group_cells(materials: list, mat: npt.NDArray, cells: npt.NDArray, gv: npt.N
             index = np.flatnonzero(np.isin(mat, ks))
             parts = (cells[index], np.ascontiguousarray(gv[index]), inv_vol[index], vol[index])
         member = local[mat[index]]
-        groups.append(CellGroup(index, *parts, members=members, member=member,
-                                state=members[0].new_state(len(index)), params=members[0].kernel_params(members)))
+        group = CellGroup(index, *parts, members=members, member=member,
+                          state=members[0].new_state(len(index)), params=members[0].kernel_params(members))
+        members[0].check_group(group)
+        groups.append(group)
     groups.sort(key=lambda g: len(g.state.fields) > 0)  # stable: stateless groups first
     return groups
 
@@ -360,6 +362,10 @@ class Material(ABC):
         """Parameters of the kernel for a group of these ``members`` (``CellGroup.params``),
         computed once when the solver groups the cells (default: none)."""
         return ()
+
+    def check_group(self, group: CellGroup) -> None:
+        """Raise :class:`InputError` if the group's cells do not suit the model (e.g. too long for
+        a crack band), before any stepping (default: any cells do)."""
 
     @abstractmethod
     def internal_force(self, group: CellGroup, u: npt.NDArray, f: npt.NDArray) -> tuple[float, float]:

@@ -1,0 +1,554 @@
+"""Isotropic elastic-damage with separate tensile and compressive damage (thesis App. C, Eq. C-9).
+
+The thesis (App. C.2.1) breaks its spheres with Abaqus's concrete damaged plasticity (Lubliner
+et al. 1989, Lee & Fenves 1998): scalar damage elasticity ``sigma = (1 - d) D0 : (eps - eps_pl)``
+(Eq. C-9) with tensile cracking and compressive crushing as two mechanisms. This module keeps
+the two mechanisms and the Lee-Fenves split of the stress into its tensile and compressive
+parts, but leaves the plastic strain out (a *damage-only* member of that family, as in Wu, Li &
+Faria 2006 with zero plastic strain):
+
+    sigma_bar = C0 : eps                                   (effective stress)
+    sigma_bar = sigma_bar+ + sigma_bar-                    (spectral split: positive / negative
+                                                            principal parts)
+    sigma = (1 - d_t) sigma_bar+ + (1 - d_c) sigma_bar-    (Eq. C-9 with eps_pl = 0 and one
+                                                            damage per mechanism)
+
+Why damage-only: a grain breaks by tensile cracking (App. C.4), whose post-peak branch is the
+softening that the crack band regularises; the thesis does not give the plastic parameters
+(dilatancy, hardening in compression, the ratio of biaxial to uniaxial strength) and an
+elastic-damage model needs none of them. Why the split: a crack that opens under tension must
+still carry compression across it (unilateral effect), which a single scalar d cannot do.
+
+Strengths from sigma_c and chi (Christensen 2000; Eqs. C-1 to C-4)
+------------------------------------------------------------------
+``chi = |sigma_c| / sigma_t - 1`` and ``kappa = (1 + chi) |sigma_c| / sqrt(3)`` (Eq. C-3), so the
+uniaxial tensile strength is ``sigma_t = |sigma_c| / (1 + chi)``. The two damage drivers are
+
+* **tensile cracking**: Christensen's fracture criterion, which his theory adds to the
+  polynomial criterion for brittle materials (T/C < 1/2, i.e. chi > 1): the largest principal
+  effective stress ``tau_t = max(sigma_bar_1, 0)`` against ``sigma_t`` (Rankine);
+* **compressive crushing**: the polynomial criterion Eq. C-1 evaluated on the compressive part
+  ``sigma_bar-``, written as an equivalent uniaxial compressive stress (degree one in stress):
+  ``tau_c = (chi I1 + sqrt(chi^2 I1^2 + 12 (1 + chi) J2)) / 2`` (the positive root of Eq. C-1
+  scaled to reach the surface; uniaxial compression ``-s`` gives ``tau_c = s``, hydrostatic
+  compression gives 0), against ``|sigma_c|``. Applied to the whole ``sigma_bar`` the same
+  formula gives ``(1 + chi) s`` in uniaxial tension ``s``: Eq. C-1 and Eq. C-3 agree on
+  ``sigma_t`` (:func:`fem_grains.theory.christensen_strengths`).
+
+Eq. C-4 as printed, ``sigma_t = -sqrt(3) kappa / (1 + chi)^2``, has the wrong sign: with
+kappa > 0 it is negative, a compressive strength. From Eq. C-3, ``|sigma_c| = sqrt(3) kappa /
+(1 + chi)``, so the corrected forms, used here, are ``sigma_c = -sqrt(3) kappa / (1 + chi)``
+(compression negative, as printed) and ``sigma_t = +sqrt(3) kappa / (1 + chi)^2 = |sigma_c| /
+(1 + chi)``; :func:`fem_grains.theory.christensen_strengths` gives the numbers (Table C-2:
+sigma_c = 2000 MPa and chi = 9, 19, 49, 99, 199 give sigma_t = 200, 100, 40, 20, 10 MPa).
+
+Softening and the crack band (Bazant & Oh 1983; Oliver 1989)
+------------------------------------------------------------
+Each mechanism has a history threshold ``r = max(r0, max_t tau)`` and the exponential law
+
+    d(r) = 1 - (r0 / r) exp(A (1 - r / r0)),   A = 1 / (G_f E / (l r0^2) - 1/2),
+
+so that the area under the uniaxial stress-strain curve is ``r0^2 / (2E) + r0^2 / (E A) = G_f / l``
+and a band of elements of width ``l`` dissipates ``G_f`` per unit crack area whatever the mesh.
+``l`` is the element's width across the crack (Oliver's projection,
+``l = 2 / sum_a |grad N_a . n|`` with ``n`` the principal direction of the mechanism at onset:
+exact for a crack normal to an edge-aligned cube of Kuhn tetrahedra, never larger than the
+element's extent along ``n``), frozen at onset. ``A > 0`` needs ``l < 2 E G_f / r0^2`` (beyond,
+the element's post-peak curve snaps back); the solver refuses a mesh with an element longer
+than this (:meth:`DamageMaterial.check_group`), with the largest admissible size in the message.
+
+Parameters the thesis does not give (scene keys, with the reason for each default)
+----------------------------------------------------------------------------------
+``fracture_energy`` (G_ft, J/m^2) and ``crushing_energy`` (G_fc, J/m^2): by default both come
+from one material length, Hillerborg's ``l_ch = E G_f / f^2`` = ``material_length``
+(default 0.25 mm), i.e. ``G_ft = sigma_t^2 l_ch / E`` and ``G_fc = sigma_c^2 l_ch / E``. The
+reason: a material length is one parameter for all the strengths of Table C-2 (the sweep
+changes sigma_t at fixed sigma_c), it keeps the softening of every chi equally brittle relative
+to the grain (l_ch / D = 0.11 for D = 2.2 mm) and it admits meshes up to 2 l_ch = 0.5 mm.
+Compression then dissipates (1 + chi)^2 times more than tension, as crushing does in rock
+(concrete: 50-100 times; Lee & Fenves 1998). ``erosion_limit`` (default 0.99): a cell whose
+damage reaches it stops carrying stress (``eroded`` = 1); the rest of its strain energy is
+counted as dissipated. Softening shape: exponential (``softening = "exponential"``), the
+smooth law with no stress jump at full damage.
+
+State per quadrature point: ``d_t``, ``d_c``, their thresholds ``r_t``, ``r_c`` (Pa), the crack
+band widths ``l_t``, ``l_c`` (m, 0 before onset), the driving forces of the last step ``y_t``,
+``y_c`` (J/m^3, for the trapezoidal dissipation), the dissipated energy per unit volume
+``w_damage`` (J/m^3) and ``eroded`` (0/1): 80 bytes. Dissipation:
+``dw = (Y_t^n + Y_t^n+1)/2 (d_t^n+1 - d_t^n) + (same for c)`` with ``Y_t = 1/2 sigma_bar+ : eps``,
+``Y_c = 1/2 sigma_bar- : eps`` (exact in uniaxial loading). It enters the energy ledger as the
+material dissipation term (the ``plastic`` column of the solver's ledger, which holds every
+material's dissipation; :func:`damage_dissipation` reports it alone). SI units.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Hashable
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from numba import njit
+
+from fem_grains.errors import InputError, check_positive
+from fem_grains.solver.kernels import subtract_divergence, volume_strain
+from fem_grains.solver.materials.base import (
+    CellGroup,
+    Material,
+    MaterialState,
+    StateField,
+    check_spec_keys,
+    material_label,
+    register_material,
+)
+from fem_grains.solver.materials.elastic import LinearElastic
+from fem_grains.units import to_si
+
+__all__ = ["DamageMaterial", "damage_dissipation", "damage_law", "internal_force_damage",
+           "max_admissible_element_size"]
+
+#: Default Hillerborg length l_ch = E G_f / f^2 of both mechanisms (m).
+DEFAULT_MATERIAL_LENGTH = 0.25e-3
+#: Default damage at which a cell is eroded.
+DEFAULT_EROSION_LIMIT = 0.99
+
+
+# ----------------------------------------------------------------------------- compiled kernels
+@njit(cache=True, fastmath=False, nogil=True)
+def _eigh3(a, w, v):  # pragma: no cover - compiled
+    """Cyclic Jacobi eigen-decomposition of the symmetric 3x3 ``a`` (destroyed): values ``w``
+    (3,), vectors in the columns of ``v`` (3, 3)."""
+    for i in range(3):
+        for j in range(3):
+            v[i, j] = 1.0 if i == j else 0.0
+    for sweep in range(30):
+        off = abs(a[0, 1]) + abs(a[0, 2]) + abs(a[1, 2])
+        scale = abs(a[0, 0]) + abs(a[1, 1]) + abs(a[2, 2]) + off
+        if off <= 1e-15 * scale or off == 0.0:
+            break
+        for p in range(2):
+            for q in range(p + 1, 3):
+                apq = a[p, q]
+                if apq == 0.0:
+                    continue
+                theta = (a[q, q] - a[p, p]) / (2.0 * apq)
+                t = 1.0 / (abs(theta) + math.sqrt(theta * theta + 1.0))
+                if theta < 0.0:
+                    t = -t
+                cs = 1.0 / math.sqrt(t * t + 1.0)
+                sn = t * cs
+                for k in range(3):
+                    akp = a[k, p]
+                    akq = a[k, q]
+                    a[k, p] = cs * akp - sn * akq
+                    a[k, q] = sn * akp + cs * akq
+                for k in range(3):
+                    apk = a[p, k]
+                    aqk = a[q, k]
+                    a[p, k] = cs * apk - sn * aqk
+                    a[q, k] = sn * apk + cs * aqk
+                for k in range(3):
+                    vkp = v[k, p]
+                    vkq = v[k, q]
+                    v[k, p] = cs * vkp - sn * vkq
+                    v[k, q] = sn * vkp + cs * vkq
+    for i in range(3):
+        w[i] = a[i, i]
+
+
+@njit(cache=True, fastmath=False, nogil=True, inline="always")
+def damage_law(r, r0, E, G_f, l):  # pragma: no cover - compiled
+    """Exponential softening ``d = 1 - r0/r exp(A (1 - r/r0))``, ``A = 1/(G_f E/(l r0^2) - 1/2)``
+    (0 for ``r <= r0``; 1 where the band cannot hold the elastic energy, a refused input)."""
+    if r <= r0:
+        return 0.0
+    den = G_f * E / (l * r0 * r0) - 0.5
+    if den <= 0.0:
+        return 1.0
+    return 1.0 - (r0 / r) * math.exp((1.0 - r / r0) / den)
+
+
+@njit(cache=True, fastmath=False, nogil=True)
+def _damage_point(c, eps, st, gvc, inv_vol_c, l_fixed, prm, a, w, v, sig, sp, sm):  # pragma: no cover - compiled
+    """Update the state of point ``c`` for the strain ``eps`` (6, tensor components) and write its
+    stress into ``sig`` (6). ``st`` = (d_t, d_c, r_t, r_c, l_t, l_c, y_t, y_c, w_damage, eroded).
+    The crack band width at onset comes from the gradients ``gvc * inv_vol_c`` (4, 3) or, where
+    ``l_fixed > 0``, is ``l_fixed``. Returns the recoverable energy density (J/m^3)."""
+    lam, mu, E, f_t, f_c, chi, G_ft, G_fc, limit = prm[0], prm[1], prm[2], prm[3], prm[4], prm[5], prm[6], prm[7], prm[8]
+    d_t, d_c, r_t, r_c, l_t, l_c, y_t, y_c, w_d, er = st
+    if er[c] > 0.0:
+        for k in range(6):
+            sig[k] = 0.0
+        return 0.0
+    tr = eps[0] + eps[1] + eps[2]
+    a[0, 0] = lam * tr + 2.0 * mu * eps[0]
+    a[1, 1] = lam * tr + 2.0 * mu * eps[1]
+    a[2, 2] = lam * tr + 2.0 * mu * eps[2]
+    a[1, 2] = a[2, 1] = 2.0 * mu * eps[3]
+    a[0, 2] = a[2, 0] = 2.0 * mu * eps[4]
+    a[0, 1] = a[1, 0] = 2.0 * mu * eps[5]
+    _eigh3(a, w, v)
+    # principal values of eps: sigma_i = lam tr + 2 mu e_i
+    imax = 0
+    imin = 0
+    for i in range(3):
+        if w[i] > w[imax]:
+            imax = i
+        if w[i] < w[imin]:
+            imin = i
+    # tensile (+) and compressive (-) parts, their energies Y = 1/2 sigma_bar+- : eps
+    for k in range(6):
+        sp[k] = 0.0
+        sm[k] = 0.0
+    yt_new = 0.0
+    yc_new = 0.0
+    i1m = 0.0
+    for i in range(3):
+        e_i = (w[i] - lam * tr) / (2.0 * mu)
+        wp = w[i] if w[i] > 0.0 else 0.0
+        wm = w[i] - wp
+        yt_new += 0.5 * wp * e_i
+        yc_new += 0.5 * wm * e_i
+        i1m += wm
+        x, y, z = v[0, i], v[1, i], v[2, i]
+        sp[0] += wp * x * x
+        sp[1] += wp * y * y
+        sp[2] += wp * z * z
+        sp[3] += wp * y * z
+        sp[4] += wp * x * z
+        sp[5] += wp * x * y
+        sm[0] += wm * x * x
+        sm[1] += wm * y * y
+        sm[2] += wm * z * z
+        sm[3] += wm * y * z
+        sm[4] += wm * x * z
+        sm[5] += wm * x * y
+    # J2 of the compressive part from its principal values
+    w0 = w[0] if w[0] < 0.0 else 0.0
+    w1 = w[1] if w[1] < 0.0 else 0.0
+    w2 = w[2] if w[2] < 0.0 else 0.0
+    j2m = ((w0 - w1) ** 2 + (w1 - w2) ** 2 + (w2 - w0) ** 2) / 6.0
+    tau_t = w[imax] if w[imax] > 0.0 else 0.0
+    tau_c = 0.5 * (chi * i1m + math.sqrt(chi * chi * i1m * i1m + 12.0 * (1.0 + chi) * j2m))
+    dt_old = d_t[c]
+    dc_old = d_c[c]
+    if tau_t > r_t[c]:
+        if l_t[c] <= 0.0:  # onset: the band width across the crack normal
+            if l_fixed > 0.0:
+                l_t[c] = l_fixed
+            else:
+                s = 0.0
+                for b in range(4):
+                    s += abs(gvc[b, 0] * v[0, imax] + gvc[b, 1] * v[1, imax] + gvc[b, 2] * v[2, imax])
+                l_t[c] = 2.0 / (s * inv_vol_c)
+        r_t[c] = tau_t
+        dn = damage_law(tau_t, f_t, E, G_ft, l_t[c])
+        if dn > d_t[c]:
+            d_t[c] = dn
+    if tau_c > r_c[c]:
+        if l_c[c] <= 0.0:
+            if l_fixed > 0.0:
+                l_c[c] = l_fixed
+            else:
+                s = 0.0
+                for b in range(4):
+                    s += abs(gvc[b, 0] * v[0, imin] + gvc[b, 1] * v[1, imin] + gvc[b, 2] * v[2, imin])
+                l_c[c] = 2.0 / (s * inv_vol_c)
+        r_c[c] = tau_c
+        dn = damage_law(tau_c, f_c, E, G_fc, l_c[c])
+        if dn > d_c[c]:
+            d_c[c] = dn
+    w_d[c] += 0.5 * (y_t[c] + yt_new) * (d_t[c] - dt_old) + 0.5 * (y_c[c] + yc_new) * (d_c[c] - dc_old)
+    y_t[c] = yt_new
+    y_c[c] = yc_new
+    psi = (1.0 - d_t[c]) * yt_new + (1.0 - d_c[c]) * yc_new
+    if d_t[c] >= limit or d_c[c] >= limit:  # erosion: the rest of the strain energy is lost
+        er[c] = 1.0
+        w_d[c] += psi
+        for k in range(6):
+            sig[k] = 0.0
+        return 0.0
+    for k in range(6):
+        sig[k] = (1.0 - d_t[c]) * sp[k] + (1.0 - d_c[c]) * sm[k]
+    return psi
+
+
+@njit(cache=True, fastmath=False, nogil=True)
+def internal_force_damage(cells, gv, inv_vol, vol, d_t, d_c, r_t, r_c, l_t, l_c, y_t, y_c, w_damage, eroded,
+                          prm, u, f, sig_out, update_force):  # pragma: no cover - compiled
+    """Subtract the internal force of the damage cells from ``f`` (if ``update_force``), updating
+    their state; the stress of every cell goes to ``sig_out`` (k, 6; [xx, yy, zz, yz, xz, xy]).
+
+    Returns (recoverable strain energy sum V psi, damage dissipation sum V w_damage), J.
+    """
+    a = np.empty((3, 3))
+    w = np.empty(3)
+    v = np.empty((3, 3))
+    eps = np.empty(6)
+    sig = np.empty(6)
+    sp = np.empty(6)
+    sm = np.empty(6)
+    st = (d_t, d_c, r_t, r_c, l_t, l_c, y_t, y_c, w_damage, eroded)
+    e_rec = 0.0
+    w_tot = 0.0
+    for c in range(cells.shape[0]):
+        e00, e11, e22, g01, g02, g12 = volume_strain(cells, gv, c, u)
+        s = inv_vol[c]
+        eps[0] = e00 * s
+        eps[1] = e11 * s
+        eps[2] = e22 * s
+        eps[3] = 0.5 * g12 * s
+        eps[4] = 0.5 * g02 * s
+        eps[5] = 0.5 * g01 * s
+        psi = _damage_point(c, eps, st, gv[c], s, 0.0, prm, a, w, v, sig, sp, sm)
+        e_rec += vol[c] * psi
+        w_tot += vol[c] * w_damage[c]
+        for k in range(6):
+            sig_out[c, k] = sig[k]
+        if update_force and eroded[c] == 0.0:
+            subtract_divergence(cells, gv, c, sig[0], sig[1], sig[2], sig[3], sig[4], sig[5], f)
+    return e_rec, w_tot
+
+
+@njit(cache=True, fastmath=False, nogil=True)
+def _damage_stress_points(eps_all, d_t, d_c, r_t, r_c, l_t, l_c, y_t, y_c, w_damage, eroded, prm, length,
+                          out, psi_out):  # pragma: no cover - compiled
+    a = np.empty((3, 3))
+    w = np.empty(3)
+    v = np.empty((3, 3))
+    eps = np.empty(6)
+    sig = np.empty(6)
+    sp = np.empty(6)
+    sm = np.empty(6)
+    dummy = np.zeros((4, 3))
+    st = (d_t, d_c, r_t, r_c, l_t, l_c, y_t, y_c, w_damage, eroded)
+    for c in range(eps_all.shape[0]):
+        for k in range(6):
+            eps[k] = eps_all[c, k]
+        psi_out[c] = _damage_point(c, eps, st, dummy, 1.0, length[c], prm, a, w, v, sig, sp, sm)
+        for k in range(6):
+            out[c, k] = sig[k]
+
+
+# ----------------------------------------------------------------------------- geometry helpers
+def longest_edges(gv: npt.NDArray, inv_vol: npt.NDArray) -> npt.NDArray:
+    """Longest edge (m) of each tetrahedron from its gradients ``gv * inv_vol`` (k, 4, 3).
+
+    The rows grad N_1..3 form the inverse of the matrix of the edges x_a - x_0; the other three
+    edges are their differences. The crack band width of a cell is never above this length.
+    """
+    g = np.asarray(gv, float)[:, 1:, :] * np.asarray(inv_vol, float)[:, None, None]
+    if len(g) == 0:
+        return np.zeros(0)
+    e = np.linalg.inv(g)  # columns: x_a - x_0, a = 1..3
+    edges = np.stack([e[:, :, 0], e[:, :, 1], e[:, :, 2], e[:, :, 1] - e[:, :, 0], e[:, :, 2] - e[:, :, 0],
+                      e[:, :, 2] - e[:, :, 1]], axis=1)
+    return np.linalg.norm(edges, axis=2).max(axis=1)
+
+
+def max_admissible_element_size(E: float, strength: float, fracture_energy: float) -> float:
+    """Largest crack band width (m) without snap-back: ``2 E G_f / f^2`` (the exponential law's
+    ``A > 0``)."""
+    return 2.0 * E * fracture_energy / strength ** 2
+
+
+def damage_dissipation(group: CellGroup) -> float:
+    """Damage dissipation of a group's cells (J, this rank): ``sum V w_damage``."""
+    return float(np.dot(group.vol, group.state.w_damage))
+
+
+# ----------------------------------------------------------------------------- the material
+class DamageMaterial(LinearElastic):
+    """Isotropic elastic-damage with tensile cracking and compressive crushing (module docstring).
+
+    Parameters
+    ----------
+    E, nu, rho
+        Initial elastic constants and density, as in :class:`LinearElastic`.
+    sigma_c
+        Uniaxial compressive strength |sigma_c| (Pa, > 0; a negative value is read as its size).
+    chi
+        Christensen's microstructure factor (> 0): ``sigma_t = |sigma_c| / (1 + chi)`` (Eq. C-3).
+    fracture_energy, crushing_energy
+        G_ft and G_fc (J/m^2, > 0); default ``f^2 l_ch / E`` with ``l_ch = material_length``.
+    material_length
+        Hillerborg length ``l_ch`` of the defaults (m, > 0).
+    erosion_limit
+        Damage at which a cell is eroded, in (0, 1] (1: never, exponential softening only
+        approaches 1).
+    name
+        Name of the body, used in error messages.
+    """
+
+    model_name = "damage"
+    state_fields = (
+        StateField("d_t", (), minimum=0.0),          # tensile damage
+        StateField("d_c", (), minimum=0.0),          # compressive damage
+        StateField("r_t", (), minimum=0.0),          # tensile threshold, Pa (0: set on restore below)
+        StateField("r_c", (), minimum=0.0),          # compressive threshold, Pa
+        StateField("l_t", (), minimum=0.0),          # crack band width at tensile onset, m (0: none)
+        StateField("l_c", (), minimum=0.0),          # band width at compressive onset, m
+        StateField("y_t", (), minimum=0.0),          # driving force of the last step, J/m^3
+        StateField("y_c", (), minimum=0.0),
+        StateField("w_damage", (), minimum=0.0),     # damage dissipation per unit volume, J/m^3
+        StateField("eroded", (), minimum=0.0),       # 1: the cell carries no stress
+    )
+    state_names = tuple(f.name for f in state_fields)
+
+    def __init__(self, E: float, nu: float, rho: float, sigma_c: float, chi: float, *,
+                 fracture_energy: float | None = None, crushing_energy: float | None = None,
+                 material_length: float = DEFAULT_MATERIAL_LENGTH, erosion_limit: float = DEFAULT_EROSION_LIMIT,
+                 name: str = "") -> None:
+        super().__init__(E, nu, rho, name=name)
+        where = material_label(self.name)
+        try:
+            sc = abs(float(sigma_c))
+        except (TypeError, ValueError):
+            raise InputError(f"{where}: sigma_c {sigma_c!r} is not a number") from None
+        if not (math.isfinite(sc) and sc > 0.0):
+            raise InputError(f"{where}: compressive strength sigma_c must be a non-zero finite stress, got {sigma_c!r}")
+        self.sigma_c = sc
+        self.chi = check_positive(chi, "Christensen's microstructure factor chi (Eq. C-3)", where)
+        self.sigma_t = sc / (1.0 + self.chi)
+        if self.sigma_c >= self.E:
+            raise InputError(f"{where}: sigma_c = {sc!r} Pa reaches E: check the units (strengths are in Pa)")
+        self.material_length = check_positive(material_length, "material length l_ch (m)", where)
+        self.fracture_energy = (check_positive(fracture_energy, "fracture energy G_ft (J/m^2)", where)
+                                if fracture_energy is not None else self.sigma_t ** 2 * self.material_length / self.E)
+        self.crushing_energy = (check_positive(crushing_energy, "crushing energy G_fc (J/m^2)", where)
+                                if crushing_energy is not None else self.sigma_c ** 2 * self.material_length / self.E)
+        try:
+            lim = float(erosion_limit)
+        except (TypeError, ValueError):
+            raise InputError(f"{where}: erosion_limit {erosion_limit!r} is not a number") from None
+        if not (0.0 < lim <= 1.0):
+            raise InputError(f"{where}: erosion_limit must lie in (0, 1], got {erosion_limit!r}")
+        self.erosion_limit = lim
+        self.last_n_damaged = 0
+
+    @classmethod
+    def from_mapping(cls, spec: dict[str, Any], name: str = "") -> "DamageMaterial":
+        """From a scene table: ``E``, ``nu``, ``rho``, ``sigma_c``, ``chi`` and optionally
+        ``fracture_energy``, ``crushing_energy`` (J/m^2), ``material_length`` (m or "0.25mm"),
+        ``erosion_limit``. Pressures may be strings with units ("2000 MPa")."""
+        check_spec_keys(spec, cls.model_name, name, required=("E", "nu", "rho", "sigma_c", "chi"),
+                        optional=("fracture_energy", "crushing_energy", "material_length", "erosion_limit"))
+        kw = {k: spec[k] for k in ("fracture_energy", "crushing_energy", "erosion_limit") if k in spec}
+        if "material_length" in spec:
+            kw["material_length"] = to_si(spec["material_length"], "length", name=f"{name} material_length")
+        return cls(to_si(spec["E"], "pressure", name=f"{name} E"), spec["nu"], spec["rho"],
+                   to_si(spec["sigma_c"], "pressure", name=f"{name} sigma_c"), spec["chi"], name=name, **kw)
+
+    # --- derived -----------------------------------------------------------------------------
+    @property
+    def kernel_args(self) -> npt.NDArray:
+        """(lam, mu, E, sigma_t, sigma_c, chi, G_ft, G_fc, erosion_limit) for the kernels."""
+        return np.array([self.lam, self.mu, self.E, self.sigma_t, self.sigma_c, self.chi, self.fracture_energy,
+                         self.crushing_energy, self.erosion_limit])
+
+    @property
+    def max_element_size(self) -> float:
+        """Largest crack band width (m) both mechanisms admit without snap-back."""
+        return min(max_admissible_element_size(self.E, self.sigma_t, self.fracture_energy),
+                   max_admissible_element_size(self.E, self.sigma_c, self.crushing_energy))
+
+    # --- state -------------------------------------------------------------------------------
+    def new_state(self, n: int) -> MaterialState:
+        """A virgin state: thresholds at the strengths, no damage."""
+        st = super().new_state(n)
+        st.r_t[:] = self.sigma_t
+        st.r_c[:] = self.sigma_c
+        return st
+
+    # --- solver hooks ------------------------------------------------------------------------
+    def batch_key(self) -> Hashable:
+        """One group per damage material (its constants are the kernel's arguments)."""
+        return Material.batch_key(self)
+
+    def kernel_params(self, members: tuple) -> tuple:
+        return (self.kernel_args,)
+
+    def check_group(self, group: CellGroup) -> None:
+        """InputError when a cell is longer than the crack band admits (snap-back), before stepping."""
+        if group.n == 0:
+            return
+        h = longest_edges(group.gv, group.inv_vol)
+        worst = int(np.argmax(h))
+        if h[worst] >= self.max_element_size:
+            lt = max_admissible_element_size(self.E, self.sigma_t, self.fracture_energy)
+            lc = max_admissible_element_size(self.E, self.sigma_c, self.crushing_energy)
+            raise InputError(
+                f"{material_label(self.name)}: element {int(group.index[worst])} is {h[worst]:.3g} m long, but the "
+                f"fracture energies hold the elastic energy of a crack band only up to {self.max_element_size:.3g} m "
+                f"(tension 2 E G_ft / sigma_t^2 = {lt:.3g} m, compression 2 E G_fc / sigma_c^2 = {lc:.3g} m): "
+                "refine the mesh below that size or raise fracture_energy / crushing_energy / material_length")
+
+    def internal_force(self, group: CellGroup, u: npt.NDArray, f: npt.NDArray) -> tuple[float, float]:
+        """:func:`internal_force_damage` over the group: (recoverable energy, damage dissipation), J."""
+        st = group.state
+        sig = np.empty((group.n, 6))
+        return internal_force_damage(group.cells, group.gv, group.inv_vol, group.vol, *(st[k] for k in self.state_names),
+                                     group.params[0], u, f, sig, True)
+
+    def cell_stress(self, group: CellGroup, u: npt.NDArray) -> npt.NDArray:
+        """Stress (k, 6) of the cells at ``u`` (kernel on a copy of the state)."""
+        st = group.state.copy()
+        sig = np.empty((group.n, 6))
+        internal_force_damage(group.cells, group.gv, group.inv_vol, group.vol, *(st[k] for k in self.state_names),
+                              group.params[0], u, np.zeros(0), sig, False)
+        return sig
+
+    # --- point-level law ---------------------------------------------------------------------
+    def _check_state(self, state: MaterialState, n: int) -> None:
+        if not isinstance(state, MaterialState) or state.n != n or state.names != self.state_names:
+            got = state.n if isinstance(state, MaterialState) else type(state).__name__
+            raise InputError(f"{material_label(self.name)}: state is for {got} points, strain for {n}")
+
+    def stress(self, eps: np.ndarray, state: MaterialState, out: np.ndarray | None = None,
+               length: float | npt.ArrayLike = 1e-4) -> np.ndarray:
+        """Stress (n, 6), Pa, for the total strain ``eps`` (n, 6); updates ``state``.
+
+        ``length`` is the crack band width (m) of points whose damage starts now (a point has
+        no element; the solver takes it from the element's gradients).
+        """
+        eps = self._check_eps(eps)
+        self._check_state(state, eps.shape[0])
+        out = self._out(eps, out)
+        n = eps.shape[0]
+        lengths = np.broadcast_to(np.asarray(length, float), (n,)).copy()
+        if np.any(~(lengths > 0)):
+            raise InputError(f"{material_label(self.name)}: crack band length must be > 0")
+        psi = np.empty(n)
+        _damage_stress_points(np.ascontiguousarray(eps), *(state[k] for k in self.state_names), self.kernel_args,
+                              lengths, out, psi)
+        self.last_n_damaged = int(np.count_nonzero((state.d_t > 0) | (state.d_c > 0)))
+        return out
+
+    def strain_energy_density(self, eps: np.ndarray, state: MaterialState) -> np.ndarray:
+        """Recoverable energy ``(1 - d_t) Y_t + (1 - d_c) Y_c`` (n,), J/m^3, at the current damage."""
+        eps = self._check_eps(eps)
+        self._check_state(state, eps.shape[0])
+        st = state.copy()
+        st.r_t[:] = np.inf  # no damage growth: evaluate only
+        st.r_c[:] = np.inf
+        out = np.empty_like(eps)
+        psi = np.empty(eps.shape[0])
+        _damage_stress_points(np.ascontiguousarray(eps), *(st[k] for k in self.state_names), self.kernel_args,
+                              np.ones(eps.shape[0]), out, psi)
+        return psi
+
+    def to_dict(self) -> dict[str, Any]:
+        d = super().to_dict()
+        d.update(sigma_c=self.sigma_c, chi=self.chi, fracture_energy=self.fracture_energy,
+                 crushing_energy=self.crushing_energy, material_length=self.material_length,
+                 erosion_limit=self.erosion_limit)
+        return d
+
+    def __repr__(self) -> str:
+        return (f"DamageMaterial(E={self._E!r}, nu={self._nu!r}, rho={self._rho!r}, sigma_c={self.sigma_c!r}, "
+                f"chi={self.chi!r}, fracture_energy={self.fracture_energy!r}, crushing_energy={self.crushing_energy!r}, "
+                f"erosion_limit={self.erosion_limit!r}, name={self.name!r})")
+
+
+register_material(DamageMaterial.model_name, DamageMaterial.from_mapping)
