@@ -72,6 +72,12 @@ __all__ = [
     "supporting_polygon_area",
     "visual_hull_ellipsoid_volume",
     "ellipsoid_matrix",
+    "christensen_strengths",
+    "christensen_criterion",
+    "russell_muir_wood_a",
+    "contact_angle_eq_c8",
+    "russell_muir_wood_force",
+    "TABLE_C2",
 ]
 
 
@@ -927,3 +933,113 @@ def visual_hull_ellipsoid_volume(A: ArrayLike, angles: ArrayLike) -> float:
         raise InputError("A must be a symmetric positive definite 3 x 3 matrix")
     z_max = math.sqrt(np.linalg.inv(A)[2, 2])
     return 4.0 / 3.0 * z_max * supporting_polygon_area(A[:2, :2], angles)
+
+
+# ---------------------------------------------------------------------------------------------
+# App. C: tensile strength of a grain in Hertzian response (Christensen; Russell & Muir Wood)
+# ---------------------------------------------------------------------------------------------
+#: Table C-2 (App. C): chi, sigma_c (Pa), sigma_t (Pa), normal force at the onset of breakage
+#: (N) of the thesis's sphere (D = 2.2 mm, E = 63 GPa, nu = 0.3; Table C-1).
+TABLE_C2 = ((9.0, 2000e6, 200e6, 942.0), (19.0, 2000e6, 100e6, 589.0), (49.0, 2000e6, 40e6, 263.0),
+            (99.0, 2000e6, 20e6, 138.0), (199.0, 2000e6, 10e6, 65.0))
+
+
+def christensen_strengths(sigma_c: ArrayLike, chi: ArrayLike) -> dict:
+    """Christensen's intrinsic strength and the uniaxial strengths (Eqs. C-3, C-4 corrected).
+
+    ``chi = |sigma_c| / sigma_t - 1`` and ``kappa = (1 + chi) |sigma_c| / sqrt(3)`` (Eq. C-3).
+    Eq. C-4 as printed gives ``sigma_t = -sqrt(3) kappa / (1 + chi)^2``: its minus sign makes
+    the tensile strength negative (a compressive stress). The corrected Eq. C-4, returned here,
+    is ``sigma_c = -sqrt(3) kappa / (1 + chi)`` (compression negative) and
+    ``sigma_t = +sqrt(3) kappa / (1 + chi)^2 = |sigma_c| / (1 + chi)``, consistent with Eq. C-3
+    and with the polynomial criterion Eq. C-1 in uniaxial tension (:func:`christensen_criterion`).
+
+    Returns
+    -------
+    dict
+        ``kappa`` (Pa), ``sigma_c`` (Pa, negative), ``sigma_t`` (Pa, positive).
+    """
+    sc = np.abs(_arr(sigma_c, "sigma_c", positive=False))
+    if np.any(~(sc > 0)):
+        raise InputError(f"sigma_c must be non-zero, got {sigma_c!r}")
+    chi = _arr(chi, "chi", positive=True)
+    kappa = (1.0 + chi) * sc / math.sqrt(3.0)  # Eq. C-3
+    return {"kappa": kappa, "sigma_c": -math.sqrt(3.0) * kappa / (1.0 + chi),  # Eq. C-4
+            "sigma_t": math.sqrt(3.0) * kappa / (1.0 + chi) ** 2}  # Eq. C-4, sign corrected
+
+
+def christensen_criterion(stress: ArrayLike, sigma_c: float, chi: float) -> np.ndarray:
+    """Left minus right side of Eq. C-1 over ``kappa^2 / (1 + chi)``: < 0 inside, 0 on the surface.
+
+    ``stress`` is (..., 6) ``[xx, yy, zz, yz, xz, xy]`` (Pa, tension positive);
+    ``chi kappa / sqrt(3) I1 + (1 + chi)^2 J2 < kappa^2 / (1 + chi)`` (Eq. C-1) with
+    ``J2 = I1^2 / 3 - I2`` (Eq. C-2, ``I2`` the second invariant of the stress).
+    """
+    s = np.asarray(stress, dtype=float)
+    kappa = float(christensen_strengths(sigma_c, chi)["kappa"])
+    i1 = s[..., 0] + s[..., 1] + s[..., 2]
+    i2 = s[..., 0] * s[..., 1] + s[..., 1] * s[..., 2] + s[..., 2] * s[..., 0] - (s[..., 3:] ** 2).sum(axis=-1)
+    j2 = i1 ** 2 / 3.0 - i2  # Eq. C-2
+    rhs = kappa ** 2 / (1.0 + chi)
+    return (chi * kappa / math.sqrt(3.0) * i1 + (1.0 + chi) ** 2 * j2) / rhs - 1.0  # Eq. C-1
+
+
+def russell_muir_wood_a(mu: ArrayLike = 0.0) -> np.ndarray:
+    """Russell & Muir Wood's factor ``a(mu)`` of the sphere's critical stress (Eq. C-6)."""
+    mu = _arr(mu, "mu", nonneg=True)
+    r2 = math.sqrt(2.0)
+    return 3.0 * (3.0 / 32.0 + r2 / 24.0 + (r2 / 12.0 - 0.25) * mu + (0.5 - r2 / 3.0) * mu ** 2) / (
+        (2.0 - r2) * (1.0 + mu))  # Eq. C-6
+
+
+def contact_angle_eq_c8(force: ArrayLike, R: ArrayLike, E: ArrayLike, nu: ArrayLike) -> np.ndarray:
+    """Eq. C-8 with its typesetting corrected: ``theta = 2 acos(1 - (3 F (1 - nu^2) / (4 E R^2))^(2/3))`` (rad).
+
+    As printed Eq. C-8 has ``R`` where ``R^2`` belongs (``3 F (1 - nu^2) / (4 E R)`` is a length,
+    not a number); with ``R^2`` the bracket is ``(a / R)^2 = delta / R`` of Hertz (Eq. C-7, whose
+    corrected form is ``F = 4/3 E / (1 - nu^2) sqrt(R) delta^(3/2)``, i.e. :func:`hertz_force`;
+    as printed it reads ``sqrt(R delta^(3/2))``). Note that this angle is about ``2 sqrt(2) a / R``,
+    twice the angle at which the contact circle is seen from the centre: see
+    :func:`russell_muir_wood_force`.
+    """
+    q = 3.0 * _arr(force, "force", nonneg=True) * (1.0 - _nu(nu) ** 2) / (
+        4.0 * _arr(E, "E", positive=True) * _arr(R, "R", positive=True) ** 2)
+    return 2.0 * np.arccos(1.0 - q ** (2.0 / 3.0))  # Eq. C-8 (R^2)
+
+
+def russell_muir_wood_force(sigma_t: ArrayLike, chi: ArrayLike, R: ArrayLike, E: ArrayLike, nu: ArrayLike,
+                            mu: ArrayLike = 0.0, angle: str = "hertz") -> np.ndarray:
+    """Normal force (N) at which Russell & Muir Wood's sphere fails in tension (Eq. C-5).
+
+    Eq. C-5, ``sigma_t = a F / (chi pi R^2 sin^2 theta)`` (magnitudes; App. C prints it with the
+    soil-mechanics minus sign of tension), is solved for F with ``a(mu)`` of Eq. C-6 and the
+    contact angle theta from Hertz (Eq. C-7 corrected). ``angle = "hertz"`` (default):
+    ``sin theta = a_H / R``, the half-angle of the Hertz contact circle, with which
+    ``pi R^2 sin^2 theta`` is the contact area and ``F = (chi sigma_t pi R^2 / a)^3
+    (3 (1 - nu^2) / (4 E R^2))^2`` in closed form. ``angle = "eq_c8"``: theta of Eq. C-8
+    (:func:`contact_angle_eq_c8`, about 2 sqrt(2) a_H / R), solved numerically; the force is
+    then 8^3 = 512 times larger (F = 512 k^3 c^2 at small angles). Either way the force hardly depends on chi at fixed
+    sigma_c (``chi sigma_t = sigma_c chi / (1 + chi)``), which App. C states ("sigma_c is
+    unaffected by chi") and which is the opposite of Table C-2's trend.
+    """
+    st = _arr(sigma_t, "sigma_t", positive=True)
+    chi = _arr(chi, "chi", positive=True)
+    R = _arr(R, "R", positive=True)
+    E = _arr(E, "E", positive=True)
+    nu = _nu(nu)
+    a = russell_muir_wood_a(mu)
+    k = chi * st * np.pi * R ** 2 / a  # F / sin^2 theta at failure (Eq. C-5)
+    c = 3.0 * (1.0 - nu ** 2) / (4.0 * E * R ** 2)
+    if angle == "hertz":
+        return k ** 3 * c ** 2
+    if angle != "eq_c8":
+        raise InputError(f"angle must be 'hertz' or 'eq_c8', got {angle!r}")
+    from scipy.optimize import brentq
+
+    def one(kk, cc):
+        g = lambda F: F - kk * np.sin(2.0 * np.arccos(1.0 - (cc * F) ** (2.0 / 3.0))) ** 2  # noqa: E731
+        hi = 0.5 / cc  # (c F)^(2/3) < 1: theta < pi
+        lo = min(1e-3 * (8.0 * kk) ** 3 * cc ** 2, 1e-3 * hi)  # small-angle root (8 k)^3 c^2, below it g < 0
+        return brentq(g, lo, hi, xtol=1e-15 * lo, rtol=1e-13)
+
+    return np.vectorize(one)(k, c)

@@ -16,7 +16,8 @@ import importlib
 CASE_MODULES = ("fem_grains.validation.hertz", "fem_grains.validation.hertz_plastic", "fem_grains.validation.hertz_cycle",
                 "fem_grains.validation.hertz2", "fem_grains.validation.mindlin", "fem_grains.validation.torsion",
                 "fem_grains.validation.torsion_appB", "fem_grains.validation.torsion_appB_plastic",
-                "fem_grains.validation.rolling", "fem_grains.validation.thornton", "fem_grains.validation.visual_hull")
+                "fem_grains.validation.rolling", "fem_grains.validation.thornton", "fem_grains.validation.visual_hull",
+                "fem_grains.validation.breakage")
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -367,6 +367,15 @@ class Material(ABC):
         """Raise :class:`InputError` if the group's cells do not suit the model (e.g. too long for
         a crack band), before any stepping (default: any cells do)."""
 
+    def inactive_cells(self, group: CellGroup) -> npt.NDArray[np.bool_] | None:
+        """(k,) mask of the group's cells that have left the model (e.g. eroded), or None (none
+        have): the solver's checks (inverted elements) skip them."""
+        return None
+
+    def describe_cell(self, group: CellGroup, i: int) -> str:
+        """A few words on the state of the group's cell ``i`` for error messages (default none)."""
+        return ""
+
     @abstractmethod
     def internal_force(self, group: CellGroup, u: npt.NDArray, f: npt.NDArray) -> tuple[float, float]:
         """Subtract the internal force of the group's cells from ``f``, update ``group.state``.

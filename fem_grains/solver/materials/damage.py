@@ -484,6 +484,18 @@ class DamageMaterial(LinearElastic):
                 f"(tension 2 E G_ft / sigma_t^2 = {lt:.3g} m, compression 2 E G_fc / sigma_c^2 = {lc:.3g} m): "
                 "refine the mesh below that size or raise fracture_energy / crushing_energy / material_length")
 
+    def inactive_cells(self, group: CellGroup) -> npt.NDArray[np.bool_]:
+        """The eroded cells (they carry no stress and are not checked for inversion)."""
+        return group.state.eroded > 0.0
+
+    def describe_cell(self, group: CellGroup, i: int) -> str:
+        """Damage of cell ``i`` and what to change when a damaged cell inverts (docs/materials.md)."""
+        st = group.state
+        if st.d_t[i] == 0.0 and st.d_c[i] == 0.0:
+            return ""
+        return (f"a damaged cell: d_t = {st.d_t[i]:.3f}, d_c = {st.d_c[i]:.3f}, erosion at {self.erosion_limit:g}; "
+                "lower erosion_limit so that it leaves the model before it inverts, or raise the fracture energy")
+
     def internal_force(self, group: CellGroup, u: npt.NDArray, f: npt.NDArray) -> tuple[float, float]:
         """:func:`internal_force_damage` over the group: (recoverable energy, damage dissipation), J."""
         st = group.state

@@ -743,7 +743,17 @@ class ExplicitSolver:
         the instability is reported as the cause.
         """
         m = self.model
-        jmin, cell = min_jacobian(m.cells, m.gv, self._inv_vol, self.u.array)
+        # cells that left the model (a material's inactive_cells, e.g. eroded) are not checked
+        gone = [g.index[mask] for g in self._groups if (mask := g.material.inactive_cells(g)) is not None and mask.any()]
+        if gone:
+            live = np.ones(len(m.cells), bool)
+            live[np.concatenate(gone)] = False
+            idx = np.flatnonzero(live)
+            jmin, c = min_jacobian(np.ascontiguousarray(m.cells[idx]), np.ascontiguousarray(m.gv[idx]),
+                                   self._inv_vol[idx], self.u.array)
+            cell = int(idx[c]) if c >= 0 else -1
+        else:
+            jmin, cell = min_jacobian(m.cells, m.gv, self._inv_vol, self.u.array)
         jglob = self.comm.allreduce(float(jmin), op=MPI.MIN)
         if jglob > 0.0:
             return
@@ -751,9 +761,16 @@ class ExplicitSolver:
         if jmin <= jglob and cell >= 0:
             mesh = m.mbm.mesh
             original = int(mesh.topology.original_cell_index[cell])
-            info = (self.comm.rank, original, int(m.cell_body[cell]))
+            state = ""
+            for g in self._groups:  # the material's words on the cell's state (e.g. its damage)
+                hit = np.flatnonzero(g.index == cell)
+                if hit.size:
+                    state = g.material.describe_cell(g, int(hit[0]))
+            info = (self.comm.rank, original, int(m.cell_body[cell]), state)
         found = [x for x in self.comm.allgather(info) if x is not None]
-        rank, original, body = min(found)
+        rank, original, body, state = min(found)
+        if state:
+            body = f"{body} ({state})"
         if grew:
             raise InstabilityError(f"{self._diagnose(True, self.energies)} (cell {original} of grain {body} is "
                                    "already inverted)", self._write_last_good(out_dir))
