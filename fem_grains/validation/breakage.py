@@ -40,6 +40,7 @@ from pathlib import Path
 import numpy as np
 from mpi4py import MPI
 
+from fem_grains.analysis.fragments import count_fragments
 from fem_grains.errors import InputError
 from fem_grains.validation.framework import Case, make_record, param, params_record, pyplot, validate_fields
 
@@ -177,59 +178,6 @@ def sphere_mesh(p: BreakageParams, comm: MPI.Comm):
     return assembly.from_arrays(comm, x, cells, body)
 
 
-def count_fragments(model, eroded_owned: np.ndarray, tol: float = 1e-9) -> dict:
-    """Connected pieces of the remaining cells (face neighbours), counted for the whole sphere.
-
-    Cells are gathered to rank 0 by global node numbers (so the count does not depend on the
-    number of ranks). A piece of the octant that has faces on k of the symmetry planes
-    x = 0, y = 0, z = 0 stands for 8 / 2^k pieces of the sphere (its mirror images join it
-    across those planes). Returns ``{"fragments", "octant_pieces", "sizes"}`` (sizes: cell
-    counts of the octant's pieces, largest first), the same on every rank.
-    """
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
-    comm = model.comm
-    imap = model.V.dofmap.index_map
-    gnodes = imap.local_to_global(np.arange(imap.size_local + imap.num_ghosts, dtype=np.int32))
-    keep = eroded_owned == 0.0
-    cells_g = gnodes[model.cells[keep]].astype(np.int64)
-    x = model.x0.reshape(-1, 3)
-    xc = x[model.cells[keep]]  # (k, 4, 3)
-    parts = comm.gather((cells_g, xc), root=0)
-    out = None
-    if comm.rank == 0:
-        cg = np.concatenate([c for c, _ in parts]) if parts else np.zeros((0, 4), np.int64)
-        xg = np.concatenate([c for _, c in parts]) if parts else np.zeros((0, 4, 3))
-        n = len(cg)
-        if n == 0:
-            out = {"fragments": 0, "octant_pieces": 0, "sizes": []}
-        else:
-            faces = np.sort(np.concatenate([cg[:, [1, 2, 3]], cg[:, [0, 2, 3]], cg[:, [0, 1, 3]], cg[:, [0, 1, 2]]]),
-                            axis=1)
-            owner = np.tile(np.arange(n), 4)
-            order = np.lexsort(faces.T[::-1])
-            fs, ow = faces[order], owner[order]
-            same = np.all(fs[1:] == fs[:-1], axis=1)
-            a, b = ow[:-1][same], ow[1:][same]
-            g = coo_matrix((np.ones(len(a)), (a, b)), shape=(n, n))
-            k, lab = connected_components(g, directed=False)
-            # symmetry planes touched: a face whose three nodes lie on the plane
-            touched = np.zeros((k, 3), bool)
-            size = np.max(np.abs(xg))
-            face_nodes = [[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]]
-            for fn in face_nodes:
-                fx = xg[:, fn, :]
-                for axis in range(3):
-                    on = np.all(np.abs(fx[:, :, axis]) <= tol * size, axis=1)
-                    touched[lab[on], axis] = True
-            mult = 8.0 / 2.0 ** touched.sum(axis=1)
-            sizes = np.bincount(lab, minlength=k)
-            out = {"fragments": int(round(mult.sum())), "octant_pieces": int(k),
-                   "sizes": sorted((int(s) for s in sizes), reverse=True)}
-    return comm.bcast(out, root=0)
-
-
 def run_one(p: BreakageParams, chi: float, mbm, comm: MPI.Comm, progress: bool = True,
             out_dir: str | Path | None = None) -> dict:
     """One sphere to beyond its peak: curve and scalars of one chi."""
@@ -300,7 +248,7 @@ def run_one(p: BreakageParams, chi: float, mbm, comm: MPI.Comm, progress: bool =
     n_dc = comm.allreduce(int(np.count_nonzero(st.d_c > 0)))
     eroded = np.zeros(len(model.cells))
     eroded[index] = st.eroded
-    frag = count_fragments(model, eroded)
+    frag = count_fragments(model, eroded, planes=(0, 1, 2))
     from fem_grains import theory
 
     table = {row[0]: row[3] for row in theory.TABLE_C2}
