@@ -998,7 +998,8 @@ def contact_angle_eq_c8(force: ArrayLike, R: ArrayLike, E: ArrayLike, nu: ArrayL
     As printed Eq. C-8 has ``R`` where ``R^2`` belongs (``3 F (1 - nu^2) / (4 E R)`` is a length,
     not a number); with ``R^2`` the bracket is ``(a / R)^2 = delta / R`` of Hertz (Eq. C-7, whose
     corrected form is ``F = 4/3 E / (1 - nu^2) sqrt(R) delta^(3/2)``, i.e. :func:`hertz_force`;
-    as printed it reads ``sqrt(R delta^(3/2))``). Note that this angle is about ``2 sqrt(2) a / R``,
+    as printed it reads ``sqrt(R delta^(3/2))``, whose delta^(3/4) is not Hertz's power). Note
+    that this angle is about ``2 sqrt(2) a / R``,
     twice the angle at which the contact circle is seen from the centre: see
     :func:`russell_muir_wood_force`.
     """
@@ -1018,7 +1019,8 @@ def russell_muir_wood_force(sigma_t: ArrayLike, chi: ArrayLike, R: ArrayLike, E:
     ``pi R^2 sin^2 theta`` is the contact area and ``F = (chi sigma_t pi R^2 / a)^3
     (3 (1 - nu^2) / (4 E R^2))^2`` in closed form. ``angle = "eq_c8"``: theta of Eq. C-8
     (:func:`contact_angle_eq_c8`, about 2 sqrt(2) a_H / R), solved numerically; the force is
-    then 8^3 = 512 times larger (F = 512 k^3 c^2 at small angles). Either way the force hardly depends on chi at fixed
+    then larger, 8^3 = 512 times at small angles (F = 512 k^3 c^2) and 101 to 117 times at
+    the values of Table C-2 (7.3 to 8.5 kN, where the angle is no longer small). Either way the force hardly depends on chi at fixed
     sigma_c (``chi sigma_t = sigma_c chi / (1 + chi)``), which App. C states ("sigma_c is
     unaffected by chi") and which is the opposite of Table C-2's trend.
     """
