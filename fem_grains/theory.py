@@ -1019,7 +1019,7 @@ def russell_muir_wood_force(sigma_t: ArrayLike, chi: ArrayLike, R: ArrayLike, E:
     ``pi R^2 sin^2 theta`` is the contact area and ``F = (chi sigma_t pi R^2 / a)^3
     (3 (1 - nu^2) / (4 E R^2))^2`` in closed form. ``angle = "eq_c8"``: theta of Eq. C-8
     (:func:`contact_angle_eq_c8`, about 2 sqrt(2) a_H / R), solved numerically; the force is
-    then larger, 8^3 = 512 times at small angles (F = 512 k^3 c^2) and 101 to 117 times at
+    then larger, 8^3 = 512 times at small angles (F = 512 k^3 c^2) and 117 to 137 times at
     the values of Table C-2 (7.3 to 8.5 kN, where the angle is no longer small). Either way the force hardly depends on chi at fixed
     sigma_c (``chi sigma_t = sigma_c chi / (1 + chi)``), which App. C states ("sigma_c is
     unaffected by chi") and which is the opposite of Table C-2's trend.

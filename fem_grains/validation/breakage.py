@@ -24,8 +24,17 @@ Hiramatsu & Oka 1966, for orientation), ``russell_muir_wood_force`` (Eq. C-5 wit
 Eq. C-6 and the Hertz contact angle, :func:`fem_grains.theory.russell_muir_wood_force`) and,
 where chi is one of Table C-2's, ``table_c2_force`` and ``rel_error_vs_table_c2``.
 
-``--sweep`` runs the five chi of Table C-2 at the given sigma_c with ONE set of the unstated
-parameters (material length, erosion limit, mesh) and draws the peak forces against the table
+The unstated parameters, ONE set for every chi: the tensile fracture energy
+``fracture_energy`` = 160 J/m^2 for all chi (the strengths of Table C-2 differ at one
+toughness, as flaws of different sizes in one material do, sigma_t ~ K_Ic / sqrt(flaw)); it is
+the material-length default ``sigma_t^2 l_ch / E`` at chi = 9 and admits the default mesh at
+every chi (2 E G_ft / sigma_t^2 = 0.5 mm at chi = 9). The crushing energy is the material
+default ``sigma_c^2 l_ch / E`` = 15.9 kJ/m^2 (l_ch = 0.25 mm), the erosion limit 0.99, MR 0.06
+with elements of MR 2R / 4 at the pole. With ``fracture_energy = None`` (the material
+length default) the weak grains become far more brittle (chi = 199: G_ft = 0.4 J/m^2) and break
+at a small fraction of Table C-2's force (docs/breakage.md).
+
+``--sweep`` runs the five chi of Table C-2 at the given sigma_c with that set and draws the peak forces against the table
 and against Russell & Muir Wood. The record's ``max_rel_error`` is the largest relative
 difference from Table C-2 (None off the table's chi).
 """
@@ -88,7 +97,8 @@ class BreakageParams:
                        check="positive")
     material_length: float = param(0.25e-3, "Hillerborg length E G_f / f^2 of the default fracture energies",
                                    unit="length", check="positive")
-    fracture_energy: float | None = param(None, "tensile fracture energy G_ft (J/m^2); default sigma_t^2 l_ch / E",
+    fracture_energy: float | None = param(160.0, "tensile fracture energy G_ft (J/m^2), the same for every chi "
+                                          "(see the description); None: sigma_t^2 l_ch / E",
                                           kind=float, check="positive")
     crushing_energy: float | None = param(None, "compressive fracture energy G_fc (J/m^2); default sigma_c^2 l_ch / E",
                                           kind=float, check="positive")

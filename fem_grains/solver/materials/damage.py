@@ -67,8 +67,10 @@ changes sigma_t at fixed sigma_c), it keeps the softening of every chi equally b
 to the grain (l_ch / D = 0.11 for D = 2.2 mm) and it admits meshes up to 2 l_ch = 0.5 mm.
 Compression then dissipates (1 + chi)^2 times more than tension, as crushing does in rock
 (concrete: 50-100 times; Lee & Fenves 1998). ``erosion_limit`` (default 0.99): a cell whose
-damage reaches it stops carrying stress (``eroded`` = 1); the rest of its strain energy is
-counted as dissipated. Softening shape: exponential (``softening = "exponential"``), the
+compressive damage reaches it, or whose tensile damage reaches it while its crack is open
+(volumetric strain > 0), stops carrying stress (``eroded`` = 1); the rest of its strain energy
+is counted as dissipated. A fully cracked cell under compression stays: its closed crack still
+carries compression (the unilateral split above), as the ring cracks under a contact do. Softening shape: exponential (``softening = "exponential"``), the
 smooth law with no stress jump at full damage.
 
 State per quadrature point: ``d_t``, ``d_c``, their thresholds ``r_t``, ``r_c`` (Pa), the crack
@@ -263,7 +265,9 @@ def _damage_point(c, eps, st, gvc, inv_vol_c, l_fixed, prm, a, w, v, sig, sp, sm
     y_t[c] = yt_new
     y_c[c] = yc_new
     psi = (1.0 - d_t[c]) * yt_new + (1.0 - d_c[c]) * yc_new
-    if d_t[c] >= limit or d_c[c] >= limit:  # erosion: the rest of the strain energy is lost
+    # erosion: a crushed cell, or a cracked one whose crack is open (tr eps > 0; a closed crack
+    # still carries compression, the split's unilateral effect); the rest of its energy is lost
+    if d_c[c] >= limit or (d_t[c] >= limit and tr > 0.0):
         er[c] = 1.0
         w_d[c] += psi
         for k in range(6):
