@@ -141,7 +141,7 @@ def test_material_from_mapping():
     assert m.hardening.is_perfectly_plastic
     assert isinstance(material_from_mapping({"E": 63e9, "nu": 0.22, "rho": 2500}), LinearElastic)
     for spec, frag in [
-        ({"model": "damage", "E": 1e9, "nu": 0.2, "rho": 1}, "unknown material model"),
+        ({"model": "drucker_prager", "E": 1e9, "nu": 0.2, "rho": 1}, "unknown material model"),  # "damage" exists (App. C)
         ({"E": 1e9, "nu": 0.2}, "missing rho"),
         ({"E": 1e9, "nu": 0.2, "rho": 1, "yield_stress": 1e6}, "unknown keys"),
         ({"model": "j2", "E": 1e9, "nu": 0.2, "rho": 1}, "needs yield_stress"),
