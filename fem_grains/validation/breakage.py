@@ -137,9 +137,10 @@ class BreakageParams:
             raise InputError(f"breakage: delta_max must be below 0.2 R = {0.2 * self.R:.3g} m, got {self.delta_max}")
         h = self.contact_size
         l_max = min(self.material(chi).max_element_size for chi in self.chis())
-        if max(h, self.mr * self.D) >= l_max:
+        longest = max(h, 2.0 * self.mr * self.D)  # the gmsh octants' longest edges reach about 2 s (2.25 s seen)
+        if longest >= l_max:
             raise InputError(
-                f"breakage: elements of {max(h, self.mr * self.D):.3g} m are longer than the crack band admits "
+                f"breakage: edges of up to {longest:.3g} m (2 MR D) are longer than the crack band admits "
                 f"({l_max:.3g} m; snap-back): lower --mr / --h-contact or raise --material-length / --fracture-energy")
 
     def chis(self) -> tuple[float, ...]:
