@@ -171,6 +171,27 @@ def damage_law(r, r0, E, G_f, l):  # pragma: no cover - compiled
     return 1.0 - (r0 / r) * math.exp((1.0 - r / r0) / den)
 
 
+@njit(cache=True, fastmath=False, nogil=True, inline="always")
+def _grow(c, tau, r, l, d, f0, E, G_f, l_fixed, gvc, inv_vol_c, v, i):  # pragma: no cover - compiled
+    """One mechanism of point ``c``: raise its threshold ``r`` to ``tau`` and its damage ``d`` by the
+    law; at onset freeze its band width ``l`` across the principal direction ``v[:, i]``
+    (``2 / sum_a |grad N_a . n|``), or ``l_fixed`` where that is > 0."""
+    if tau <= r[c]:
+        return
+    if l[c] <= 0.0:
+        if l_fixed > 0.0:
+            l[c] = l_fixed
+        else:
+            s = 0.0
+            for b in range(4):
+                s += abs(gvc[b, 0] * v[0, i] + gvc[b, 1] * v[1, i] + gvc[b, 2] * v[2, i])
+            l[c] = 2.0 / (s * inv_vol_c)
+    r[c] = tau
+    dn = damage_law(tau, f0, E, G_f, l[c])
+    if dn > d[c]:
+        d[c] = dn
+
+
 @njit(cache=True, fastmath=False, nogil=True)
 def _damage_point(c, eps, st, gvc, inv_vol_c, l_fixed, prm, a, w, v, sig, sp, sm):  # pragma: no cover - compiled
     """Update the state of point ``c`` for the strain ``eps`` (6, tensor components) and write its
@@ -235,32 +256,8 @@ def _damage_point(c, eps, st, gvc, inv_vol_c, l_fixed, prm, a, w, v, sig, sp, sm
     tau_c = 0.5 * (chi * i1m + math.sqrt(chi * chi * i1m * i1m + 12.0 * (1.0 + chi) * j2m))
     dt_old = d_t[c]
     dc_old = d_c[c]
-    if tau_t > r_t[c]:
-        if l_t[c] <= 0.0:  # onset: the band width across the crack normal
-            if l_fixed > 0.0:
-                l_t[c] = l_fixed
-            else:
-                s = 0.0
-                for b in range(4):
-                    s += abs(gvc[b, 0] * v[0, imax] + gvc[b, 1] * v[1, imax] + gvc[b, 2] * v[2, imax])
-                l_t[c] = 2.0 / (s * inv_vol_c)
-        r_t[c] = tau_t
-        dn = damage_law(tau_t, f_t, E, G_ft, l_t[c])
-        if dn > d_t[c]:
-            d_t[c] = dn
-    if tau_c > r_c[c]:
-        if l_c[c] <= 0.0:
-            if l_fixed > 0.0:
-                l_c[c] = l_fixed
-            else:
-                s = 0.0
-                for b in range(4):
-                    s += abs(gvc[b, 0] * v[0, imin] + gvc[b, 1] * v[1, imin] + gvc[b, 2] * v[2, imin])
-                l_c[c] = 2.0 / (s * inv_vol_c)
-        r_c[c] = tau_c
-        dn = damage_law(tau_c, f_c, E, G_fc, l_c[c])
-        if dn > d_c[c]:
-            d_c[c] = dn
+    _grow(c, tau_t, r_t, l_t, d_t, f_t, E, G_ft, l_fixed, gvc, inv_vol_c, v, imax)
+    _grow(c, tau_c, r_c, l_c, d_c, f_c, E, G_fc, l_fixed, gvc, inv_vol_c, v, imin)
     w_d[c] += 0.5 * (y_t[c] + yt_new) * (d_t[c] - dt_old) + 0.5 * (y_c[c] + yc_new) * (d_c[c] - dc_old)
     y_t[c] = yt_new
     y_c[c] = yc_new
