@@ -18,7 +18,8 @@ CASE_MODULES = ("fem_grains.validation.hertz", "fem_grains.validation.hertz_plas
                 "fem_grains.validation.torsion_appB", "fem_grains.validation.torsion_appB_plastic",
                 "fem_grains.validation.rolling", "fem_grains.validation.thornton", "fem_grains.validation.visual_hull",
                 "fem_grains.validation.membrane",
-                "fem_grains.validation.rough_contact")
+                "fem_grains.validation.rough_contact",
+                "fem_grains.validation.breakage")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
