@@ -433,7 +433,7 @@ def _run_one(s: GrainsScene, out: Path, comm, resume: bool, max_steps, progress:
     from fem_grains.solver.contact import BodyContact
     from fem_grains.solver.time import ExplicitSolver, Settings
     from fem_grains.solver import build_model
-    from fem_grains.solver.boundaries import RigidPlane
+    from fem_grains.solver.boundaries import BodyForce, RigidPlane
 
     t_start, cpu_start = time.perf_counter(), time.process_time()
     log = _log(comm, progress)
@@ -493,6 +493,8 @@ def _run_one(s: GrainsScene, out: Path, comm, resume: bool, max_steps, progress:
     for w in walls:
         acts.append(RigidPlane(w["name"], w["point"], w["normal"], motion=motion if w is top else None,
                                mu=s.walls.friction[w["name"]], penalty_scale=s.walls.penalty_scale))
+    if any(s.loading.gravity):
+        acts.append(BodyForce("gravity", s.loading.gravity))
 
     # ---- the solver
     num = s.numerics

@@ -214,6 +214,8 @@ class Loading:
     unload_to_strain: float | None = setting("float", lo=0.0, doc="unload the platen back to this vertical strain")
     unload_transit_times: float | None = setting("float", lo=0.0, open_lo=True, doc="unloading time / (H / c_d)")
     unload_time: float | None = setting("time", lo=0.0, open_lo=True, doc="unloading time (e.g. '20us')")
+    gravity: list[float] = setting("floats", [0.0, 0.0, 0.0], size=3,
+                                   doc="body acceleration on every grain, m/s^2 (e.g. [0, 0, -9.81]; 0: none)")
 
 
 @dataclass(frozen=True)

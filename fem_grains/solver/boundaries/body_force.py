@@ -2,13 +2,22 @@
 
 The force on node i is m_i a(t) with m_i its physical lumped mass (mass added by mass scaling
 carries no weight); its ``work`` is sum_i m_i (a_old + a) / 2 . du_i per step (trapezoid), for
-the energy balance (Eq. 3-6). SI units.
+the energy balance (Eq. 3-6): for a constant field (gravity) the trapezoid is exact, the work is
+minus the change of potential energy, sum_i m_i g . u_i. Its history columns are ``NAME_work``
+(J, global) and ``NAME_weight_x/y/z`` (sum m_i a, N).
+
+With the central-difference update (Eqs. 3-2, 3-3) a free body under a constant acceleration a
+starting from u = 0 and v^{-1/2} = 0 moves exactly (to round-off) by u_n = a dt^2 n (n + 1) / 2,
+the trajectory a t^2 / 2 + (a dt / 2) t of a body whose velocity at t = -dt/2 is zero
+(tests/solver/boundaries/test_body_force.py). SI units.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import numpy.typing as npt
+
+from mpi4py import MPI
 
 from fem_grains.errors import InputError
 from fem_grains.solver.interaction import Interaction, SolverView
@@ -29,7 +38,7 @@ class BodyForce(Interaction):
         Bodies it acts on (default all).
     """
 
-    hooks = ("apply",)
+    hooks = ("apply", "record")
     state_fields = ("_f_old", "_u_old")
 
     def __init__(self, name: str, acceleration, bodies: list[int] | None = None):
@@ -62,3 +71,12 @@ class BodyForce(Interaction):
         self.work += float(((0.5 * (self._f_old + a)) * (self.m[:, None] * (u3 - self._u_old))).sum())
         self._f_old = a
         self._u_old = u3.copy()
+
+    def record(self, comm) -> dict[str, float]:
+        """``NAME_work`` (J) and the total force ``NAME_weight_x/y/z`` (N) now, global values."""
+        local = np.concatenate([[self.work], self.m.sum() * np.asarray(self._f_old, dtype=np.float64)])
+        glob = np.empty(4)
+        comm.Allreduce(local, glob, op=MPI.SUM)
+        out = {f"{self.name}_work": float(glob[0])}
+        out.update({f"{self.name}_weight_{c}": float(glob[1 + k]) for k, c in enumerate("xyz")})
+        return out
