@@ -41,7 +41,7 @@ from fem_grains.errors import InputError
 _ACCUMULATORS = ("stored", "dissipated", "work")
 
 #: The hooks an interaction may implement (the methods of the same names).
-HOOKS = ("prescribe", "apply", "stiffness", "record")
+HOOKS = ("prescribe", "apply", "stiffness", "record", "eigenstress")
 
 
 def read_only(a: npt.NDArray) -> npt.NDArray:
@@ -262,6 +262,11 @@ class Interaction:
         """Global values for the history at a record step (collective)."""
         return {}
 
+    def add_eigenstress(self, sigma: npt.NDArray, t: float) -> None:
+        """Add to ``sigma`` (m, 6), the stress of the owned cells from their total strain, the
+        stress of an eigenstrain it imposes at time t (hook ``"eigenstress"``, e.g. a thermal
+        strain: -3 K alpha dT on the diagonal); called for output, never in the step."""
+
     def n_active(self) -> int:
         """Local number of active contacts (nodes in contact)."""
         return 0
@@ -304,7 +309,7 @@ class Interaction:
 
 
 _HOOK_METHODS = {"prescribe": ("prescribe",), "apply": ("apply",), "stiffness": ("stiffness_action", "penalty_nodes"),
-                 "record": ("record",)}
+                 "record": ("record",), "eigenstress": ("add_eigenstress",)}
 
 
 def check_hooks(p: Interaction) -> None:

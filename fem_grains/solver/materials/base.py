@@ -308,6 +308,15 @@ class Material(ABC):
     state_fields: ClassVar[tuple[StateField, ...]] = ()
     #: Name of the body, used in error messages.
     name: str = ""
+    #: Linear thermal expansion coefficient alpha (1/K) of the isotropic eigenstrain alpha dT I
+    #: (:mod:`~fem_grains.solver.materials.thermal`); 0: none.
+    thermal_expansion: float = 0.0
+    #: Whether an isotropic eigenstrain alpha dT I changes this model's stress by exactly
+    #: -3 K alpha dT I and nothing else (elastic volumetric response, pressure-independent
+    #: yield, state unchanged): then one kernel applies it to every such model
+    #: (:class:`~fem_grains.solver.materials.thermal.ThermalStrain`). A model must declare it in
+    #: its own class body (it is not inherited); one that does not is refused a thermal strain.
+    thermal_pressure_shift: ClassVar[bool] = False
 
     # --- parameters ---------------------------------------------------------------------------
     @property
@@ -334,6 +343,11 @@ class Material(ABC):
     @abstractmethod
     def mu(self) -> float:
         """Initial shear modulus, Pa."""
+
+    @property
+    def bulk(self) -> float:
+        """Initial bulk modulus ``K = lam + 2 mu / 3``, Pa (the thermal pressure -3 K alpha dT)."""
+        return float(self.lam + 2.0 * self.mu / 3.0)
 
     @property
     def wave_speed(self) -> float:

@@ -96,13 +96,25 @@ class LinearElastic(Material):
         Density, kg/m^3 (> 0).
     name
         Name of the body, used in error messages.
+    thermal_expansion
+        Linear thermal expansion coefficient alpha, 1/K (finite; default 0): the isotropic eigenstrain
+        alpha dT I of :class:`~fem_grains.solver.materials.thermal.ThermalStrain`, which for
+        this model is exactly the pressure shift -3 K alpha dT (``thermal_pressure_shift``).
     """
 
     model_name = "elastic"
+    thermal_pressure_shift = True
 
-    def __init__(self, E: float, nu: float, rho: float, name: str = "") -> None:
+    def __init__(self, E: float, nu: float, rho: float, name: str = "", thermal_expansion: float = 0.0) -> None:
         self.name = str(name)
         where = material_label(self.name)
+        try:
+            self.thermal_expansion = float(thermal_expansion)
+        except (TypeError, ValueError):
+            raise InputError(f"{where}: thermal_expansion {thermal_expansion!r} is not a number") from None
+        if not (math.isfinite(self.thermal_expansion) and abs(self.thermal_expansion) < 1e-2):
+            raise InputError(f"{where}: thermal_expansion (alpha, 1/K) must be finite and below 1e-2 in size "
+                             f"(solids: 1e-6 to 1e-4), got {thermal_expansion!r}")
         self._E = check_positive(E, "Young's modulus E", where)
         try:
             nu_f = float(nu)
@@ -118,9 +130,11 @@ class LinearElastic(Material):
 
     @classmethod
     def from_mapping(cls, spec: dict[str, Any], name: str = "") -> "LinearElastic":
-        """From a scene table ``{E, nu, rho}`` (``E`` may be a string with a unit, "63 GPa")."""
-        check_spec_keys(spec, cls.model_name, name, required=("E", "nu", "rho"))
-        return cls(to_si(spec["E"], "pressure", name=f"{name} E"), spec["nu"], spec["rho"], name=name)
+        """From a scene table ``{E, nu, rho}`` and optionally ``thermal_expansion`` (alpha, 1/K);
+        ``E`` may be a string with a unit, "63 GPa"."""
+        check_spec_keys(spec, cls.model_name, name, required=("E", "nu", "rho"), optional=("thermal_expansion",))
+        return cls(to_si(spec["E"], "pressure", name=f"{name} E"), spec["nu"], spec["rho"], name=name,
+                   thermal_expansion=spec.get("thermal_expansion", 0.0))
 
     # --- elastic constants -------------------------------------------------------------------
     @property
@@ -236,7 +250,10 @@ class LinearElastic(Material):
 
     def to_dict(self) -> dict[str, Any]:
         """Parameters as plain values (for a resolved scene file)."""
-        return {"model": self.model_name, "E": self._E, "nu": self._nu, "rho": self._rho}
+        d = {"model": self.model_name, "E": self._E, "nu": self._nu, "rho": self._rho}
+        if self.thermal_expansion != 0.0:
+            d["thermal_expansion"] = self.thermal_expansion
+        return d
 
     def __repr__(self) -> str:
         return (

@@ -112,6 +112,9 @@ class J2Plastic(LinearElastic):
     """
 
     model_name = "j2"
+    # the plastic strain is deviatoric and the yield pressure-independent: an isotropic
+    # eigenstrain leaves the return map alone and shifts the pressure by -3 K alpha dT exactly
+    thermal_pressure_shift = True
     state_fields = (
         StateField("eps_p", (6,)),                 # plastic strain, tensor components (deviatoric)
         StateField("alpha", (), minimum=0.0),      # equivalent plastic strain int sqrt(2/3 deps_p:deps_p)
@@ -119,8 +122,9 @@ class J2Plastic(LinearElastic):
     )
     state_names = tuple(f.name for f in state_fields)
 
-    def __init__(self, E: float, nu: float, rho: float, hardening: Any, name: str = "") -> None:
-        super().__init__(E, nu, rho, name=name)
+    def __init__(self, E: float, nu: float, rho: float, hardening: Any, name: str = "",
+                 thermal_expansion: float = 0.0) -> None:
+        super().__init__(E, nu, rho, name=name, thermal_expansion=thermal_expansion)
         self.hardening: HardeningCurve = as_hardening_curve(hardening, name=self.name)
         #: Number of points that yielded in the last :meth:`stress` call (a diagnostic).
         self.last_n_plastic = 0
@@ -152,7 +156,8 @@ class J2Plastic(LinearElastic):
         """
         where = material_label(name)
         check_spec_keys(spec, cls.model_name, name, required=("E", "nu", "rho"),
-                        optional=("hardening", "yield_stress", "tangent_modulus", "plastic_modulus", "eps_p_max"))
+                        optional=("hardening", "yield_stress", "tangent_modulus", "plastic_modulus", "eps_p_max",
+                                  "thermal_expansion"))
         E = to_si(spec["E"], "pressure", name=f"{name} E")
         if "hardening" in spec:
             if {"yield_stress", "tangent_modulus", "plastic_modulus"} & set(spec):
@@ -173,7 +178,8 @@ class J2Plastic(LinearElastic):
                 curve = hd.linear_hardening(sy, H, eps_p_max=eps_max, name=name)
             else:
                 curve = hd.elastic_perfectly_plastic(sy, name=name)
-        return cls(E, spec["nu"], spec["rho"], curve, name=name)
+        return cls(E, spec["nu"], spec["rho"], curve, name=name,
+                   thermal_expansion=spec.get("thermal_expansion", 0.0))
 
     @property
     def initial_yield(self) -> float:

@@ -232,6 +232,7 @@ class ExplicitSolver:
         self._appliers = [p for p in self.interactions if "apply" in p.hooks]
         self._stiff = [p for p in self.interactions if "stiffness" in p.hooks]
         self._recorders = [p for p in self.interactions if "record" in p.hooks]
+        self._eigenstressers = [p for p in self.interactions if "eigenstress" in p.hooks]
         self.free = self._free_dofs()
         self._own = slice(0, 3 * model.n_owned)
         self._n_contact = 0
@@ -355,10 +356,13 @@ class ExplicitSolver:
         return group_cells(m.materials, m.mat, m.cells, m.gv, self._inv_vol, m.vol)
 
     def cell_stress(self) -> npt.NDArray:
-        """Stress (m, 6) of every owned cell at the current displacement (no state update)."""
+        """Stress (m, 6) of every owned cell at the current displacement (no state update), with
+        the stress of the interactions' eigenstrains (hook ``"eigenstress"``)."""
         sigma = np.empty((len(self.model.cells), 6))
         for g in self._groups:
             sigma[g.index] = g.cell_stress(self.u.array)
+        for p in self._eigenstressers:  # eigenstrains (thermal strain): their stress at t
+            p.add_eigenstress(sigma, self.t)
         return sigma
 
     def material_states(self) -> list[tuple[npt.NDArray, object]]:
