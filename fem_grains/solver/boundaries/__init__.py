@@ -3,6 +3,8 @@ symmetry planes and body forces. Each is an :class:`~fem_grains.solver.interacti
 (symmetry planes are constraints read by the solver)."""
 
 from fem_grains.solver.boundaries.body_force import BodyForce
+from fem_grains.solver.boundaries.cylinder_wall import CylinderWall, ExpandingBase
+from fem_grains.solver.boundaries.dead_load import DeadLoadPiston
 from fem_grains.solver.boundaries.platens import RigidPlane, linear_ramp, smooth_ramp, smoothstep
 from fem_grains.solver.boundaries.prescribed import PrescribedMotion
 from fem_grains.solver.boundaries.rigid_core import RigidCore, rotation_matrix
@@ -12,6 +14,9 @@ from fem_grains.solver.boundaries.symmetry import Symmetry
 
 __all__ = [
     "BodyForce",
+    "CylinderWall",
+    "DeadLoadPiston",
+    "ExpandingBase",
     "MovingMirrorPlane",
     "PrescribedMotion",
     "RigidCore",
