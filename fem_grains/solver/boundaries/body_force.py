@@ -16,13 +16,27 @@ from __future__ import annotations
 
 import numpy as np
 import numpy.typing as npt
-
 from mpi4py import MPI
+from numba import njit
 
 from fem_grains.errors import InputError
 from fem_grains.solver.interaction import Interaction, SolverView
 
 __all__ = ["BodyForce"]
+
+
+@njit(cache=True, nogil=True)
+def _body_force(u, f, nodes, m, a, a_old, u_old):  # pragma: no cover - compiled
+    """f_i += m_i a at the nodes; returns the work sum m_i (a_old + a) / 2 . (u_i - u_old_i) and
+    stores u_i in u_old (one fused pass)."""
+    w = 0.0
+    for k in range(nodes.shape[0]):
+        j = 3 * nodes[k]
+        for d in range(3):
+            f[j + d] += m[k] * a[d]
+            w += 0.5 * (a_old[d] + a[d]) * m[k] * (u[j + d] - u_old[k, d])
+            u_old[k, d] = u[j + d]
+    return w
 
 
 class BodyForce(Interaction):
@@ -57,20 +71,17 @@ class BodyForce(Interaction):
         own = np.arange(view.n_owned)
         if self.bodies is not None:
             own = own[np.isin(view.node_body[own], self.bodies)]
-        self.nodes = own
+        self.nodes = own.astype(np.int64)
         # the physical lumped mass (before any mass scaling: the view's mass at attach)
         self.m = view.mass.reshape(-1, 3)[own, 0].copy()
         self._f_old = np.zeros(3)
         self._u_old = np.zeros((len(own), 3))
 
     def apply(self, u: npt.NDArray, f: npt.NDArray, t: float, dt: float) -> None:
-        a = np.asarray(self.acc(t), dtype=np.float64)
-        u3 = u.reshape(-1, 3)[self.nodes]
-        f.reshape(-1, 3)[self.nodes] += self.m[:, None] * a
+        a = np.ascontiguousarray(self.acc(t), dtype=np.float64).reshape(3)
         # work = sum m_i (a_old + a) / 2 . du_i
-        self.work += float(((0.5 * (self._f_old + a)) * (self.m[:, None] * (u3 - self._u_old))).sum())
+        self.work += _body_force(u, f, self.nodes, self.m, a, self._f_old, self._u_old)
         self._f_old = a
-        self._u_old = u3.copy()
 
     def record(self, comm) -> dict[str, float]:
         """``NAME_work`` (J) and the total force ``NAME_weight_x/y/z`` (N) now, global values."""

@@ -15,10 +15,12 @@ eps_c(t) = alpha_c dT(t), so that
 
 Both take the penalty law of the rigid platens (:mod:`fem_grains.solver.contact.penalty`:
 k_i = s E A_i^2 / V_i from :func:`~fem_grains.solver.contact.penalty.penalty_stiffness`,
-normal force k_n (-g), Coulomb friction with an elastic stick predictor) through the rigid
-analytic-surface kernels of :mod:`fem_grains.solver.contact.rigid`
-(:func:`~fem_grains.solver.contact.rigid.rigid_cylinder_contact`, bodies inside;
-:func:`~fem_grains.solver.contact.rigid.rigid_plane_contact`). The work of a surface on the
+normal force k_n (-g), Coulomb friction with an elastic stick predictor: the compiled
+:func:`~fem_grains.solver.contact.penalty.contact_law_one` that the rigid platens inline too),
+with the geometry of :func:`~fem_grains.solver.contact.rigid.rigid_cylinder_contact` (bodies
+inside) and :func:`~fem_grains.solver.contact.rigid.rigid_plane_contact`, fused with the gather,
+the surface motion and the scatter into one compiled pass on the solver's arrays
+(:func:`expanding_surface_contact`, as the platens' ``plane_contact_nodes``). The work of a surface on the
 bodies is the trapezoid sum_i (f_i^old + f_i) / 2 . d(surface point under node i), for the
 energy balance (Eq. 3-6). SI units.
 """
@@ -30,14 +32,98 @@ from collections.abc import Callable
 import numpy as np
 import numpy.typing as npt
 from mpi4py import MPI
+from numba import njit
 
 from fem_grains.errors import InputError
 from fem_grains.geometry import validate_unit_vector, validate_vector3
-from fem_grains.solver.contact.penalty import penalty_stiffness
-from fem_grains.solver.contact.rigid import rigid_cylinder_contact, rigid_plane_contact
+from fem_grains.solver.contact.penalty import contact_law_one, penalty_energy_one, penalty_stiffness
 from fem_grains.solver.interaction import Interaction, SolverView
 
-__all__ = ["CylinderWall", "ExpandingBase"]
+__all__ = ["CylinderWall", "ExpandingBase", "expanding_surface_contact"]
+
+
+@njit(cache=True, nogil=True)
+def expanding_surface_contact(x0, u, nodes, x_last, origin, axis, radius, cylinder, deps, kn, kt, mu, history, f,
+                              f_last, fn_out, reaction):  # pragma: no cover - compiled
+    """The penalty law of the rigid platens against the expanding wall (``cylinder``: bodies
+    inside the cylinder of ``radius`` about ``axis`` through ``origin``) or base (the plane
+    through ``origin`` normal to ``axis``), fused on the solver's flat arrays.
+
+    The surface's material under a node at x moves by ``deps (x - origin)`` over the step; the
+    slip is the node's increment (since ``x_last``, updated) minus that. Forces are added into
+    ``f``; ``f_last`` holds each node's force of the previous call (updated), ``reaction`` gets
+    the force on the surface. Returns (dissipation, stored energy, active contacts, work of the
+    surface on the bodies over the step, trapezoid).
+    """
+    diss = 0.0
+    stored = 0.0
+    work = 0.0
+    n_act = 0
+    a0, a1, a2 = axis[0], axis[1], axis[2]
+    for d in range(3):
+        reaction[d] = 0.0
+    for i in range(nodes.shape[0]):
+        j = 3 * nodes[i]
+        x_0 = x0[j] + u[j]
+        x_1 = x0[j + 1] + u[j + 1]
+        x_2 = x0[j + 2] + u[j + 2]
+        du0 = x_0 - x_last[i, 0]
+        du1 = x_1 - x_last[i, 1]
+        du2 = x_2 - x_last[i, 2]
+        x_last[i, 0] = x_0
+        x_last[i, 1] = x_1
+        x_last[i, 2] = x_2
+        dx = x_0 - origin[0]
+        dy = x_1 - origin[1]
+        dz = x_2 - origin[2]
+        s = dx * a0 + dy * a1 + dz * a2
+        if cylinder:
+            rx = dx - s * a0
+            ry = dy - s * a1
+            rz = dz - s * a2
+            r = np.sqrt(rx * rx + ry * ry + rz * rz)
+            g = radius - r
+            if r > 0.0:
+                n0, n1, n2 = -rx / r, -ry / r, -rz / r
+            else:
+                g = np.inf
+                n0, n1, n2 = 0.0, 0.0, 0.0
+        else:
+            g = s
+            n0, n1, n2 = a0, a1, a2
+        s0 = deps * dx
+        s1 = deps * dy
+        s2 = deps * dz
+        f0 = 0.0
+        f1 = 0.0
+        f2 = 0.0
+        if g < 0.0:
+            f0, f1, f2, fn, ft0, ft1, ft2, dd, sl = contact_law_one(
+                g, n0, n1, n2, du0 - s0, du1 - s1, du2 - s2, kn[i], kt[i], mu,
+                history[i, 0], history[i, 1], history[i, 2])
+            history[i, 0] = ft0
+            history[i, 1] = ft1
+            history[i, 2] = ft2
+            f[j] += f0
+            f[j + 1] += f1
+            f[j + 2] += f2
+            fn_out[i] = fn
+            n_act += 1
+            diss += dd
+            stored += penalty_energy_one(kn[i], kt[i], g, ft0, ft1, ft2)
+            reaction[0] -= f0
+            reaction[1] -= f1
+            reaction[2] -= f2
+        else:
+            history[i, 0] = 0.0
+            history[i, 1] = 0.0
+            history[i, 2] = 0.0
+            fn_out[i] = 0.0
+        work += 0.5 * ((f_last[i, 0] + f0) * s0 + (f_last[i, 1] + f1) * s1 + (f_last[i, 2] + f2) * s2)
+        f_last[i, 0] = f0
+        f_last[i, 1] = f1
+        f_last[i, 2] = f2
+    return diss, stored, n_act, work
 
 
 def _strain_function(strain) -> Callable[[float], float]:
@@ -89,6 +175,7 @@ class _ExpandingSurface(Interaction):
         self.history_ft = np.zeros((len(self.nodes), 3))
         self._eps_last = float(self.strain(view.t))
         self._f_last = np.zeros((len(self.nodes), 3))
+        self._fn = np.zeros(len(self.nodes))
         self._reaction = np.zeros(3)
         self._fn_sum = 0.0
         self._n_active = 0
@@ -111,29 +198,28 @@ class _ExpandingSurface(Interaction):
         if self.mu > 0:
             y3[self.nodes] -= self.kt[:, None] * (xi - xn[:, None] * n)
 
-    def _contact(self, x: npt.NDArray, du: npt.NDArray, sdu: npt.NDArray, forces: npt.NDArray, t: float):
-        raise NotImplementedError
+    _cylinder = False
+
+    def _radius_now(self, t: float) -> float:
+        return 0.0
 
     def apply(self, u: npt.NDArray, f: npt.NDArray, t: float, dt: float) -> None:
         if len(self.nodes) == 0:
             return
-        x = self._x0.reshape(-1, 3)[self.nodes] + u.reshape(-1, 3)[self.nodes]
-        du = x - self._x_last
-        self._x_last = x
         eps = float(self.strain(t))
         # the surface's material point under each node moves with the homogeneous expansion
-        sdu = (eps - self._eps_last) * (x - self.origin)
+        deps = eps - self._eps_last
         self._eps_last = eps
-        forces = np.zeros_like(x)
-        res = self._contact(x, du, sdu, forces, t)
-        f.reshape(-1, 3)[self.nodes] += forces
-        self.work += 0.5 * float(np.einsum("ij,ij->", self._f_last + forces, sdu))
-        self._f_last = forces
-        self.stored = res.stored_energy
-        self.dissipated += res.dissipation
-        self._reaction = res.reaction
-        self._fn_sum = float(res.fn.sum())
-        self._n_active = int(np.count_nonzero(res.active))
+        reaction = np.empty(3)
+        diss, stored, n_act, work = expanding_surface_contact(
+            self._x0, u, self.nodes, self._x_last, self.origin, self.axis, self._radius_now(t), self._cylinder, deps,
+            self.k, self.kt, self.mu, self.history_ft, f, self._f_last, self._fn, reaction)
+        self.work += work
+        self.stored = stored
+        self.dissipated += diss
+        self._reaction = reaction
+        self._fn_sum = float(self._fn.sum())
+        self._n_active = int(n_act)
 
     def n_active(self) -> int:
         return self._n_active
@@ -199,10 +285,10 @@ class CylinderWall(_ExpandingSurface):
         nrm = np.linalg.norm(rad, axis=1)
         return -rad / np.where(nrm > 0, nrm, 1.0)[:, None]
 
-    def _contact(self, x, du, sdu, forces, t):
-        return rigid_cylinder_contact(x, du, self.origin, self.axis, self.radius(t), self.k, self.mu,
-                                      self.history_ft, inside=True, surface_du=sdu, k_t=self.kt, forces=forces,
-                                      moment_point=self.origin)
+    _cylinder = True
+
+    def _radius_now(self, t: float) -> float:
+        return self.radius(t)
 
     def record(self, comm) -> dict[str, float]:
         return dict(self._record_common(comm), **{f"{self.name}_radius": self.radius0 * (1.0 + self._eps_last)})
@@ -229,9 +315,6 @@ class ExpandingBase(_ExpandingSurface):
     def _normals(self, x: npt.NDArray) -> npt.NDArray:
         return np.broadcast_to(self.axis, x.shape)
 
-    def _contact(self, x, du, sdu, forces, t):
-        return rigid_plane_contact(x, du, self.origin, self.axis, self.k, self.mu, self.history_ft, plane_du=sdu,
-                                   k_t=self.kt, forces=forces, moment_point=self.origin)
 
     def record(self, comm) -> dict[str, float]:
         out = self._record_common(comm)

@@ -362,6 +362,17 @@ class BodyContact(Interaction):
     def n_active(self) -> int:
         return self._n_active
 
+    def active_body_pairs(self) -> npt.NDArray[np.int64]:
+        """(k, 2) the distinct pairs of bodies (lower id first) in contact at the last step on
+        this rank (its slave nodes); gather them across ranks for a global count (coordination
+        numbers)."""
+        st = self.last
+        if st is None or not st.n_active:
+            return np.zeros((0, 2), np.int64)
+        body = self.contact.body_ids[self.contact._node_body]
+        a, b = body[st.slave].astype(np.int64), np.asarray(st.master_body, dtype=np.int64)
+        return np.unique(np.column_stack([np.minimum(a, b), np.maximum(a, b)]), axis=0)
+
     def record(self, comm) -> dict[str, float]:
         force = comm.allreduce(self._force) * self.force_factor
         pmax = comm.allreduce(float(self.pressure.max()) if len(self.pressure) else 0.0, op=MPI.MAX)

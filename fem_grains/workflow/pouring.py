@@ -1,0 +1,187 @@
+"""Pouring: grains dropped into a cylindrical container settle under gravity (App. A, thesis 8.2.4).
+
+A general stage, the first half of a blind prediction (grains poured into a representative
+volume) as much as the deposition of App. A's thermal tests:
+
+1. :func:`place_spheres`: sphere centres at random non-overlapping positions (random sequential
+   addition, seeded) inside the pouring volume, a cylinder of the container's radius above its
+   base; a set that does not fit is an InputError naming the volume it would need;
+2. :func:`sphere_grains`: one tetrahedral mesh of the unit sphere (gmsh, :func:`~fem_grains.meshing.primitives.mesh_spheres`,
+   meshing ratio MR of Eq. 4-1) scaled and translated to every grain (diameters of any size
+   distribution), body ids 1..N;
+3. :func:`pouring_interactions`: gravity (:class:`~fem_grains.solver.boundaries.BodyForce`),
+   frictional contact between the grains (:class:`~fem_grains.solver.contact.BodyContact`), the
+   rigid wall and base (:class:`~fem_grains.solver.boundaries.CylinderWall`,
+   :class:`~fem_grains.solver.boundaries.ExpandingBase`); the caller adds others (a piston, a
+   thermal strain) and runs the solver with mass-proportional (contact) damping;
+4. :func:`at_rest`: the settling criterion, E_K below a fraction of the potential energy the
+   grains gave up (the work of gravity);
+5. :func:`measure_packing`: solid fraction phi, void ratio e = (1 - phi) / phi and the mean
+   coordination number Z in a measurement cylinder away from the wall, the base and the top of
+   the sample (the solid volume in it by a fixed 32-point quadrature of every tetrahedron, so
+   that cells cut by its boundary count by the part inside; Z over the grains whose centres lie
+   in it, counting contacts with every other grain).
+
+Tapping (vertical shaking of the container for a denser sample) is not built. SI units.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+from mpi4py import MPI
+
+from fem_grains.errors import InputError
+
+__all__ = ["PackingMeasure", "at_rest", "measure_packing", "place_spheres", "pouring_interactions",
+           "sphere_grains"]
+
+
+def place_spheres(diameters: npt.ArrayLike, container_radius: float, height: float, gap: float = 0.0,
+                  seed: int = 0, base_z: float = 0.0, max_tries: int = 20000) -> npt.NDArray[np.float64]:
+    """Centres of spheres at random non-overlapping positions in a cylinder (random sequential
+    addition, largest first): radius ``container_radius`` about the z axis, z from ``base_z`` to
+    ``base_z + height``, every sphere at least ``gap`` from the others and from the walls.
+
+    Raises
+    ------
+    InputError
+        A sphere wider than the container, or a set that does not fit (the message gives the
+        solid fraction the volume would need and a height that would do).
+    """
+    d = np.asarray(diameters, dtype=np.float64).reshape(-1)
+    if len(d) == 0 or not np.all(np.isfinite(d)) or np.any(d <= 0):
+        raise InputError(f"pouring: grain diameters must be > 0, got {d.tolist()[:5]}...")
+    if not (container_radius > 0 and height > 0 and gap >= 0):
+        raise InputError(f"pouring: need a container radius and height > 0 and a gap >= 0, got {container_radius}, "
+                         f"{height}, {gap}")
+    if d.max() + 2 * gap >= 2 * container_radius:
+        raise InputError(f"pouring: the container (radius {container_radius:.4g} m) is smaller than the largest grain "
+                         f"(diameter {d.max():.4g} m)")
+    v_grains = math.pi / 6 * float((d**3).sum())
+    v_pour = math.pi * container_radius**2 * height
+    rng = np.random.default_rng(seed)
+    order = np.argsort(-d, kind="stable")
+    centres = np.full((len(d), 3), np.nan)
+    placed: list[int] = []
+    for i in order:
+        r = 0.5 * d[i] + gap
+        rc, zlo, zhi = container_radius - r, base_z + r, base_z + height - r
+        if zhi < zlo:
+            raise InputError(f"pouring: the pouring volume (height {height:.4g} m) is lower than a grain "
+                             f"(diameter {d[i]:.4g} m)")
+        for _ in range(max_tries):
+            rho, th = rc * math.sqrt(rng.uniform()), rng.uniform(0, 2 * math.pi)
+            p = np.array([rho * math.cos(th), rho * math.sin(th), rng.uniform(zlo, zhi)])
+            if placed:
+                q = centres[placed]
+                if np.any(np.linalg.norm(q - p, axis=1) < 0.5 * (d[placed] + d[i]) + gap):
+                    continue
+            centres[i] = p
+            placed.append(int(i))
+            break
+        else:
+            need = v_grains / 0.15 / (math.pi * container_radius**2)  # random addition jams near 0.3
+            raise InputError(f"pouring: the grains do not fit in the pouring volume (solid fraction "
+                             f"{v_grains / v_pour:.3f} needed, {len(placed)} of {len(d)} placed); "
+                             f"make it taller (about {need:.4g} m) or use fewer grains")
+    return centres
+
+
+def sphere_grains(diameters: npt.ArrayLike, centres: npt.ArrayLike, mr: float = 0.25):
+    """One gmsh mesh of the unit sphere at meshing ratio ``mr`` (Eq. 4-1), scaled to every
+    diameter and moved to every centre: ``(x, cells, cell_body)`` with bodies 1..N."""
+    from fem_grains.meshing.primitives import SphereSpec, mesh_spheres
+
+    d = np.asarray(diameters, dtype=np.float64).reshape(-1)
+    c = np.asarray(centres, dtype=np.float64).reshape(-1, 3)
+    if len(d) != len(c):
+        raise InputError(f"pouring: {len(d)} diameters but {len(c)} centres")
+    x1, cells1, _ = mesh_spheres([SphereSpec(0.5, mr)], body_ids=[1])
+    n = len(x1)
+    x = (x1[None, :, :] * d[:, None, None] + c[:, None, :]).reshape(-1, 3)
+    cells = (cells1[None, :, :] + (n * np.arange(len(d)))[:, None, None]).reshape(-1, 4)
+    body = np.repeat(np.arange(1, len(d) + 1, dtype=np.int32), len(cells1))
+    return x, cells, body
+
+
+def pouring_interactions(container_radius: float, gravity: npt.ArrayLike, mu: float, wall_mu: float,
+                         wall_strain=None, penalty_scale: float = 1.0, origin=(0.0, 0.0, 0.0)) -> list:
+    """Gravity, grain-grain contact, the cylinder wall and the base (both expanding with
+    ``wall_strain(t)`` if given), in that order; names ``gravity``, ``contact``, ``wall``, ``base``."""
+    from fem_grains.solver.boundaries import BodyForce, CylinderWall, ExpandingBase
+    from fem_grains.solver.contact import BodyContact
+
+    return [BodyForce("gravity", gravity),
+            BodyContact("contact", mu=mu, penalty_scale=penalty_scale),
+            CylinderWall("wall", origin, (0, 0, 1), container_radius, strain=wall_strain, mu=wall_mu,
+                         penalty_scale=penalty_scale),
+            ExpandingBase("base", origin, (0, 0, 1), strain=wall_strain, mu=wall_mu, penalty_scale=penalty_scale)]
+
+
+def at_rest(kinetic: float, gravity_work: float, fraction: float) -> bool:
+    """E_K below ``fraction`` of the potential energy given up (the work of gravity)."""
+    return kinetic <= fraction * max(gravity_work, 0.0) and gravity_work > 0
+
+
+@dataclass(frozen=True)
+class PackingMeasure:
+    """Packing in the measurement cylinder (radius, z range; m)."""
+
+    solid_fraction: float
+    void_ratio: float
+    coordination: float
+    n_grains: int
+    radius: float
+    z_lo: float
+    z_hi: float
+
+    def to_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+_RNG_POINTS = np.random.default_rng(12345).dirichlet(np.ones(4), 32)  # uniform in a tetrahedron
+
+
+def measure_packing(comm, x: npt.NDArray, cells: npt.NDArray, cell_body: npt.NDArray, radius: float,
+                    z_lo: float, z_hi: float, pairs: npt.NDArray | None = None) -> PackingMeasure:
+    """Solid fraction, void ratio and coordination in the cylinder r <= ``radius``,
+    ``z_lo`` <= z <= ``z_hi`` (current coordinates ``x`` of this rank's nodes, its owned
+    ``cells`` and their bodies; ``pairs``: this rank's contacting body pairs). Collective.
+
+    Raises
+    ------
+    InputError
+        An empty measurement volume (the sample too small for the wall and top margins).
+    """
+    if not (radius > 0 and z_hi > z_lo):
+        raise InputError(f"measurement volume is empty (radius {radius:.4g} m, z from {z_lo:.4g} to {z_hi:.4g} m): "
+                         "the sample is too small for the margins from the wall, the base and the top")
+    p = x[cells]  # (m, 4, 3)
+    vol = np.abs(np.einsum("ij,ij->i", np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), p[:, 3] - p[:, 0])) / 6.0
+    q = np.einsum("kj,mjd->mkd", _RNG_POINTS, p)  # (m, 32, 3)
+    inside = (np.hypot(q[..., 0], q[..., 1]) <= radius) & (q[..., 2] >= z_lo) & (q[..., 2] <= z_hi)
+    v_solid = comm.allreduce(float((vol * inside.mean(axis=1)).sum()))
+    phi = v_solid / (math.pi * radius**2 * (z_hi - z_lo))
+    # centres (volume-weighted) of every body, across ranks
+    nb = int(comm.allreduce(int(cell_body.max()) if len(cell_body) else 0, op=MPI.MAX))
+    cent = np.zeros((nb + 1, 4))
+    cc = p.mean(axis=1)
+    for k in range(3):
+        cent[:, k] = np.bincount(cell_body, vol * cc[:, k], minlength=nb + 1)
+    cent[:, 3] = np.bincount(cell_body, vol, minlength=nb + 1)
+    glob = np.empty_like(cent)
+    comm.Allreduce(cent, glob, op=MPI.SUM)
+    c = glob[:, :3] / np.where(glob[:, 3:] > 0, glob[:, 3:], 1.0)
+    inner = (glob[:, 3] > 0) & (np.hypot(c[:, 0], c[:, 1]) <= radius) & (c[:, 2] >= z_lo) & (c[:, 2] <= z_hi)
+    ids = np.flatnonzero(inner)
+    allp = comm.allgather(np.zeros((0, 2), np.int64) if pairs is None else np.asarray(pairs, np.int64))
+    pr = np.unique(np.concatenate(allp), axis=0) if sum(len(a) for a in allp) else np.zeros((0, 2), np.int64)
+    count = np.bincount(pr.ravel(), minlength=nb + 1) if len(pr) else np.zeros(nb + 1, np.int64)
+    z = float(count[ids].mean()) if len(ids) else float("nan")
+    return PackingMeasure(solid_fraction=phi, void_ratio=(1 - phi) / phi if phi > 0 else float("inf"),
+                          coordination=z, n_grains=int(len(ids)), radius=float(radius), z_lo=float(z_lo),
+                          z_hi=float(z_hi))
