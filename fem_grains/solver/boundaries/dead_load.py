@@ -48,6 +48,9 @@ class DeadLoadPiston(RigidPlane):
         Mass-proportional damping c of the piston's motion, 1/s (>= 0).
     mu, penalty_scale, tangential_scale, bodies, reach
         As for RigidPlane.
+    held
+        Start parked (fixed where it is, no dynamics) until :meth:`release` (e.g. while the
+        grains are poured below it).
 
     Raises
     ------
@@ -55,12 +58,12 @@ class DeadLoadPiston(RigidPlane):
         A load or mass that is not > 0, a negative damping.
     """
 
-    state_fields = RigidPlane.state_fields + ("s", "s_dot", "_t_advanced", "load_work")
+    state_fields = RigidPlane.state_fields + ("s", "s_dot", "_t_advanced", "load_work", "held")
     step_collectives = ("allreduce of the force of the bodies on the piston (3 doubles)",)
 
     def __init__(self, name: str, point: npt.ArrayLike, normal: npt.ArrayLike, load: float, mass: float,
                  damping: float = 0.0, mu: float = 0.0, penalty_scale: float = 1.0, tangential_scale: float = 1.0,
-                 bodies: list[int] | None = None, reach: float | None = None):
+                 bodies: list[int] | None = None, reach: float | None = None, held: bool = False):
         for what, v in (("load", load), ("mass", mass)):
             if not (np.isfinite(v) and v > 0):
                 raise InputError(f"piston {name!r}: the {what} must be > 0, got {v}")
@@ -74,6 +77,7 @@ class DeadLoadPiston(RigidPlane):
         self.load_work = 0.0
         self._t_advanced = -np.inf
         self._checked = False
+        self.held = bool(held)
 
     def _displacement(self, t: float) -> np.ndarray:
         return self.s * self.normal
@@ -97,7 +101,7 @@ class DeadLoadPiston(RigidPlane):
         if not self._checked:
             self._check_stable(dt)
         super().apply(u, f, t, dt)
-        if t <= self._t_advanced:
+        if t <= self._t_advanced or self.held:
             return
         r = np.empty(3)
         self._comm.Allreduce(self._reaction, r, op=MPI.SUM)
@@ -108,6 +112,14 @@ class DeadLoadPiston(RigidPlane):
         self.s += ds
         self.load_work += self.load * ds
         self._t_advanced = t
+
+    def release(self, point: npt.ArrayLike) -> None:
+        """Move the parked piston (at rest) so that its plane passes through ``point`` and let it
+        go: from the next step it moves under its load. Call it between ``run`` calls, on every
+        rank with the same point."""
+        self.s = float((np.asarray(point, dtype=np.float64) - self.point) @ self.normal)
+        self.s_dot = 0.0
+        self.held = False
 
     def record(self, comm) -> dict[str, float]:
         out = super().record(comm)

@@ -1,0 +1,52 @@
+"""The pouring stage's pieces: random non-overlapping placement, its refusals, and the packing
+measure against a lattice of known solid fraction."""
+
+import fem_grains  # noqa: F401
+
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+from fem_grains.errors import InputError
+from fem_grains.workflow.pouring import at_rest, measure_packing, place_spheres
+
+
+def test_placed_spheres_do_not_overlap_and_stay_inside():
+    rng = np.random.default_rng(3)
+    d = rng.uniform(0.9, 1.1, 30)
+    c = place_spheres(d, 2.5, 12.0, gap=0.05, seed=4)
+    dist = np.linalg.norm(c[:, None] - c[None], axis=2) + np.eye(len(d)) * 1e9
+    assert np.all(dist >= 0.5 * (d[:, None] + d[None]) + 0.05 - 1e-12)
+    assert np.all(np.hypot(c[:, 0], c[:, 1]) + 0.5 * d + 0.05 <= 2.5 + 1e-12)
+    assert np.all(c[:, 2] - 0.5 * d >= 0.05 - 1e-12) and np.all(c[:, 2] + 0.5 * d <= 12.0 - 0.05 + 1e-12)
+    assert np.array_equal(c, place_spheres(d, 2.5, 12.0, gap=0.05, seed=4))  # seeded
+
+
+def test_bad_pouring_inputs_are_refused():
+    with pytest.raises(InputError, match="container .* is smaller than the largest grain"):
+        place_spheres([1.0, 2.2], 1.0, 10.0)
+    with pytest.raises(InputError, match="do not fit in the pouring volume"):
+        place_spheres(np.ones(200), 2.0, 5.0)
+    with pytest.raises(InputError, match="diameters must be > 0"):
+        place_spheres([1.0, -1.0], 2.0, 5.0)
+
+
+def test_measure_packing_of_a_cubic_block_of_cells():
+    """A solid block filling the lower half of the measurement cylinder: phi = 0.5 to the
+    quadrature's resolution (the block's cells are cut by the cylinder wall: 32 points per
+    tetrahedron, error ~ h / R / sqrt(32)); no contacts: Z = 0 for its one grain."""
+    from tests.conftest import box_arrays
+
+    x, c = box_arrays(12, size=2.0)
+    x = x - [1.0, 1.0, 0.0]  # the cube [-1, 1]^2 x [0, 2]
+    body = np.ones(len(c), np.int32)
+    m = measure_packing(MPI.COMM_SELF, x, c, body, radius=0.9, z_lo=0.0, z_hi=4.0)
+    assert m.solid_fraction == pytest.approx(0.5, rel=0.01)
+    assert m.void_ratio == pytest.approx(1.0, rel=0.04)
+    assert m.coordination == 0.0 and m.n_grains == 1
+    with pytest.raises(InputError, match="measurement volume is empty"):
+        measure_packing(MPI.COMM_SELF, x, c, body, radius=0.9, z_lo=1.0, z_hi=0.5)
+
+
+def test_at_rest():
+    assert at_rest(1e-4, 1.0, 1e-3) and not at_rest(1e-2, 1.0, 1e-3) and not at_rest(0.0, 0.0, 1e-3)

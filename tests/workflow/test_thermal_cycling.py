@@ -1,0 +1,79 @@
+"""Scene type ``thermal_cycling``: bad inputs are refused before any stepping; a tiny run writes
+its summary with one entry per completed cycle; a run stopped and resumed across a cycle
+boundary ends as the uninterrupted one."""
+
+import fem_grains  # noqa: F401
+import json
+
+import pytest
+from mpi4py import MPI
+
+from fem_grains.errors import InputError
+from fem_grains.scene import load_scene, resolve_scene
+from fem_grains.workflow.thermal_cycling import CONTAINER_ALPHA, run_scene
+
+# the smallest run that pours, seats and cycles: 4 grains, short stages (cycles of one fall time
+# make the wall move at 2e-4 of the wave speed: the quasi-static guard is relaxed to 1e-3 here,
+# this test checks the bookkeeping, not the physics)
+TINY = {"grains": {"n": 4, "mr": 0.5}, "container": {"diameter": 2.6},
+        "loading": {"cycles": 2, "pour_fall_times": 1.0, "seat_fall_times": 0.5, "cycle_fall_times": 1.0},
+        "scaling": {"max_quasi_static_ratio": 1e-3}, "output": {"n_records": 20, "plots": False}}
+
+
+def _scene(**tables):
+    sc = load_scene("thermal_cycling")
+    for name, vals in tables.items():
+        sc.setdefault(name, {}).update(vals)
+    return sc
+
+
+@pytest.mark.parametrize("tables, msg", [
+    ({"container": {"diameter": 1.05}}, "container is smaller than the grains"),
+    ({"loading": {"piston_pressure": 0.0}}, r"loading.piston_pressure = 0 is outside"),
+    ({"loading": {"piston_pressure": "-1kPa"}}, r"loading.piston_pressure = -1000 is outside"),
+    ({"container": {"material": "glass"}}, "container.material = 'glass': use one of 'pmma', 'aluminium'"),
+    ({"loading": {"delta_T": float("nan")}}, "loading.delta_T: nan is not finite"),
+    ({"loading": {"cycles": 0}}, r"loading.cycles = 0 is outside"),
+])
+def test_bad_scenes_are_refused_in_one_message(tables, msg):
+    with pytest.raises(InputError, match=msg):
+        resolve_scene(_scene(**tables))
+
+
+def test_shipped_scene_resolves_with_table_a3_alphas():
+    s = resolve_scene(load_scene("thermal_cycling"))
+    assert s.container.alpha_c == CONTAINER_ALPHA["pmma"] == 77e-6
+    assert resolve_scene(_scene(container={"material": "aluminium"})).container.alpha_c == 23.5e-6
+    assert resolve_scene(_scene(container={"alpha": 1e-5})).container.alpha_c == 1e-5
+
+
+def test_grains_that_do_not_fit_and_too_fast_cycles_stop_before_stepping(tmp_path):
+    s = resolve_scene(_scene(**dict(TINY, grains={"n": 60, "mr": 0.5}, container={"diameter": 2.6,
+                                                                                     "pour_fraction": 0.3})))
+    with pytest.raises(InputError, match="do not fit in the pouring volume"):
+        run_scene(s, tmp_path / "a", progress=False)
+    s = resolve_scene(_scene(**dict(TINY, scaling={"max_quasi_static_ratio": 1e-12})))
+    with pytest.raises(InputError, match=r"too fast to be quasi-static .* use a rate of at most"):
+        run_scene(s, tmp_path / "b", progress=False)
+
+
+@pytest.mark.skipif(MPI.COMM_WORLD.size > 1, reason="serial test (tests/mpi holds the 2-rank run)")
+def test_tiny_run_and_resume_across_a_cycle_boundary(tmp_path):
+    """4 grains, 2 cycles. The summary has one void ratio and one Delta D_r per completed cycle;
+    stopping after the first cycle (--max-steps at its boundary) and resuming gives the same
+    final state to round-off (the checkpoint restores every interaction's state)."""
+    s = resolve_scene(_scene(**TINY))
+    full = run_scene(s, tmp_path / "full", progress=False)
+    assert full["cycles_completed"] == 2
+    assert len(full["void_ratio_per_cycle"]) == 2 and len(full["delta_Dr_per_cycle"]) == 2
+    d = json.loads((tmp_path / "full" / "summary.json").read_text())
+    assert d["void_ratio_per_cycle"] == full["void_ratio_per_cycle"]
+    assert abs(full["energy_balance_residual"]) < 0.01
+    # steps up to the end of cycle 1, then stop; resume runs cycle 2
+    cycles = json.loads((tmp_path / "full" / "cycles.json").read_text())
+    n1 = round(cycles[1]["t"] / full["dt"])
+    part = run_scene(s, tmp_path / "part", progress=False, max_steps=n1)
+    assert part["stopped_early"]
+    resumed = run_scene(s, tmp_path / "part", progress=False, resume=True)
+    assert resumed["void_ratio_per_cycle"] == pytest.approx(full["void_ratio_per_cycle"], rel=1e-12, abs=0)
+    assert resumed["steps"] == full["steps"]
