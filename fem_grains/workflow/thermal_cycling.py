@@ -114,8 +114,8 @@ class Loading:
     delta_T: float = setting("float", 60.0, doc="temperature rise of a cycle, K (App. A: 25 to 85 C)")
     piston_pressure: float = setting("pressure", 700.0, **_POS, doc="dead load / area (App. A ~0.7 kPa), scaled")
     cycle_fall_times: float = setting("float", 4.0, 1.0, doc="period of one cycle / t_f (ramps a quarter each)")
-    pour_fall_times: float = setting("float", 8.0, 0.5, doc="pouring stage / t_f")
-    seat_fall_times: float = setting("float", 3.0, 0.5, doc="seating under the piston / t_f")
+    pour_fall_times: float = setting("float", 10.0, 0.5, doc="pouring stage / t_f")
+    seat_fall_times: float = setting("float", 4.0, 0.5, doc="seating under the piston / t_f")
 
 
 @dataclass(frozen=True)
@@ -123,7 +123,7 @@ class Scaling:
     """``[scaling]``: gravity, damping and the settling check."""
 
     weight_strain: float = setting("float", 1e-4, 0.0, 1e-2, open_lo=True, doc="rho g* H / E: sets gravity g*")
-    damping_fall_times: float = setting("float", 5.0, 0.0, doc="mass-proportional damping alpha t_f")
+    damping_fall_times: float = setting("float", 1.5, 0.0, doc="mass-proportional damping alpha t_f")
     rest_fraction: float = setting("float", 0.01, 0.0, 1.0, open_lo=True,
                                    doc="at rest: E_K below this fraction of the gravity work")
     max_quasi_static_ratio: float = setting("float", 1e-4, 0.0, open_lo=True,
