@@ -434,7 +434,7 @@ def plot(summary: dict, cols: dict, path: Path) -> None:
     seat = summary["seated"]
     if seat:
         lo = seat["piston_height"] / d50
-        ax[2].set_ylim(lo * 0.98, lo * 1.01)
+        ax[2].set_ylim(lo * 0.995, lo * 1.003)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
