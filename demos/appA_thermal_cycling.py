@@ -52,7 +52,8 @@ runs = {
 }
 results = {}
 for label, sets in runs.items():
-    folder = out / label.split(",")[0].split(" ")[0] if label != "pmma, cycles 2x slower" else out / "pmma_slow"
+    folder = out / {"pmma": "pmma", "aluminium": "aluminium", "control (alpha_c = alpha_g)": "control",
+                    "pmma, cycles 2x slower": "pmma_slow"}[label]
     sc = apply_overrides(load_scene("thermal_cycling"), sets + [f"loading.cycles={args.cycles}",
                                                                 f"grains.n={args.grains}"])
     summary_file = folder / "summary.json"
@@ -61,8 +62,9 @@ for label, sets in runs.items():
     else:
         results[label] = run_scene(resolve_scene(sc), folder, MPI.COMM_SELF, progress=True)
     r = results[label]
-    print(f"{label}: e0 = {r['void_ratio_initial']:.4f}; e per cycle {[round(e, 4) for e in r['void_ratio_per_cycle']]}; "
-          f"Delta D_r (%) {[round(d, 2) for d in r['delta_Dr_per_cycle']]}; wall {r['wall_s']:.0f} s")
+    print(f"{label}: e0 = {r['void_ratio_initial']:.4f}; e per cycle "
+          f"{[round(e, 4) for e in r['void_ratio_per_cycle']]}; Delta D_r (%) "
+          f"{[round(d, 2) for d in r['delta_Dr_per_cycle']]}; wall {r['wall_s']:.0f} s")
 
 # %%
 fig, ax = plt.subplots(1, 2, figsize=(11, 4))

@@ -6,8 +6,8 @@ volume) as much as the deposition of App. A's thermal tests:
 1. :func:`place_spheres`: sphere centres at random non-overlapping positions (random sequential
    addition, seeded) inside the pouring volume, a cylinder of the container's radius above its
    base; a set that does not fit is an InputError naming the volume it would need;
-2. :func:`sphere_grains`: one tetrahedral mesh of the unit sphere (gmsh, :func:`~fem_grains.meshing.primitives.mesh_spheres`,
-   meshing ratio MR of Eq. 4-1) scaled and translated to every grain (diameters of any size
+2. :func:`sphere_grains`: one tetrahedral mesh of the unit sphere (gmsh,
+   :func:`~fem_grains.meshing.primitives.mesh_spheres`, meshing ratio MR of Eq. 4-1) scaled and translated to every grain (diameters of any size
    distribution), body ids 1..N;
 3. :func:`pouring_interactions`: gravity (:class:`~fem_grains.solver.boundaries.BodyForce`),
    frictional contact between the grains (:class:`~fem_grains.solver.contact.BodyContact`), the

@@ -5,7 +5,6 @@ thermal_cycling scene runs on 2 ranks."""
 
 import fem_grains  # noqa: F401
 import numpy as np
-import pytest
 from mpi4py import MPI
 
 from fem_grains.meshing import assembly

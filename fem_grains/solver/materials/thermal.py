@@ -126,7 +126,8 @@ class TemperatureHistory:
                              f"use a rate of at most {ok:.4g} K/s (longer ramps)")
 
 
-def cyclic_temperature(n_cycles: int, amplitude: float, period: float, ramp_fraction: float = 0.25) -> TemperatureHistory:
+def cyclic_temperature(n_cycles: int, amplitude: float, period: float,
+                       ramp_fraction: float = 0.25) -> TemperatureHistory:
     """``n_cycles`` heat-hold-cool-hold cycles of ``amplitude`` K (App. A: 25 to 85 C and back,
     60 K): in each ``period`` s, a linear ramp up over ``ramp_fraction`` of it, a hold, a ramp
     down over the same time and a hold to the end of the period."""
