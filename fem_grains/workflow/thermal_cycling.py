@@ -60,7 +60,7 @@ from fem_grains.scene import REQUIRED, prepare_output_dir, read_settings, scene_
 __all__ = ["CONTAINER_ALPHA", "ThermalCyclingScene", "read_scene", "run_scene", "OUTPUTS"]
 
 #: Files a run writes into its folder (deleted by ``--overwrite``).
-OUTPUTS = ("cycles.json", "history.csv", "thermal_cycling.png", "scene.json", "checkpoint.h5.tmp",
+OUTPUTS = ("cycles.json", "pour.json", "history.csv", "thermal_cycling.png", "scene.json", "checkpoint.h5.tmp",
            "last_good_state.h5")
 
 #: Linear thermal expansion coefficients of the containers, 1/K (thesis Table A-3).
