@@ -41,8 +41,9 @@ from fem_grains.errors import InputError
 _ACCUMULATORS = ("stored", "dissipated", "work")
 
 #: The hooks an interaction may implement (the methods of the same names; ``time_step`` is
-#: :meth:`Interaction.stable_time_step`, for an interaction that owns and advances dofs of its own).
-HOOKS = ("prescribe", "apply", "stiffness", "record", "time_step")
+#: :meth:`Interaction.stable_time_step`, for an interaction that owns and advances dofs of its own;
+#: ``eigenstress`` is ``add_eigenstress``, the stress of an eigenstrain it imposes).
+HOOKS = ("prescribe", "apply", "stiffness", "record", "time_step", "eigenstress")
 
 
 def read_only(a: npt.NDArray) -> npt.NDArray:
@@ -269,6 +270,11 @@ class Interaction:
         """Global values for the history at a record step (collective)."""
         return {}
 
+    def add_eigenstress(self, sigma: npt.NDArray, t: float) -> None:
+        """Add to ``sigma`` (m, 6), the stress of the owned cells from their total strain, the
+        stress of an eigenstrain it imposes at time t (hook ``"eigenstress"``, e.g. a thermal
+        strain: -3 K alpha dT on the diagonal); called for output, never in the step."""
+
     def n_active(self) -> int:
         """Local number of active contacts (nodes in contact)."""
         return 0
@@ -311,7 +317,7 @@ class Interaction:
 
 
 _HOOK_METHODS = {"prescribe": ("prescribe",), "apply": ("apply",), "stiffness": ("stiffness_action", "penalty_nodes"),
-                 "record": ("record",), "time_step": ("stable_time_step",)}
+                 "record": ("record",), "time_step": ("stable_time_step",), "eigenstress": ("add_eigenstress",)}
 
 
 def check_hooks(p: Interaction) -> None:

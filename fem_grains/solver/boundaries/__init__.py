@@ -4,6 +4,8 @@ symmetry planes and body forces. Each is an :class:`~fem_grains.solver.interacti
 
 from fem_grains.solver.boundaries.body_force import BodyForce
 from fem_grains.solver.boundaries.membrane import Membrane, MembraneInteraction
+from fem_grains.solver.boundaries.cylinder_wall import CylinderWall, ExpandingBase
+from fem_grains.solver.boundaries.dead_load import DeadLoadPiston
 from fem_grains.solver.boundaries.platens import RigidPlane, linear_ramp, smooth_ramp, smoothstep
 from fem_grains.solver.boundaries.prescribed import PrescribedMotion
 from fem_grains.solver.boundaries.rigid_core import RigidCore, rotation_matrix
@@ -15,6 +17,9 @@ __all__ = [
     "BodyForce",
     "Membrane",
     "MembraneInteraction",
+    "CylinderWall",
+    "DeadLoadPiston",
+    "ExpandingBase",
     "MovingMirrorPlane",
     "PrescribedMotion",
     "RigidCore",
