@@ -92,17 +92,24 @@ class HertzParams(SphereParams):
         return self.h_contact if self.h_contact is not None else math.sqrt(self.R * self.delta_min) / 8.0
 
 
-def build_sphere_octant(p: HertzParams, comm: MPI.Comm):
-    """Mesh of the sphere octant with its refinement at the pole (0, 0, R)."""
-    from fem_grains.meshing import assembly
+def sphere_octant_arrays(p: HertzParams):
+    """The gmsh mesh of the sphere octant, refined at the pole (0, 0, R): (x, cells, cell_body) arrays.
+
+    One mesh for the case and for whoever meshes the same problem elsewhere (the CalculiX
+    peer benchmark, ``benchmarks/peers/calculix_hertz.py``).
+    """
     from fem_grains.meshing.primitives import Refinement, SphereSpec, mesh_spheres
 
     a_max = math.sqrt(p.R * p.delta_max)
     refine = Refinement(((0.0, 0.0, p.R),), p.contact_size, 1.3 * a_max) if p.refine else None
-    if comm.rank == 0:
-        x, cells, body = mesh_spheres([SphereSpec(p.R, p.mr, part="octant", refine=refine)])
-    else:
-        x = cells = body = None
+    return mesh_spheres([SphereSpec(p.R, p.mr, part="octant", refine=refine)])
+
+
+def build_sphere_octant(p: HertzParams, comm: MPI.Comm):
+    """Mesh of the sphere octant (:func:`sphere_octant_arrays`), distributed over ``comm``."""
+    from fem_grains.meshing import assembly
+
+    x, cells, body = sphere_octant_arrays(p) if comm.rank == 0 else (None, None, None)
     return assembly.from_arrays(comm, x, cells, body)
 
 

@@ -210,7 +210,9 @@ def test_grain_statistics_of_prescribed_motions(tmp_path):
     st = grain_statistics(s, nodes, p)
     assert st["label"].tolist() == [1, 2]
     assert st["n_cells"].tolist() == [6 * 27, 6 * 27]
-    assert np.allclose(st["volume"], A**3, rtol=1e-13)
+    # 162 tet volumes, each a few eps off, summed in any order: 1e-13 (450 eps) relative; atol=0
+    # (allclose's default atol = 1e-8 m^3 would exceed the volume, 1e-9 m^3, and pass anything)
+    assert np.allclose(st["volume"], A**3, rtol=1e-13, atol=0)
     # the 4 x 4 nodes of body 2's top face are in contact
     assert st["n_active_contacts"].tolist() == [0, 16]
     # translation of the centre of mass: exact (the strain and rotation are about the centre)
@@ -248,7 +250,7 @@ def test_grain_statistics_of_prescribed_motions(tmp_path):
     # inertia of the reference cubes (exact, see the box test), kg m^2, major first
     i_box = RHO * A**3 * A**2 / 6
     for k in (1, 2, 3):
-        assert np.allclose(st[f"inertia_eig{k}"], i_box, rtol=1e-12)
+        assert np.allclose(st[f"inertia_eig{k}"], i_box, rtol=1e-12, atol=0)  # i_box ~ 4e-13: no default atol
     assert np.all(st["inertia_eig1"] >= st["inertia_eig2"]) and np.all(st["inertia_eig2"] >= st["inertia_eig3"])
 
     path = write_grains_csv(tmp_path / "grains.csv", st)

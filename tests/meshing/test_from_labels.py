@@ -103,7 +103,7 @@ def test_image_contacts_counts_faces():
     ic = image_contacts(lab, VOX)
     assert ic["pairs"].tolist() == [[3, 7]]
     assert ic["n_faces"].tolist() == [12]  # 4 x 3 shared faces
-    assert np.allclose(ic["face_xyz"][:, 0], 3 * VOX)  # on the shared plane x = 3 voxels
+    assert np.allclose(ic["face_xyz"][:, 0], 3 * VOX, rtol=1e-14, atol=0)  # on the shared plane x = 3 voxels
 
 
 def test_contact_starts_without_overlap(pair):

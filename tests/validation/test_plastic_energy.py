@@ -89,7 +89,7 @@ def test_plot_writes_png(tmp_path):
 
 def test_load_unload_motion_legs():
     m = load_unload_motion((0, 0, -2.0), 10e-6, 1.0, 2.0, retract=1e-6)
-    assert np.allclose(m(0.0), 0.0)
+    assert np.all(m(0.0) == 0.0)  # t^3 (10 - 15 t + 6 t^2) at t = 0: exactly zero
     assert m(1.0)[2] == pytest.approx(-10e-6, rel=1e-14)       # peak: full travel along -z
     assert m(3.0)[2] == pytest.approx(1e-6, rel=1e-14)          # back past the start by retract
     assert m(10.0)[2] == pytest.approx(1e-6, rel=1e-14)

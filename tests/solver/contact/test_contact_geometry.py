@@ -10,6 +10,12 @@ from fem_grains.solver import contact as cg
 
 from fem_grains.geometry import octahedral_sphere as sphere_surface
 
+# Round-off bound of a closest-point computation on O(1) coordinates: some ten dependent
+# roundings of O(1) values, and numba's fastmath may contract any of them into FMAs (another
+# CPU rounds differently): 32 eps absolute. (np.allclose's default rtol = 1e-5 is switched off.)
+EPS = np.finfo(np.float64).eps
+TOL = 32 * EPS
+
 
 def _brute_closest(p, a, b, c):
     """Independent enumeration: projection on the plane if inside, else best of edges/vertices."""
@@ -65,7 +71,7 @@ def test_signed_distance_face_region_is_plane_distance():
     pts = np.array([[0.2, 0.2, 0.3], [0.2, 0.2, -0.4], [2.0, 2.0, -1.0], [-1.0, -1.0, 0.5]])
     tri = np.broadcast_to(np.stack([a, b, c]), (4, 3, 3))
     _, bary, dist, region = cg.closest_points_on_triangles(pts, tri)
-    assert np.allclose(dist[:2], [0.3, -0.4], atol=1e-15)
+    assert np.allclose(dist[:2], [0.3, -0.4], rtol=0, atol=TOL)
     assert list(region) == [geom.REGION_FACE, geom.REGION_FACE, geom.REGION_EDGE12, geom.REGION_VERTEX0]
     assert dist[2] < 0 and dist[3] > 0
     assert np.isclose(dist[3], 1.5)  # sqrt(1 + 1 + 0.25)
@@ -78,7 +84,7 @@ def test_signed_distance_face_region_is_plane_distance():
 def test_degenerate_triangle_falls_back_to_segments():
     tri = np.array([[[0.0, 0, 0], [1.0, 0, 0], [2.0, 0, 0]]])  # collinear
     _, _, dist, _ = cg.closest_points_on_triangles(np.array([[1.5, 1.0, 0.0]]), tri)
-    assert abs(abs(dist[0]) - 1.0) < 1e-15
+    assert abs(abs(dist[0]) - 1.0) < TOL
 
 
 def test_closest_points_bad_input():
@@ -165,11 +171,11 @@ def test_nearest_one_contact_per_node_on_shared_edges_and_vertices():
     near = cg.nearest_triangles(pts, pb, (xm, tm), tb, pp, pt)
     # each slave point gets exactly one contact although several triangles tie
     assert np.array_equal(np.sort(near["point"]), np.arange(len(pts)))
-    assert np.allclose(near["dist"], -0.1, atol=1e-15)
-    assert np.allclose(near["normal"], [0, 0, 1], atol=1e-15)
+    assert np.allclose(near["dist"], -0.1, rtol=0, atol=TOL)
+    assert np.allclose(near["normal"], [0, 0, 1], rtol=0, atol=TOL)
     # the contact point is the projection, and its barycentrics reproduce it
     q = np.einsum("kj,kjd->kd", near["bary"], xm[tm[near["tri"]]])
-    assert np.allclose(q[:, :2], pts[near["point"], :2], atol=1e-14)
+    assert np.allclose(q[:, :2], pts[near["point"], :2], rtol=0, atol=4 * TOL)
     assert np.any(near["region"] != geom.REGION_FACE)  # ties on edges/vertices really happened
 
 
@@ -427,5 +433,5 @@ def test_nearest_sharp_convex_edge_and_reflex_edge():
             near = cg.nearest_triangles(p[None], [0], (x, tris[order]), np.ones(4, int),
                                         np.zeros(4, int), np.arange(4))
             assert near["region"][0] != geom.REGION_FACE
-            assert np.isclose(near["dist"][0], sign * np.linalg.norm(p), atol=1e-15)
-            assert np.allclose(near["normal"][0], sign * p / np.linalg.norm(p), atol=1e-14)
+            assert np.isclose(near["dist"][0], sign * np.linalg.norm(p), rtol=0, atol=TOL)
+            assert np.allclose(near["normal"][0], sign * p / np.linalg.norm(p), rtol=0, atol=4 * TOL)
