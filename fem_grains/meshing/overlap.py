@@ -61,8 +61,10 @@ def image_contacts(labels: npt.NDArray[np.integer], voxel_size: float) -> dict:
     return {"pairs": pairs, "n_faces": counts, "face_pair": inv, "face_xyz": xyz}
 
 
-def _signed_distance(points: npt.NDArray, x: npt.NDArray, tris: npt.NDArray, k: int = 12) -> npt.NDArray:
-    """Signed distance of ``points`` to a closed outward triangulation (negative inside).
+def closest_on_surface(points: npt.NDArray, x: npt.NDArray, tris: npt.NDArray,
+                       k: int = 12) -> tuple[npt.NDArray, npt.NDArray]:
+    """Closest point on a closed outward triangulation and the signed distance to it (negative
+    inside) of each of ``points``.
 
     The closest point is searched among the ``k`` triangles whose centroids are nearest
     (exact for the meshes here, where triangles are small against the search radius).
@@ -72,10 +74,16 @@ def _signed_distance(points: npt.NDArray, x: npt.NDArray, tris: npt.NDArray, k: 
     _, near = cKDTree(cent).query(points, k=k)
     near = near.reshape(len(points), k)
     pp = np.repeat(np.arange(len(points)), k)
-    _, _, dist, _ = closest_points_on_triangles(points, (x, tris), pp, near.ravel())
+    closest, _, dist, _ = closest_points_on_triangles(points, (x, tris), pp, near.ravel())
     dist = dist.reshape(len(points), k)
     best = np.argmin(np.abs(dist), axis=1)
-    return dist[np.arange(len(points)), best]
+    rows = np.arange(len(points))
+    return closest.reshape(len(points), k, 3)[rows, best], dist[rows, best]
+
+
+def _signed_distance(points: npt.NDArray, x: npt.NDArray, tris: npt.NDArray, k: int = 12) -> npt.NDArray:
+    """Signed distance of ``points`` to a closed outward triangulation (negative inside)."""
+    return closest_on_surface(points, x, tris, k)[1]
 
 
 def contact_gaps(result, labels: npt.NDArray, radius_vox: float = 1.0, tol_vox: float = 0.1) -> dict:

@@ -228,6 +228,7 @@ def _make_mesh(s: GrainsScene, out: Path, log) -> dict:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # dropped / failed grains are reported below and in quality.json
         result = mesh_labels(labels, voxel, params, select=select, jobs=s.meshing.jobs, progress=False)
+        adjustment, image_pairs = _adjust(result, labels, voxel, s.meshing, log)
         report = write_outputs(result, out / "mesh", labels=None, xdmf=False,
                                vertical_axis=s.walls.vertical_axis)
     for lab, why in result.failed.items():
@@ -239,7 +240,36 @@ def _make_mesh(s: GrainsScene, out: Path, log) -> dict:
         f"({time.perf_counter() - t0:.1f} s, {s.meshing.jobs} jobs)")
     info.update(voxel_size=voxel, meshed_grains=tot["n_grains"], failed=sorted(result.failed),
                 dropped=result.dropped, border_grains=len(result.border), mesh_wall_s=time.perf_counter() - t0)
-    return {"mesh_file": str(out / "mesh" / "grains.msh"), "info": info, "image_box": [lo.tolist(), hi.tolist()]}
+    return {"mesh_file": str(out / "mesh" / "grains.msh"), "info": info, "image_box": [lo.tolist(), hi.tolist()],
+            "initial_adjustment": adjustment, "image_pairs": image_pairs}
+
+
+def _adjust(result, labels: np.ndarray, voxel: float, m, log) -> tuple[dict | None, list]:
+    """The image's contact list (:func:`~fem_grains.imaging.contacts.find_contacts`, 26-connectivity,
+    its default filter: what ``image analyze`` writes) and the strain-free initial adjustment of
+    the meshes onto it (:func:`~fem_grains.meshing.adjust.seat_image_contacts`; rank 0). Returns
+    the adjustment's report (None when ``meshing.adjust_tolerance`` is 0) and the meshed image
+    contact pairs."""
+    from fem_grains.imaging.contacts import find_contacts
+    from fem_grains.meshing.adjust import seat_image_contacts
+
+    meshed = np.array([g.label for g in result.grains], dtype=np.int64)
+    con = find_contacts(labels, voxel, 26)
+    con = con.select(np.isin(con.a, meshed) & np.isin(con.b, meshed))
+    if len(con) == 0:
+        raise InputError(f"the image's {len(meshed)} meshed grains have no contacts between them: nothing holds the "
+                         "sample together (check the segmentation or the image)")
+    pairs = con.pairs.tolist()
+    log(f"image contacts: {len(con)} between {len(pairs)} grain pairs (mean coordination {2 * len(pairs) / len(meshed):.2f})")
+    if m.adjust_tolerance == 0:
+        return None, pairs
+    grains, rep = seat_image_contacts(result.grains, con, voxel, m.adjust_tolerance, m.chord_tol)
+    result.grains[:] = grains
+    log(f"initial adjustment (strain-free, tolerance {m.adjust_tolerance:g} voxel): {rep['nodes_moved']} surface nodes "
+        f"of {rep['contacts_adjusted']}/{rep['n_image_contacts']} image contacts moved onto the neighbouring grain, "
+        f"largest move {rep['max_move_voxels']:.3f} voxel, largest grain volume change "
+        f"{100 * rep['max_grain_volume_change']:.3f} % (meshing tolerance {100 * rep['volume_tolerance']:.2f} %)")
+    return rep, pairs
 
 
 def _rank0(comm, fn, *args):
@@ -300,9 +330,11 @@ class _Monitor:
     """``on_record`` of the run: probe histories and a progress line (the solver itself stops on an
     inverted element, naming the step, the grain and the element)."""
 
-    def __init__(self, solver, probe, probe_names, height: float, t_end: float, every: float, enabled: bool):
+    def __init__(self, solver, probe, probe_names, height: float, t_end: float, every: float, enabled: bool,
+                 stage: str = "loading", t0: float = 0.0, strain0: float = 0.0, height0: float | None = None):
         self.solver, self.probe, self.names = solver, probe, probe_names
         self.height, self.t_end, self.every = height, t_end, every
+        self.stage, self.t_start, self.d0, self.h0 = stage, t0, strain0, height0 or height
         self.enabled = enabled and solver.comm.rank == 0
         self.t0 = time.perf_counter()
         self.step0 = solver.step_count
@@ -318,18 +350,20 @@ class _Monitor:
                 cols.setdefault(f"{name}_von_mises", []).append(float(s["von_mises"][k]))
                 for c, comp in enumerate(("xx", "yy", "zz", "yz", "xz", "xy")):
                     cols.setdefault(f"{name}_s{comp}", []).append(float(s["stress"][k, c]))
-        strain = rec["top_platen_disp"] / self.height
+        strain = (rec["top_platen_disp"] - self.d0) / self.h0
         if not self.enabled:
             return
         now = time.perf_counter()
         if now - self.last < self.every and rec["t"] < self.t_end * (1 - 1e-12):
             return
         self.last = now
-        frac = rec["t"] / self.t_end
+        frac = (rec["t"] - self.t_start) / (self.t_end - self.t_start)
         done = sol.step_count - self.step0
         total = int(math.ceil(self.t_end / sol.dt))
         eta = (now - self.t0) * (total - sol.step_count) / max(done, 1)
-        print(f"step {sol.step_count}/{total} ({100 * frac:5.1f} %)  vertical strain {strain:.5f}  "
+        what = (f"vertical strain {strain:.5f}" if self.stage == "loading" else
+                f"platen travel {rec['top_platen_disp'] * 1e6:.3f} um  E_K/E_U {rec['kinetic'] / max(rec['internal'], 1e-300):.2e}")
+        print(f"step {sol.step_count}/{total} {self.stage} ({100 * frac:5.1f} %)  {what}  "
               f"platen force {rec['top_platen_force']:.4g} N  wall {now - self.t0:.0f} s  ETA {eta:.0f} s",
               file=sys.stderr, flush=True)
 
@@ -434,6 +468,7 @@ def _run_one(s: GrainsScene, out: Path, comm, resume: bool, max_steps, progress:
     from fem_grains.solver.time import ExplicitSolver, Settings
     from fem_grains.solver import build_model
     from fem_grains.solver.boundaries import RigidPlane
+    from fem_grains.workflow.seating import ContactFabric, Seating
 
     t_start, cpu_start = time.perf_counter(), time.process_time()
     log = _log(comm, progress)
@@ -482,17 +517,26 @@ def _run_one(s: GrainsScene, out: Path, comm, resume: bool, max_steps, progress:
     model = build_model(mbm, s.materials.for_bodies(body_ids))
     walls, height, area = _oedometer(s.walls, model, made["image_box"])
     top = next(w for w in walls if w["name"] == "top_platen")
-    motion, t_load, t_end, transit = _motion(s.loading, np.asarray(top["normal"]), height,
-                                             model.materials[0].wave_speed)
-    travel = s.loading.vertical_strain * height
+    ld = s.loading
+    mat0 = model.materials[0]
+    transit = height / mat0.wave_speed
+    seat = Seating(ld, height, area, transit, mat0) if ld.seating_stress > 0 else None
+    motion, t_load, t_end, _ = _motion(ld, np.asarray(top["normal"]), height, mat0.wave_speed)
+    travel = ld.vertical_strain * height + (ld.seating_travel * height if seat else 0.0)
     acts = []
     if len(body_ids) > 1:
         c = s.contact
         acts.append(BodyContact("contact", mu=c.mu, penalty_scale=c.penalty_scale,
                                 tangential_scale=c.tangential_scale, force_axis=np.abs(top["normal"])))
+        acts.append(ContactFabric(acts[0], len(body_ids), made.get("image_pairs")))
     for w in walls:
-        acts.append(RigidPlane(w["name"], w["point"], w["normal"], motion=motion if w is top else None,
-                               mu=s.walls.friction[w["name"]], penalty_scale=s.walls.penalty_scale))
+        mu = s.walls.friction[w["name"]]
+        if w is top and seat is not None:
+            platen = seat.platen(w, mu, s.walls.penalty_scale, ld)
+        else:
+            platen = RigidPlane(w["name"], w["point"], w["normal"], motion=motion if w is top else None,
+                                mu=mu, penalty_scale=s.walls.penalty_scale)
+        acts.append(platen)
 
     # ---- the solver
     num = s.numerics
@@ -508,41 +552,81 @@ def _run_one(s: GrainsScene, out: Path, comm, resume: bool, max_steps, progress:
         st = solver.prepare()
         log(f"{model.n_global_cells()} cells, {len(body_ids)} grains; {st.describe()}; dt = {solver.dt:.4g} s; "
             f"loading time {t_load:.4g} s = {t_load / transit:.0f} transit times H/c_d; "
-            f"{int(math.ceil(t_end / solver.dt))} steps")
+            f"{int(math.ceil(t_load / solver.dt))} loading steps"
+            + (f"; seating at {ld.seating_stress / 1e3:g} kPa first (at most {ld.seating_transit_times:g} transit "
+               "times)" if seat else ""))
     pts, names = _probe_points(model, s.output)
     probe = None
     if len(pts):
         from fem_grains.analysis.grains import MaterialPointProbe
 
         probe = MaterialPointProbe(solver, pts)
+    runner = _Runner(solver, out, ckpt, meta, s.output.checkpoint_every or None, max_steps)
+    t_solve0 = time.perf_counter()
+    seated = None
+    if seat is not None:
+        monitor = _Monitor(solver, probe, names, height, seat.t_max, s.output.progress_every, progress, "seating")
+        seated = seat.run(runner, monitor, num.n_records, log)
+        if seated is None:  # --max-steps reached during the seating
+            return _stopped(solver, ckpt, max_steps, log)
+        motion, t_load, t_end_load, _ = _motion(ld, np.asarray(top["normal"]), seated["height_m"], mat0.wave_speed)
+        seat.load(motion)
+        t_end = seated["t_s"] + t_end_load
+    t0_load = seated["t_s"] if seated else 0.0
     fields = None
-    field_times = [f * t_end for f in s.output.field_times]
+    field_times = [t0_load + f * (t_end - t0_load) for f in s.output.field_times]
     if s.output.fields:
         from fem_grains.solver.io import FieldWriter
 
         # a resumed run appends its remaining field times to the interrupted run's file
         append = status[0] == "resume" and (out / "fields.xdmf").is_file()
         fields = FieldWriter(out / "fields.xdmf", model, append=append)
-    monitor = _Monitor(solver, probe, names, height, t_end, s.output.progress_every, progress)
-    t_solve0 = time.perf_counter()
+    monitor = _Monitor(solver, probe, names, height, t_end, s.output.progress_every, progress, "loading",
+                       t0=t0_load, strain0=seated["platen_travel_m"] if seated else 0.0,
+                       height0=seated["height_m"] if seated else height)
     try:
-        solver.run(t_end, n_records=num.n_records, on_record=monitor, out_dir=out, progress=False,
-                   label="grains", fields=fields, field_times=field_times, checkpoint=ckpt,
-                   checkpoint_every=s.output.checkpoint_every or None, max_steps=max_steps,
-                   checkpoint_meta=meta)
+        runner.run(t_end, num.n_records, monitor, fields=fields, field_times=field_times)
     finally:
         if fields is not None:
             fields.close()
     t_solve = time.perf_counter() - t_solve0
     if solver.stopped_early:
-        log(f"stopped after {solver.step_count} steps (--max-steps {max_steps}); checkpoint {ckpt}: "
-            "continue with --resume")
-        return {"stopped_early": True, "steps": solver.step_count, "t": solver.t, "checkpoint": str(ckpt)}
+        return _stopped(solver, ckpt, max_steps, log)
     run = dict(height=height, area=area, t_load=t_load, t_end=t_end, transit=transit, damping=damping,
                t_mesh=t_mesh, t_solve=t_solve, t_start=t_start, cpu_start=cpu_start, scene_hash=h,
                probe_names=names, probe_labels=None if probe is None else probe.labels.tolist(),
-               probe_points=pts.tolist())
+               probe_points=pts.tolist(), seated=seated)
     return _finish(s, out, solver, acts, made, run)
+
+
+def _stopped(solver, ckpt: Path, max_steps, log) -> dict:
+    log(f"stopped after {solver.step_count} steps (--max-steps {max_steps}); checkpoint {ckpt}: "
+        "continue with --resume")
+    return {"stopped_early": True, "steps": solver.step_count, "t": solver.t, "checkpoint": str(ckpt)}
+
+
+class _Runner:
+    """The solver's ``run`` in consecutive calls (seating chunks, then the loading) sharing one
+    ``--max-steps`` budget and the checkpoint settings."""
+
+    def __init__(self, solver, out: Path, ckpt: Path, meta: dict, every, max_steps):
+        self.solver, self.out, self.ckpt, self.meta, self.every = solver, out, ckpt, meta, every
+        self.steps_left = max_steps
+
+    def run(self, t_to: float, n_records: int, on_record, **kw) -> bool:
+        """Advance to ``t_to``; False when the step budget ran out first (a checkpoint is written)."""
+        sol = self.solver
+        if self.steps_left is not None and self.steps_left <= 0:  # spent at the end of the previous call
+            sol.write_checkpoint(self.ckpt, self.meta)
+            sol.stopped_early = True
+            return False
+        s0 = sol.step_count
+        extra = {} if self.steps_left is None else {"max_steps": self.steps_left}
+        sol.run(t_to, n_records=n_records, on_record=on_record, out_dir=self.out, progress=False, label="grains",
+                checkpoint=self.ckpt, checkpoint_every=self.every, checkpoint_meta=self.meta, **extra, **kw)
+        if self.steps_left is not None:
+            self.steps_left -= sol.step_count - s0
+        return not sol.stopped_early
 
 
 def _resume_status(out: Path, ckpt: Path, h: str, resume: bool) -> tuple:
@@ -585,7 +669,7 @@ def _active_nodes(acts) -> np.ndarray:
 
 def _finish(s: GrainsScene, out: Path, solver, acts, made: dict, run: dict) -> dict:
     """Per-grain table, histories, charts and ``summary.json`` (collective; rank 0 writes)."""
-    from fem_grains.analysis.energy import energy_summary
+    from fem_grains.analysis.energy import energy_summary, max_kinetic_to_internal
     from fem_grains.analysis.grains import grain_statistics, write_grains_csv
     from fem_grains.solver.io import write_history
 
@@ -596,9 +680,32 @@ def _finish(s: GrainsScene, out: Path, solver, acts, made: dict, run: dict) -> d
     contact = next((p for p in acts if p.name == "contact"), None)
     n_contact_nodes = comm.allreduce(int(np.count_nonzero(contact.pressure > 0))) if contact is not None else 0
     cols = {k: list(v) for k, v in solver.history.columns.items()}
-    cols["vertical_strain"] = (np.asarray(cols["top_platen_disp"]) / run["height"]).tolist()
+    seated = run["seated"]
+    d0, h0 = (seated["platen_travel_m"], seated["height_m"]) if seated else (0.0, run["height"])
+    t_seat = seated["t_s"] if seated else 0.0
+    t = np.asarray(cols["t"])
+    loading = t >= t_seat - 0.5 * solver.dt  # the seated record and the loading stage
+    # vertical strain from the seated state (the seating's records: <= 0)
+    cols["vertical_strain"] = ((np.asarray(cols["top_platen_disp"]) - d0) / h0).tolist()
     cols["vertical_stress"] = (np.asarray(cols["top_platen_force"]) / run["area"]).tolist()
+    cols["stage"] = loading.astype(np.float64).tolist()  # 0 seating, 1 loading
     en = energy_summary(cols)
+    ke_ie = max_kinetic_to_internal(cols, loading)
+    ke_ie_seat = max_kinetic_to_internal(cols, ~loading) if seated else None
+    load_cols = {k: (np.asarray(v)[loading].tolist() if len(v) == len(t) else v) for k, v in cols.items()}
+    i_seat = int(np.argmax(loading))
+    v_grains = comm.allreduce(float(model.vol.sum()))
+    fabric = {k: cols[f"fabric_{k}"] for k in ("coordination", "image_active") if f"fabric_{k}" in cols}
+    seating = None
+    if seated:
+        seating = {"stress_Pa": s.loading.seating_stress, "stress_reached_Pa": cols["vertical_stress"][i_seat],
+                   "platen_travel_m": d0, "platen_travel_voxels": d0 / made["info"]["voxel_size"]
+                   if made["info"].get("voxel_size") else None,
+                   "steps": seated["steps"], "wall_s": seated["wall_s"], "time_s": t_seat,
+                   "transit_times": t_seat / run["transit"], "kinetic_to_internal": cols["kinetic"][i_seat] /
+                   max(cols["internal"][i_seat], 1e-300), "height_m": h0,
+                   "solid_fraction": v_grains / (run["area"] * h0),
+                   "mean_coordination_number": fabric["coordination"][i_seat] if "coordination" in fabric else 0.0}
     rep = solver.report()
     summary = {
         "title": s.title,
@@ -611,9 +718,10 @@ def _finish(s: GrainsScene, out: Path, solver, acts, made: dict, run: dict) -> d
         "mpi_ranks": comm.size,
         "final_vertical_strain": cols["vertical_strain"][-1],
         "energy_balance_residual": en["energy_balance_residual"],
-        "max_kinetic_to_internal": en["max_kinetic_to_internal"],
-        "max_kinetic_to_internal_loaded": _ke_ie_loaded(cols),
-        "quasi_static": bool(en["max_kinetic_to_internal"] <= QUASI_STATIC_LIMIT),
+        "max_kinetic_to_internal": ke_ie,
+        "max_kinetic_to_internal_seating": ke_ie_seat,
+        "max_kinetic_to_internal_loaded": _ke_ie_loaded(load_cols),
+        "quasi_static": bool(ke_ie <= QUASI_STATIC_LIMIT),
         "quasi_static_limit": QUASI_STATIC_LIMIT,
         "n_active_contacts": n_contact_nodes,
         "n_active_nodes_with_walls": int(comm.allreduce(len(active))),
@@ -624,7 +732,14 @@ def _finish(s: GrainsScene, out: Path, solver, acts, made: dict, run: dict) -> d
                         and p.name != "contact"},
         "sample_height_m": run["height"],
         "sample_area_m2": run["area"],
+        "seating": seating,
+        "initial_adjustment": made.get("initial_adjustment"),
+        "image_contacts_active_fraction": fabric["image_active"][i_seat] if "image_active" in fabric else None,
+        "image_contacts_active_fraction_end": fabric["image_active"][-1] if "image_active" in fabric else None,
+        "n_image_contact_pairs": len(made["image_pairs"]) if made.get("image_pairs") is not None else None,
+        "mean_coordination_number_end": fabric["coordination"][-1] if "coordination" in fabric else None,
         "loading_time_s": run["t_load"],
+        "loading_transit_times": run["t_load"] / run["transit"],
         "run_time_s": run["t_end"],
         "transit_time_s": run["transit"],
         "damping_per_s": run["damping"],
@@ -644,7 +759,7 @@ def _finish(s: GrainsScene, out: Path, solver, acts, made: dict, run: dict) -> d
         if s.output.plots:
             from fem_grains.workflow.plots import plot_run
 
-            files += [p.name for p in plot_run(cols, out, summary)]
+            files += [p.name for p in plot_run(load_cols, out, summary)]
         if s.output.fields:
             files.append("fields.xdmf")
         summary["files"] = files

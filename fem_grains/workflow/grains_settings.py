@@ -141,6 +141,8 @@ class Meshing:
     contact_shrink: float = setting("float", 0.5, doc="surfaces recede ~1.25 sigma s/(1+s) voxels at contacts")
     min_voxels: int = setting("int", 64, doc="drop grains with fewer voxels")
     jobs: int = setting("int", 2, 1, doc="meshing worker processes", hashed=False)
+    adjust_tolerance: float = setting("float", 0.5, 0.0, doc="strain-free initial adjustment: close gaps up to this "
+                                      "many voxels at the image's contacts (0: off; at most 1)")
 
     def params(self, voxel: float):
         """The :class:`~fem_grains.meshing.from_labels.MeshParams` (sizes in voxels of ``voxel`` m)."""
@@ -214,6 +216,12 @@ class Loading:
     unload_to_strain: float | None = setting("float", lo=0.0, doc="unload the platen back to this vertical strain")
     unload_transit_times: float | None = setting("float", lo=0.0, open_lo=True, doc="unloading time / (H / c_d)")
     unload_time: float | None = setting("time", lo=0.0, open_lo=True, doc="unloading time (e.g. '20us')")
+    seating_stress: float = setting("pressure", 5e3, 0.0, doc="seating: the top platen comes down under force "
+                                    "control to this stress before the strain count starts (0: no seating)")
+    seating_travel: float = setting("float", 0.02, 0.0, 0.5, open_lo=True,
+                                    doc="largest platen travel of the seating, fraction of the sample height")
+    seating_transit_times: float = setting("float", 600.0, 0.0, open_lo=True,
+                                           doc="longest seating, in transit times H / c_d")
 
 
 @dataclass(frozen=True)
@@ -467,6 +475,9 @@ def read_scene(scene: dict) -> tuple[GrainsScene, list[str]]:
         source_file=scene.get("_source"))
     if s.input.source == "mesh" and s.walls.box == "image":
         problems.append("walls.box = \"image\" needs an image, labels or synthetic input (use \"mesh\")")
+    if s.meshing.adjust_tolerance > 1.0:
+        problems.append(f"meshing.adjust_tolerance = {s.meshing.adjust_tolerance:g} voxel: the adjustment would move "
+                        "nodes by more than a voxel, further than the image can place a surface; use 0..1")
     if s.segmentation.connectivity not in (6, 26):
         problems.append(f"segmentation.connectivity = {s.segmentation.connectivity}: use 6 or 26")
     if s.numerics.damping is not None and s.numerics.damping_per_load_time is not None:

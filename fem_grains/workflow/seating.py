@@ -1,0 +1,223 @@
+"""Seating of an oedometer sample: the top platen down to a small stress under force control, then at rest.
+
+A laboratory oedometer test starts from a seating load: the platen is brought onto the sample
+under a small stress (a few kPa) so that every grain sits on its neighbours, and the strain is
+counted from there. Here the top platen is a
+:class:`~fem_grains.solver.boundaries.servo.ServoWall` under the one servo law of the code
+(:class:`~fem_grains.solver.boundaries.servo.ServoControl`) with the target force
+``seating_stress * A`` (A the sample's cross-section); the run advances in chunks of
+:data:`CHUNK_TRANSITS` transit times ``H / c_d`` and the sample is *seated* at the end of the
+first chunk over which every record has
+
+* the platen stress within :data:`STRESS_TOLERANCE` of the seating stress, and
+* kinetic energy below :data:`REST_RATIO` of the internal energy (E_K < 1e-3 E_U: at rest).
+
+Then the platen switches to displacement control (the scene's ramp, from the seated
+position, the vertical strain counted against the seated height ``H_s = H - d_seat``).
+
+Clear errors: a seating stress the platen cannot reach within its travel
+(``loading.seating_travel * H``) is refused before stepping when even a solid block of the
+grains' material could not carry it at that travel (``sigma > M * travel / H``, ``M`` the
+constrained modulus ``E (1 - nu) / ((1 + nu)(1 - 2 nu))``: no granular sample is stiffer), and
+during the seating when the platen passes its travel, or when the sample has not come to rest
+within ``loading.seating_transit_times``. SI units.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from fem_grains.errors import InputError
+from fem_grains.solver.boundaries.servo import ServoControl, ServoWall
+from fem_grains.solver.interaction import Interaction
+
+__all__ = ["Seating", "SeatingPlaten", "ContactFabric", "CHUNK_TRANSITS", "REST_RATIO", "STRESS_TOLERANCE"]
+
+#: Length of one seating chunk (transit times H / c_d): the rest test looks at whole chunks.
+CHUNK_TRANSITS = 10.0
+#: At rest: E_K below this fraction of E_U over a whole chunk.
+REST_RATIO = 1e-3
+#: Seated: platen stress within this fraction of the seating stress over a whole chunk.
+STRESS_TOLERANCE = 0.05
+#: Servo time constant, transit times H / c_d (quasi-static: several transit times).
+SERVO_TAU_TRANSITS = 2.0
+#: Records per seating chunk.
+RECORDS_PER_CHUNK = 5
+
+
+class SeatingPlaten(ServoWall):
+    """The top platen: servo-controlled to the seating stress, then displacement-controlled
+    from the seated position (``servo.switch_time``, set when the sample is seated; its state,
+    with the seated advance, is checkpointed). ``mu``: the platen's friction (the ServoWall is
+    frictionless)."""
+
+    state_fields = ServoWall.state_fields + ("_seat_state",)
+
+    def __init__(self, name, point, normal, servo: ServoControl, mu: float, penalty_scale: float):
+        self._load = None
+        self.seated_advance = math.nan
+        super().__init__(name, point, normal, servo=servo, displacement=self._displacement,
+                         penalty_scale=penalty_scale)
+        if not (math.isfinite(mu) and mu >= 0):
+            raise InputError(f"platen {name!r}: friction coefficient mu must be finite and >= 0, got {mu}")
+        self.mu = float(mu)
+
+    @property
+    def _seat_state(self) -> np.ndarray:
+        sw = self.servo.switch_time
+        return np.array([math.nan if sw is None else sw, self.seated_advance])
+
+    @_seat_state.setter
+    def _seat_state(self, value) -> None:
+        sw, adv = (float(x) for x in value)
+        self.servo.switch_time = None if math.isnan(sw) else sw
+        self.seated_advance = adv
+
+    def _displacement(self, t: float) -> float:
+        """Advance prescribed after seating (m): the loading motion from the switch time."""
+        if self._load is None or self.servo.switch_time is None:
+            return 0.0
+        return float(np.asarray(self._load(t - self.servo.switch_time)) @ self.normal)
+
+
+class Seating:
+    """The seating stage of a ``grains`` run (module docstring).
+
+    Parameters
+    ----------
+    ld
+        The scene's :class:`~fem_grains.workflow.grains_settings.Loading` (``seating_stress``,
+        ``seating_travel``, ``seating_transit_times``).
+    height, area
+        Sample height (m) and cross-section (m^2) in the walls' box.
+    transit
+        Transit time H / c_d (s).
+    material
+        The grains' (first) material: its ``E`` and ``nu`` bound the reachable stress.
+    """
+
+    def __init__(self, ld, height: float, area: float, transit: float, material):
+        self.stress, self.height, self.area, self.transit = float(ld.seating_stress), height, area, transit
+        self.max_travel = ld.seating_travel * height
+        self.t_max = ld.seating_transit_times * transit
+        self.chunk = CHUNK_TRANSITS * transit
+        E, nu = float(getattr(material, "E", math.nan)), float(getattr(material, "nu", math.nan))
+        modulus = E * (1 - nu) / ((1 + nu) * (1 - 2 * nu))
+        reach = modulus * ld.seating_travel
+        if math.isfinite(reach) and self.stress > reach:
+            raise InputError(f"loading.seating_stress = {self.stress:.4g} Pa cannot be reached within the platen's "
+                             f"travel (loading.seating_travel = {ld.seating_travel:g} of the height, "
+                             f"{self.max_travel:.3g} m): even a solid block of the grains' material (constrained "
+                             f"modulus {modulus:.3g} Pa) carries only {reach:.3g} Pa there; lower the seating stress "
+                             "or allow more travel")
+        # the servo's gain: the quasi-static stiffness of a packing of Hertzian contacts at the
+        # seating stress, M_g ~ M^(2/3) sigma^(1/3) (effective-medium scaling; an estimate the servo
+        # lowers to 1.5 x the measured secant once the sample carries a tenth of the target)
+        m_g = modulus ** (2 / 3) * self.stress ** (1 / 3) if math.isfinite(modulus) else 1e3 * self.stress
+        self.k_servo = m_g * area / height
+        self.tau = SERVO_TAU_TRANSITS * transit
+        self.platen_ = None
+
+    def platen(self, wall: dict, mu: float, penalty_scale: float, ld) -> SeatingPlaten:
+        """The top platen (a :class:`SeatingPlaten` on ``wall``)."""
+        v_max = ld.seating_travel * self.height / (0.25 * self.t_max)  # the whole travel in a quarter of the time
+        ctl = ServoControl(lambda t: self.stress, lambda: self.area, self.k_servo, self.tau, max_speed=v_max)
+        self.platen_ = SeatingPlaten(wall["name"], wall["point"], wall["normal"], ctl, mu, penalty_scale)
+        return self.platen_
+
+    def load(self, motion) -> None:
+        """Displacement control from the seated position: ``motion(t - t_seat)`` (a vector, m)."""
+        self.platen_._load = motion
+
+    def _seated_now(self, hist: dict, i0: int) -> bool:
+        st = np.asarray(hist["top_platen_force"][i0:]) / self.area
+        ke, ie = np.asarray(hist["kinetic"][i0:]), np.asarray(hist["internal"][i0:])
+        return bool(len(st) and np.all(np.abs(st - self.stress) <= STRESS_TOLERANCE * self.stress)
+                    and np.all(ie > 0) and np.all(ke < REST_RATIO * ie))
+
+    def run(self, runner, monitor, n_records: int, log) -> dict | None:
+        """Seat the sample (collective): chunks until at rest at the seating stress; returns the
+        seated state (``t_s``, ``platen_travel_m``, ``height_m``, ``steps``, ``wall_s``) or None
+        when the step budget ran out (checkpoint written). A resumed seated run returns at once."""
+        sol, p = runner.solver, self.platen_
+        t_wall = time.perf_counter()
+        while p.servo.switch_time is None:
+            k = math.floor(sol.t / self.chunk + 1e-6) + 1
+            i0 = len(sol.history.columns.get("t", []))
+            if not runner.run(k * self.chunk, RECORDS_PER_CHUNK, monitor):
+                return None
+            hist = sol.history.columns
+            travel = float(hist["top_platen_disp"][-1])
+            if travel > self.max_travel:
+                raise InputError(f"seating: the platen travelled {travel:.3g} m (loading.seating_travel = "
+                                 f"{self.max_travel / self.height:g} of the height) without reaching the seating "
+                                 f"stress {self.stress:.4g} Pa (now {hist['top_platen_force'][-1] / self.area:.4g} Pa): "
+                                 "lower loading.seating_stress or allow more travel")
+            if self._seated_now(hist, i0):
+                p.servo.switch_time = float(sol.t)
+                p.seated_advance = float(p.advance)
+                break
+            if sol.t >= self.t_max - 0.5 * sol.dt:
+                st = hist["top_platen_force"][-1] / self.area
+                raise InputError(f"seating: the sample did not come to rest at {self.stress:.4g} Pa within "
+                                 f"loading.seating_transit_times = {self.t_max / self.transit:g} transit times "
+                                 f"(platen stress {st:.4g} Pa, E_K/E_U {hist['kinetic'][-1] / max(hist['internal'][-1], 1e-300):.2e}); "
+                                 "allow more time or add damping (numerics.damping_per_load_time)")
+        t_s = float(p.servo.switch_time)
+        hist = sol.history.columns
+        steps = int(round(t_s / sol.dt))
+        log(f"seated at {self.stress / 1e3:g} kPa after {steps} steps ({t_s / self.transit:.0f} transit times): platen "
+            f"travel {p.seated_advance * 1e6:.3f} um, E_K/E_U {hist['kinetic'][-1] / max(hist['internal'][-1], 1e-300):.2e}")
+        return {"t_s": t_s, "platen_travel_m": float(p.seated_advance), "height_m": self.height - float(p.seated_advance),
+                "steps": steps, "wall_s": time.perf_counter() - t_wall}
+
+
+class ContactFabric(Interaction):
+    """A monitor (no force): the contact fabric of the sample at every record.
+
+    History columns ``fabric_coordination`` (mean coordination number 2 P / N: P grain pairs with
+    an active contact, N grains), ``fabric_active_pairs`` (P) and, when the image's contact
+    pairs are given, ``fabric_image_active`` (the fraction of them with an active contact).
+    Being history columns they are checkpointed with the history.
+    """
+
+    name = "fabric"
+    hooks = ("record",)
+
+    def __init__(self, contact, n_grains: int, image_pairs=None):
+        super().__init__()
+        self.contact, self.n_grains = contact, int(n_grains)
+        ip = np.asarray(image_pairs if image_pairs is not None else np.zeros((0, 2)), dtype=np.int64).reshape(-1, 2)
+        self._nb = int(ip.max()) + 1 if len(ip) else 1
+        self.image_pairs = ip
+
+    def attach(self, view) -> None:
+        self._node_body = view.node_body
+        self._nb = max(self._nb, int(np.max(view.node_body, initial=0)) + 1)
+        from mpi4py import MPI
+
+        self._nb = int(view.comm.allreduce(self._nb, op=MPI.MAX))
+        ip = self.image_pairs
+        self.image_keys = np.minimum(ip[:, 0], ip[:, 1]) * self._nb + np.maximum(ip[:, 0], ip[:, 1])
+
+    def active_keys(self, comm) -> np.ndarray:
+        """Keys ``min * nb + max`` of the grain pairs with an active contact (every rank)."""
+        st = self.contact.last
+        keys = np.zeros(0, np.int64)
+        if st is not None and st.n_active:
+            b_s = self._node_body[self.contact.nodes[st.slave]].astype(np.int64)
+            b_m = np.asarray(st.master_body, np.int64)
+            on = np.asarray(st.fn) > 0
+            keys = np.unique(np.minimum(b_s, b_m)[on] * self._nb + np.maximum(b_s, b_m)[on])
+        return np.unique(np.concatenate(comm.allgather(keys)))
+
+    def record(self, comm) -> dict[str, float]:
+        keys = self.active_keys(comm)
+        out = {"fabric_active_pairs": float(len(keys)),
+               "fabric_coordination": 2.0 * len(keys) / max(self.n_grains, 1)}
+        if len(self.image_keys):
+            out["fabric_image_active"] = float(np.mean(np.isin(self.image_keys, keys)))
+        return out
