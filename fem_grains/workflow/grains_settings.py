@@ -216,8 +216,8 @@ class Loading:
     unload_to_strain: float | None = setting("float", lo=0.0, doc="unload the platen back to this vertical strain")
     unload_transit_times: float | None = setting("float", lo=0.0, open_lo=True, doc="unloading time / (H / c_d)")
     unload_time: float | None = setting("time", lo=0.0, open_lo=True, doc="unloading time (e.g. '20us')")
-    seating_stress: float = setting("pressure", 5e3, 0.0, doc="seating: the top platen comes down under force "
-                                    "control to this stress before the strain count starts (0: no seating)")
+    seating_stress: float = setting("pressure", 0.0, 0.0, doc="seating: the top platen comes down under force "
+                                    "control to this stress before the strain count starts (0: no seating; the shipped scenes: 5 kPa)")
     seating_travel: float = setting("float", 0.02, 0.0, 0.5, open_lo=True,
                                     doc="largest platen travel of the seating, fraction of the sample height")
     seating_transit_times: float = setting("float", 600.0, 0.0, open_lo=True,

@@ -1,0 +1,77 @@
+"""Seating and initial adjustment of a ``grains`` run (workflow.seating, meshing.adjust): the bad
+inputs are clear errors before any stepping (exit status 2). (A positive seating test on a
+two-sphere column is not here: the column is a mechanism, its top sphere creeps sideways under
+the damping and never comes to rest; the seating is measured on the default scene, see
+docs/scenes.md and the closing note.)"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import fem_grains  # noqa: F401  (MPI before dolfinx)
+import numpy as np
+import pytest
+
+from fem_grains.cli import main
+
+SCENE = """
+type = "grains"
+[input]
+labels = "{labels}"
+voxel_size = "20um"
+[meshing]
+size = "4vox"
+size_min = "2vox"
+contact_shrink = 0.0
+adjust_tolerance = 0.5
+jobs = 1
+[materials.default]
+E = "100GPa"
+nu = 0.15
+rho = 2650
+[contact]
+mu = 0.23
+[loading]
+vertical_strain = 0.002
+transit_times = 20
+seating_stress = "{seat}"
+[numerics]
+damping_per_load_time = 4.0
+n_records = 20
+[output]
+fields = false
+plots = false
+"""
+
+
+def _column(path: Path, gap_voxels: float) -> Path:
+    n = 16
+    k, j, i = np.mgrid[:n, :n, :32].astype(float)  # array (a0, a1, a2): a2 is the vertical axis z
+    lab = np.zeros((n, n, 32), np.int32)
+    c = 7.5
+    lab[(k - c) ** 2 + (j - c) ** 2 + (i - 6.0) ** 2 <= 36] = 1  # on the bottom wall
+    lab[(k - c) ** 2 + (j - c) ** 2 + (i - 17.0 - gap_voxels) ** 2 <= 36] = 2  # at gap 0 a flat contact (label 2 over 1)
+    np.save(path, lab)
+    return path
+
+
+def _scene(d: Path, gap: float, seat: str = "5kPa", extra: str = "") -> Path:
+    lab = _column(d / f"column{gap}.npy", gap)
+    p = d / f"scene{gap}{seat}.toml"
+    p.write_text(SCENE.format(labels=lab, seat=seat) + extra)
+    return p
+
+
+def test_bad_inputs_are_refused_before_stepping(tmp_path, capsys):
+    # a seating stress no sample of this material reaches within the platen's travel
+    code = main(["run", str(_scene(tmp_path, 0.0, seat="50GPa")), "--out", str(tmp_path / "a"), "--quiet"])
+    assert code == 2 and "cannot be reached within the platen's travel" in capsys.readouterr().err
+    assert not (tmp_path / "a" / "history.h5").exists()
+    # an adjustment tolerance above a voxel
+    code = main(["run", str(_scene(tmp_path, 0.0)), "--out", str(tmp_path / "b"), "--check",
+                 "--set", "meshing.adjust_tolerance=1.5"])
+    assert code == 2 and "more than a voxel" in capsys.readouterr().err
+    # an image whose grains do not touch (3 voxels apart)
+    code = main(["run", str(_scene(tmp_path, 4.0)), "--out", str(tmp_path / "c"), "--quiet"])
+    assert code == 2 and "no contacts" in capsys.readouterr().err
