@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # fem-grains launcher: creates the virtual environment on first use, then
-#   bash run.sh            runs the main job on the embedded default (fem-grains run default)
+#   bash run.sh            runs the main job on the embedded default (fem-grains run default;
+#                          FEM_GRAINS_RANKS=N for N MPI ranks, see main_ranks)
 #   bash run.sh test       runs the whole test suite (serial, then 2 MPI ranks)
 #   bash run.sh fem-grains ARGS...   runs the command line inside the environment
 VENV=.venv
@@ -59,6 +60,32 @@ ensure_env() {
   touch "$stamp"
 }
 
+mpirun_path() {
+  # the environment's mpirun (mpi4py's MPICH), else one on PATH; nothing when there is none
+  if [ -x "$VENV/bin/mpirun" ]; then echo "$VENV/bin/mpirun"; else command -v mpirun 2>/dev/null || true; fi
+}
+
+main_ranks() {
+  # MPI ranks of the main job: FEM_GRAINS_RANKS=N asks for N. Without it, one rank: measured on
+  # the default scene on 2 cores, 2 ranks took 483 s against 258 s on 1 (the per-step collectives
+  # of the contact cost more than the second core gives at ~27,000 cells), so more ranks are
+  # used only when asked for. Falls back to 1 rank, with a message, when mpirun is missing.
+  local want="${FEM_GRAINS_RANKS:-1}" cores
+  cores=$(nproc 2>/dev/null || echo 1)
+  if ! [[ "$want" =~ ^[0-9]+$ ]] || [ "$want" -lt 1 ]; then
+    echo "run.sh: FEM_GRAINS_RANKS=$want is not a rank count; using 1" >&2; want=1
+  fi
+  if [ "$want" -gt 1 ] && [ -z "$(mpirun_path)" ]; then
+    echo "run.sh: FEM_GRAINS_RANKS=$want but no mpirun found (not in $VENV/bin nor on PATH): running on 1 rank" >&2
+    want=1
+  fi
+  if [ "$want" = 1 ] && [ -z "${FEM_GRAINS_RANKS:-}" ] && [ "$cores" -gt 1 ]; then
+    echo "run.sh: 1 MPI rank of $cores cores: on the default scene 2 ranks are slower than 1 (483 s against 258 s" >&2
+    echo "run.sh: measured on 2 cores); FEM_GRAINS_RANKS=$cores bash run.sh runs on $cores" >&2
+  fi
+  echo "$want"
+}
+
 # `source run.sh` only defines the functions above (to test them); running it does the work
 [ "${BASH_SOURCE[0]}" = "$0" ] || return 0
 set -euo pipefail
@@ -75,8 +102,20 @@ case "$cmd" in
     # grain). Each run gets its own folder, so earlier results are never overwritten.
     out="out/default-$(date +%Y%m%d-%H%M%S)"
     mkdir -p out
-    echo "run.sh: fem-grains run default --out $out" >&2
-    exec "$VENV/bin/fem-grains" run default --out "$out"
+    ranks=$(main_ranks)
+    if [ "$ranks" -gt 1 ]; then
+      echo "run.sh: mpirun -n $ranks fem-grains run default --out $out" >&2
+      rc=0; "$(mpirun_path)" -n "$ranks" "$VENV/bin/fem-grains" run default --out "$out" || rc=$?
+    else
+      echo "run.sh: fem-grains run default --out $out" >&2
+      rc=0; "$VENV/bin/fem-grains" run default --out "$out" || rc=$?
+    fi
+    if [ "$rc" = 0 ]; then
+      echo "run.sh: done; the report is in $out (summary.json, the charts, fields.xdmf)" >&2
+    else
+      echo "run.sh: the run ended with status $rc; what it wrote is in $out" >&2
+    fi
+    exit "$rc"
     ;;
   test)
     shift || true

@@ -289,14 +289,22 @@ def _rank0(comm, fn, *args):
 # --------------------------------------------------------------------------------------------
 # the model
 # --------------------------------------------------------------------------------------------
-def _motion(ld: Loading, normal: np.ndarray, height: float, wave_speed: float):
-    """Top platen motion (m) against time and the run's times (t_load, t_end)."""
+def _motion(ld: Loading, normal: np.ndarray, height: float, wave_speed: float, qs: dict | None = None):
+    """Top platen motion (m) against time and the run's times (t_load, t_end); ``qs``: the
+    seated state's ``d0`` and ``tau`` of the quasi-static ramp
+    (:func:`~fem_grains.workflow.seating.quasi_static_ramp`), which is then filled with its figures."""
     from fem_grains.solver.boundaries import linear_ramp, smooth_ramp
+    from fem_grains.workflow.seating import quasi_static_ramp
 
     transit = height / wave_speed
     t_load = ld.time if ld.time is not None else ld.transit_times * transit
-    ramp = smooth_ramp if ld.ramp == "smooth" else linear_ramp
-    down = ramp(normal, ld.vertical_strain * height, t_load)
+    if ld.ramp == "quasi_static" and qs is not None:
+        down, info = quasi_static_ramp(normal, ld.vertical_strain * height, t_load, qs["d0"], qs["tau"])
+        qs.update(info)
+    else:
+        ramp = linear_ramp if ld.ramp == "linear" else smooth_ramp
+        down = ramp(normal, ld.vertical_strain * height, t_load)
+    ramp = linear_ramp if ld.ramp == "linear" else smooth_ramp  # the unloading
     if ld.unload_to_strain is None:
         return down, t_load, t_load, transit
     if ld.unload_time is not None:
@@ -569,7 +577,14 @@ def _run_one(s: GrainsScene, out: Path, comm, resume: bool, max_steps, progress:
         seated = seat.run(runner, monitor, num.n_records, log)
         if seated is None:  # --max-steps reached during the seating
             return _stopped(solver, ckpt, max_steps, log)
-        motion, t_load, t_end_load, _ = _motion(ld, np.asarray(top["normal"]), seated["height_m"], mat0.wave_speed)
+        qs = {"d0": seated["deflection_m"], "tau": ld.ramp_tau_transits * transit}
+        motion, t_load, t_end_load, _ = _motion(ld, np.asarray(top["normal"]), seated["height_m"], mat0.wave_speed,
+                                                qs)
+        if ld.ramp == "quasi_static":
+            seated["ramp"] = {k: qs[k] for k in ("tau_s", "d0_m", "switch_m", "switch_s", "speed_m_per_s")}
+            log(f"quasi-static ramp: exponential (tau = {ld.ramp_tau_transits:g} transit times, from the seating "
+                f"deflection {qs['d0_m']:.3g} m) for {qs['switch_s'] / transit:.0f} transit times, then "
+                f"{qs['speed_m_per_s']:.3g} m/s")
         seat.load(motion)
         t_end = seated["t_s"] + t_end_load
     t0_load = seated["t_s"] if seated else 0.0
@@ -705,7 +720,9 @@ def _finish(s: GrainsScene, out: Path, solver, acts, made: dict, run: dict) -> d
                    "transit_times": t_seat / run["transit"], "kinetic_to_internal": cols["kinetic"][i_seat] /
                    max(cols["internal"][i_seat], 1e-300), "height_m": h0,
                    "solid_fraction": v_grains / (run["area"] * h0),
-                   "mean_coordination_number": fabric["coordination"][i_seat] if "coordination" in fabric else 0.0}
+                   "mean_coordination_number": fabric["coordination"][i_seat] if "coordination" in fabric else 0.0,
+                   "secant_stiffness_N_per_m": seated.get("secant_stiffness_N_per_m"),
+                   "loading_ramp": seated.get("ramp")}
     rep = solver.report()
     summary = {
         "title": s.title,

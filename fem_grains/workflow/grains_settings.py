@@ -209,7 +209,10 @@ class Loading:
     """``[loading]``: vertical displacement control of the top platen."""
 
     vertical_strain: float = setting("float", REQUIRED, 0.0, 0.5, open_lo=True, doc="compressive vertical strain target")
-    ramp: str = setting("str", "smooth", choices=("smooth", "linear"), doc="platen motion in time")
+    ramp: str = setting("str", "smooth", choices=("smooth", "linear", "quasi_static"),
+                        doc="platen motion in time (quasi_static: exponential start from the seated state)")
+    ramp_tau_transits: float = setting("float", 15.0, 0.0, open_lo=True,
+                                       doc="quasi_static ramp: time constant of its exponential start, transit times")
     transit_times: float | None = setting("float", lo=0.0, open_lo=True,
                                           doc="loading time / (H / c_d) (default 400 unless time is given)")
     time: float | None = setting("time", lo=0.0, open_lo=True, doc="loading time (e.g. '50us')")
@@ -475,6 +478,8 @@ def read_scene(scene: dict) -> tuple[GrainsScene, list[str]]:
         source_file=scene.get("_source"))
     if s.input.source == "mesh" and s.walls.box == "image":
         problems.append("walls.box = \"image\" needs an image, labels or synthetic input (use \"mesh\")")
+    if s.loading.ramp == "quasi_static" and s.loading.seating_stress == 0:
+        problems.append("loading.ramp = \"quasi_static\" starts from the seated state: give loading.seating_stress > 0")
     if s.meshing.adjust_tolerance > 1.0:
         problems.append(f"meshing.adjust_tolerance = {s.meshing.adjust_tolerance:g} voxel: the adjustment would move "
                         "nodes by more than a voxel, further than the image can place a surface; use 0..1")

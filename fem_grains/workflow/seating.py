@@ -34,7 +34,7 @@ from fem_grains.errors import InputError
 from fem_grains.solver.boundaries.servo import ServoControl, ServoWall
 from fem_grains.solver.interaction import Interaction
 
-__all__ = ["Seating", "SeatingPlaten", "ContactFabric", "CHUNK_TRANSITS", "REST_RATIO", "STRESS_TOLERANCE"]
+__all__ = ["Seating", "SeatingPlaten", "ContactFabric", "quasi_static_ramp", "CHUNK_TRANSITS", "REST_RATIO", "STRESS_TOLERANCE"]
 
 #: Length of one seating chunk (transit times H / c_d): the rest test looks at whole chunks.
 CHUNK_TRANSITS = 10.0
@@ -171,8 +171,11 @@ class Seating:
         steps = int(round(t_s / sol.dt))
         log(f"seated at {self.stress / 1e3:g} kPa after {steps} steps ({t_s / self.transit:.0f} transit times): platen "
             f"travel {p.seated_advance * 1e6:.3f} um, E_K/E_U {hist['kinetic'][-1] / max(hist['internal'][-1], 1e-300):.2e}")
+        k_sec = p.servo.k_secant
+        k = k_sec if math.isfinite(k_sec) and k_sec > 0 else self.k_servo
         return {"t_s": t_s, "platen_travel_m": float(p.seated_advance), "height_m": self.height - float(p.seated_advance),
-                "steps": steps, "wall_s": time.perf_counter() - t_wall}
+                "steps": steps, "wall_s": time.perf_counter() - t_wall,
+                "deflection_m": self.stress * self.area / k, "secant_stiffness_N_per_m": k}
 
 
 class ContactFabric(Interaction):
@@ -221,3 +224,62 @@ class ContactFabric(Interaction):
         if len(self.image_keys):
             out["fabric_image_active"] = float(np.mean(np.isin(self.image_keys, keys)))
         return out
+
+
+def quasi_static_ramp(direction, distance: float, duration: float, d0: float, tau: float):
+    """Platen motion from a seated sample that keeps E_K / E_U bounded from the first step.
+
+    A sample following its platen quasi-statically at the speed ``v`` holds the kinetic energy
+    of its own velocity field, ``E_K ~ m v^2 / 6`` (linear profile over the height), while its
+    internal energy grows from the seated ``E_U0 ~ F_s d0 / 2`` (``d0 = F_s / K`` the seating
+    deflection) as ``E_U ~ E_U0 + F_s d + K d^2 / 2``. A ramp that starts from rest (smoothstep,
+    ``d ~ t^2``) has ``v / d = 2 / t``: ``E_K / E_U ~ (4/3) (t_b / t)^2`` early on (``t_b`` the
+    sample's own transit time), above 1 % for the first ~12 ``t_b`` whatever the loading time.
+    This ramp grows exponentially first, ``v = (d + d0) / tau``, so that ``E_K / E_U`` stays
+    near ``(t_b / tau)^2 / 3`` from the seated state on, then moves at the constant speed it has
+    reached, ``v_max = (d_x + d0) / tau``, to ``distance`` at ``duration``; ``d_x`` is solved
+    from ``tau ln(1 + d_x / d0) + (distance - d_x) / v_max = duration``.
+
+    Returns
+    -------
+    motion, dict
+        ``motion(t)`` (a 3-vector, m; 0 for t <= 0) and ``{"tau_s", "d0_m", "switch_m",
+        "switch_s", "speed_m_per_s"}``.
+
+    Raises
+    ------
+    InputError
+        ``duration`` shorter than the exponential ramp alone, ``tau ln(1 + distance / d0)``.
+    """
+    n = np.asarray(direction, dtype=np.float64)
+    n = n / np.linalg.norm(n)
+    D, T = float(distance), float(duration)
+    d0 = max(float(d0), 1e-12 * D)
+    t_exp = tau * math.log1p(D / d0)
+    if T < t_exp * (1 - 1e-12):
+        raise InputError(f"loading: {T:.4g} s is too short for a quasi-static start from the seated state: the "
+                         f"exponential ramp (tau = {tau:.4g} s) needs {t_exp:.4g} s to reach the strain; give "
+                         "loading.transit_times (or time) at least that long, or a larger seating stress")
+
+    def total(dx: float) -> float:
+        return tau * math.log1p(dx / d0) + (D - dx) * tau / (dx + d0)
+
+    lo, hi = 0.0, D  # total() decreases from tau D / d0 (linear at once) to t_exp (exponential to the end)
+    if total(lo) <= T:
+        dx = 0.0
+    else:
+        for _ in range(200):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if total(mid) > T else (lo, mid)
+        dx = hi
+    ts = tau * math.log1p(dx / d0)
+    vmax = (dx + d0) / tau
+
+    def motion(t: float) -> np.ndarray:
+        if t <= 0.0:
+            return 0.0 * n
+        if t <= ts:
+            return n * (d0 * math.expm1(t / tau))
+        return n * min(dx + vmax * (t - ts), D)
+
+    return motion, {"tau_s": tau, "d0_m": d0, "switch_m": dx, "switch_s": ts, "speed_m_per_s": vmax}
