@@ -39,6 +39,7 @@ the solver and the per-grain reductions.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
 import sys
@@ -549,7 +550,8 @@ def _run_one(s: GrainsScene, out: Path, comm, resume: bool, max_steps, progress:
     # ---- the solver
     num = s.numerics
     damping = num.damping_for(t_load)
-    settings = Settings(dt_safety=num.dt_safety, mass_scaling_dt=num.mass_scaling_dt, damping=damping,
+    settings = Settings(dt_safety=num.dt_safety, mass_scaling_dt=num.mass_scaling_dt,
+                        damping=seat.damping if seat is not None else damping,
                         contact_mass_ratio=num.contact_mass_ratio or None)
     solver = ExplicitSolver(model, acts, settings=settings, travel=travel)
     meta = {"scene_hash": h}
@@ -586,6 +588,7 @@ def _run_one(s: GrainsScene, out: Path, comm, resume: bool, max_steps, progress:
                 f"deflection {qs['d0_m']:.3g} m) for {qs['switch_s'] / transit:.0f} transit times, then "
                 f"{qs['speed_m_per_s']:.3g} m/s")
         seat.load(motion)
+        solver.settings = dataclasses.replace(solver.settings, damping=damping)  # the loading's damping
         t_end = seated["t_s"] + t_end_load
     t0_load = seated["t_s"] if seated else 0.0
     fields = None

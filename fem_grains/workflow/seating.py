@@ -44,6 +44,11 @@ REST_RATIO = 1e-3
 STRESS_TOLERANCE = 0.05
 #: Servo time constant, transit times H / c_d (quasi-static: several transit times).
 SERVO_TAU_TRANSITS = 2.0
+#: Mass-proportional damping of the seating, alpha = 1 / (this many transit times H / c_d): near
+#: half the critical damping of the sample's first mode (omega_1 ~ pi c / 2H with the packing's
+#: wave speed c ~ c_d / 1.4, measured), so that the sample comes to rest within a few chunks; the
+#: loading has the scene's damping. Its work is booked in the energy balance.
+SEATING_DAMPING_TRANSITS = 2.0
 #: Records per seating chunk.
 RECORDS_PER_CHUNK = 5
 
@@ -119,6 +124,7 @@ class Seating:
         m_g = modulus ** (2 / 3) * self.stress ** (1 / 3) if math.isfinite(modulus) else 1e3 * self.stress
         self.k_servo = m_g * area / height
         self.tau = SERVO_TAU_TRANSITS * transit
+        self.damping = 1.0 / (SEATING_DAMPING_TRANSITS * transit)
         self.platen_ = None
 
     def platen(self, wall: dict, mu: float, penalty_scale: float, ld) -> SeatingPlaten:

@@ -75,3 +75,24 @@ def test_bad_inputs_are_refused_before_stepping(tmp_path, capsys):
     # an image whose grains do not touch (3 voxels apart)
     code = main(["run", str(_scene(tmp_path, 4.0)), "--out", str(tmp_path / "c"), "--quiet"])
     assert code == 2 and "no contacts" in capsys.readouterr().err
+
+
+def test_quasi_static_ramp_keeps_speed_over_advance_bounded():
+    from fem_grains.errors import InputError
+    from fem_grains.workflow.seating import quasi_static_ramp
+
+    D, T, d0, tau = 1e-5, 1e-4, 1e-9, 2e-6
+    motion, info = quasi_static_ramp([0, 0, -1], D, T, d0, tau)
+    z = lambda t: -float(motion(t)[2])  # noqa: E731  (advance along the direction)
+    assert z(0.0) == 0.0 and z(T) == pytest.approx(D, rel=1e-9) and z(2 * T) == pytest.approx(D, rel=1e-9)
+    t = np.linspace(1e-9, T, 20001)
+    d = np.array([z(x) for x in t])
+    v = np.gradient(d, t)
+    # the speed never exceeds (d + d0) / tau (exponential phase: equal; constant phase: below)
+    # (central differences: error (h / tau)^2 / 6 ~ 1e-6; the one-sided end points left out)
+    assert np.all(v[1:-1] <= (d[1:-1] + d0) / tau * (1 + 1e-4))
+    # continuous at the switch to constant speed (no velocity jump: no stress wave)
+    ts, vmax = info["switch_s"], info["speed_m_per_s"]
+    assert 0 < ts < T and (z(ts) - z(ts - 1e-10)) / 1e-10 == pytest.approx(vmax, rel=1e-3)
+    with pytest.raises(InputError, match="too short"):
+        quasi_static_ramp([0, 0, -1], D, 0.5 * tau * np.log1p(D / d0), d0, tau)
