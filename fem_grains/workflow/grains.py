@@ -583,7 +583,8 @@ def _run_one(s: GrainsScene, out: Path, comm, resume: bool, max_steps, progress:
         motion, t_load, t_end_load, _ = _motion(ld, np.asarray(top["normal"]), seated["height_m"], mat0.wave_speed,
                                                 qs)
         if ld.ramp == "quasi_static":
-            seated["ramp"] = {k: qs[k] for k in ("tau_s", "d0_m", "switch_m", "switch_s", "speed_m_per_s")}
+            seated["ramp"] = {k: qs[k] for k in ("tau_s", "d0_m", "switch_m", "switch_s", "speed_m_per_s",
+                                                 "deceleration_s")}
             log(f"quasi-static ramp: exponential (tau = {ld.ramp_tau_transits:g} transit times, from the seating "
                 f"deflection {qs['d0_m']:.3g} m) for {qs['switch_s'] / transit:.0f} transit times, then "
                 f"{qs['speed_m_per_s']:.3g} m/s")

@@ -243,8 +243,9 @@ def quasi_static_ramp(direction, distance: float, duration: float, d0: float, ta
     sample's own transit time), above 1 % for the first ~12 ``t_b`` whatever the loading time.
     This ramp grows exponentially first, ``v = (d + d0) / tau``, so that ``E_K / E_U`` stays
     near ``(t_b / tau)^2 / 3`` from the seated state on, then moves at the constant speed it has
-    reached, ``v_max = (d_x + d0) / tau``, to ``distance`` at ``duration``; ``d_x`` is solved
-    from ``tau ln(1 + d_x / d0) + (distance - d_x) / v_max = duration``.
+    reached, ``v_max = (d_x + d0) / tau``, and comes to rest at ``distance`` at ``duration`` with
+    a constant deceleration over ``2 tau`` (no stop wave); ``d_x`` is solved from
+    ``tau ln(1 + d_x / d0) + (distance - d_x) / v_max + tau = duration``.
 
     Returns
     -------
@@ -261,16 +262,17 @@ def quasi_static_ramp(direction, distance: float, duration: float, d0: float, ta
     n = n / np.linalg.norm(n)
     D, T = float(distance), float(duration)
     d0 = max(float(d0), 1e-12 * D)
+    t_dec = 2.0 * tau  # a constant deceleration to rest at the end (no stop wave)
     t_exp = tau * math.log1p(D / d0)
-    if T < t_exp * (1 - 1e-12):
+    if T - 0.5 * t_dec < t_exp * (1 - 1e-12):
         raise InputError(f"loading: {T:.4g} s is too short for a quasi-static start from the seated state: the "
-                         f"exponential ramp (tau = {tau:.4g} s) needs {t_exp:.4g} s to reach the strain; give "
-                         "loading.transit_times (or time) at least that long, or a larger seating stress")
+                         f"exponential ramp (tau = {tau:.4g} s) needs {t_exp + 0.5 * t_dec:.4g} s to reach the strain; "
+                         "give loading.transit_times (or time) at least that long, or a larger seating stress")
 
-    def total(dx: float) -> float:
-        return tau * math.log1p(dx / d0) + (D - dx) * tau / (dx + d0)
+    def total(dx: float) -> float:  # the duration with the switch at dx (the deceleration costs t_dec / 2)
+        return tau * math.log1p(dx / d0) + (D - dx) * tau / (dx + d0) + 0.5 * t_dec
 
-    lo, hi = 0.0, D  # total() decreases from tau D / d0 (linear at once) to t_exp (exponential to the end)
+    lo, hi = 0.0, D  # total() decreases from its linear-at-once value to t_exp + t_dec / 2
     if total(lo) <= T:
         dx = 0.0
     else:
@@ -280,12 +282,18 @@ def quasi_static_ramp(direction, distance: float, duration: float, d0: float, ta
         dx = hi
     ts = tau * math.log1p(dx / d0)
     vmax = (dx + d0) / tau
+    t_dec = min(t_dec, 2.0 * (D - dx) / vmax)  # the deceleration fits in what is left
+    te = T - t_dec  # end of the constant speed
 
     def motion(t: float) -> np.ndarray:
         if t <= 0.0:
             return 0.0 * n
         if t <= ts:
             return n * (d0 * math.expm1(t / tau))
-        return n * min(dx + vmax * (t - ts), D)
+        if t <= te:
+            return n * (dx + vmax * (t - ts))
+        s = min(t, T) - te
+        return n * (dx + vmax * (te - ts) + vmax * s - 0.5 * vmax / t_dec * s * s)
 
-    return motion, {"tau_s": tau, "d0_m": d0, "switch_m": dx, "switch_s": ts, "speed_m_per_s": vmax}
+    return motion, {"tau_s": tau, "d0_m": d0, "switch_m": dx, "switch_s": ts, "speed_m_per_s": vmax,
+                    "deceleration_s": t_dec}

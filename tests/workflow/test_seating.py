@@ -94,5 +94,7 @@ def test_quasi_static_ramp_keeps_speed_over_advance_bounded():
     # continuous at the switch to constant speed (no velocity jump: no stress wave)
     ts, vmax = info["switch_s"], info["speed_m_per_s"]
     assert 0 < ts < T and (z(ts) - z(ts - 1e-10)) / 1e-10 == pytest.approx(vmax, rel=1e-3)
+    # at rest at the end (the constant deceleration): no velocity jump when the platen stops
+    assert info["deceleration_s"] > 0 and (z(T) - z(T - 1e-10)) / 1e-10 < 1e-3 * vmax
     with pytest.raises(InputError, match="too short"):
         quasi_static_ramp([0, 0, -1], D, 0.5 * tau * np.log1p(D / d0), d0, tau)
