@@ -211,7 +211,7 @@ class Loading:
     vertical_strain: float = setting("float", REQUIRED, 0.0, 0.5, open_lo=True, doc="compressive vertical strain target")
     ramp: str = setting("str", "smooth", choices=("smooth", "linear", "quasi_static"),
                         doc="platen motion in time (quasi_static: exponential start from the seated state)")
-    ramp_tau_transits: float = setting("float", 15.0, 0.0, open_lo=True,
+    ramp_tau_transits: float = setting("float", 25.0, 0.0, open_lo=True,
                                        doc="quasi_static ramp: time constant of its exponential start, transit times")
     transit_times: float | None = setting("float", lo=0.0, open_lo=True,
                                           doc="loading time / (H / c_d) (default 400 unless time is given)")
