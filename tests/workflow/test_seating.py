@@ -98,3 +98,30 @@ def test_quasi_static_ramp_keeps_speed_over_advance_bounded():
     assert info["deceleration_s"] > 0 and (z(T) - z(T - 1e-10)) / 1e-10 < 1e-3 * vmax
     with pytest.raises(InputError, match="too short"):
         quasi_static_ramp([0, 0, -1], D, 0.5 * tau * np.log1p(D / d0), d0, tau)
+
+
+def test_a_sphere_seats_at_the_stress_and_at_rest(tmp_path):
+    """One sphere in the oedometer box around it (mesh input): the servo brings the platen to the
+    seating stress, the sphere comes to rest, and the strain counts from the seated state."""
+    from mpi4py import MPI
+
+    from fem_grains.meshing import assembly
+    from fem_grains.meshing.primitives import SphereSpec, mesh_spheres
+
+    x, cells, body = mesh_spheres([SphereSpec(R=1e-4, mr=0.35)])
+    if MPI.COMM_WORLD.rank == 0:
+        assembly.write_msh(tmp_path / "sphere.msh", x, cells, body)
+    text = SCENE.format(labels="", seat="5kPa").replace('labels = ""\nvoxel_size = "20um"',
+                                                         f'mesh = "{tmp_path / "sphere.msh"}"')
+    (tmp_path / "sphere.toml").write_text(text)
+    out = tmp_path / "out"
+    assert main(["run", str(tmp_path / "sphere.toml"), "--out", str(out), "--quiet"]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    seat = s["seating"]
+    # the servo's band (STRESS_TOLERANCE 5 %) and the rest criterion (E_K < 1e-3 E_U)
+    assert seat["stress_reached_Pa"] == pytest.approx(5e3, rel=0.05)
+    assert seat["kinetic_to_internal"] < 1e-3 and seat["steps"] > 0
+    assert seat["platen_travel_m"] > 0  # the platen came down onto the sphere
+    # the strain counts from the seated state: the prescribed strain exactly at the end
+    assert s["final_vertical_strain"] == pytest.approx(0.002, rel=1e-9)
+    assert s["max_kinetic_to_internal_seating"] is not None
