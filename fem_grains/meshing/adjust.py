@@ -13,11 +13,16 @@ coordinates change, no displacement and hence no strain or stress is created).
 contact between grains ``a < b`` the slave is ``a``; its surface nodes within
 ``sqrt(A / pi) + 2`` voxels of the contact centre (``A`` the contact's area) whose signed
 distance ``d`` to the surface of ``b`` (closest point on its triangles,
-:func:`fem_grains.geometry.closest_points_on_triangles`) satisfies ``|d| <= tolerance`` are
-moved to that closest point: gaps and overlaps up to the tolerance both close to zero. Nodes
-of pairs the image does not list, and nodes farther than the tolerance, stay where they are. A
+:func:`fem_grains.geometry.closest_points_on_triangles`) is a gap up to the tolerance
+(``0 <= d <= tolerance``) or any overlap (``d < 0``; one deeper than a voxel is an error) are
+moved to that closest point. Then the master's nodes there that the seated slave surface still
+overlaps (a chord of the curved master cuts into it) are moved onto the slave's surface. Nodes
+of pairs the image does not list, and gaps wider than the tolerance, stay as they are. A
 tolerance above one voxel is refused: the image cannot say where a surface lies to better than
-a voxel, so a larger move would invent contacts the image does not show.
+a voxel, so a larger move would invent contacts the image does not show. (Measured: at 1 voxel
+the second pass of one contact can push a node into a third grain, which the contact then
+refuses as an initial interpenetration; 0.5 voxel, the default, leaves none on the shipped
+scenes.)
 
 Checks after the move: no tetrahedron may invert (its signed volume stays > 0), and each
 grain's volume change ``|V' - V| / V`` is reported against the meshing tolerance, the volume
@@ -76,7 +81,7 @@ def seat_image_contacts(grains: list, contacts, voxel_size: float, tolerance_vox
     voxel_size
         Voxel edge (m).
     tolerance_vox
-        Largest gap or overlap closed, voxels (0 < tolerance <= 1).
+        Largest gap closed, voxels (0 < tolerance <= 1); overlaps are closed up to a voxel.
     chord_tol_vox
         The meshing's chord tolerance (voxels), for the volume tolerance.
 
