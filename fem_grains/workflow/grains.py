@@ -17,7 +17,9 @@ Pipeline of :func:`run_scene`:
    segmented like a scan);
 2. **meshes** (ch. 3.2.2): :func:`fem_grains.meshing.from_labels.mesh_labels` and
    :func:`~fem_grains.meshing.from_labels.write_outputs` (as ``fem-grains mesh``), read back as
-   one :class:`~fem_grains.meshing.assembly.MultiBodyMesh` (cell tag = grain label);
+   one :class:`~fem_grains.meshing.assembly.MultiBodyMesh` (cell tag = grain label); before
+   writing, the strain-free initial adjustment onto the image's contact list
+   (:func:`fem_grains.meshing.adjust.seat_image_contacts`, ``meshing.adjust_tolerance``);
 3. **model**: a material per grain (a default and per-label overrides, elastic or J2 with a
    hardening table), frictional contact between the grains
    (:class:`~fem_grains.solver.contact.body_contact.BodyContact`), an oedometer of six rigid walls
@@ -25,7 +27,10 @@ Pipeline of :func:`run_scene`:
    platen under vertical displacement control to a vertical strain (smooth or linear ramp,
    optional unloading), each wall with its own friction;
 4. **run**: the explicit solver (Eqs. 3-1 to 3-5) with checkpoints (``--resume``,
-   ``--max-steps``, SIGTERM) and material-point probes;
+   ``--max-steps``, SIGTERM) and material-point probes; with ``loading.seating_stress`` the top
+   platen first seats the sample under force control until it is at rest
+   (:mod:`fem_grains.workflow.seating`), and the strain, the quasi-static check and the charts
+   count from the seated state (``ramp = "quasi_static"``: an exponential start from there);
 5. **outputs**: ``history.h5`` / ``history.csv``, ``fields.xdmf``, ``grains.csv``, the charts
    of Figs. 3-7 and 3-9 to 3-12 and 3-15, and ``summary.json``.
 
