@@ -152,10 +152,11 @@ class Seating:
         t_wall = time.perf_counter()
         while p.servo.switch_time is None:
             k = math.floor(sol.t / self.chunk + 1e-6) + 1
-            i0 = len(sol.history.columns.get("t", []))
             if not runner.run(k * self.chunk, RECORDS_PER_CHUNK, monitor):
                 return None
             hist = sol.history.columns
+            # the chunk's records (by time: a resumed chunk has records from before the interruption)
+            i0 = int(np.searchsorted(np.asarray(hist["t"]), (k - 1) * self.chunk + 0.5 * sol.dt))
             travel = float(hist["top_platen_disp"][-1])
             if travel > self.max_travel:
                 raise InputError(f"seating: the platen travelled {travel:.3g} m (loading.seating_travel = "

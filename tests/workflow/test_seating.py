@@ -100,23 +100,28 @@ def test_quasi_static_ramp_keeps_speed_over_advance_bounded():
         quasi_static_ramp([0, 0, -1], D, 0.5 * tau * np.log1p(D / d0), d0, tau)
 
 
-def test_a_sphere_seats_at_the_stress_and_at_rest(tmp_path):
-    """One sphere in the oedometer box around it (mesh input): the servo brings the platen to the
-    seating stress, the sphere comes to rest, and the strain counts from the seated state."""
+@pytest.fixture(scope="module")
+def sphere(tmp_path_factory):
+    """One sphere in the oedometer box around it (mesh input), run through the CLI."""
     from mpi4py import MPI
 
     from fem_grains.meshing import assembly
     from fem_grains.meshing.primitives import SphereSpec, mesh_spheres
 
+    d = tmp_path_factory.mktemp("sphere")
     x, cells, body = mesh_spheres([SphereSpec(R=1e-4, mr=0.35)])
     if MPI.COMM_WORLD.rank == 0:
-        assembly.write_msh(tmp_path / "sphere.msh", x, cells, body)
-    text = SCENE.format(labels="", seat="5kPa").replace('labels = ""\nvoxel_size = "20um"',
-                                                         f'mesh = "{tmp_path / "sphere.msh"}"')
-    (tmp_path / "sphere.toml").write_text(text)
-    out = tmp_path / "out"
-    assert main(["run", str(tmp_path / "sphere.toml"), "--out", str(out), "--quiet"]) == 0
-    s = json.loads((out / "summary.json").read_text())
+        assembly.write_msh(d / "sphere.msh", x, cells, body)
+    text = SCENE.format(labels="", seat="5kPa").replace('labels = ""\nvoxel_size = "20um"', f'mesh = "{d / "sphere.msh"}"')
+    (d / "sphere.toml").write_text(text)
+    assert main(["run", str(d / "sphere.toml"), "--out", str(d / "out"), "--quiet"]) == 0
+    return d, json.loads((d / "out" / "summary.json").read_text())
+
+
+def test_a_sphere_seats_at_the_stress_and_at_rest(sphere):
+    """The servo brings the platen to the seating stress, the sphere comes to rest, and the strain
+    counts from the seated state."""
+    _, s = sphere
     seat = s["seating"]
     # the servo's band (STRESS_TOLERANCE 5 %) and the rest criterion (E_K < 1e-3 E_U)
     assert seat["stress_reached_Pa"] == pytest.approx(5e3, rel=0.05)
@@ -125,3 +130,18 @@ def test_a_sphere_seats_at_the_stress_and_at_rest(tmp_path):
     # the strain counts from the seated state: the prescribed strain exactly at the end
     assert s["final_vertical_strain"] == pytest.approx(0.002, rel=1e-9)
     assert s["max_kinetic_to_internal_seating"] is not None
+
+
+def test_seating_interrupted_then_resumed_equals_one_run(sphere):
+    """--max-steps within the seating, then --resume: the seated state (the servo's switch time,
+    checkpointed by the platen) and the whole run are those of the uninterrupted run."""
+    d, full = sphere
+    part = d / "part"
+    n = full["seating"]["steps"] // 2
+    assert main(["run", str(d / "sphere.toml"), "--out", str(part), "--quiet", "--max-steps", str(n)]) == 0
+    assert main(["run", str(d / "sphere.toml"), "--out", str(part), "--quiet", "--resume"]) == 0
+    res = json.loads((part / "summary.json").read_text())
+    for k in ("steps", "final_vertical_strain", "vertical_stress", "max_kinetic_to_internal"):
+        assert res[k] == full[k], k
+    for k in ("steps", "time_s", "platen_travel_m", "stress_reached_Pa"):
+        assert res["seating"][k] == full["seating"][k], k
