@@ -78,14 +78,16 @@ class SectionRecorder:
     out_dir
         The run folder.
     t_end
-        End time of the run, s (for the labels ``t = 0.5 t_end``).
+        End time of the run, s (for the labels ``0.5 of the loading``).
     resume
         Continue the sections of an interrupted run (read ``sections.npz``).
+    t0
+        Start of the loading, s (the end of the seating; 0 without one).
     """
 
-    def __init__(self, solver, writer, out_dir: str | Path, t_end: float, resume: bool = False):
+    def __init__(self, solver, writer, out_dir: str | Path, t_end: float, resume: bool = False, t0: float = 0.0):
         model = solver.model
-        self.solver, self.writer, self.t_end = solver, writer, float(t_end)
+        self.solver, self.writer, self.t_end, self.t0 = solver, writer, float(t_end), float(t0)
         self.path = Path(out_dir) / _SECTIONS_FILE
         self.comm = model.comm
         lo, hi = model.bounding_box()
@@ -137,18 +139,22 @@ class SectionRecorder:
         """``sections.png`` from the frames kept (rank 0; None elsewhere or without frames)."""
         if self.comm.rank != 0:
             return None
-        return plot_section_frames(self.frames, self.t_end, path, title)
+        return plot_section_frames(self.frames, self.t_end, path, title, t0=self.t0)
 
 
-def plot_section_frames(frames: list[dict], t_end: float, path: str | Path, title: str = "") -> Path | None:
+def plot_section_frames(frames: list[dict], t_end: float, path: str | Path, title: str = "",
+                        t0: float = 0.0) -> Path | None:
     """``sections.png`` from the frames of a :class:`SectionRecorder` (or ``sections.npz``):
-    one row per field time, labelled as a fraction of ``t_end``; None without frames."""
+    one row per field time, labelled as the fraction of the loading [t0, t_end] done (a frame
+    before t0, in the seating, is labelled "seating"); None without frames."""
     if not frames:
         return None
     rows = []
+    span = t_end - t0
     for f in frames:
-        frac = f["t"] / t_end if t_end and t_end > 0 else 0.0
-        rows.append({"label": f"t = {frac:.2f} t_end:", "sections": [(n, s, v) for n, s, v, _ in f["sections"]]})
+        frac = (f["t"] - t0) / span if span > 0 else 0.0
+        label = "seating:" if frac < -1e-9 else f"{max(frac, 0.0):.2f} of the loading:"
+        rows.append({"label": label, "sections": [(n, s, v) for n, s, v, _ in f["sections"]]})
     return plot_sections(rows, path, title=title)
 
 
@@ -240,7 +246,8 @@ def write_pictures(out_dir: str | Path, solver, acts, stats: dict | None, summar
         return summary
     frames = _read_frames(out / _SECTIONS_FILE) if (out / _SECTIONS_FILE).is_file() else []
     t_end = summary.get("run_time_s") or (frames[-1]["t"] if frames else 0.0)
-    png = plot_section_frames(frames, t_end, out / "sections.png", title=summary.get("title") or "")
+    t0 = (summary.get("seating") or {}).get("time_s", 0.0) or 0.0
+    png = plot_section_frames(frames, t_end, out / "sections.png", title=summary.get("title") or "", t0=t0)
     files = [png.name] if png is not None else []
     title = summary.get("title") or ""
     vm = np.asarray(stats["von_mises_mean"], dtype=np.float64)

@@ -1,0 +1,147 @@
+"""Seating and initial adjustment of a ``grains`` run (workflow.seating, meshing.adjust): the bad
+inputs are clear errors before any stepping (exit status 2). (A positive seating test on a
+two-sphere column is not here: the column is a mechanism, its top sphere creeps sideways under
+the damping and never comes to rest; the seating is measured on the default scene, see
+docs/scenes.md and the closing note.)"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import fem_grains  # noqa: F401  (MPI before dolfinx)
+import numpy as np
+import pytest
+
+from fem_grains.cli import main
+
+SCENE = """
+type = "grains"
+[input]
+labels = "{labels}"
+voxel_size = "20um"
+[meshing]
+size = "4vox"
+size_min = "2vox"
+contact_shrink = 0.0
+adjust_tolerance = 0.5
+jobs = 1
+[materials.default]
+E = "100GPa"
+nu = 0.15
+rho = 2650
+[contact]
+mu = 0.23
+[loading]
+vertical_strain = 0.002
+transit_times = 20
+seating_stress = "{seat}"
+[numerics]
+damping_per_load_time = 4.0
+n_records = 20
+[output]
+fields = false
+plots = false
+"""
+
+
+def _column(path: Path, gap_voxels: float) -> Path:
+    n = 16
+    k, j, i = np.mgrid[:n, :n, :32].astype(float)  # array (a0, a1, a2): a2 is the vertical axis z
+    lab = np.zeros((n, n, 32), np.int32)
+    c = 7.5
+    lab[(k - c) ** 2 + (j - c) ** 2 + (i - 6.0) ** 2 <= 36] = 1  # on the bottom wall
+    lab[(k - c) ** 2 + (j - c) ** 2 + (i - 17.0 - gap_voxels) ** 2 <= 36] = 2  # at gap 0 a flat contact (label 2 over 1)
+    np.save(path, lab)
+    return path
+
+
+def _scene(d: Path, gap: float, seat: str = "5kPa", extra: str = "") -> Path:
+    lab = _column(d / f"column{gap}.npy", gap)
+    p = d / f"scene{gap}{seat}.toml"
+    p.write_text(SCENE.format(labels=lab, seat=seat) + extra)
+    return p
+
+
+def test_bad_inputs_are_refused_before_stepping(tmp_path, capsys):
+    # a seating stress no sample of this material reaches within the platen's travel
+    code = main(["run", str(_scene(tmp_path, 0.0, seat="50GPa")), "--out", str(tmp_path / "a"), "--quiet"])
+    assert code == 2 and "cannot be reached within the platen's travel" in capsys.readouterr().err
+    assert not (tmp_path / "a" / "history.h5").exists()
+    # an adjustment tolerance above a voxel
+    code = main(["run", str(_scene(tmp_path, 0.0)), "--out", str(tmp_path / "b"), "--check",
+                 "--set", "meshing.adjust_tolerance=1.5"])
+    assert code == 2 and "more than a voxel" in capsys.readouterr().err
+    # an image whose grains do not touch (3 voxels apart)
+    code = main(["run", str(_scene(tmp_path, 4.0)), "--out", str(tmp_path / "c"), "--quiet"])
+    assert code == 2 and "no contacts" in capsys.readouterr().err
+
+
+def test_quasi_static_ramp_keeps_speed_over_advance_bounded():
+    from fem_grains.errors import InputError
+    from fem_grains.workflow.seating import quasi_static_ramp
+
+    D, T, d0, tau = 1e-5, 1e-4, 1e-9, 2e-6
+    motion, info = quasi_static_ramp([0, 0, -1], D, T, d0, tau)
+    z = lambda t: -float(motion(t)[2])  # noqa: E731  (advance along the direction)
+    assert z(0.0) == 0.0 and z(T) == pytest.approx(D, rel=1e-9) and z(2 * T) == pytest.approx(D, rel=1e-9)
+    t = np.linspace(1e-9, T, 20001)
+    d = np.array([z(x) for x in t])
+    v = np.gradient(d, t)
+    # the speed never exceeds (d + d0) / tau (exponential phase: equal; constant phase: below)
+    # (central differences: error (h / tau)^2 / 6 ~ 1e-6; the one-sided end points left out)
+    assert np.all(v[1:-1] <= (d[1:-1] + d0) / tau * (1 + 1e-4))
+    # continuous at the switch to constant speed (no velocity jump: no stress wave)
+    ts, vmax = info["switch_s"], info["speed_m_per_s"]
+    assert 0 < ts < T and (z(ts) - z(ts - 1e-10)) / 1e-10 == pytest.approx(vmax, rel=1e-3)
+    # at rest at the end (the constant deceleration): no velocity jump when the platen stops
+    assert info["deceleration_s"] > 0 and (z(T) - z(T - 1e-10)) / 1e-10 < 1e-3 * vmax
+    with pytest.raises(InputError, match="too short"):
+        quasi_static_ramp([0, 0, -1], D, 0.5 * tau * np.log1p(D / d0), d0, tau)
+
+
+@pytest.fixture(scope="module")
+def sphere(tmp_path_factory):
+    """One sphere in the oedometer box around it (mesh input), run through the CLI."""
+    from mpi4py import MPI
+
+    from fem_grains.meshing import assembly
+    from fem_grains.meshing.primitives import SphereSpec, mesh_spheres
+
+    d = tmp_path_factory.mktemp("sphere")
+    x, cells, body = mesh_spheres([SphereSpec(R=1e-4, mr=0.35)])
+    if MPI.COMM_WORLD.rank == 0:
+        assembly.write_msh(d / "sphere.msh", x, cells, body)
+    text = SCENE.format(labels="", seat="5kPa").replace('labels = ""\nvoxel_size = "20um"', f'mesh = "{d / "sphere.msh"}"')
+    (d / "sphere.toml").write_text(text)
+    assert main(["run", str(d / "sphere.toml"), "--out", str(d / "out"), "--quiet"]) == 0
+    return d, json.loads((d / "out" / "summary.json").read_text())
+
+
+def test_a_sphere_seats_at_the_stress_and_at_rest(sphere):
+    """The servo brings the platen to the seating stress, the sphere comes to rest, and the strain
+    counts from the seated state."""
+    _, s = sphere
+    seat = s["seating"]
+    # the servo's band (STRESS_TOLERANCE 5 %) and the rest criterion (E_K < 1e-3 E_U)
+    assert seat["stress_reached_Pa"] == pytest.approx(5e3, rel=0.05)
+    assert seat["kinetic_to_internal"] < 1e-3 and seat["steps"] > 0
+    assert seat["platen_travel_m"] > 0  # the platen came down onto the sphere
+    # the strain counts from the seated state: the prescribed strain exactly at the end
+    assert s["final_vertical_strain"] == pytest.approx(0.002, rel=1e-9)
+    assert s["max_kinetic_to_internal_seating"] is not None
+
+
+def test_seating_interrupted_then_resumed_equals_one_run(sphere):
+    """--max-steps within the seating, then --resume: the seated state (the servo's switch time,
+    checkpointed by the platen) and the whole run are those of the uninterrupted run."""
+    d, full = sphere
+    part = d / "part"
+    n = full["seating"]["steps"] // 2
+    assert main(["run", str(d / "sphere.toml"), "--out", str(part), "--quiet", "--max-steps", str(n)]) == 0
+    assert main(["run", str(d / "sphere.toml"), "--out", str(part), "--quiet", "--resume"]) == 0
+    res = json.loads((part / "summary.json").read_text())
+    for k in ("steps", "final_vertical_strain", "vertical_stress", "max_kinetic_to_internal"):
+        assert res[k] == full[k], k
+    for k in ("steps", "time_s", "platen_travel_m", "stress_reached_Pa"):
+        assert res["seating"][k] == full["seating"][k], k
