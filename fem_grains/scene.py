@@ -78,6 +78,7 @@ __all__ = [
 
 #: Scene ``type`` -> module providing ``read_scene``, ``run_scene`` and ``OUTPUTS``.
 SCENE_TYPES = {"grains": "fem_grains.workflow.grains", "fcc_triaxial": "fem_grains.workflow.fcc_triaxial"}
+SCENE_TYPES["grain_compression"] = "fem_grains.workflow.grain_compression"  # ch. 5.3 single-grain test
 
 #: Files whose presence marks an output folder as holding a previous run.
 RUN_MARKERS = ("summary.json", "checkpoint.h5")

@@ -13,6 +13,12 @@ fraction of it the ellipse covers (partial pixels: exact along a row, ``supersam
 in height), mapped between ``background`` and ``grain`` grey values, plus Gaussian noise, and
 optionally rounded to 8-bit grey levels. The exact hull volume of such views is
 :func:`fem_grains.theory.visual_hull_ellipsoid_volume`.
+
+An irregular grain (:func:`irregular_grain`) is a union of overlapping ellipsoids (a body with
+bumps, flat-ish faces and re-entrant corners, unlike any ellipsoid); its photographs
+(:func:`render_union_photographs`) are the union of the parts' ellipses, each pixel's coverage
+counted on ``supersample x supersample`` sub-pixels. Its volume (:func:`union_volume`) is
+counted on a fine grid.
 """
 
 from __future__ import annotations
@@ -23,7 +29,8 @@ import numpy as np
 
 from fem_grains.errors import InputError, check_positive
 
-__all__ = ["rotation_z", "ellipse_on_image", "render_photographs", "tilted_rotation"]
+__all__ = ["rotation_z", "ellipse_on_image", "render_photographs", "tilted_rotation", "irregular_grain",
+           "render_union_photographs", "union_volume"]
 
 
 def rotation_z(t: float) -> np.ndarray:
@@ -112,3 +119,83 @@ def render_photographs(A, angles, pixel_size: float, shape: tuple[int, int], cen
         img = background + (grain - background) * cover + noise * rng.standard_normal((h, w))
         out[i] = np.clip(np.round(img), 0, 255) if quantise else img
     return out
+
+
+def irregular_grain(diameter: float = 0.8e-3, n_bumps: int = 4, seed: int = 3) -> list[tuple[np.ndarray, np.ndarray]]:
+    """An irregular grain of about ``diameter`` (m, its longest dimension): a tilted
+    ellipsoid of semi-axes ``(0.5, 0.37, 0.3) diameter`` and ``n_bumps`` smaller tilted ellipsoids
+    (semi-axes 0.18-0.3 of the diameter) centred just inside its surface, placed at random
+    (``seed``). Returns ``[(A, centre), ...]`` (A in m^-2, centre in m, the body's centre near
+    the origin)."""
+    from fem_grains.theory import ellipsoid_matrix
+
+    d = check_positive(diameter, "diameter (m)", "irregular_grain")
+    if not (isinstance(n_bumps, (int, np.integer)) and 0 <= n_bumps <= 20):
+        raise InputError(f"irregular_grain: n_bumps must be an integer in [0, 20], got {n_bumps!r}")
+    rng = np.random.default_rng(seed)
+    main = np.array([0.5, 0.37, 0.3]) * d
+    R0 = tilted_rotation(25.0, 40.0)
+    parts = [(ellipsoid_matrix(main, R0), np.zeros(3))]
+    for _ in range(int(n_bumps)):
+        v = rng.standard_normal(3)
+        v /= np.linalg.norm(v)
+        # the point of the main ellipsoid's surface in direction v, pulled 35 % inward
+        A0 = parts[0][0]
+        p = 0.65 * v / math.sqrt(v @ A0 @ v)
+        axes = d * rng.uniform(0.18, 0.3, size=3)
+        q, _ = np.linalg.qr(rng.standard_normal((3, 3)))
+        parts.append((ellipsoid_matrix(axes, q * np.sign(np.linalg.det(q))), p))
+    return parts
+
+
+def render_union_photographs(parts, angles, pixel_size: float, shape: tuple[int, int], axis_column: float | None = None,
+                             background: float = 40.0, grain: float = 200.0, noise: float = 4.0, supersample: int = 4,
+                             quantise: bool = True, seed: int | None = 0) -> np.ndarray:
+    """Grey photographs ``(N, H, W)`` of the union of ellipsoids ``parts`` (``[(A, centre)]``,
+    :func:`irregular_grain`; the grain frame's origin at the rotation axis, mid-height), turned by
+    ``angles`` (radians). Other parameters as :func:`render_photographs`."""
+    s = check_positive(pixel_size, "pixel size (m)", "render_union_photographs")
+    h, w = (int(v) for v in shape)
+    if h < 8 or w < 8:
+        raise InputError(f"render_union_photographs: image shape {shape} too small")
+    ss = int(supersample)
+    if ss < 1:
+        raise InputError(f"supersample must be >= 1, got {supersample}")
+    if not parts:
+        raise InputError("render_union_photographs: no ellipsoids")
+    c0 = (w - 1) / 2.0 if axis_column is None else float(axis_column)
+    rng = np.random.default_rng(seed)
+    z = (h - (np.arange(h * ss) + 0.5) / ss) * s - 0.5 * h * s  # sub-pixel centres, m, from mid-height
+    u = ((np.arange(w * ss) + 0.5) / ss - 0.5 - c0) * s
+    out = np.empty((len(np.atleast_1d(angles)), h, w))
+    for i, t in enumerate(np.atleast_1d(angles)):
+        inside = np.zeros((h * ss, w * ss), dtype=bool)
+        for A, centre in parts:
+            M, qc = ellipse_on_image(np.asarray(A, dtype=np.float64), centre, float(t))
+            du = u[None, :] - qc[0]
+            dz = z[:, None] - qc[1]
+            inside |= M[0, 0] * du**2 + 2.0 * M[0, 1] * du * dz + M[1, 1] * dz**2 <= 1.0
+        cover = inside.reshape(h, ss, w, ss).mean(axis=(1, 3))
+        img = background + (grain - background) * cover + noise * rng.standard_normal((h, w))
+        out[i] = np.clip(np.round(img), 0, 255) if quantise else img
+    return out
+
+
+def union_volume(parts, spacing: float) -> float:
+    """Volume (m^3) of the union of ellipsoids ``parts``, counted on a grid of ``spacing`` (m)."""
+    h = check_positive(spacing, "spacing (m)", "union_volume")
+    lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+    for A, c in parts:
+        ext = np.sqrt(np.diag(np.linalg.inv(A)))
+        lo, hi = np.minimum(lo, c - ext), np.maximum(hi, c + ext)
+    axes = [np.arange(a + 0.5 * h, b, h) for a, b in zip(lo, hi)]
+    X, Y = np.meshgrid(axes[0], axes[1], indexing="ij")
+    count = 0
+    for zc in axes[2]:
+        p = np.stack([X, Y, np.full_like(X, zc)], axis=-1)
+        inside = np.zeros(X.shape, dtype=bool)
+        for A, c in parts:
+            q = p - c
+            inside |= np.einsum("...i,ij,...j->...", q, A, q) <= 1.0
+        count += int(np.count_nonzero(inside))
+    return count * h**3
