@@ -565,29 +565,31 @@ def _json(o):
 
 
 def _hertz_check(s: GrainCompressionScene, approach: np.ndarray, force: np.ndarray, cols: dict) -> dict:
-    """Hertz for two contacts in series (each travel/2) and the finite-sphere reference."""
+    """Hertz for two contacts in series (each travel/2) and the finite-sphere reference, on 12
+    approaches spread geometrically over the error range (the FE curve interpolated there)."""
     from fem_grains import theory
     from fem_grains.validation.reference_sphere import sphere_between_plates_force
 
     R = 0.5 * s.input.sphere.diameter
     E, nu = s.material.E, s.material.nu
-    per_contact = 0.5 * approach
-    rng = approach >= s.output.hertz_from * s.loading.travel * (1 - 1e-9)
-    f_h = theory.hertz_force(np.maximum(per_contact, 0.0), R, E, nu)  # Eq. 5-1 = Eq. 4-2, per contact
-    f_ref = sphere_between_plates_force(per_contact[rng], R, E, nu)["force"]
-    err_h = force[rng] / f_h[rng] - 1.0
-    err_ref = force[rng] / f_ref - 1.0
-    a_h = np.sqrt(R * per_contact[rng])
-    area = 0.5 * (np.asarray(cols["top_contact_area"])[rng] + np.asarray(cols["bottom_contact_area"])[rng])
+    travel = s.loading.travel
+    grid = np.geomspace(s.output.hertz_from * travel, travel, 12)
+    order = np.argsort(approach, kind="stable")
+    f_fe = np.interp(grid, approach[order], force[order])
+    per_contact = 0.5 * grid
+    f_h = theory.hertz_force(per_contact, R, E, nu)  # Eq. 5-1 = Eq. 4-2, per contact
+    f_ref = sphere_between_plates_force(per_contact, R, E, nu)["force"]
+    area = 0.5 * (np.asarray(cols["top_contact_area"]) + np.asarray(cols["bottom_contact_area"]))
     return {
-        "R": R, "range": [float(approach[rng][0]), float(approach[rng][-1])],
-        "max_rel_error_vs_hertz": float(np.max(np.abs(err_h))),
-        "max_rel_error_vs_reference": float(np.max(np.abs(err_ref))),
-        "reference_minus_hertz_max": float(np.max(f_ref / f_h[rng] - 1.0)),
-        "force_end": float(force[-1]), "force_hertz_end": float(f_h[-1]), "force_reference_end": float(f_ref[-1]),
-        "contact_area_end": float(area[-1]), "contact_area_hertz_end": float(math.pi * a_h[-1] ** 2),
-        "series": {"approach": approach[rng].tolist(), "force": force[rng].tolist(), "force_hertz": f_h[rng].tolist(),
-                   "force_reference": np.asarray(f_ref).tolist()},
+        "R": R, "range": [float(grid[0]), float(grid[-1])],
+        "max_rel_error_vs_hertz": float(np.max(np.abs(f_fe / f_h - 1.0))),
+        "max_rel_error_vs_reference": float(np.max(np.abs(f_fe / f_ref - 1.0))),
+        "reference_minus_hertz_max": float(np.max(f_ref / f_h - 1.0)),
+        "force_end": float(f_fe[-1]), "force_hertz_end": float(f_h[-1]), "force_reference_end": float(f_ref[-1]),
+        "contact_area_end": float(area[-1]), "contact_area_hertz_end": float(math.pi * R * per_contact[-1]),
+        "series": {"approach": grid.tolist(), "force": f_fe.tolist(), "force_hertz": f_h.tolist(),
+                   "force_reference": np.asarray(f_ref).tolist(),
+                   "error_vs_hertz": (f_fe / f_h - 1.0).tolist(), "error_vs_reference": (f_fe / f_ref - 1.0).tolist()},
     }
 
 
@@ -614,7 +616,7 @@ def plot_force_displacement(summary: dict, approach, force, rot, path: Path) -> 
         hz = summary["hertz"]["series"]
         d = np.asarray(hz["approach"]) * 1e6
         ax.plot(d, hz["force_hertz"], "k--", label="Hertz, two contacts in series (Eq. 5-1)")
-        ax.plot(d, hz["force_reference"], "b:", label="finite sphere (static reference)")
+        ax.plot(d, hz["force_reference"], "bo", ms=4, mfc="none", label="finite sphere (static reference)")
     fs = summary["seating_force"]
     ax.axhline(fs, color="0.6", lw=0.8)
     if summary["delta_i"] is not None:
