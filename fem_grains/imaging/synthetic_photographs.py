@@ -57,6 +57,18 @@ def ellipse_on_image(A: np.ndarray, centre, t: float) -> tuple[np.ndarray, np.nd
     return np.linalg.inv(P), np.array([c[0], c[2]])
 
 
+def _validate_camera(pixel_size: float, shape, supersample: int, where: str) -> tuple[float, int, int, int]:
+    """``(pixel_size, H, W, supersample)`` checked: a positive pixel, at least 8 x 8 pixels."""
+    s = check_positive(pixel_size, "pixel size (m)", where)
+    h, w = (int(v) for v in shape)
+    if h < 8 or w < 8:
+        raise InputError(f"{where}: image shape {shape} too small")
+    ss = int(supersample)
+    if ss < 1:
+        raise InputError(f"supersample must be >= 1, got {supersample}")
+    return s, h, w, ss
+
+
 def render_photographs(A, angles, pixel_size: float, shape: tuple[int, int], centre=(0.0, 0.0, None),
                        axis_column: float | None = None, background: float = 40.0, grain: float = 200.0,
                        noise: float = 4.0, supersample: int = 8, quantise: bool = True,
@@ -89,13 +101,7 @@ def render_photographs(A, angles, pixel_size: float, shape: tuple[int, int], cen
     seed
         Noise seed.
     """
-    s = check_positive(pixel_size, "pixel size (m)", "render_photographs")
-    h, w = (int(v) for v in shape)
-    if h < 8 or w < 8:
-        raise InputError(f"render_photographs: image shape {shape} too small")
-    ss = int(supersample)
-    if ss < 1:
-        raise InputError(f"supersample must be >= 1, got {supersample}")
+    s, h, w, ss = _validate_camera(pixel_size, shape, supersample, "render_photographs")
     c0 = (w - 1) / 2.0 if axis_column is None else float(axis_column)
     cx, cy, cz = centre
     cz = 0.5 * h * s if cz is None else float(cz)
@@ -154,13 +160,7 @@ def render_union_photographs(parts, angles, pixel_size: float, shape: tuple[int,
     """Grey photographs ``(N, H, W)`` of the union of ellipsoids ``parts`` (``[(A, centre)]``,
     :func:`irregular_grain`; the grain frame's origin at the rotation axis, mid-height), turned by
     ``angles`` (radians). Other parameters as :func:`render_photographs`."""
-    s = check_positive(pixel_size, "pixel size (m)", "render_union_photographs")
-    h, w = (int(v) for v in shape)
-    if h < 8 or w < 8:
-        raise InputError(f"render_union_photographs: image shape {shape} too small")
-    ss = int(supersample)
-    if ss < 1:
-        raise InputError(f"supersample must be >= 1, got {supersample}")
+    s, h, w, ss = _validate_camera(pixel_size, shape, supersample, "render_union_photographs")
     if not parts:
         raise InputError("render_union_photographs: no ellipsoids")
     c0 = (w - 1) / 2.0 if axis_column is None else float(axis_column)
