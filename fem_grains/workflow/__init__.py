@@ -8,7 +8,10 @@ scene in one pass (``read_scene``) and runs the pipeline from those settings (``
   oedometer -> histories, fields, per-grain tables, plots;
 * :mod:`fem_grains.workflow.fcc_triaxial`: an FCC array of spheres under triaxial compression,
   the test of :mod:`fem_grains.workflow.fcc_array` (shared with the validation case
-  ``thornton``).
+  ``thornton``);
+* :mod:`fem_grains.workflow.grain_compression`: one grain (from ``virtualise``, a mesh, labels,
+  or a sphere) seated on its convex hull's stable face
+  (:mod:`fem_grains.workflow.resting_position`) and compressed between two rigid platens (ch. 5.3).
 
 :mod:`fem_grains.workflow.plots` draws the thesis's charts of ch. 3.3 from the histories and
 :mod:`fem_grains.workflow.cli` adds the ``run`` and ``scene`` commands.

@@ -69,7 +69,7 @@ def test_sphere_against_hertz_and_the_finite_sphere(tmp_path):
     12 % above Hertz at 15 um per contact: a model that reproduced Hertz to 3 % would fail."""
     scene = _scene(input={"sphere": {"diameter": "0.815mm", "mr": 0.3, "h_contact": "16um"}},
                    seating={"method": "as_given"}, platens={"mu": 0.0}, loading={"travel": "30um", "load_periods": 12},
-                   numerics={"n_records": 40})
+                   numerics={"n_records": 40}, output={"field_times": [1.0]})
     s = gc.run_scene(resolve_scene(scene), tmp_path / "out", comm=MPI.COMM_SELF, progress=False)
     hz = s["hertz"]
     assert hz["max_rel_error_vs_reference"] < 0.065
@@ -109,7 +109,7 @@ def test_a_tilted_grain_from_labels_seats_flat_and_yields(tmp_path):
     _ellipsoid_labels(tmp_path / "grain.tif")
     scene = _scene(input={"labels": str(tmp_path / "grain.tif"), "voxel_size": "30um", "mesh_size": "90um"},
                    material={"model": "elastic_plastic"}, loading={"travel": "10um", "load_periods": 40},
-                   numerics={"n_records": 30})
+                   numerics={"n_records": 30}, output={"field_times": []})
     s = gc.run_scene(resolve_scene(scene), tmp_path / "out", comm=MPI.COMM_SELF, progress=False)
     axis = np.asarray(s["loading_axis"])
     # the short axis z' is (cos t, 0, -sin t) in the array's index order (i0, i1, i2), which are
