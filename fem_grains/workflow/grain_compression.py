@@ -630,8 +630,10 @@ def plot_force_displacement(summary: dict, approach, force, rot, path: Path) -> 
     ax2.plot(approach * 1e6, rot, "k-")
     ax2.set_xlabel("platen displacement (um)")
     ax2.set_ylabel("rigid rotation of the grain (deg)")
-    ax2.set_title(f"rotation while loading; seating on the hull face turned it "
-                  f"{summary['seating']['rotation_deg']:.1f} deg", fontsize=9)
+    seat = summary["seating"]
+    ax2.set_title("rotation while loading; " + (f"seating on the hull face turned it {seat['rotation_deg']:.1f} deg"
+                                                if seat["method"] == "hull_face" else "given orientation (not seated)"),
+                  fontsize=9)
     fig.tight_layout()
     return save_figure(fig, path)
 
