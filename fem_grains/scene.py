@@ -80,6 +80,7 @@ __all__ = [
 SCENE_TYPES = {"grains": "fem_grains.workflow.grains", "fcc_triaxial": "fem_grains.workflow.fcc_triaxial"}
 SCENE_TYPES["triaxial"] = "fem_grains.workflow.triaxial"
 SCENE_TYPES["thermal_cycling"] = "fem_grains.workflow.thermal_cycling"
+SCENE_TYPES["grain_compression"] = "fem_grains.workflow.grain_compression"  # ch. 5.3 single-grain test
 
 #: Files whose presence marks an output folder as holding a previous run.
 RUN_MARKERS = ("summary.json", "checkpoint.h5")
