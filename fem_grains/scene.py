@@ -77,10 +77,13 @@ __all__ = [
 ]
 
 #: Scene ``type`` -> module providing ``read_scene``, ``run_scene`` and ``OUTPUTS``.
-SCENE_TYPES = {"grains": "fem_grains.workflow.grains", "fcc_triaxial": "fem_grains.workflow.fcc_triaxial"}
-SCENE_TYPES["triaxial"] = "fem_grains.workflow.triaxial"
-SCENE_TYPES["thermal_cycling"] = "fem_grains.workflow.thermal_cycling"
-SCENE_TYPES["grain_compression"] = "fem_grains.workflow.grain_compression"  # ch. 5.3 single-grain test
+SCENE_TYPES = {
+    "grains": "fem_grains.workflow.grains",  # image -> mesh -> oedometer / box tests (ch. 3)
+    "fcc_triaxial": "fem_grains.workflow.fcc_triaxial",  # FCC sphere array (ch. 4.3)
+    "grain_compression": "fem_grains.workflow.grain_compression",  # one grain between platens (ch. 5.3)
+    "triaxial": "fem_grains.workflow.triaxial",  # membrane triaxial (ch. 7)
+    "thermal_cycling": "fem_grains.workflow.thermal_cycling",  # pouring and thermal cycles (App. A)
+}
 
 #: Files whose presence marks an output folder as holding a previous run.
 RUN_MARKERS = ("summary.json", "checkpoint.h5")
