@@ -82,6 +82,25 @@ class Sphere:
 
 
 @dataclass(frozen=True)
+class SyntheticGrain:
+    """``[input.synthetic]``: photographs of an irregular grain made at run time, then virtualised.
+
+    The grain is :func:`fem_grains.imaging.synthetic_photographs.irregular_grain` (a tilted
+    ellipsoid with ``n_bumps`` smaller ones, about ``length`` long), photographed orthographically
+    ``n_photographs`` times over 180 degrees (partial pixels, noise, 8-bit grey levels: the
+    convention ``fem-grains virtualise`` reads) into ``OUT/photos`` and reconstructed by
+    :func:`fem_grains.workflow.virtualise.virtualise` into ``OUT/virtualise``, so that a fresh
+    checkout runs the chapter's test without files of its own.
+    """
+
+    length: float | None = setting("length", None, **_POS, doc="longest dimension of the grain (0.8 mm: LBS1-sized)")
+    n_bumps: int = setting("int", 4, 0, 20, doc="smaller ellipsoids on the main one (irregularity)")
+    seed: int = setting("int", 3, 0, doc="random seed of the bumps")
+    n_photographs: int = setting("int", 25, 2, 360, doc="photographs over 180 degrees (thesis: 25, 7.2 degrees apart)")
+    pixel_size: float = setting("length", 8e-6, **_POS, doc="pixel edge of the photographs (thesis: 4-5 um)")
+
+
+@dataclass(frozen=True)
 class Input:
     """``[input]``: exactly one grain source."""
 
@@ -93,6 +112,7 @@ class Input:
     mesh_size: float | None = setting("length", None, **_POS,
                                       doc="labels: largest element edge (default the equivalent diameter / 12)")
     sphere: Sphere = table(Sphere)
+    synthetic: SyntheticGrain = table(SyntheticGrain)
     source: str = derived("", doc="which source was given")
 
 
@@ -169,7 +189,8 @@ class GrainCompressionScene:
     output: Output = table(Output)
 
 
-_SOURCES = ("virtualise", "mesh", "labels", "sphere")
+_SOURCES = ("virtualise", "mesh", "labels", "sphere", "synthetic")
+_TABLE_SOURCES = {"sphere": "diameter", "synthetic": "length"}  # a subtable given by its size
 
 
 def read_scene(scene: dict) -> tuple[GrainCompressionScene, list[str]]:
@@ -180,10 +201,11 @@ def read_scene(scene: dict) -> tuple[GrainCompressionScene, list[str]]:
     problems: list[str] = []
     s = read_settings(GrainCompressionScene, scene, "", problems)
     inp = s.input
-    given = [k for k in _SOURCES if (inp.sphere.diameter if k == "sphere" else getattr(inp, k)) is not None]
+    given = [k for k in _SOURCES
+             if (getattr(getattr(inp, k), _TABLE_SOURCES[k]) if k in _TABLE_SOURCES else getattr(inp, k)) is not None]
     if len(given) != 1:
         problems.append(f"input: give exactly one of input.virtualise, input.mesh, input.labels, "
-                        f"input.sphere.diameter; got {', '.join(given) if given else 'none'}")
+                        f"input.sphere.diameter, input.synthetic.length; got {', '.join(given) if given else 'none'}")
         return s, problems
     src = given[0]
     root = base_dir(scene)
@@ -227,6 +249,34 @@ def _sphere_h_contact(s: GrainCompressionScene) -> float:
     return sp.h_contact if sp.h_contact is not None else math.sqrt(R * 0.05 * s.loading.travel) / 6.0
 
 
+def _synthetic_grain(g: SyntheticGrain, out: Path, comm, log) -> dict:
+    """Photograph the synthetic irregular grain into ``out/photos`` and virtualise it into
+    ``out/virtualise`` (rank 0); returns what was made (true and hull volumes, counts)."""
+    import imageio.v3 as iio
+
+    from fem_grains.imaging.synthetic_photographs import irregular_grain, render_union_photographs, union_volume
+    from fem_grains.workflow.virtualise import virtualise
+
+    made = None
+    if comm.rank == 0:
+        parts = irregular_grain(g.length, n_bumps=g.n_bumps, seed=g.seed)
+        px = g.pixel_size
+        shape = (int(math.ceil(1.4 * g.length / px)), int(math.ceil(1.6 * g.length / px)))
+        photos = out / "photos"
+        photos.mkdir(parents=True, exist_ok=True)
+        angles = np.arange(g.n_photographs) * np.pi / g.n_photographs
+        for i, im in enumerate(render_union_photographs(parts, angles, px, shape, seed=g.seed)):
+            iio.imwrite(photos / f"grain_{i:03d}.png", im.astype(np.uint8))
+        v = virtualise(photos, px, out / "virtualise", progress=False)
+        v_true = union_volume(parts, px / 2.0)
+        made = {"n_photographs": g.n_photographs, "pixel_size": px, "volume_true": v_true,
+                "volume_hull": v["volume_hull"], "volume_mesh": v["volume_mesh"],
+                "hull_over_true": v["volume_hull"] / v_true}
+        log(f"synthetic grain: {g.n_photographs} photographs in {photos}, visual hull {v['volume_hull'] * 1e9:.4f} mm^3 "
+            f"= {made['hull_over_true']:.3f} x the true volume (concavities), mesh in {out / 'virtualise'}")
+    return comm.bcast(made, root=0)
+
+
 def _grain_mesh(s: GrainCompressionScene, out: Path, comm, log) -> tuple[Any, dict]:
     """The grain's multi-body mesh (one body) and what was done to make it."""
     from fem_grains.meshing import assembly
@@ -244,6 +294,11 @@ def _grain_mesh(s: GrainCompressionScene, out: Path, comm, log) -> tuple[Any, di
             else (None, None, None)
         info.update(R=R, h_contact=h, mr=inp.sphere.mr)
         return assembly.from_arrays(comm, *arrays), info
+    if inp.source == "synthetic":
+        info.update(_synthetic_grain(inp.synthetic, out, comm, log))
+        path = out / "virtualise" / "grain.msh"
+        info["mesh_file"] = str(path)
+        return assembly.read_msh(path, comm), info
     if inp.source in ("virtualise", "mesh"):
         path = Path(inp.virtualise) / "grain.msh" if inp.source == "virtualise" else Path(inp.mesh)
         info["mesh_file"] = str(path)

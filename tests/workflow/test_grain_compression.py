@@ -45,6 +45,12 @@ def test_shipped_scenes_read():
     s = resolve_scene(load_scene("grain_compression_sphere"))
     assert s.input.source == "sphere" and s.input.sphere.diameter == pytest.approx(0.815e-3)
     assert s.material.E == 100e9 and s.material.nu == 0.22 and s.loading.travel == pytest.approx(30e-6)
+    # the irregular grain is made at run time (a fresh checkout has no photographs): a valid scene
+    g = resolve_scene(load_scene("grain_compression"))
+    assert g.input.source == "synthetic" and g.input.synthetic.length == pytest.approx(0.8e-3)
+    assert g.input.synthetic.n_photographs == 25
+    assert "got virtualise, synthetic" in _problems({**load_scene("grain_compression"),
+                                                     "input": {"virtualise": ".", "synthetic": {"length": "1mm"}}})
 
 
 def test_seating_approach_and_rigid_rotation():
