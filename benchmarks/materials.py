@@ -1,4 +1,4 @@
-"""Cost of the constitutive update: elastic against J2 plasticity, per quadrature point.
+"""Cost of the constitutive update: elastic against J2 plasticity.
 
 Two measurements, one core, numba-compiled:
 
@@ -6,24 +6,28 @@ Two measurements, one core, numba-compiled:
    elastic body, a J2 body whose points all stay elastic, and J2 bodies whose points all yield
    in the call (linear hardening, the thesis's grain curve crossing its kink, perfectly
    plastic). Each plastic repeat starts from a fresh copy of the state (the copy is not timed).
-2. A fused explicit step, as the solver does it: for every P1 tetrahedron gather the nodal
-   displacements, form the strain from precomputed shape-function gradients, call the point
-   function (:func:`~fem_grains.solver.materials.return_mapping.elastic_point` or
-   :func:`~fem_grains.solver.materials.return_mapping.j2_point`), scatter the internal force; then the
-   central-difference nodal update (Eqs. 3-2 to 3-4). Structured Kuhn mesh of ``6 nx^3``
-   tetrahedra. Cases: elastic; J2 with every cell elastic; J2 with every cell loading
-   plastically in every step (a homogeneous velocity gradient keeps straining the block).
-   Issue 7's target: plasticity adds no more than 40 % to the cost of an elastic step.
+2. The solver's internal force: ``CellGroup.internal_force`` as
+   :meth:`ExplicitSolver.compute_forces <fem_grains.solver.time.ExplicitSolver.compute_forces>`
+   calls it every step (the material plug-in kernels
+   :func:`~fem_grains.solver.materials.elastic.internal_force_elastic` and
+   :func:`~fem_grains.solver.materials.j2.internal_force_j2`: gather u, strain, point law,
+   scatter f; Eqs. 3-2 to 3-4 around it) on the mesh of the oedometer benchmark
+   (``benchmarks/oedometer.py``: ``--grains`` copies of ``meshes/cluster10.msh``, built and
+   grouped as the solver does), the ch. 3.3.1 grains elastic and J2-plastic on the SAME mesh in
+   the same run, with a fraction of the cells yielding in every step (``--fractions``; the
+   oedometer benchmark measures the start of loading, where no cell yields). Reported:
+   cell-steps/s of each and the ratio J2 / elastic. Issue 19's target: >= 0.60.
 
 Also reported: bytes of material state per quadrature point.
 
 Usage::
 
-    python benchmarks/materials.py [--n 1000000] [--nx 40] [--steps 10] [--repeat 5]
+    python benchmarks/materials.py [--n 1000000] [--grains 50] [--fractions 0,0.1,1]
+                                   [--steps 40] [--repeat 7]
 
 writes ``benchmarks/results/materials.json`` and ``materials.png``. Timings taken on a shared
-machine (other jobs running) are noisy upwards: the best of ``--repeat`` runs is reported
-beside the median.
+machine (other jobs running) are noisy: the best of ``--repeat`` runs is reported beside the
+median, and the load average at the start and the end of the run is recorded.
 """
 
 from __future__ import annotations
@@ -41,8 +45,6 @@ import numpy as np
 import fem_grains  # noqa: F401  (before any dolfinx import, by project rule)
 from fem_grains.solver.materials.hardening import bilinear_hardening, elastic_perfectly_plastic
 from fem_grains.solver.materials import J2Plastic, LinearElastic
-from fem_grains.solver.materials.return_mapping import elastic_point, j2_point
-from numba import njit
 
 RESULTS = Path(__file__).resolve().parent / "results"
 
@@ -95,189 +97,142 @@ def bench_stress(n: int, repeat: int) -> dict:
     return res
 
 
-# --- 2. a fused explicit step ---------------------------------------------------------------
-def kuhn_mesh(nx: int, h: float) -> tuple[np.ndarray, np.ndarray]:
-    """Cube [0, nx h]^3 cut into nx^3 cubes of 6 tetrahedra (Kuhn); returns (x, cells)."""
-    g = np.arange(nx + 1) * h
-    X, Y, Z = np.meshgrid(g, g, g, indexing="ij")
-    x = np.stack([X.ravel(), Y.ravel(), Z.ravel()], axis=1)
-    i, j, k = (a.ravel() for a in np.meshgrid(*(np.arange(nx),) * 3, indexing="ij"))
-    nid = lambda a, b, c: ((a * (nx + 1)) + b) * (nx + 1) + c  # noqa: E731
-    v = [nid(i + (d >> 2 & 1), j + (d >> 1 & 1), k + (d & 1)) for d in range(8)]
-    # The 6 tetrahedra along the main diagonal v0 -> v7 (each a monotone lattice path).
-    paths = [(4, 6), (4, 5), (2, 6), (2, 3), (1, 5), (1, 3)]
-    cells = np.concatenate([np.stack([v[0], v[a], v[b], v[7]], axis=1) for a, b in paths])
-    # Cell order by cube (locality, as a renumbered solver mesh would have).
-    order = np.argsort(np.tile(np.arange(nx**3), 6), kind="stable")
-    return x, cells[order].astype(np.int64)
+# --- 2. the solver's internal force on a grain-assembly mesh --------------------------------
+def assembly_groups(n_grains: int):
+    """The oedometer benchmark's assembly of ``n_grains`` grains (``benchmarks/oedometer.py``:
+    copies of ``meshes/cluster10.msh``), as :func:`~fem_grains.solver.build_model` makes it on
+    one rank, and its owned cells grouped twice by
+    :func:`~fem_grains.solver.materials.base.group_cells` (what :class:`ExplicitSolver` does):
+    once with the ch. 3.3.1 grains elastic, once J2-plastic. Returns (model, elastic group,
+    J2 material, a function making a fresh J2 group)."""
+    from mpi4py import MPI
+
+    from fem_grains.meshing.assembly import from_arrays
+    from fem_grains.solver import build_model
+    from fem_grains.solver.materials.base import group_cells
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import oedometer  # the benchmark whose mesh and material this measures
+
+    mbm = from_arrays(MPI.COMM_SELF, *oedometer.assembly_arrays(n_grains))
+    j2 = J2Plastic(**oedometer.MATERIAL, hardening=oedometer.HARDENING, name="grain")
+    el = LinearElastic(**oedometer.MATERIAL, name="grain")
+    model = build_model(mbm, {int(b): j2 for b in mbm.body_ids})
+    inv_vol = 1.0 / model.vol  # as ExplicitSolver.__init__
+
+    def groups(material, kernel=None):
+        mats = [material] * len(model.materials)
+        (g,) = group_cells(mats, model.mat, model.cells, model.gv, inv_vol, model.vol)
+        if kernel is not None:  # another checkout's J2 kernel on this group (same arguments)
+            st = g.state
+            g.internal_force = lambda u, f: kernel(g.cells, g.gv, g.inv_vol, g.vol, st.eps_p, st.alpha,
+                                                   st.w_plastic, *g.params, u, f)
+        return g
+
+    return model, groups(el), j2, lambda kernel=None: groups(j2, kernel)
 
 
-def p1_gradients(x: np.ndarray, cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Shape-function gradients (nc, 4, 3) and volumes (nc,) of P1 tetrahedra."""
-    xc = x[cells]
-    J = (xc[:, 1:] - xc[:, :1]).transpose(0, 2, 1)  # columns x_a - x_0
-    Jinv = np.linalg.inv(J)
-    g = np.empty((cells.shape[0], 4, 3))
-    g[:, 1:] = Jinv
-    g[:, 0] = -Jinv.sum(axis=1)
-    vol = np.abs(np.linalg.det(J)) / 6.0
-    return np.ascontiguousarray(g), vol
+def baseline_kernel(root: Path):
+    """``internal_force_j2`` as the checkout at ``root`` has it, compiled here (its source only:
+    the helpers it inlines are this checkout's; ``git diff`` shows whether they differ)."""
+    from numba import njit  # noqa: F401  (the source's decorator)
+
+    from fem_grains.solver.kernels import subtract_divergence, volume_strain  # noqa: F401
+    from fem_grains.solver.materials.return_mapping import j2_point  # noqa: F401
+
+    src = (root / "fem_grains" / "solver" / "materials" / "j2.py").read_text()
+    start = src.rfind("@njit", 0, src.find("def internal_force_j2("))
+    end = src.find("\n\n\nclass ", start)
+    if start < 0 or end < 0:
+        raise SystemExit(f"materials.py: no internal_force_j2 in {root}")
+    code = src[start:end].replace("cache=True", "cache=False")
+    if "_KERNEL_FASTMATH" in code:  # the licence set is a module constant
+        code = src[src.index("_KERNEL_FASTMATH = "):].split("\n", 1)[0] + "\n" + code
+    ns = dict(globals(), **locals())
+    exec(compile(code, "baseline_j2", "exec"), ns)
+    return ns["internal_force_j2"]
 
 
-@njit(cache=True, fastmath=False, error_model="numpy", inline="always")
-def _strain(c, cells, grad, u):
-    e0 = e1 = e2 = e3 = e4 = e5 = 0.0
-    for a in range(4):
-        nd = cells[c, a]
-        gx, gy, gz = grad[c, a, 0], grad[c, a, 1], grad[c, a, 2]
-        ux, uy, uz = u[nd, 0], u[nd, 1], u[nd, 2]
-        e0 += ux * gx
-        e1 += uy * gy
-        e2 += uz * gz
-        e3 += 0.5 * (uy * gz + uz * gy)
-        e4 += 0.5 * (ux * gz + uz * gx)
-        e5 += 0.5 * (ux * gy + uy * gx)
-    return e0, e1, e2, e3, e4, e5
+def bench_internal_force(n_grains: int, steps: int, repeat: int, fractions, baseline: Path | None = None) -> dict:
+    """Cell-steps/s of ``CellGroup.internal_force`` (the call of ``ExplicitSolver.compute_forces``)
+    for the elastic and the J2 grains on the same mesh, interleaved, ``repeat`` times each.
 
+    Motion: u = eps_xx(t) x, a uniaxial strain 2e-3 (ten times the grains' yield strain) growing
+    by a fifth of the yield strain over a timed run, so every cell has the same strain. For a J2
+    case with yielding fraction f, one untimed call first puts every cell on the yield surface;
+    then the cells after the first f of the group's order (a compact set in dolfinx's cell order,
+    as a contact zone is) get eps_p = dev(eps): their trial stress is hydrostatic and they stay
+    elastic, while the first f yield again in every step. Only the ``internal_force`` calls are
+    timed (the update of u and the zeroing of f between them are not), each on its own; a run's
+    rate is the cells over its fastest call (on a loaded machine most calls are preempted).
 
-@njit(cache=True, fastmath=False, error_model="numpy", inline="always")
-def _scatter(c, cells, grad, vol, f, s0, s1, s2, s3, s4, s5):
-    w = vol[c]
-    for a in range(4):
-        nd = cells[c, a]
-        gx, gy, gz = grad[c, a, 0], grad[c, a, 1], grad[c, a, 2]
-        f[nd, 0] -= w * (s0 * gx + s5 * gy + s4 * gz)
-        f[nd, 1] -= w * (s5 * gx + s1 * gy + s3 * gz)
-        f[nd, 2] -= w * (s4 * gx + s3 * gy + s2 * gz)
-
-
-@njit(cache=True, fastmath=False, error_model="numpy", inline="always")
-def _nodal_update(u, v, f, minv, dt):
-    # Central difference, Eqs. 3-2 to 3-4 (constant step): v += dt M^-1 F; u += dt v.
-    for nd in range(u.shape[0]):
-        for d in range(3):
-            v[nd, d] += dt * minv[nd] * f[nd, d]
-            u[nd, d] += dt * v[nd, d]
-            f[nd, d] = 0.0
-
-
-@njit(cache=True, fastmath=False, error_model="numpy")
-def steps_elastic(nsteps, cells, grad, vol, u, v, f, minv, dt, lam, mu):
-    for _ in range(nsteps):
-        for c in range(cells.shape[0]):
-            e0, e1, e2, e3, e4, e5 = _strain(c, cells, grad, u)
-            s0, s1, s2, s3, s4, s5 = elastic_point(e0, e1, e2, e3, e4, e5, lam, mu)
-            _scatter(c, cells, grad, vol, f, s0, s1, s2, s3, s4, s5)
-        _nodal_update(u, v, f, minv, dt)
-
-
-@njit(cache=True, fastmath=False, error_model="numpy")
-def steps_j2(nsteps, cells, grad, vol, u, v, f, minv, dt, eps_p, alpha, w_plastic,
-             lam, mu, curve_a, curve_y, curve_h):
-    n_plastic = 0
-    for _ in range(nsteps):
-        for c in range(cells.shape[0]):
-            e0, e1, e2, e3, e4, e5 = _strain(c, cells, grad, u)
-            (s0, s1, s2, s3, s4, s5, p0, p1, p2, p3, p4, p5, da, dw) = j2_point(
-                e0 - eps_p[c, 0], e1 - eps_p[c, 1], e2 - eps_p[c, 2],
-                e3 - eps_p[c, 3], e4 - eps_p[c, 4], e5 - eps_p[c, 5],
-                alpha[c], lam, mu, curve_a, curve_y, curve_h,
-            )
-            if da > 0.0:
-                n_plastic += 1
-                eps_p[c, 0] += p0
-                eps_p[c, 1] += p1
-                eps_p[c, 2] += p2
-                eps_p[c, 3] += p3
-                eps_p[c, 4] += p4
-                eps_p[c, 5] += p5
-                alpha[c] += da
-                w_plastic[c] += dw
-            _scatter(c, cells, grad, vol, f, s0, s1, s2, s3, s4, s5)
-        _nodal_update(u, v, f, minv, dt)
-    return n_plastic
-
-
-def bench_step(nx: int, nsteps: int, repeat: int, fractions=(0.0, 0.1, 0.25, 1.0)) -> dict:
-    """ns per cell per step of the fused step: elastic, then J2 with a fraction of cells yielding.
-
-    The block is strained homogeneously (uniaxial strain 2e-3 along x, 10 x the grains' yield
-    strain) and keeps straining slowly (velocity prescribed, see below). For a J2 case with
-    yielding fraction f, one untimed step first puts every cell on the yield surface, then the
-    cells outside the first f of the cell order (a slab of the block, as a contact zone is a
-    compact set of cells in a renumbered mesh) get eps_p = dev(eps): their trial stress is
-    hydrostatic and they stay elastic during the timed steps. The cases run interleaved,
-    ``repeat`` times each.
+    ``baseline``: the J2 kernel of another checkout (a folder holding ``fem_grains``), timed in
+    the same rounds on a group of its own (cases ``baseline_j2_yielding_<f>``).
     """
-    h = 10e-6
-    x, cells = kuhn_mesh(nx, h)
-    grad, vol = p1_gradients(x, cells)
-    nc, nn = cells.shape[0], x.shape[0]
-    grains = J2Plastic(**GRAIN, hardening=([0.0, 0.05], [10e6, 110e6]))
-    lam, mu = grains.lam, grains.mu
-    # The nodal update runs in full but with a zero inverse mass, so that the motion stays the
-    # prescribed homogeneous straining (a free block would ring with waves from its faces and
-    # yield in a pattern that depends on the mesh size); the cost is that of a real update.
-    minv = np.zeros(nn)
-    dt = 0.5 * h / grains.wave_speed
-    # Strain increment per step: small enough that the cells held elastic stay elastic over a
-    # whole run (a fifth of the yield strain in all), positive so that yielding cells yield
-    # again in every step.
+    model, g_el, j2, new_j2_group = assembly_groups(n_grains)
+    nc = g_el.n
+    x = model.x0[0::3]
+    u = np.zeros_like(model.x0)
+    f = np.zeros_like(model.x0)
     e0 = 2e-3
+    de = 0.2 * (j2.initial_yield / (2.0 * j2.mu)) / steps
 
-    def fresh():
-        u = np.zeros((nn, 3))
-        u[:, 0] = e0 * x[:, 0]
-        vel = np.zeros((nn, 3))
-        vel[:, 0] = rate * x[:, 0]
-        return u, vel, np.zeros((nn, 3))
+    def run(group, prepare=None) -> tuple[float, float]:
+        u[0::3] = e0 * x
+        if prepare is not None:
+            prepare(group)
+        alpha0 = group.state.alpha.copy() if group.state.fields else None
+        t = np.empty(steps)
+        for k in range(steps):
+            u[0::3] = (e0 + (k + 1) * de) * x
+            f[:] = 0.0
+            t0 = time.perf_counter()
+            group.internal_force(u, f)
+            t[k] = time.perf_counter() - t0
+        yielded = 0.0 if alpha0 is None else float(np.mean(group.state.alpha > alpha0))
+        # the fastest call: at a load of ~10 per core most calls of a few ms are preempted
+        return float(t.min()), yielded
 
-    # Small meshes take more steps, so that every timed run does ~4e6 cell-steps (less noise).
-    nsteps = max(nsteps, int(round(4e6 / nc)))
-    rate = 0.2 * (grains.initial_yield / (2 * mu)) / nsteps / dt
-    names = ["elastic"] + [f"j2_yielding_{f:g}" for f in fractions]
-    times: dict[str, list[float]] = {k: [] for k in names}
+    def yielding(fy):
+        def prepare(group):
+            group.internal_force(u, f)  # every cell onto the yield surface
+            keep = int(round(fy * group.n))
+            ep = group.state.eps_p
+            ep[keep:] = 0.0
+            ep[keep:, 0] = 2.0 * e0 / 3.0  # dev of (e0, 0, 0)
+            ep[keep:, 1:3] = -e0 / 3.0
+        return prepare
+
+    cases = [("elastic", None, g_el.internal_force)]
+    cases += [(f"j2_yielding_{fy:g}", fy, None) for fy in fractions]
+    if baseline is not None:
+        cases += [(f"baseline_j2_yielding_{fy:g}", fy, baseline_kernel(baseline)) for fy in fractions]
+    names = [c[0] for c in cases]
+    rates: dict[str, list[float]] = {k: [] for k in names}
     frac: dict[str, float] = {}
-    for r in range(repeat + 1):  # the first round compiles and warms the caches
-        for name in names:
-            u, vel, f = fresh()
-            if name == "elastic":
-                t0 = time.perf_counter()
-                steps_elastic(nsteps, cells, grad, vol, u, vel, f, minv, dt, lam, mu)
-                t = time.perf_counter() - t0
+    for r in range(repeat + 1):  # round 0 compiles / loads the cache and warms up
+        for name, fy, kernel in cases:
+            if fy is None:
+                t, _ = run(g_el)
             else:
-                fy = float(name.rsplit("_", 1)[1])
-                st = grains.new_state(nc)
-                steps_j2(1, cells, grad, vol, u, vel, f, minv, dt, st.eps_p, st.alpha,
-                         st.w_plastic, *grains.kernel_args)
-                keep = int(round(fy * nc))
-                st.eps_p[keep:] = 0.0
-                st.eps_p[keep:, 0] = 2.0 * e0 / 3.0  # dev of (e0, 0, 0)
-                st.eps_p[keep:, 1:3] = -e0 / 3.0
-                t0 = time.perf_counter()
-                n_pl = steps_j2(nsteps, cells, grad, vol, u, vel, f, minv, dt, st.eps_p,
-                                st.alpha, st.w_plastic, *grains.kernel_args)
-                t = time.perf_counter() - t0
-                frac[name] = n_pl / (nsteps * nc)
+                t, frac[name] = run(new_j2_group(kernel), yielding(fy))
             if r > 0:
-                times[name].append(t / (nsteps * nc) * 1e9)
-        _progress(f"fused step: round {r}/{repeat} done")
+                rates[name].append(nc / t)
+        _progress(f"internal force: round {r}/{repeat} done")
     out = {}
     for name in names:
-        out[name] = {"best_ns": min(times[name]), "median_ns": float(np.median(times[name])),
-                     "fraction_yielding": frac.get(name, 0.0)}
-    base = out["elastic"]
-    for name in names[1:]:
-        out[name]["overhead_vs_elastic_best"] = out[name]["best_ns"] / base["best_ns"] - 1.0
-        out[name]["overhead_vs_elastic_median"] = out[name]["median_ns"] / base["median_ns"] - 1.0
-    # Overhead is affine in the yielding fraction: fit it and find where it reaches 40 %.
-    fy = np.array([out[k]["fraction_yielding"] for k in names[1:]])
-    ov = np.array([out[k]["overhead_vs_elastic_best"] for k in names[1:]])
-    slope, icpt = np.polyfit(fy, ov, 1)
-    f40 = (0.40 - icpt) / slope if slope > 0 else float("inf")
-    return {"n_cells": int(nc), "n_nodes": int(nn), "steps_per_run": nsteps, "cases": out,
-            "overhead_fit": {"at_zero_yielding": float(icpt), "per_unit_yielding": float(slope),
-                             "yielding_fraction_at_40pct": float(f40)}}
+        out[name] = {"best_cell_steps_per_s": max(rates[name]),
+                     "median_cell_steps_per_s": float(np.median(rates[name])),
+                     "all_cell_steps_per_s": rates[name]}
+        if name != "elastic":
+            out[name]["fraction_yielding"] = frac[name]
+            out[name]["code"] = f"baseline {baseline}" if name.startswith("baseline") else "this checkout"
+            out[name]["ratio_to_elastic_best"] = out[name]["best_cell_steps_per_s"] / out["elastic"]["best_cell_steps_per_s"]
+            out[name]["ratio_to_elastic_median"] = (out[name]["median_cell_steps_per_s"]
+                                                    / out["elastic"]["median_cell_steps_per_s"])
+    return {"mesh": f"benchmarks/oedometer.py assembly of {n_grains} grains (copies of meshes/cluster10.msh)",
+            "n_grains": n_grains, "n_cells": int(nc), "n_nodes": int(len(x)), "steps_per_run": steps,
+            "cases": out}
 
 
 def plot(res: dict, path: Path) -> None:
@@ -286,29 +241,40 @@ def plot(res: dict, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    steps = res["fused_step"]
-    fig, axes = plt.subplots(1, 1 + len(steps), figsize=(4.2 + 3.4 * len(steps), 3.4))
+    fig, axes = plt.subplots(1, 2, figsize=(11.5, 4.2), gridspec_kw={"width_ratios": [1, 1.5]})
     s = res["stress_ns_per_point"]
     names = list(s)
     axes[0].barh(names, [s[k]["best_ns"] for k in names], color="tab:blue")
     axes[0].set_xlabel("ns per point (best)")
-    axes[0].set_title(f"stress(), {res['n_points']:.0e} points", fontsize=9)
+    axes[0].set_title(f"stress() array API, {res['n_points']:.0e} points", fontsize=9)
     axes[0].invert_yaxis()
     axes[0].tick_params(axis="y", labelsize=7)
-    for ax, fs in zip(axes[1:], steps.values()):
-        c = fs["cases"]
-        names = list(c)
-        colors = ["tab:gray"] + ["tab:blue"] * (len(names) - 1)
-        ax.bar(range(len(names)), [c[k]["best_ns"] for k in names], color=colors)
-        ax.set_xticks(range(len(names)),
-                      ["elastic"] + [f"J2\n{100 * c[k]['fraction_yielding']:.0f}%"
-                                     for k in names[1:]], fontsize=7)
-        ax.axhline(1.4 * c["elastic"]["best_ns"], color="k", ls="--", lw=1, label="elastic + 40 %")
-        ax.set_ylabel("ns per cell per step (best)")
-        ax.set_title(f"fused P1 step, {fs['n_cells']} cells\n(J2: % of cells yielding)",
-                     fontsize=9)
-        ax.legend(fontsize=7)
-    fig.suptitle("Constitutive cost, one core, shared machine (noisy)", fontsize=10)
+    ax = axes[1]
+    fs = res["internal_force"]
+    c = fs["cases"]
+    names = list(c)
+    best = [c[k]["best_cell_steps_per_s"] / 1e6 for k in names]
+    med = [c[k]["median_cell_steps_per_s"] / 1e6 for k in names]
+    colors = ["tab:gray" if k == "elastic" else "tab:orange" if k.startswith("baseline") else "tab:blue"
+              for k in names]
+    ax.bar(range(len(names)), best, color=colors, label="best run (blue: this code, orange: baseline)")
+    ax.plot(range(len(names)), med, "k_", ms=18, mew=2, ls="none", label="median")
+    for i, k in enumerate(names[1:], 1):
+        ax.text(i, best[i], f"{c[k]['ratio_to_elastic_best']:.2f}x", ha="center", va="bottom", fontsize=8)
+    ax.axhline(res["target"]["min_ratio_j2_to_elastic"] * best[0], color="k", ls="--", lw=1,
+               label=f"{res['target']['min_ratio_j2_to_elastic']:.2f} x elastic (target)")
+    ax.set_xticks(range(len(names)), ["elastic"] + [
+        f"J2{' before' if k.startswith('baseline') else ''}\n{100 * c[k]['fraction_yielding']:.0f}% yield"
+        for k in names[1:]], fontsize=7)
+    ax.set_ylabel("M cell-steps/s")
+    ax.set_title(f"solver internal force (CellGroup.internal_force), oedometer assembly\n"
+                 f"{fs['n_grains']} grains, {fs['n_cells']} cells (J2: % of cells yielding per step)",
+                 fontsize=9)
+    ax.set_ylim(0, 1.35 * max(best))
+    ax.legend(fontsize=7, loc="upper right", ncol=3)
+    load = res["machine"]["load_average_1min"]
+    fig.suptitle(f"Constitutive cost, one core; shared machine, load average {load[0]:.0f} to "
+                 f"{load[1]:.0f} on {res['machine']['cpu_count']} cores (noisy)", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
 
@@ -316,51 +282,53 @@ def plot(res: dict, path: Path) -> None:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--n", type=int, default=1_000_000, help="points for the stress() timing")
-    ap.add_argument("--nx", default="12,40",
-                    help="cubes per side of the step meshes, comma-separated (default 12: "
-                         "10 368 cells, data in cache; 40: 384 000 cells, memory-bound)")
-    ap.add_argument("--steps", type=int, default=10,
-                    help="explicit steps per timed run (at least 4e6 cell-steps per run)")
-    ap.add_argument("--repeat", type=int, default=5, help="timed runs (best and median kept)")
+    ap.add_argument("--grains", type=int, default=50,
+                    help="grains of the oedometer benchmark's assembly (a multiple of 10)")
+    ap.add_argument("--fractions", default="0,0.1,1",
+                    help="fractions of the cells yielding in every step, comma-separated")
+    ap.add_argument("--steps", type=int, default=40, help="internal-force calls per timed run")
+    ap.add_argument("--repeat", type=int, default=7, help="timed runs (best and median kept)")
+    ap.add_argument("--baseline", type=Path, default=None,
+                    help="a checkout whose J2 kernel runs in the same rounds (before/after), "
+                         "e.g. from `git worktree add /tmp/base_j2 c4af4c6`")
     ap.add_argument("--out", type=Path, default=RESULTS, help="output folder")
     args = ap.parse_args(argv)
+    fractions = [float(v) for v in args.fractions.split(",")]
+    if args.grains < 10 or args.grains % 10 or any(not 0.0 <= v <= 1.0 for v in fractions):
+        raise SystemExit("materials.py: --grains must be a positive multiple of 10 and "
+                         "--fractions lie in [0, 1]")
     import numba
 
+    load0 = os.getloadavg()[0]
     res = {
         "benchmark": "materials",
         "note": "one core, numba-compiled; shared machine with other jobs running, so timings "
-                "are noisy upwards (best of repeats and median reported)",
+                "are noisy (best of repeats and median reported, load average noted)",
         "machine": {"cpu": platform.processor() or platform.machine(),
                     "cpu_count": os.cpu_count(), "python": platform.python_version(),
                     "numba": numba.__version__, "numpy": np.__version__},
         "n_points": args.n,
         "stress_ns_per_point": bench_stress(args.n, args.repeat),
-        "fused_step": {f"nx{nx}": bench_step(nx, args.steps, args.repeat)
-                       for nx in (int(v) for v in args.nx.split(","))},
+        "internal_force": bench_internal_force(args.grains, args.steps, args.repeat, fractions, args.baseline),
         "memory_bytes_per_point": {
             "state_elastic": 0,
             "state_j2": 6 * 8 + 8 + 8,  # eps_p (6), alpha, w_plastic, float64
             "array_api_strain_and_stress": 2 * 6 * 8,  # eps and sigma arrays of stress()
-            "fused_step_mesh_data": 4 * 8 + 12 * 8 + 8,  # cells (int64), gradients, volume
+            "cell_group_mesh_data": 4 * 4 + 12 * 8 + 8 + 8,  # cells (int32), gv, inv_vol, vol
         },
-        "target": {"max_plastic_overhead": 0.40},
+        "target": {"min_ratio_j2_to_elastic": 0.60},
     }
-    for label, fs in res["fused_step"].items():
-        c = fs["cases"]
-        res["target"][label] = {
-            "n_cells": fs["n_cells"],
-            "overhead_no_cell_yielding": c["j2_yielding_0"]["overhead_vs_elastic_best"],
-            "overhead_every_cell_yielding": c["j2_yielding_1"]["overhead_vs_elastic_best"],
-            "yielding_fraction_at_40pct": fs["overhead_fit"]["yielding_fraction_at_40pct"],
-        }
-        res["target"][label]["met_when_no_cell_yields"] = bool(
-            res["target"][label]["overhead_no_cell_yielding"] <= 0.40)
-        res["target"][label]["met_when_every_cell_yields"] = bool(
-            res["target"][label]["overhead_every_cell_yielding"] <= 0.40)
+    res["machine"]["load_average_1min"] = [load0, os.getloadavg()[0]]  # at start, at end
+    c = res["internal_force"]["cases"]
+    for name, case in c.items():
+        if name.startswith("j2"):
+            res["target"][name] = {"ratio_best": case["ratio_to_elastic_best"],
+                                   "ratio_median": case["ratio_to_elastic_median"],
+                                   "met": bool(case["ratio_to_elastic_best"] >= 0.60)}
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "materials.json").write_text(json.dumps(res, indent=2) + "\n")
     plot(res, args.out / "materials.png")
-    print(json.dumps({"stress": res["stress_ns_per_point"], "target": res["target"]}, indent=1))
+    print(json.dumps({"target": res["target"], "machine": res["machine"]}, indent=1))
     return 0
 
 

@@ -42,13 +42,25 @@ from fem_grains.units import to_si
 __all__ = ["J2Plastic", "internal_force_j2"]
 
 
-@njit(cache=True, fastmath=False, nogil=True)
+# Floating-point licence of the solver kernel: fused multiply-adds ("contract"), reciprocal
+# multiplication ("arcp") and no signed zeros ("nsz"), as the elastic kernel's fastmath has; not
+# "nnan"/"ninf" (the yield check must see a non-finite trial state as such) nor "reassoc" (the
+# energy sums keep their order). Each licence changes a result by round-off only; the measured
+# gain is ~1.5x on the oedometer mesh (benchmarks/materials.py, issue 19), the strain gather and
+# force scatter, inlined here, having been compiled without FMA. tests/solver/materials/
+# test_j2_kernel.py checks the kernel against the full return map to round-off.
+_KERNEL_FASTMATH = {"contract", "arcp", "nsz"}
+
+
+@njit(cache=True, fastmath=_KERNEL_FASTMATH, nogil=True)
 def internal_force_j2(cells, gv, inv_vol, vol, eps_p, alpha, w_plastic, lam, mu, curve_a, curve_y, curve_h, u, f):  # pragma: no cover
     """Subtract the internal force of J2-plastic cells from ``f``, updating their state.
 
-    Per cell: small strain from u, radial return (:func:`~fem_grains.solver.materials.return_mapping.j2_point`,
-    exact on each linear segment of the hardening curve) from the trial strain eps - eps_p, state
-    update, nodal forces sigma . V dN_a. Returns (recoverable strain energy sum V 1/2 eps_e:C:eps_e,
+    Per cell: small strain from u, the elastic predictor (trial strain eps - eps_p checked
+    against the current yield stress: most cells of a step stay elastic and leave their state
+    untouched) and, where it yields, the radial return
+    (:func:`~fem_grains.solver.materials.return_mapping.j2_point`, exact on each linear segment of
+    the hardening curve), state update, nodal forces sigma . V dN_a. Returns (recoverable strain energy sum V 1/2 eps_e:C:eps_e,
     plastic dissipation sum V w_plastic) in J.
     """
     e_rec = 0.0
