@@ -14,8 +14,13 @@ The broad phase's scaling with the number of surface nodes (1e3 to 1e6) is chart
 Writes ``benchmarks/results/contact_mr.json`` and ``contact_mr.png``. Timings are wall-clock on
 a shared machine (2 cores, several other jobs running): compare within one file only.
 
+``rolling`` (two identical spheres, issue 20) keeps its own contact size law,
+``h_contact = (a/4) MR/0.2`` (its default mesh is MR 0.2, h = a/4); its rows can also be made from
+records of ``fem-grains validate rolling --json`` runs (``--records FILE ...``, no run), which is how
+``benchmarks/results/contact_rolling_mr.json`` was written.
+
 Usage: ``python benchmarks/contact_mr.py [--mr 0.12 0.09 0.06 0.045] [--cases hertz2 mindlin ...]
-[--step-mr 0.023] [--merge]``. The committed file: ``--mr 0.12 0.09 0.06 0.045 --step-mr 0.023``
+[--step-mr 0.023] [--merge] [--records FILE ...]``. The committed file: ``--mr 0.12 0.09 0.06 0.045 --step-mr 0.023``
 for all cases, then ``--mr 0.023 --cases mindlin torsion torsion_appB --step-mr 0 --merge``.
 """
 
@@ -67,8 +72,20 @@ def _case(name: str, mr: float) -> dict:
         p.h_contact = p.contact_size * f
         rec = run_torsion_appb(p, MPI.COMM_SELF, progress=False)
         err = rec["max_rel_error"]
+    elif name == "rolling":
+        from fem_grains.validation.rolling import RollingParams, run_rolling
+
+        p = RollingParams(mr=mr)
+        p.h_contact = p.contact_size * mr / 0.2
+        rec = run_rolling(p, MPI.COMM_SELF, progress=False)
+        err = rec["max_rel_error"]
     else:
         raise SystemExit(f"unknown case {name}")
+    return _row(name, mr, rec, err)
+
+
+def _row(name: str, mr: float, rec: dict, err: float) -> dict:
+    """One chart row from a case record."""
     return {"case": name, "mr": mr, "h_contact": rec["params"]["h_contact"], "error": err,
             "max_rel_error": rec["max_rel_error"], "wall_s": rec["wall_s"], "steps": rec["solver"]["steps"],
             "n_cells": rec["solver"]["n_cells"], "scalars": rec["scalars"]}
@@ -156,12 +173,17 @@ def main() -> None:
     ap.add_argument("--cases", nargs="+", default=["hertz2", "mindlin", "torsion", "torsion_appB"])
     ap.add_argument("--step-mr", type=float, default=0.023, help="MR of the step-cost test (0: skip)")
     ap.add_argument("--out", type=Path, default=OUT / "contact_mr.json")
+    ap.add_argument("--records", type=Path, nargs="+", default=None,
+                    help="rows from these validation records (JSON of `fem-grains validate CASE --json`), no run")
     ap.add_argument("--merge", action="store_true",
                     help="keep the rows (and step cost) of an existing --out file, replacing re-run (case, MR)")
     args = ap.parse_args()
     old = json.loads(args.out.read_text()) if args.merge and args.out.exists() else {"rows": []}
     rows = []
-    for case in args.cases:
+    for path in args.records or []:
+        rec = json.loads(path.read_text())
+        rows.append(_row(rec["case"], rec["params"]["mr"], rec, rec["max_rel_error"]))
+    for case in ([] if args.records else args.cases):
         for mr in args.mr:
             t0 = time.perf_counter()
             try:

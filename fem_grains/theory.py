@@ -660,6 +660,9 @@ def johnson_creep_force(
 
     ``Q = mu F_N [1 - (1 - |eps| / eps0)^3]`` signed like ``-eps`` for ``|eps| < eps0 =
     3 mu F_N (4 - 3nu or 4 - nu) / (16 G a^2)``, and ``mu F_N`` (full slip) beyond.
+    As printed, with G, this is Johnson's result for two identical elastic bodies (both surfaces
+    strain; Dundurs beta = 0); one elastic body on a rigid flat creeps half as much at the same
+    traction: pass 2 G (the ``rolling`` case, docs/contact_cases.md).
     """
     scale = _creep_scale(F_N, a, mu, G, nu, direction)
     e = _arr(creep, "creep")

@@ -1,40 +1,56 @@
-"""Validation case ``rolling``: rolling moment-angle at constant normal force (ch. 4.2.5, Fig. 4-6).
+"""Validation case ``rolling``: rolling with creep at constant normal force (ch. 4.2.5, Fig. 4-6).
 
-An elastic sphere, held by a fixed rigid core (App. B, Fig. B-3), is pressed by a rigid
-frictional platen to F_N = 70 N (approach, then a servo) and the platen is then rolled over
-it: in the sphere's frame a flat rolling on a sphere is a plane that turns by the roll angle
-theta about an axis through the sphere's centre, its material turning about the current
-contact point (pure rolling), :class:`~fem_grains.solver.boundaries.rolling.RollingPlane`. Rolling the
-sphere itself (rotating the core) would spin the whole sphere at finite angle, which the
-small-strain solver cannot do and whose inertia would load the contact dynamically; holding the
-sphere and rolling the massless platen is the same contact problem (as in ``torsion``).
+Johnson's creep law (Eq. 4-5, thesis): a circular contact between two *identical* elastic
+bodies rolling with a creep ratio xi transmits the tangential force Q given by
 
-What is compared with Johnson's creep model (Eqs. 4-5/4-6): in his theory rolling without creep
-transmits no traction, so a rolling moment needs creep. The platen's material is moved, in addition to the
-rolling, by ``xi R theta`` along the rolling direction (a constant creep ratio xi, the relative
-surface speed of Johnson's steady rolling). Starting from rest the traction Q grows as the
-contact rolls and reaches the steady value of Johnson's theory once the contact has rolled over
-about its diameter 2a. The rolling moment about the sphere's centre is M_R = Q (R - delta_n)
-(plus the small moment of an off-centre pressure). The case runs several creep ratios and
-compares, against the roll angle, M_R with Johnson's steady moment (R - delta_n) Q_J(xi),
-Q_J from Eq. 4-5 inverted (:func:`fem_grains.theory.johnson_creep_force`), where the contact
-has rolled at least ``steady_contacts`` a.
+    xi = 3 mu F_N (4 - 3 nu) / (16 G a^2) {1 - (1 - Q / mu F_N)^(1/3)}      (Eq. 4-5)
 
-Johnson's Eq. 4-5 as printed in the thesis, eps0 = 3 mu F_N (4 - 3 nu) / (16 G a^2), is for
-two identical elastic bodies (both surfaces strain). One elastic sphere on a rigid platen has
-half that creep at the same traction: eps0 = 3 mu F_N (4 - 3 nu) / (32 G a^2), i.e. Eq. 4-5
-with 2 G, which is what is compared (a is the same for the sphere pair and the sphere on a
-plate at equal F_N, Eq. 6-1 with R_eff = R/2 and E* halved). The theory ignores the
-normal-tangential coupling of an elastic sphere on a rigid flat (Dundurs beta = 0.36 at
-nu = 0.22), which the FE includes (cf. the ``mindlin`` case), and terms of order delta_n / R
-(the contact travels over a curved surface); both are of the order of eps0 here (see
-docs/contact_cases.md). ``free_rolling_creep`` reports the creep at which the FE's steady
-traction changes sign (0 in Johnson's theory).
+(full slip, Q = mu F_N, from eps0 = 3 mu F_N (4 - 3 nu) / (16 G a^2) on). Creep follows
+Johnson's convention: xi = (V_1 - V_2) / V, the difference of the peripheral speeds of the two
+surfaces relative to the contact over the rolling speed V, rolling radius R; zero creep means
+the two surfaces' material velocities are equal at the contact (docs/contact_cases.md has a
+sketch).
 
-Model: the half sphere z >= 0 (z = 0 a symmetry plane containing the rolling direction), the
-contact starts at (R, 0, 0), the platen rolls about the z axis; the track of the contact is
-refined to ``h_contact``. Errors: RMS of (M_R - M_J) / (mu F_N R) over the steady windows of all
-creep ratios (``max_rel_error``); the steady traction of each ratio against mu F_N.
+Two counter-bodies (``flat``):
+
+* ``"deformable"`` (default): the thesis's set-up, "two spheres in contact" at F_N = 70 N: two
+  identical spheres of one material (Dundurs beta = 0: the Hertz pressure does not strain the
+  two surfaces differently, the assumption of Eq. 4-5). Sphere 1 is held by a rigid core (App. B,
+  Fig. B-3) in the solver's frame, sphere 2 by a rigid core in its own rigid frame, which orbits
+  sphere 1 (the contact travels over sphere 1 by R phi) and turns by psi with
+  d psi = (2 - xi) d phi (:class:`~fem_grains.solver.boundaries.rolling.RollingPairContact`;
+  rolling spins the spheres by finite angles, which the small-strain solver can only follow in
+  each body's own frame). The mutual approach follows a ramp, then a servo that holds F_N. Both
+  half spheres (z >= 0, z = 0 the mirror plane containing the centres and the rolling
+  direction) are refined along their contact tracks. Hertz for the pair: R* = R/2,
+  E* = E / (2 (1 - nu^2)).
+* ``"rigid"``: an elastic sphere, held, and a rigid frictional platen rolled over it
+  (:class:`~fem_grains.solver.boundaries.rolling.RollingPlane`, the earlier model), the platen's
+  material turning about the point at the rolling radius R from the centre (Johnson's zero
+  creep). One elastic body: eps0 with 2 G. Its Dundurs beta = (1 - 2 nu) / (2 (1 - nu)) (0.36 at
+  nu = 0.22) couples pressure and traction: the pressure strains the sphere's surface radially
+  inward by a mean of about (1 - 2 nu) p0 / (6 G) over the contact, and the contact travels over
+  a curved surface (about -delta_n / (8 R)); the case compares Johnson at the shifted creep
+  xi - (1 - 2 nu) p0 / (6 G) - delta_n / (8 R) (``creep_shift``), as an explanation, not a
+  target: the coupling varies across the contact by more than eps0, so no constant shift is
+  exact.
+
+Steady state. The creeps are rolled one after the other on one model (no new approach per
+creep): each roll moves the contact ``roll_contacts`` a over sphere 1 (forward, then back over
+the same track, and so on; a smoothstep in time), at its own creep. Johnson's steady state holds
+once the contact has rolled over a few diameters; Q is compared over the window where the contact
+has rolled ``steady_contacts`` a or more since the roll began, its mean against Eq. 4-5 at the
+creep of the roll and the *measured* contact radius a (from the second moment of the contact
+force, Hertz: <r^2> = 2 a^2 / 5, mean over the windows). The drift (``scalars.steady[i].drift``)
+is the change of Q over the window's last a (a straight-line fit), in per cent of mu F_N: a
+steady roll has a drift near 0.
+
+The rolling moment is measured from its definition, the moment of the contact forces on sphere
+1 about its centre (along the rolling axis), and checked against Q times the lever arm
+R - delta / 2 (R - delta_n for the rigid flat), the distance from the centre to the contact plane
+(the off-centre pressure adds a small moment).
+
+Errors: ``max_rel_error`` = RMS over the rolls of (Q - Q_Johnson) / (mu F_N).
 """
 
 from __future__ import annotations
@@ -59,30 +75,43 @@ class RollingParams(ContactSphereParams):
 
     Attributes
     ----------
+    flat
+        Counter-body: ``"deformable"`` (an identical sphere, the thesis's set-up; default) or
+        ``"rigid"`` (a rigid platen on one elastic sphere).
     r_core
-        Radius of the rigid core (m); default R / 2 (with R / 4, as in ``torsion``, the sphere
-        rocks on its core with a period of about 10 transit times, which the roll excites:
-        kinetic energy 100 times larger and the traction oscillating by +-40 %; the shell under
-        the contact is still 5.8 a thick at 70 N).
+        Radius of the rigid cores (m); default R / 2 (with R / 4 the sphere rocks on its core with
+        a period of about 10 transit times, which the roll excites).
     creep_ratios
-        Creep ratios xi in units of the single-body full-slip creep
-        eps0 = 3 mu F_N (4 - 3 nu) / (32 G a^2) (one run each).
+        Creeps of the rolls in units of the full-slip creep eps0 = 3 mu F_N (4 - 3 nu) / (16 G a^2)
+        (Eq. 4-5; 2 G for the rigid flat; a of Hertz), one roll each.
     roll_contacts
-        Rolling distance R theta_end in units of a.
+        Rolling distance of each roll, in a (the contact's travel over sphere 1).
     steady_contacts
-        Rolling distance (in a) beyond which the traction is compared with the steady theory.
+        Start of the compared window, in a rolled since the roll began.
     roll_periods
-        The rolling phase in wave transit times 2R/c_d.
+        Duration of each roll in wave transit times 2R/c_d.
+    records_per_roll
+        Records of each roll.
     """
 
     Fn: float = override(ContactSphereParams, "Fn", 70.0)
+    # cost: two spheres with refined tracks and four rolls of 6 a on a shared 2-core machine; the
+    # default mesh is MR 0.2 with h = a/3 along the tracks (contact_size), MR 0.3 / a/2 for the
+    # speed-accuracy chart (docs/contact_cases.md)
+    mr: float = override(ContactSphereParams, "mr", 0.2)
+    flat: str = param("deformable", "counter-body: an identical sphere (two identical bodies, the thesis's set-up "
+                      "of Eq. 4-5) or a rigid platen", choices=("deformable", "rigid"))
     r_core: float | None = param(None, "rigid core radius (m); default R/2", unit="length")
-    creep_ratios: tuple[float, ...] = param((0.1, 0.25, 0.5), "creep ratios / (3 mu F_N (4 - 3 nu) / (32 G a^2)), "
-                                            "one roll each", check="positive")
-    roll_contacts: float = param(3.5, "rolling distance / a", check="positive")
-    steady_contacts: float = param(2.5, check="positive")
-    roll_periods: float = param(40.0, "roll phase / (2R/c_d)", check="positive")
-    n_records: int = 100
+    creep_ratios: tuple[float, ...] = param((0.1, 0.4, 0.7, 1.2),
+                                            "creeps / full-slip creep 3 mu F_N (4 - 3 nu) / (16 G a^2) (Eq. 4-5; "
+                                            "2G for the rigid flat), one roll each", check="positive")
+    roll_contacts: float = param(6.0, "rolling distance of each roll / a", check="positive")
+    steady_contacts: float = param(4.0, "start of the compared window / a", check="positive")
+    # 6 a in 12 transit times: peak rolling speed 0.055 of the shear wave speed (quasi-static)
+    roll_periods: float = param(12.0, "duration of each roll / (2R/c_d)", check="positive")
+    approach_periods: float = override(ContactSphereParams, "approach_periods", 8.0)
+    hold_periods: float = override(ContactSphereParams, "hold_periods", 8.0)
+    records_per_roll: int = 60
 
     def validate(self) -> None:
         validate_fields(self, "rolling")
@@ -91,11 +120,34 @@ class RollingParams(ContactSphereParams):
         xi = np.asarray(self.creep_ratios, dtype=float)
         if xi.ndim != 1 or xi.size == 0 or not np.all(np.isfinite(xi)) or np.any(xi <= 0):
             raise InputError(f"creep_ratios must be a non-empty list of numbers > 0, got {self.creep_ratios}")
-        if not (0 < self.steady_contacts < self.roll_contacts):
-            raise InputError(f"need 0 < steady_contacts < roll_contacts, got {self.steady_contacts}, {self.roll_contacts}")
+        if not (0 < self.steady_contacts < self.roll_contacts - 0.5):
+            raise InputError(f"need 0 < steady_contacts < roll_contacts - 0.5 (the window must hold the drift's last "
+                             f"a / 2 at least), got {self.steady_contacts}, {self.roll_contacts}")
+        if self.records_per_roll < 10:
+            raise InputError(f"records_per_roll must be >= 10, got {self.records_per_roll}")
         a = self.hertz()[0]
         if self.roll_contacts * a / self.R > 1.0:
             raise InputError(f"roll_contacts = {self.roll_contacts} rolls the contact over more than 1 rad")
+
+    @property
+    def pair(self) -> bool:
+        return self.flat == "deformable"
+
+    def hertz(self) -> tuple[float, float]:
+        """(contact radius a, mutual approach delta_n) of Hertz at Fn (Eq. 4-2): two identical
+        spheres (R* = R/2, E* = E / (2 (1 - nu^2))) or a sphere on a rigid flat."""
+        from fem_grains import theory
+
+        if self.flat == "deformable":
+            a = float(theory.hertz_contact_radius(self.Fn, self.R, self.E, self.nu, self.E, self.nu, R2=self.R))
+            return a, 2.0 * a * a / self.R
+        a = float(theory.hertz_contact_radius(self.Fn, self.R, self.E, self.nu))
+        return a, a * a / self.R
+
+    @property
+    def contact_size(self) -> float:
+        """Element size along the contact tracks: ``h_contact``, default a / 3."""
+        return self.h_contact if self.h_contact is not None else self.hertz()[0] / 3.0
 
     @property
     def core(self) -> float:
@@ -105,25 +157,75 @@ class RollingParams(ContactSphereParams):
     def shear_modulus(self) -> float:
         return self.E / (2.0 * (1.0 + self.nu))
 
-    def creep_scale(self) -> float:
-        """Single-body full-slip creep eps0 = 3 mu F_N (4 - 3 nu) / (32 G a^2) (Eq. 4-5 with 2 G)."""
-        a = self.hertz()[0]
-        return 3.0 * self.mu * self.Fn * (4.0 - 3.0 * self.nu) / (32.0 * self.shear_modulus * a * a)  # Eq. 4-5
+    @property
+    def creep_modulus(self) -> float:
+        """The G of Eq. 4-5: G for two identical bodies, 2 G for one elastic body on a rigid flat
+        (only the sphere's surface strains: half the creep at the same traction)."""
+        return self.shear_modulus if self.pair else 2.0 * self.shear_modulus
+
+    def creep_scale(self, a: float | None = None) -> float:
+        """Full-slip creep eps0 = 3 mu F_N (4 - 3 nu) / (16 G a^2) (Eq. 4-5, :attr:`creep_modulus`),
+        at the Hertz radius unless ``a`` is given."""
+        a = self.hertz()[0] if a is None else a
+        return 3.0 * self.mu * self.Fn * (4.0 - 3.0 * self.nu) / (16.0 * self.creep_modulus * a * a)  # Eq. 4-5
+
+    def creep_shift(self, a: float, dn: float) -> float:
+        """Rigid flat: the creep offset (1 - 2 nu) p0 / (6 G) + delta_n / (8 R) of the coupling and
+        the curvature (p0 = 3 F_N / (2 pi a^2)); 0 for the identical pair (beta = 0)."""
+        if self.pair:
+            return 0.0
+        p0 = 3.0 * self.Fn / (2.0 * math.pi * a * a)
+        return (1.0 - 2.0 * self.nu) * p0 / (6.0 * self.shear_modulus) + dn / (8.0 * self.R)
+
+
+def johnson_pair_force(creep, Fn: float, a: float, mu: float, G: float, nu: float) -> np.ndarray:
+    """Eq. 4-5 inverted, Q (N) along the direction of the creep xi = (V_1 - V_2) / V on body 1.
+
+    ``Q = mu F_N sign(xi) [1 - (1 - |xi| / eps0)^3]`` below full slip (|xi| < eps0 =
+    3 mu F_N (4 - 3 nu) / (16 G a^2)), ``mu F_N sign(xi)`` beyond; G of two identical bodies (2 G
+    for one on a rigid flat). :func:`fem_grains.theory.johnson_creep_force` with the sign of the
+    traction on body 1 (Johnson's Q is the traction on the body whose creep is counted, -xi).
+    """
+    from fem_grains import theory
+
+    return -np.asarray(theory.johnson_creep_force(creep, Fn, a, mu, G, nu, "x"), dtype=float)
+
+
+def track_points(R: float, a: float, phi_end: float, center=(0.0, 0.0, 0.0), mirror: bool = False):
+    """Points along the contact track on a sphere's equator, angle -2a/R to phi_end + 2a/R from
+    +x about z (``mirror``: the x-mirror image, the track of the rolling sphere of a pair)."""
+    phi = np.arange(-2.0 * a / R, phi_end + 2.0 * a / R + 1e-12, 0.5 * a / R)
+    sx = -1.0 if mirror else 1.0
+    return tuple((center[0] + sx * R * math.cos(f), center[1] + R * math.sin(f), 0.0) for f in phi)
 
 
 def track_sphere_arrays(R: float, mr: float, h_contact: float, a: float, phi_end: float):
     """Half sphere z >= 0 refined along the equator arc from angle -2a/R to phi_end + 2a/R."""
     from fem_grains.meshing.primitives import Refinement, SphereSpec, mesh_spheres
 
-    phi = np.arange(-2.0 * a / R, phi_end + 2.0 * a / R + 1e-12, 0.5 * a / R)
-    pts = tuple((R * math.cos(f), R * math.sin(f), 0.0) for f in phi)
-    refine = Refinement(pts, h_contact, 1.5 * a)
+    refine = Refinement(track_points(R, a, phi_end), h_contact, 1.5 * a)
     x, cells, _ = mesh_spheres([SphereSpec(R, mr, part="half", refine=refine)])
     return x, cells, np.ones(len(cells), np.int32)
 
 
+def sphere_pair_track_arrays(R: float, mr: float, h_contact: float, a: float, phi_end: float):
+    """Two half spheres z >= 0 touching at (R, 0, 0): body 1 centred at the origin, body 2 (its
+    mirror image about x = R) at (2R, 0, 0); each refined along its contact track (body 2's
+    track runs to +y too: the contact moves over it by phi - psi ~ -phi in its frame)."""
+    from fem_grains.meshing.primitives import orient_positive
+
+    x, cells, _ = track_sphere_arrays(R, mr, h_contact, a, phi_end)
+    y = np.array(x, dtype=np.float64, copy=True)
+    y[:, 0] = 2.0 * R - y[:, 0]
+    c2 = orient_positive(y, cells)
+    x_all = np.concatenate([x, y])
+    cells_all = np.concatenate([cells, c2 + len(x)])
+    body = np.concatenate([np.full(len(cells), 1, np.int32), np.full(len(c2), 2, np.int32)])
+    return x_all, cells_all, body
+
+
 def free_rolling_creep(creep: np.ndarray, traction: np.ndarray) -> float | None:
-    """Creep ratio at which the steady traction changes sign (linear interpolation), or None.
+    """Creep at which the steady traction changes sign (linear interpolation), or None.
 
     Johnson's theory has Q = 0 at zero creep; a model with normal-tangential coupling or
     curvature effects rolls freely at a non-zero creep, and this is that offset.
@@ -143,164 +245,271 @@ def free_rolling_creep(creep: np.ndarray, traction: np.ndarray) -> float | None:
     return float(c[i] - q[i] * (c[i + 1] - c[i]) / (q[i + 1] - q[i]))
 
 
-def _one_roll(p: RollingParams, mbm, xi: float, a: float, dn: float, progress: bool, out_dir) -> dict:
-    """One run at creep ratio ``xi`` (absolute): its series and energies."""
-    from fem_grains.solver.boundaries import RigidCore, RollingPlane
-    from fem_grains.solver.time import ExplicitSolver, Settings
-    from fem_grains.solver.boundaries import Symmetry
-    from fem_grains.solver.materials import LinearElastic
+def steady_window(s: np.ndarray, q: np.ndarray, a: float, start: float) -> tuple[np.ndarray, float]:
+    """Mask of the window s >= start * a and the drift there: the change of q over the window's
+    last a from a straight-line fit (same units as q; 0 with fewer than 3 points).
+
+    Parameters
+    ----------
+    s
+        Distance rolled since the roll began (m), increasing.
+    q
+        The series (e.g. Q in N).
+    a
+        Contact radius (m).
+    start
+        Window start in a.
+    """
+    s, q = np.asarray(s, float), np.asarray(q, float)
+    win = s >= start * a
+    last = win & (s >= s[win].max() - a) if np.any(win) else win
+    if np.count_nonzero(last) < 3:
+        return win, 0.0
+    slope = np.polyfit(s[last], q[last], 1)[0]
+    return win, float(slope * a)
+
+
+class _Schedule:
+    """The rolls one after the other: roll k over [t1 + k T_r, t1 + (k + 1) T_r], the contact
+    travelling phi_end forward (k even) or back (k odd) by a smoothstep, at creep xi_k."""
+
+    def __init__(self, t1: float, t_roll: float, phi_end: float, creeps):
+        self.t1, self.t_roll, self.phi_end = t1, t_roll, phi_end
+        self.creeps = [float(c) for c in creeps]
+
+    def index(self, t: float) -> int:
+        return int(min(max((t - self.t1) // self.t_roll, 0), len(self.creeps) - 1))
+
+    def roll(self, t: float) -> float:
+        from fem_grains.validation.contact_common import smooth
+
+        if t <= self.t1:
+            return 0.0
+        k = self.index(t)
+        f = smooth(t, self.t1 + k * self.t_roll, self.t1 + (k + 1) * self.t_roll)
+        return self.phi_end * (f if k % 2 == 0 else 1.0 - f)
+
+    def creep(self, t: float) -> float:
+        return self.creeps[self.index(t)] if t > self.t1 else 0.0
+
+    def creep_displacement(self, t: float, R: float) -> float:
+        """Rigid flat: the platen's creep displacement along its fixed rolling direction,
+        sum of xi_k R d theta over the rolls so far (m)."""
+        if t <= self.t1:
+            return 0.0
+        k = self.index(t)
+        done = sum(c * R * self.phi_end * (1.0 if j % 2 == 0 else -1.0) for j, c in enumerate(self.creeps[:k]))
+        start = 0.0 if k % 2 == 0 else self.phi_end
+        return done + self.creeps[k] * R * (self.roll(t) - start)
+
+    @property
+    def t_end(self) -> float:
+        return self.t1 + len(self.creeps) * self.t_roll
+
+
+def _run_pair(p: RollingParams, mbm, sched: _Schedule, a: float, dn: float, progress: bool, out_dir):
+    """Two identical spheres (module docstring); the history and the solver."""
     from fem_grains.solver import build_model
-    from fem_grains.analysis.energy import max_kinetic_to_internal
-    from fem_grains.validation.contact_common import smooth
+    from fem_grains.solver.boundaries import RigidCore, RollingPairContact, Symmetry
+    from fem_grains.solver.materials import LinearElastic
+    from fem_grains.solver.time import ExplicitSolver, Settings
+
+    mat = LinearElastic(p.E, p.nu, p.rho, name="sphere")
+    model = build_model(mbm, {1: mat, 2: LinearElastic(p.E, p.nu, p.rho, name="sphere 2")})
+    T = 2.0 * p.R / mat.wave_speed
+    # both passes of the node-to-surface contact act in parallel: half the platen's penalty each
+    contact = RollingPairContact(
+        "pair", held=1, rolling=2, center_held=(0.0, 0.0, 0.0), center_rolling=(2.0 * p.R, 0.0, 0.0),
+        radius=p.R, axis=(0.0, 0.0, 1.0), roll=sched.roll, creep_ratio=sched.creep, approach=dn,
+        t_approach=p.approach_periods * T, normal_force=p.Fn, k_servo=1.5 * p.Fn / dn, tau=2.0 * T, mu=p.mu,
+        penalty_scale=0.5 * p.penalty_scale, tangential_scale=p.tangential_scale, force_factor=2.0)
+    cores = [RigidCore("core1", (0.0, 0.0, 0.0), r_core=p.core, body=1),
+             RigidCore("core2", (2.0 * p.R, 0.0, 0.0), r_core=p.core, body=2)]
+    solver = ExplicitSolver(model, [contact, *cores], [Symmetry(2)], Settings(), travel=2 * dn)
+    solver.prepare()
+    hist = solver.run(sched.t_end, n_records=p.records_per_roll * len(sched.creeps) + 20, out_dir=out_dir,
+                      progress=progress, label="rolling (sphere pair)")
+    return {"phi": hist.array("pair_roll"), "Q_t": hist.array("pair_tforce"), "moment": hist.array("pair_moment"),
+            "fn": hist.array("pair_force"), "dn": hist.array("pair_approach"), "a": hist.array("pair_radius"),
+            "lever": p.R - 0.5 * hist.array("pair_approach")}, hist, solver
+
+
+def _run_rigid(p: RollingParams, mbm, sched: _Schedule, a: float, dn: float, progress: bool, out_dir):
+    """One sphere under a rolling rigid platen (module docstring); the history and the solver."""
+    from fem_grains.solver import build_model
+    from fem_grains.solver.boundaries import RigidCore, RollingPlane, Symmetry, force_moment_radius
+    from fem_grains.solver.materials import LinearElastic
+    from fem_grains.solver.time import ExplicitSolver, Settings
 
     mat = LinearElastic(p.E, p.nu, p.rho, name="sphere")
     model = build_model(mbm, {1: mat})
     T = 2.0 * p.R / mat.wave_speed
-    t_app, t1 = p.approach_periods * T, (p.approach_periods + p.hold_periods) * T
-    t_end = t1 + p.roll_periods * T
-    theta_end = p.roll_contacts * a / p.R
-
-    def roll(t: float) -> float:
-        return theta_end * smooth(t, t1, t_end)
-
-    def creep(t: float) -> float:
-        return xi * p.R * roll(t)
-
-    top = RollingPlane("top", (p.R, 0.0, 0.0), (-1.0, 0.0, 0.0), approach=dn, t_approach=t_app,
+    phi_end = sched.phi_end
+    top = RollingPlane("top", (p.R, 0.0, 0.0), (-1.0, 0.0, 0.0), approach=dn, t_approach=p.approach_periods * T,
                        normal_force=p.Fn, k_servo=1.5 * p.Fn / dn, tau=2.0 * T, center=(0.0, 0.0, 0.0),
-                       axis=(0.0, 0.0, 1.0), roll=roll, creep=creep, penalty_scale=p.penalty_scale,
-                       reach=p.R * (1.0 - math.cos(theta_end + 3.0 * a / p.R)) + 3.0 * dn,
-                       mu=p.mu, tangential_scale=p.tangential_scale)
+                       axis=(0.0, 0.0, 1.0), roll=sched.roll, creep=lambda t: sched.creep_displacement(t, p.R),
+                       penalty_scale=p.penalty_scale,
+                       reach=p.R * (1.0 - math.cos(phi_end + 3.0 * a / p.R)) + 3.0 * dn,
+                       mu=p.mu, tangential_scale=p.tangential_scale, rolling_radius=p.R)
     core = RigidCore("core", (0.0, 0.0, 0.0), r_core=p.core)
     solver = ExplicitSolver(model, [top, core], [Symmetry(2)], Settings(), travel=2 * dn)
     solver.prepare()
-    hist = solver.run(t_end, n_records=p.n_records, out_dir=out_dir, progress=progress, label=f"rolling xi={xi:.3g}")
-    t = hist.array("t")
-    sel = t >= t1
-    en = solver.energies
-    return {
-        "theta": hist.array("top_roll")[sel],
-        "moment": -hist.array("top_moment")[sel],  # moment of the platen on the sphere about its centre
-        "moment_contact": -hist.array("top_moment_contact")[sel],
-        "Q": -hist.array("top_tforce")[sel],  # traction on the sphere along the rolling direction
-        "fn": hist.array("top_force")[sel],
-        "dn": hist.array("top_disp")[sel],
-        "friction": en.friction,
-        "ke": max_kinetic_to_internal(hist, t >= t_app),
-        "residual": energy_residual(en),
-        "report": solver.report(),
-    }
+    comm = model.comm
+    radius = []
+
+    def on_record(sol, rec):
+        # contact radius from the moments of the platen's nodal normal forces (k |gap|)
+        pen = top.gap < 0
+        fn = top.k[pen] * -top.gap[pen]
+        x = (sol.u.array.reshape(-1, 3) + model.x0.reshape(-1, 3))[top.nodes[pen]]
+        s = x @ top.tdir
+        sums = comm.allreduce(np.array([fn.sum(), (fn * s).sum(), (fn * s * s).sum(), (fn * x[:, 2] ** 2).sum()]))
+        radius.append(force_moment_radius(*sums))
+
+    hist = solver.run(sched.t_end, n_records=p.records_per_roll * len(sched.creeps) + 20, on_record=on_record,
+                      out_dir=out_dir, progress=progress, label="rolling (rigid flat)")
+    return {"phi": hist.array("top_roll"), "Q_t": -hist.array("top_tforce"), "moment": -hist.array("top_moment"),
+            "fn": hist.array("top_force"), "dn": hist.array("top_disp"), "a": np.asarray(radius),
+            "lever": p.R - hist.array("top_disp")}, hist, solver
 
 
 def run_rolling(p: RollingParams, comm: MPI.Comm = MPI.COMM_WORLD, out_dir=None, progress: bool = True) -> dict:
-    """Run the case (one roll per creep ratio) and return the validation record."""
-    from fem_grains import theory
-    from fem_grains.validation.contact_common import build_mesh, rms_rel
+    """Run the case (all creeps on one model, module docstring) and return the validation record."""
+    from fem_grains.analysis.energy import max_kinetic_to_internal
+    from fem_grains.solver.materials import LinearElastic
+    from fem_grains.validation.contact_common import build_mesh
 
     p.validate()
     t0 = time.perf_counter()
-    a, dn = p.hertz()
+    a_h, dn = p.hertz()
+    eps0_h = p.creep_scale()
+    phi_end = p.roll_contacts * a_h / p.R
+    T = 2.0 * p.R / LinearElastic(p.E, p.nu, p.rho).wave_speed
+    t1 = (p.approach_periods + p.hold_periods) * T
+    creeps = [float(x) * eps0_h for x in p.creep_ratios]
+    sched = _Schedule(t1, p.roll_periods * T, phi_end, creeps)
+    if p.pair:
+        mbm = build_mesh(comm, lambda: sphere_pair_track_arrays(p.R, p.mr, p.contact_size, a_h, phi_end))
+        r, hist, solver = _run_pair(p, mbm, sched, a_h, dn, progress, out_dir)
+    else:
+        mbm = build_mesh(comm, lambda: track_sphere_arrays(p.R, p.mr, p.contact_size, a_h, phi_end))
+        r, hist, solver = _run_rigid(p, mbm, sched, a_h, dn, progress, out_dir)
+    t = hist.array("t")
+    mfn = p.mu * p.Fn
+    # per roll: distance rolled, traction along the rolling direction, the steady window
+    rolls, windows = [], []
+    for k, xi in enumerate(creeps):
+        t_a, t_b = t1 + k * sched.t_roll, t1 + (k + 1) * sched.t_roll
+        sel = (t > t_a + 1e-12 * T) & (t <= t_b + 1e-12 * T)
+        direction = 1.0 if k % 2 == 0 else -1.0
+        s = p.R * np.abs(r["phi"][sel] - (0.0 if k % 2 == 0 else phi_end))
+        q = direction * r["Q_t"][sel]
+        m = direction * r["moment"][sel]
+        win, drift = steady_window(s, q, a_h, p.steady_contacts)
+        rolls.append({"sel": sel, "s": s, "q": q, "m": m, "win": win, "drift": drift, "xi": xi})
+        windows.append(np.flatnonzero(sel)[win])
+    win_all = np.concatenate(windows)
+    a = float(np.mean(r["a"][win_all]))  # measured contact radius
     G = p.shear_modulus
-    eps0 = p.creep_scale()
-    theta_end = p.roll_contacts * a / p.R
-    mbm = build_mesh(comm, lambda: track_sphere_arrays(p.R, p.mr, p.contact_size, a, theta_end))
-    scale_m = p.mu * p.Fn * p.R
-    series: dict[str, list] = {k: [] for k in ("roll_angle", "rolling_moment", "rolling_moment_johnson",
-                                               "rolling_moment_contact", "tangential_force",
-                                               "tangential_force_johnson", "creep_ratio", "normal_force")}
-    steady_q, steady_qj, per_rms, ke, res, fric, reports = [], [], [], [], [], [], []
-    err_all, fn_dev = [], 0.0
-    for xi_rel in p.creep_ratios:
-        xi = float(xi_rel) * eps0
-        r = _one_roll(p, mbm, xi, a, dn, progress, out_dir)
-        # Eq. 4-5 inverted, one elastic body on a rigid flat (2 G in the pair formula)
-        qj = abs(float(theory.johnson_creep_force(xi, p.Fn, a, p.mu, 2.0 * G, p.nu, "x")))
-        arm = p.R - r["dn"]  # lever of the traction about the centre
-        mj = qj * arm
-        win = p.R * r["theta"] >= p.steady_contacts * a
-        err_all.append((r["moment"][win] - mj[win]) / scale_m)
-        per_rms.append(rms_rel(r["moment"][win], mj[win], scale_m))
-        steady_q.append(float(np.mean(r["Q"][win])))
-        steady_qj.append(qj)
-        fn_dev = max(fn_dev, float(np.max(np.abs(r["fn"] / p.Fn - 1.0))))
-        ke.append(r["ke"])
-        res.append(r["residual"])
-        fric.append(r["friction"])
-        reports.append(r["report"])
-        n = len(r["theta"])
-        series["roll_angle"] += r["theta"].tolist()
-        series["rolling_moment"] += r["moment"].tolist()
-        series["rolling_moment_johnson"] += mj.tolist()
-        series["rolling_moment_contact"] += r["moment_contact"].tolist()
-        series["tangential_force"] += r["Q"].tolist()
-        series["tangential_force_johnson"] += [qj] * n
-        series["creep_ratio"] += [xi] * n
-        series["normal_force"] += r["fn"].tolist()
-    e = np.concatenate(err_all)
-    rms = float(np.sqrt(np.mean(e**2))) if e.size else float("nan")
-    q_err = [(q - qj) / (p.mu * p.Fn) for q, qj in zip(steady_q, steady_qj)]
+    shift = p.creep_shift(a, dn)
+    eps0 = p.creep_scale(a)
+    steady, q_j, rel, m_fe, m_def, m_j = [], [], [], [], [], []
+    for k, ro in enumerate(rolls):
+        qj = float(johnson_pair_force(ro["xi"] - shift, p.Fn, a, p.mu, p.creep_modulus, p.nu))
+        q_mean = float(np.mean(ro["q"][ro["win"]]))
+        lever = float(np.mean(r["lever"][windows[k]]))
+        steady.append({"creep": ro["xi"], "tangential_force": q_mean, "drift": 100.0 * ro["drift"] / mfn})
+        q_j.append(qj)
+        rel.append((q_mean - qj) / mfn)
+        m_fe.append(float(np.mean(ro["m"][ro["win"]])))
+        m_def.append(q_mean * lever)
+        m_j.append(qj * lever)
+    rel_a = np.asarray(rel)
+    rms = float(np.sqrt(np.mean(rel_a**2)))
+    fn_roll = r["fn"][t > t1]
+    mask_loaded = t >= p.approach_periods * T
+    en = solver.energies
+    series = {"roll_distance": np.concatenate([ro["s"] for ro in rolls]).tolist(),
+              "tangential_force": np.concatenate([ro["q"] for ro in rolls]).tolist(),
+              "rolling_moment": np.concatenate([ro["m"] for ro in rolls]).tolist(),
+              "creep": np.concatenate([np.full(len(ro["s"]), ro["xi"]) for ro in rolls]).tolist(),
+              "normal_force": np.concatenate([r["fn"][ro["sel"]] for ro in rolls]).tolist(),
+              "contact_radius": np.concatenate([r["a"][ro["sel"]] for ro in rolls]).tolist()}
+    m_scale = mfn * p.R
+    compared = ("steady tangential force Q (mean where the contact rolled >= steady_contacts a in the roll) of "
+                "each creep vs Eq. 4-5 inverted at the measured a, " +
+                ("two identical spheres (G)" if p.pair else
+                 "one elastic sphere on a rigid flat (2G) at the creep less creep_shift"))
     return make_record(
         "rolling",
         params_record(p, creep_ratios=list(p.creep_ratios), h_contact=p.contact_size, r_core=p.core,
-                      contact_radius=a, delta_n=dn, G=G, creep_full_slip=eps0, creep_full_slip_pair_eq_4_5=2.0 * eps0,
-                      theta_end=theta_end,
-                      compared="rolling moment about the sphere centre M_R(theta) at constant creep ratio xi vs "
-                               "Johnson's steady M_J = (R - delta_n) Q_J(xi), Eq. 4-5 inverted with 2G (one elastic "
-                               "body on a rigid flat), where R theta >= steady_contacts * a"),
+                      contact_radius=a, contact_radius_hertz=a_h, delta_n=dn, G=G, creep_modulus=p.creep_modulus,
+                      creep_full_slip=eps0, creep_full_slip_hertz=eps0_h, creep_shift=shift, phi_end=phi_end,
+                      compared=compared),
         rms, time.perf_counter() - t0, series=series,
         scalars={
-            "rms_moment_vs_johnson": rms,
-            "rms_moment_vs_johnson_per_creep": per_rms,
-            "creep_ratio": [float(x) * eps0 for x in p.creep_ratios],
-            "steady_tangential_force": steady_q,
-            "steady_tangential_force_johnson": steady_qj,
-            "steady_tangential_force_rel_error": q_err,
-            "free_rolling_creep": free_rolling_creep(np.asarray(p.creep_ratios) * eps0, steady_q),
-            "full_slip_moment": p.mu * p.Fn * (p.R - dn),
+            "steady": steady,
+            "steady_tangential_force_johnson": q_j,
+            "steady_rel_error": rel,
+            "max_abs_drift": float(max(abs(st["drift"]) for st in steady)),
+            "rolling_moment": m_fe,
+            "rolling_moment_definition": m_def,
+            "rolling_moment_johnson": m_j,
+            "rms_moment_vs_definition": float(np.sqrt(np.mean(((np.asarray(m_fe) - m_def) / m_scale) ** 2))),
+            "rms_moment_vs_johnson": float(np.sqrt(np.mean(((np.asarray(m_fe) - m_j) / m_scale) ** 2))),
+            "free_rolling_creep": free_rolling_creep(np.asarray(creeps), [st["tangential_force"] for st in steady]),
             "contact_radius": a,
-            "normal_force_rel_dev_max": fn_dev,
-            "frictional_dissipation": fric,
-            "max_kinetic_to_internal": float(max(ke)),
-            "energy_balance_residual": float(max(res)),
+            "contact_radius_rel_to_hertz": a / a_h - 1.0,
+            "normal_force_rel_dev_max": float(np.max(np.abs(fn_roll / p.Fn - 1.0))),
+            "frictional_dissipation": en.friction,
+            "max_kinetic_to_internal": max_kinetic_to_internal(hist, mask_loaded),
+            "energy_balance_residual": energy_residual(en),
         },
-        solver=reports[0],
+        solver=solver.report(),
     )
 
 
 def plot(record: dict, path) -> Path:
-    """Rolling moment-angle chart like Fig. 4-6 (normalised by mu F_N R), and Q vs creep."""
+    """Q against the distance rolled for each creep (steady windows marked) and the steady Q
+    against the creep with Johnson's curve (Eq. 4-5)."""
     plt = pyplot()
 
-    from fem_grains import theory
     from fem_grains.analysis.plots import save_figure
 
     s, sc, pr = record["series"], record["scalars"], record["params"]
-    scale = pr["mu"] * pr["Fn"] * pr["R"]
-    th = np.asarray(s["roll_angle"])
-    xi = np.asarray(s["creep_ratio"])
-    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.5))
-    for k, x in enumerate(sc["creep_ratio"]):
-        m = np.isclose(xi, x)
-        c = f"C{k}"
-        ax.plot(th[m], np.asarray(s["rolling_moment"])[m] / scale, ".", color=c, ms=3,
-                label=f"uFE, xi = {x:.2e}")
-        ax.plot(th[m], np.asarray(s["rolling_moment_johnson"])[m] / scale, "-", color=c, lw=0.8)
-    ax.axvline(pr["steady_contacts"] * pr["contact_radius"] / pr["R"], color="0.5", ls=":", lw=0.8)
-    ax.set_xlabel("roll angle theta (rad)")
-    ax.set_ylabel("M_R / (mu F_N R)")
-    ax.set_title(f"F_N = {pr['Fn']} N, MR = {pr['mr']}: lines Johnson steady (Eq. 4-5), "
-                 f"RMS {100 * sc['rms_moment_vs_johnson']:.2f} %", fontsize=9)
-    ax.legend(fontsize=8)
-    eps0 = pr["creep_full_slip"]
-    e = np.linspace(0.0, 1.2 * eps0, 200)
-    q = theory.johnson_creep_force(e, pr["Fn"], pr["contact_radius"], pr["mu"], 2.0 * pr["G"], pr["nu"], "x")
-    qp = theory.johnson_creep_force(e, pr["Fn"], pr["contact_radius"], pr["mu"], pr["G"], pr["nu"], "x")
     muf = pr["mu"] * pr["Fn"]
-    bx.plot(e, np.abs(q) / muf, "k-", label="Johnson, one elastic body (Eq. 4-5, 2G)")
-    bx.plot(e, np.abs(qp) / muf, "k--", lw=0.8, label="Eq. 4-5 as printed (two identical spheres)")
-    bx.plot(sc["creep_ratio"], np.asarray(sc["steady_tangential_force"]) / muf, "ro", label="uFE steady")
-    bx.set_xlabel("creep ratio xi")
+    a = pr["contact_radius"]
+    dist = np.asarray(s["roll_distance"]) / pr["contact_radius_hertz"]  # the window's unit
+    q = np.asarray(s["tangential_force"]) / muf
+    xi = np.asarray(s["creep"])
+    eps0 = pr["creep_full_slip"]
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.5))
+    for k, st in enumerate(sc["steady"]):
+        m = np.isclose(xi, st["creep"])
+        c = f"C{k % 10}"
+        ax.plot(dist[m], q[m], "-", color=c, lw=1, label=f"xi = {st['creep'] / pr['creep_full_slip_hertz']:.2f} eps0_Hertz, drift "
+                f"{st['drift']:+.2f} %")
+        ax.axhline(sc["steady_tangential_force_johnson"][k] / muf, color=c, ls=":", lw=0.8)
+    ax.axvline(pr["steady_contacts"], color="0.5", ls="--", lw=0.8)
+    ax.set_xlabel("distance rolled in the roll / a (Hertz)")
+    ax.set_ylabel("Q / (mu F_N)")
+    ax.set_title(f"{pr['flat']} counter-body, F_N = {pr['Fn']} N, mu = {pr['mu']}, nu = {pr['nu']}, MR = {pr['mr']}: "
+                 "dotted: Johnson", fontsize=8)
+    ax.legend(fontsize=7)
+    e = np.linspace(0.0, 1.3 * eps0, 300)
+    shift = pr.get("creep_shift", 0.0)
+    qj = johnson_pair_force(e - shift, pr["Fn"], a, pr["mu"], pr["creep_modulus"], pr["nu"]) / muf
+    label = "Johnson, Eq. 4-5 (identical bodies)" if pr["flat"] == "deformable" else \
+        "Johnson, Eq. 4-5 with 2G at xi - creep_shift"
+    bx.plot(e / eps0, qj, "k-", label=label)
+    if shift:
+        bx.plot(e / eps0, johnson_pair_force(e, pr["Fn"], a, pr["mu"], pr["creep_modulus"], pr["nu"]) / muf, "k--",
+                lw=0.8, label="Johnson, Eq. 4-5 with 2G, unshifted")
+    xs = np.array([st["creep"] for st in sc["steady"]]) / eps0
+    bx.plot(xs, [st["tangential_force"] / muf for st in sc["steady"]], "ro", label="uFE steady (window mean)")
+    bx.set_xlabel("creep xi / eps0 (full-slip creep at the measured a)")
     bx.set_ylabel("Q / (mu F_N)")
+    bx.set_title(f"RMS (Q - Q_J)/(mu F_N) = {100 * record['max_rel_error']:.2f} %, a = {1e6 * a:.1f} um", fontsize=9)
     bx.legend(fontsize=8)
     fig.tight_layout()
     return save_figure(fig, path, dpi=130)
@@ -308,15 +517,18 @@ def plot(record: dict, path) -> Path:
 
 def summary_line(record: dict) -> str:
     sc = record["scalars"]
-    q = ", ".join(f"{100 * e:+.1f}" for e in sc["steady_tangential_force_rel_error"])
-    return (f"rolling: RMS (M_R - M_Johnson)/(mu F_N R) {100 * sc['rms_moment_vs_johnson']:.2f} %, steady Q - Q_J "
-            f"[{q}] % of mu F_N, F_N dev {100 * sc['normal_force_rel_dev_max']:.2f} %, KE/IE "
-            f"{100 * sc['max_kinetic_to_internal']:.2f} %, wall {record['wall_s']:.1f} s")
+    q = ", ".join(f"{100 * e:+.1f}" for e in sc["steady_rel_error"])
+    d = ", ".join(f"{st['drift']:+.2f}" for st in sc["steady"])
+    return (f"rolling ({record['params']['flat']}): RMS (Q - Q_Johnson)/(mu F_N) {100 * record['max_rel_error']:.2f} % "
+            f"[{q}], drift [{d}] % of mu F_N, a = {1e6 * sc['contact_radius']:.1f} um "
+            f"({100 * sc['contact_radius_rel_to_hertz']:+.1f} % vs Hertz), F_N dev "
+            f"{100 * sc['normal_force_rel_dev_max']:.2f} %, KE/IE {100 * sc['max_kinetic_to_internal']:.2f} %, "
+            f"energy residual {sc['energy_balance_residual']:.1e}, wall {record['wall_s']:.1f} s")
 
 
 CASE = Case(
     "rolling", RollingParams, run_rolling,
-    options=("E", "nu", "R", "mu", "Fn", "mr", "h_contact", "r_core", "creep_ratios", "roll_contacts",
-             "roll_periods"),
-    plot=plot, summary=summary_line, help="rolling with creep at constant F_N vs Johnson (Fig. 4-6)",
+    options=("E", "nu", "R", "mu", "Fn", "mr", "h_contact", "flat", "r_core", "creep_ratios", "roll_contacts",
+             "steady_contacts", "roll_periods", "penalty_scale", "tangential_scale"),
+    plot=plot, summary=summary_line, help="rolling with creep at constant F_N vs Johnson, Eq. 4-5 (Fig. 4-6)",
     description=__doc__)

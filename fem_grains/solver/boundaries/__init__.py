@@ -7,6 +7,7 @@ from fem_grains.solver.boundaries.platens import RigidPlane, linear_ramp, smooth
 from fem_grains.solver.boundaries.prescribed import PrescribedMotion
 from fem_grains.solver.boundaries.rigid_core import RigidCore, rotation_matrix
 from fem_grains.solver.boundaries.rolling import RollingPlane
+from fem_grains.solver.boundaries.rolling import RollingPairContact, force_moment_radius
 from fem_grains.solver.boundaries.servo import MovingMirrorPlane, ServoControl, ServoPlane, ServoWall
 from fem_grains.solver.boundaries.symmetry import Symmetry
 
@@ -17,6 +18,8 @@ __all__ = [
     "RigidCore",
     "RigidPlane",
     "RollingPlane",
+    "RollingPairContact",
+    "force_moment_radius",
     "ServoControl",
     "ServoPlane",
     "ServoWall",
