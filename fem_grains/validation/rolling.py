@@ -107,8 +107,10 @@ class RollingParams(ContactSphereParams):
                                             "2G for the rigid flat), one roll each", check="positive")
     roll_contacts: float = param(6.0, "rolling distance of each roll / a", check="positive")
     steady_contacts: float = param(4.0, "start of the compared window / a", check="positive")
-    # 6 a in 12 transit times: peak rolling speed 0.055 of the shear wave speed (quasi-static)
-    roll_periods: float = param(12.0, "duration of each roll / (2R/c_d)", check="positive")
+    # 6 a in 24 transit times (peak rolling speed 0.027 of the shear wave speed): as the contact
+    # crosses the facets of the mesh it shakes the spheres, with a kinetic energy that grows as
+    # speed^2 h^4: measured KE/IE 4.1 % at 12 transit times and h = a/3, 18.7 % at h = a/2
+    roll_periods: float = param(24.0, "duration of each roll / (2R/c_d)", check="positive")
     approach_periods: float = override(ContactSphereParams, "approach_periods", 8.0)
     hold_periods: float = override(ContactSphereParams, "hold_periods", 8.0)
     records_per_roll: int = 60
@@ -487,8 +489,8 @@ def plot(record: dict, path) -> Path:
     for k, st in enumerate(sc["steady"]):
         m = np.isclose(xi, st["creep"])
         c = f"C{k % 10}"
-        ax.plot(dist[m], q[m], "-", color=c, lw=1, label=f"xi = {st['creep'] / pr['creep_full_slip_hertz']:.2f} eps0_Hertz, drift "
-                f"{st['drift']:+.2f} %")
+        nominal = st["creep"] / pr["creep_full_slip_hertz"]
+        ax.plot(dist[m], q[m], "-", color=c, lw=1, label=f"xi = {nominal:.2f} eps0_Hertz, drift {st['drift']:+.2f} %")
         ax.axhline(sc["steady_tangential_force_johnson"][k] / muf, color=c, ls=":", lw=0.8)
     ax.axvline(pr["steady_contacts"], color="0.5", ls="--", lw=0.8)
     ax.set_xlabel("distance rolled in the roll / a (Hertz)")
