@@ -206,7 +206,7 @@ class RollingPairContact(BodyContact):
     rolling body's surface positions and their increments (the friction slip) are mapped to the
     solver's frame, its contact forces back to its own frame (f_body = Q^T f). The frames' own
     accelerations are not applied to the bodies (quasi-static rolling: the orbit speed is a few
-    thousandths of the wave speed). The prescribed frame motion does work on the contact,
+    hundredths of the shear-wave speed in the case). The prescribed frame motion does work on the contact,
     ``work = -sum f . dx_frame`` (trapezoid), so the solver's energy balance (Eq. 3-6) still
     closes. SI units.
 
