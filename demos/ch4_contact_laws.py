@@ -8,10 +8,8 @@ one after the other and draws them side by side:
 * tangential loading at F_N = 5 N, mu = 0.22 (``mindlin``) against Eq. 4-3 (Fig. 4-4);
 * torsion at F_N = 40 N (``torsion``) against Deresiewicz, Eq. 4-4, and Lubkin (Fig. 4-5);
 * rolling with creep at F_N = 70 N (``rolling``, Fig. 4-6) against Johnson's creep law,
-  Eq. 4-5. This is one elastic sphere rolled on a rigid flat: the flat's normal-tangential
-  coupling and the rolling radius put the rolling moment tens of per cent of mu F_N R away from
-  Eq. 4-5, which holds for two identical bodies (docs/contact_cases.md explains the offsets; the
-  set-up with two identical bodies is issue 20's).
+  Eq. 4-5: two identical spheres (the case's own default mesh, MR 0.2, h = a/3, whatever
+  ``--mr``), Johnson's zero-creep convention (docs/contact_cases.md).
 """
 
 # %% [markdown]
@@ -72,12 +70,12 @@ print(torsion.CASE.summary_line(r_m))
 # %% [markdown]
 # ## 5. Rolling with creep at constant normal force (Eq. 4-5)
 #
-# The sphere's centre advances while it turns at a prescribed creep ratio (its surface slips
-# relative to pure rolling); the servo holds F_N = 70 N. Two creep ratios keep the demo short.
+# Two identical spheres: the second orbits the held first one and spins with a prescribed creep
+# (its surface slips relative to pure rolling); the servo holds F_N = 70 N. Two creeps keep the
+# demo short.
 
 # %%
-p = rolling.RollingParams(mr=args.mr, creep_ratios=(0.25, 0.5))
-p.h_contact = p.contact_size * f
+p = rolling.RollingParams(creep_ratios=(0.4, 1.2))
 r_r = rolling.run_rolling(p, comm, progress=True)
 print(rolling.CASE.summary_line(r_r))
 
@@ -120,16 +118,17 @@ ax.set_title("Fig. 4-5: torsion, F_N = 40 N")
 ax.legend()
 s, sc, pr = r_r["series"], r_r["scalars"], r_r["params"]
 ax = axs[1, 1]
-scale = pr["mu"] * pr["Fn"] * pr["R"]
-th, xi = np.asarray(s["roll_angle"]), np.asarray(s["creep_ratio"])
-for k, x in enumerate(sc["creep_ratio"]):
-    m = np.isclose(xi, x)
-    ax.plot(th[m], np.asarray(s["rolling_moment"])[m] / scale, ".", color=f"C{k}", ms=3, label=f"uFE, creep {x:.2e}")
-    ax.plot(th[m], np.asarray(s["rolling_moment_johnson"])[m] / scale, "-", color=f"C{k}", lw=0.8,
-            label="Johnson, Eq. 4-5" if k == 0 else None)
-ax.set_xlabel("roll angle (rad)")
-ax.set_ylabel("M_R / (mu F_N R)")
-ax.set_title(f"Fig. 4-6: rolling, F_N = 70 N (RMS {100 * sc['rms_moment_vs_johnson']:.0f} % on a rigid flat)")
+mfn = pr["mu"] * pr["Fn"]
+dist, xi = np.asarray(s["roll_distance"]) / pr["contact_radius_hertz"], np.asarray(s["creep"])
+for k, st in enumerate(sc["steady"]):
+    m = np.isclose(xi, st["creep"])
+    ax.plot(dist[m], np.asarray(s["tangential_force"])[m] / mfn, ".", color=f"C{k}", ms=3,
+            label=f"uFE, creep {st['creep']:.2e}")
+    ax.axhline(sc["steady_tangential_force_johnson"][k] / mfn, color=f"C{k}", lw=0.8,
+               label="Johnson, Eq. 4-5 (steady)" if k == 0 else None)
+ax.set_xlabel("distance rolled / a")
+ax.set_ylabel("Q / (mu F_N)")
+ax.set_title(f"Fig. 4-6: rolling, F_N = 70 N (RMS {100 * r_r['max_rel_error']:.1f} %, two spheres)")
 ax.legend(fontsize=8)
 fig.suptitle(f"Contact laws of one elastic sphere, MR = {args.mr} ({time.perf_counter() - t0:.0f} s)")
 fig.tight_layout()
