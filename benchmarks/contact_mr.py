@@ -162,6 +162,8 @@ def plot(data: dict, path: Path) -> None:
         ax2.bar(["internal force", "contact"], [1e3 * sc["internal_force_s"], 1e3 * sc["contact_s"]])
         ax2.set_ylabel("wall time per step (ms)")
         ax2.set_title(f"sphere pair MR {sc['mr']}: contact / internal = {sc['contact_overhead']:.2f}")
+    else:
+        ax2.axis("off")  # rows only (e.g. --records): no step-cost panel
     fig.tight_layout()
     fig.savefig(path, dpi=130)
     plt.close(fig)
