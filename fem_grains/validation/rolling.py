@@ -95,9 +95,9 @@ class RollingParams(ContactSphereParams):
     """
 
     Fn: float = override(ContactSphereParams, "Fn", 70.0)
-    # cost: two spheres with refined tracks and four rolls of 6 a on a shared 2-core machine; the
-    # default mesh is MR 0.2 with h = a/3 along the tracks (contact_size), MR 0.3 / a/2 for the
-    # speed-accuracy chart (docs/contact_cases.md)
+    # cost: two spheres with refined tracks and four rolls of 6 a; the default mesh is MR 0.2 with
+    # h = a/4 along the tracks (contact_size): RMS 3.6 % against 5.3 % at h = a/3 (the FE's Q
+    # below Johnson's in partial slip shrinks with h; docs/contact_cases.md)
     mr: float = override(ContactSphereParams, "mr", 0.2)
     flat: str = param("deformable", "counter-body: an identical sphere (two identical bodies, the thesis's set-up "
                       "of Eq. 4-5) or a rigid platen", choices=("deformable", "rigid"))
@@ -148,8 +148,8 @@ class RollingParams(ContactSphereParams):
 
     @property
     def contact_size(self) -> float:
-        """Element size along the contact tracks: ``h_contact``, default a / 3."""
-        return self.h_contact if self.h_contact is not None else self.hertz()[0] / 3.0
+        """Element size along the contact tracks: ``h_contact``, default a / 4."""
+        return self.h_contact if self.h_contact is not None else self.hertz()[0] / 4.0
 
     @property
     def core(self) -> float:
