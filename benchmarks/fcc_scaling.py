@@ -125,7 +125,7 @@ def chart(rec: dict, path: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from fem_grains.analysis.plots import save_figure
+    from fem_grains.plotting import save_figure
 
     fig, (ax, ax2) = plt.subplots(1, 2, figsize=(11, 4))
     w = rec["weak"]

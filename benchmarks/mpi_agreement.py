@@ -134,7 +134,7 @@ def main() -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from fem_grains.analysis.plots import save_figure
+    from fem_grains.plotting import save_figure
 
     fig, (ax, ax2) = plt.subplots(1, 2, figsize=(11, 4))
     t = np.asarray(ser["t"]) * 1e6

@@ -431,7 +431,7 @@ def plot(doc: dict, path: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from fem_grains.analysis.plots import save_figure
+    from fem_grains.plotting import save_figure
 
     runs = list(doc["runs"].values())
     fig, ax = plt.subplots(1, 3, figsize=(15, 4.6))

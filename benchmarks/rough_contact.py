@@ -94,7 +94,7 @@ def main() -> None:
 
 
 def chart(summary: dict, path: Path) -> Path:
-    from fem_grains.analysis.plots import pyplot, save_figure
+    from fem_grains.plotting import pyplot, save_figure
 
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(6.5, 4.5))

@@ -56,7 +56,7 @@ def run(across: list[int], n: int, repeat: int) -> dict:
 
 
 def plot(res: dict, path: Path) -> Path:
-    from fem_grains.analysis.plots import save_figure
+    from fem_grains.plotting import save_figure
     from fem_grains.validation.framework import pyplot
 
     plt = pyplot()

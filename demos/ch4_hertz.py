@@ -29,7 +29,7 @@ from fem_grains.solver.io import FieldWriter
 from fem_grains.solver.materials import LinearElastic
 from fem_grains.solver.time import ExplicitSolver, Settings
 from fem_grains.validation.hertz import HertzParams
-from fem_grains.validation.reference_sphere import sphere_between_plates_force
+from fem_grains.analysis.reference_sphere import sphere_between_plates_force
 
 out = Path(sys.argv[1] if len(sys.argv) > 1 else "out/ch4_hertz")
 out.mkdir(parents=True, exist_ok=True)

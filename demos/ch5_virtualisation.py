@@ -111,7 +111,7 @@ for model in ("elastic", "elastic_plastic"):
 if comm.rank == 0:
     import csv
 
-    from fem_grains.analysis.plots import pyplot, save_figure
+    from fem_grains.plotting import pyplot, save_figure
 
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(6.4, 4.4))

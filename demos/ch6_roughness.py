@@ -29,7 +29,7 @@ from pathlib import Path
 import fem_grains  # noqa: F401
 import numpy as np
 
-from fem_grains.analysis.plots import pyplot, save_figure
+from fem_grains.plotting import pyplot, save_figure
 from fem_grains.imaging.surface import self_affine_surface, write_height_map
 from fem_grains.units import to_si
 from fem_grains.validation.rough_contact import RoughContactParams, run_rough_contact

@@ -72,6 +72,8 @@ __all__ = [
     "base_dir",
     "check_scene",
     "scene_hash",
+    "SceneSettings",
+    "open_run_folder",
     "prepare_output_dir",
     "RUN_MARKERS",
 ]
@@ -431,6 +433,16 @@ def _file_keys(cls: type) -> list[str]:
     return [f.name for f in dataclasses.fields(cls) if not f.metadata.get("derived")]
 
 
+@dataclasses.dataclass(frozen=True)
+class SceneSettings:
+    """The keys every scene type's settings start with (a scene type's dataclass derives from it):
+    ``type`` (the module that runs it, :data:`SCENE_TYPES`, checked by :func:`scene_module`) and
+    ``title`` (one line shown by ``fem-grains scene list``)."""
+
+    type: str = setting("str", REQUIRED, doc="scene type")
+    title: str = setting("str", "", doc="one line shown by fem-grains scene list")
+
+
 def read_settings(cls: type, raw: Any, where: str, problems: list[str]) -> Any:
     """Read a scene table into the settings dataclass ``cls`` (SI values, defaults filled).
 
@@ -548,6 +560,31 @@ def scene_hash(settings: Any) -> str:
     text = json.dumps(_canonical(settings_dict(settings, hashed_only=True)), sort_keys=True, separators=(",", ":"),
                       default=str)
     return hashlib.sha256(text.encode()).hexdigest()
+
+
+def open_run_folder(settings: Any, out_dir: str | Path, comm, resume: bool = False) -> tuple[Path, str, Path]:
+    """The run folder of a scene type's ``run_scene`` (collective): rank 0 prepares it
+    (:func:`prepare_output_dir`), refuses ``resume`` without a ``checkpoint.h5`` and, for a new
+    run, writes ``scene.json`` (the resolved settings and their hash); an InputError on rank 0
+    is raised on every rank. Returns ``(folder, scene hash, checkpoint path)``."""
+    out = Path(out_dir)
+    h = scene_hash(settings)
+    ckpt = out / "checkpoint.h5"
+    err = None
+    if comm.rank == 0:
+        try:
+            prepare_output_dir(out, resume=resume)
+            if resume and not ckpt.exists():
+                raise InputError(f"--resume: {out} holds no checkpoint.h5 to continue from")
+            if not resume:
+                (out / "scene.json").write_text(json.dumps(dict(settings_dict(settings), scene_hash=h), indent=1,
+                                                           default=str))
+        except InputError as e:
+            err = str(e)
+    err = comm.bcast(err, root=0)
+    if err:
+        raise InputError(err)
+    return out, h, ckpt
 
 
 def prepare_output_dir(out_dir: str | Path, resume: bool = False, overwrite: bool = False,

@@ -26,7 +26,7 @@ cell-step is taken from them.
 
 Compared: cell-steps per second of each code, the wall time to 10 um approach, and the force
 error of each against the converged finite-sphere reference
-(:func:`fem_grains.validation.reference_sphere.sphere_between_plates_force`): the largest
+(:func:`fem_grains.analysis.reference_sphere.sphere_between_plates_force`): the largest
 |F / F_ref - 1| over delta = 2 .. 10 um, as the ``hertz`` case reports it. The chart puts error
 against wall time (speed against accuracy) and the rates side by side.
 
@@ -206,7 +206,7 @@ def run_fem(p, rate_only: bool = False) -> dict:
 
 def force_error(run: dict, p) -> None:
     """``max_rel_error`` against the finite-sphere reference over [delta_min, delta_max] (in place)."""
-    from fem_grains.validation.reference_sphere import sphere_between_plates_force
+    from fem_grains.analysis.reference_sphere import sphere_between_plates_force
 
     d, f = run.pop("delta"), run.pop("force")
     m = (d >= p.delta_min * (1 - 1e-9)) & (d <= p.delta_max * (1 + 1e-9))

@@ -278,7 +278,7 @@ def plot_chains(
     """
     from mpl_toolkits.mplot3d.art3d import Line3DCollection  # noqa: F401  (registers the 3-D axes)
 
-    from fem_grains.analysis.plots import pyplot, save_figure
+    from fem_grains.plotting import pyplot, save_figure
 
     plt = pyplot()
     ids = _ids(grain_ids, "grain_ids")

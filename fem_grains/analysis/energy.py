@@ -244,10 +244,9 @@ def plot_energies(
     Path
         The PNG written.
     """
-    import matplotlib
+    from fem_grains.plotting import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     if isinstance(histories, Mapping) and "t" not in histories and not hasattr(histories, "columns"):
         runs = dict(histories)

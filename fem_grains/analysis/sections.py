@@ -249,7 +249,7 @@ def plot_sections(
     """
     from matplotlib.collections import LineCollection, PolyCollection
 
-    from fem_grains.analysis.plots import pyplot, save_figure
+    from fem_grains.plotting import pyplot, save_figure
 
     plt = pyplot()
     if not frames:

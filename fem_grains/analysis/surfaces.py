@@ -41,7 +41,7 @@ def plot_grain_surfaces(
     from matplotlib.colors import LightSource
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-    from fem_grains.analysis.plots import pyplot, save_figure
+    from fem_grains.plotting import pyplot, save_figure
 
     plt = pyplot()
     tri = np.asarray(triangles, dtype=np.float64)

@@ -7,15 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from fem_grains.imaging.fabric import rose_histogram
-
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+from fem_grains.plotting import pyplot
 
 
 def rose_plot(path: str | Path, vectors: np.ndarray, scalar: np.ndarray | None = None,
@@ -43,7 +35,7 @@ def rose_plot(path: str | Path, vectors: np.ndarray, scalar: np.ndarray | None =
     -------
     pathlib.Path
     """
-    plt = _plt()
+    plt = pyplot()
     counts, edges, mean = rose_histogram(vectors, azimuth_deg, bins, scalar)
     th = np.radians(0.5 * (edges[1:] + edges[:-1]))
     width = np.radians(edges[1] - edges[0])
@@ -86,7 +78,7 @@ def network_distributions(path: str | Path, grains, contacts, network) -> Path:
     -------
     pathlib.Path
     """
-    plt = _plt()
+    plt = pyplot()
     nets = (("contact network", network.in_contact), ("truss network", network.in_truss),
             ("force chains", network.in_chain))
     fig, axs = plt.subplots(1, 4, figsize=(15, 3.4))
@@ -142,7 +134,7 @@ def projections(path: str | Path, mip: np.ndarray, filtered: np.ndarray, kept: n
     -------
     pathlib.Path
     """
-    plt = _plt()
+    plt = pyplot()
     fig, axs = plt.subplots(1, 3, figsize=(12, 4))
     ext = [0, mip.shape[1] * voxel_size * 1e3, 0, mip.shape[0] * voxel_size * 1e3]
     for ax, img, t in ((axs[0], mip, "MIP (intensity = contact area)"), (axs[1], filtered, "low-pass"),

@@ -424,7 +424,7 @@ def self_affine_surface(n, spacing: float, hurst: float, rms_height: float, *,
 # ---------------------------------------------------------------------------------------------
 def plot_height_map(heights, stats: SurfaceStats, path, title: str = "") -> Path:
     """Map (um) and its radially averaged PSD with the Hurst fit, side by side."""
-    from fem_grains.analysis.plots import pyplot, save_figure
+    from fem_grains.plotting import pyplot, save_figure
 
     plt = pyplot()
     h = np.asarray(heights)

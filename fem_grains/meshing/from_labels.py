@@ -727,10 +727,9 @@ def quality_report(
 
 def plot_histograms(report: dict, path: str | Path) -> Path:
     """Histograms of the minimum dihedral angle, volume error and stable step per grain (PNG)."""
-    import matplotlib
+    from fem_grains.plotting import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     rows = report["grains"]
     fig, ax = plt.subplots(1, 4, figsize=(16, 3.6))

@@ -5,7 +5,9 @@
   nodal displacements, and the nodal forces sigma . V_e dN_a of one cell's stress;
 - :func:`cell_strain` (the strain of every cell, for output) and :func:`min_jacobian` (the
   inverted-element check);
-- :func:`central_difference_update` (Eqs. 3-2 to 3-4) and :func:`kinetic_energy`.
+- :func:`central_difference_update` (Eqs. 3-2 to 3-4) and :func:`kinetic_energy`;
+- :func:`node_position_increment` (inlined into the node-to-rigid-surface contact kernels): a
+  node's current position and its change since the last step.
 
 Node arrays are flat, interleaved (x0, y0, z0, x1, ...), the layout of a blocked dolfinx vector
 of a vector P1 space; ``cells`` holds local node (block) indices of the owned cells; ``gv`` holds
@@ -20,7 +22,23 @@ import numpy as np
 from numba import njit
 
 __all__ = ["cell_strain", "central_difference_update", "kinetic_energy", "min_jacobian", "subtract_divergence",
-           "volume_gradient", "volume_strain"]
+           "node_position_increment", "volume_gradient", "volume_strain"]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def node_position_increment(x0, u, x_last, i, j):  # pragma: no cover - compiled
+    """Position ``x0 + u`` of the node whose dofs start at ``j`` and its increment since
+    ``x_last[i]``, which is set to it: ``(x_0, x_1, x_2, du_0, du_1, du_2)``, m."""
+    x_0 = x0[j] + u[j]
+    x_1 = x0[j + 1] + u[j + 1]
+    x_2 = x0[j + 2] + u[j + 2]
+    du0 = x_0 - x_last[i, 0]
+    du1 = x_1 - x_last[i, 1]
+    du2 = x_2 - x_last[i, 2]
+    x_last[i, 0] = x_0
+    x_last[i, 1] = x_1
+    x_last[i, 2] = x_2
+    return x_0, x_1, x_2, du0, du1, du2
 
 
 @njit(cache=True, fastmath=True, nogil=True, inline="always")

@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from fem_grains.analysis.plots import pyplot
+from fem_grains.plotting import pyplot
 from fem_grains.params import (RECORD_KEYS, add_field_option, flag_of, length, make_record,
                                override, param, params_record, pressure, time_span, validate_fields)
 
@@ -214,7 +214,7 @@ def curve_chart(path, x, curves: Sequence[Curve], errors: Sequence[Curve] = (), 
     levels on the left panel, ``vlines`` x positions marked there. ``error_x`` is the abscissa
     of the error curves (default ``x``).
     """
-    from fem_grains.analysis.plots import save_figure
+    from fem_grains.plotting import save_figure
 
     plt = pyplot()
 
@@ -253,7 +253,7 @@ def save_with_energies(fig, path, record: dict, title: str, scale: float = 1.0, 
     chart next to it, ``<stem>_energy.png`` (:func:`fem_grains.analysis.energy.plot_energies`;
     ``scale`` multiplies every energy, e.g. 4 for an octant's energies per contact)."""
     from fem_grains.analysis.energy import plot_energies
-    from fem_grains.analysis.plots import save_figure
+    from fem_grains.plotting import save_figure
 
     path = save_figure(fig, path, dpi=dpi)
     if record.get("energies"):

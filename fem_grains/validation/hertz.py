@@ -7,7 +7,7 @@ by the same delta). The explicit force-approach curve is compared with
 
 * Hertz's half-space formula, Eq. 4-2 (the theory the thesis compares with), and
 * a converged static axisymmetric P2 solution for the *finite* sphere
-  (:mod:`fem_grains.validation.reference_sphere`), which is measurably stiffer than Hertz.
+  (:mod:`fem_grains.analysis.reference_sphere`), which is measurably stiffer than Hertz.
 
 "Discretisation error" is the explicit FE against the finite-sphere reference; "theory error"
 is the reference against Hertz. ``max_rel_error`` is the discretisation error over the reported
@@ -170,7 +170,7 @@ def run_hertz(
     f_hertz = theory.hertz_force(np.maximum(delta, 0.0), p.R, p.E, p.nu)  # Eq. 4-2
     in_range = (delta >= p.delta_min * (1 - 1e-9)) & (delta <= p.delta_max * (1 + 1e-9))
     if reference:
-        from fem_grains.validation.reference_sphere import sphere_between_plates_force
+        from fem_grains.analysis.reference_sphere import sphere_between_plates_force
 
         ref = sphere_between_plates_force(delta[in_range], p.R, p.E, p.nu)
         f_ref = np.full_like(delta, np.nan)

@@ -476,7 +476,7 @@ def plot(record: dict, path) -> Path:
     against the creep with Johnson's curve (Eq. 4-5)."""
     plt = pyplot()
 
-    from fem_grains.analysis.plots import save_figure
+    from fem_grains.plotting import save_figure
 
     s, sc, pr = record["series"], record["scalars"], record["params"]
     muf = pr["mu"] * pr["Fn"]

@@ -429,7 +429,7 @@ def plot(record: dict, path) -> Path:
 
 def _tangential_chart(record: dict, path: Path, kind: str) -> Path:
     """Tangential force against displacement per normal force, with Eq. 4-3 (cf. Fig. 6-7)."""
-    from fem_grains.analysis.plots import pyplot, save_figure
+    from fem_grains.plotting import pyplot, save_figure
 
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(6.8, 4.6))

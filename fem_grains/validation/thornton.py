@@ -47,7 +47,7 @@ from pathlib import Path
 import numpy as np
 from mpi4py import MPI
 
-from fem_grains.analysis.plots import pyplot, save_figure
+from fem_grains.plotting import pyplot, save_figure
 from fem_grains.params import make_record, params_record
 from fem_grains.validation.framework import Case, Switch
 from fem_grains.workflow.fcc_array import (  # noqa: F401  (the triaxial test, shared with the scene fcc_triaxial)

@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 from mpi4py import MPI
 
-from fem_grains.analysis.plots import pyplot, save_figure
+from fem_grains.plotting import pyplot, save_figure
 from fem_grains.errors import InputError
 from fem_grains.params import make_record, param, params_record, validate_fields
 from fem_grains.solver import Interaction

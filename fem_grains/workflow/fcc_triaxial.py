@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from fem_grains.errors import InputError
-from fem_grains.scene import REQUIRED, prepare_output_dir, read_settings, scene_hash, setting, settings_dict, table
+from fem_grains.scene import SceneSettings, open_run_folder, read_settings, setting, table
 from fem_grains.workflow.fcc_array import BOUNDARIES, FccTriaxialParams
 
 __all__ = ["FccTriaxialScene", "read_scene", "run_scene", "OUTPUTS"]
@@ -105,11 +105,9 @@ class Output:
 
 
 @dataclass(frozen=True)
-class FccTriaxialScene:
+class FccTriaxialScene(SceneSettings):
     """A resolved ``fcc_triaxial`` scene."""
 
-    type: str = setting("str", REQUIRED, choices=("fcc_triaxial",), doc="scene type")
-    title: str = setting("str", "", doc="one line shown by fem-grains scene list")
     sample: Sample = table(Sample)
     mesh: Mesh = table(Mesh)
     material: Material = table(Material)
@@ -171,23 +169,7 @@ def run_scene(settings: FccTriaxialScene, out_dir: Path, comm=None, resume: bool
         raise TypeError(f"run_scene needs the resolved scene (fem_grains.scene.resolve_scene), "
                         f"got {type(settings).__name__}")
     comm = MPI.COMM_WORLD if comm is None else comm
-    out = Path(out_dir)
-    h = scene_hash(settings)
-    ckpt = out / "checkpoint.h5"
-    err = None
-    if comm.rank == 0:
-        try:
-            prepare_output_dir(out, resume=resume)
-            if resume and not ckpt.exists():
-                raise InputError(f"--resume: {out} holds no checkpoint.h5 to continue from")
-            if not resume:
-                (out / "scene.json").write_text(json.dumps(dict(settings_dict(settings), scene_hash=h), indent=1,
-                                                           default=str))
-        except InputError as e:
-            err = str(e)
-    err = comm.bcast(err, root=0)
-    if err:
-        raise InputError(err)
+    out, h, ckpt = open_run_folder(settings, out_dir, comm, resume)
     t0 = time.perf_counter()
     run = FccTriaxialRun(settings.params(), comm).build()
     meta = {"scene_hash": h}

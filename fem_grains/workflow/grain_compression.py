@@ -35,7 +35,7 @@ meshed with refined patches at both poles). The pipeline:
 For a sphere the force is compared with Hertz (Eq. 5-1 = Eq. 4-2) for two contacts in series:
 each contact takes half the platen travel, F = 4/3 E* sqrt(R) (travel/2)^(3/2), E* = E/(1 - nu^2),
 and with the converged finite-sphere reference
-(:func:`fem_grains.validation.reference_sphere.sphere_between_plates_force`), which is stiffer
+(:func:`fem_grains.analysis.reference_sphere.sphere_between_plates_force`), which is stiffer
 than the half-space theory by a relative amount growing like sqrt(delta/R): +3.9 % at 2.5 um and
 +12 % at 15 um per contact for D = 0.815 mm (Table 5-1), +2.1 % and +6.5 % for the glass bead of
 D = 2.15 mm (Table 5-2). A correct model of the finite sphere therefore cannot follow Hertz to 3 %
@@ -59,8 +59,8 @@ from typing import Any
 import numpy as np
 
 from fem_grains.errors import InputError
-from fem_grains.scene import (REQUIRED, base_dir, derived, prepare_output_dir, read_settings, scene_hash, setting,
-                              settings_dict, table)
+from fem_grains.scene import (SceneSettings, base_dir, derived, open_run_folder, read_settings, setting,
+                              table)
 
 __all__ = ["GrainCompressionScene", "read_scene", "run_scene", "OUTPUTS", "seating_approach", "rigid_rotation"]
 
@@ -175,11 +175,9 @@ class Output:
 
 
 @dataclass(frozen=True)
-class GrainCompressionScene:
+class GrainCompressionScene(SceneSettings):
     """A resolved ``grain_compression`` scene."""
 
-    type: str = setting("str", REQUIRED, choices=("grain_compression",), doc="scene type")
-    title: str = setting("str", "", doc="one line shown by fem-grains scene list")
     input: Input = table(Input)
     material: Material = table(Material)
     seating: Seating = table(Seating)
@@ -478,18 +476,7 @@ def run_scene(settings: GrainCompressionScene, out_dir: Path, comm=None, resume:
         raise InputError("grain_compression runs in one go: --resume and --max-steps are not supported")
     s = settings
     comm = MPI.COMM_WORLD if comm is None else comm
-    out = Path(out_dir)
-    h = scene_hash(s)
-    err = None
-    if comm.rank == 0:
-        try:
-            prepare_output_dir(out)
-            (out / "scene.json").write_text(json.dumps(dict(settings_dict(s), scene_hash=h), indent=1, default=str))
-        except InputError as e:
-            err = str(e)
-    err = comm.bcast(err, root=0)
-    if err:
-        raise InputError(err)
+    out, h, _ = open_run_folder(s, out_dir, comm)
 
     def log(msg: str) -> None:
         if progress and comm.rank == 0:
@@ -623,7 +610,7 @@ def _hertz_check(s: GrainCompressionScene, approach: np.ndarray, force: np.ndarr
     """Hertz for two contacts in series (each travel/2) and the finite-sphere reference, on 12
     approaches spread geometrically over the error range (the FE curve interpolated there)."""
     from fem_grains import theory
-    from fem_grains.validation.reference_sphere import sphere_between_plates_force
+    from fem_grains.analysis.reference_sphere import sphere_between_plates_force
 
     R = 0.5 * s.input.sphere.diameter
     E, nu = s.material.E, s.material.nu
@@ -662,7 +649,7 @@ def _write_csv(path: Path, approach, force, f_top, f_bot, rot, cols) -> None:
 
 def plot_force_displacement(summary: dict, approach, force, rot, path: Path) -> Path:
     """Force against platen displacement (Fig. 5-13), the 2 N line and delta_i; the rotation."""
-    from fem_grains.analysis.plots import pyplot, save_figure
+    from fem_grains.plotting import pyplot, save_figure
 
     plt = pyplot()
     fig, (ax, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
@@ -698,7 +685,7 @@ def plot_sections(summary: dict, snap: dict | None, final: dict | None, path: Pa
     the end of the pre-Hertzian stretch and at the end of the loading (cf. Fig. 5-14)."""
     import matplotlib.tri as mtri
 
-    from fem_grains.analysis.plots import pyplot, save_figure
+    from fem_grains.plotting import pyplot, save_figure
 
     plt = pyplot()
     panels = [(snap, f"force first above {summary['seating_force']:g} N" + (f"\n{snap['label']}" if snap else ""))]

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fem_grains.analysis.plots import save_figure
+from fem_grains.plotting import save_figure
 
 __all__ = ["read_history", "plot_run", "plot_sweep"]
 
@@ -31,10 +31,9 @@ def read_history(path: str | Path) -> dict[str, np.ndarray]:
 
 
 def _figure(ncols: int = 1, nrows: int = 1, w: float = 5.2, h: float = 4.0):
-    import matplotlib
+    from fem_grains.plotting import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, ax = plt.subplots(nrows, ncols, figsize=(w * ncols, h * nrows), squeeze=False)
     return fig, ax.ravel()

@@ -54,8 +54,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fem_grains.errors import InputError
-from fem_grains.scene import REQUIRED, prepare_output_dir, read_settings, scene_hash, setting, settings_dict, table
+from fem_grains.scene import SceneSettings, open_run_folder, read_settings, setting, table
 
 __all__ = ["CONTAINER_ALPHA", "ThermalCyclingScene", "read_scene", "run_scene", "OUTPUTS"]
 
@@ -139,11 +138,9 @@ class Output:
 
 
 @dataclass(frozen=True)
-class ThermalCyclingScene:
+class ThermalCyclingScene(SceneSettings):
     """A resolved ``thermal_cycling`` scene."""
 
-    type: str = setting("str", REQUIRED, choices=("thermal_cycling",), doc="scene type")
-    title: str = setting("str", "", doc="one line shown by fem-grains scene list")
     grains: Grains = table(Grains)
     container: Container = table(Container)
     loading: Loading = table(Loading)
@@ -265,23 +262,7 @@ def run_scene(settings: ThermalCyclingScene, out_dir: Path, comm=None, resume: b
         raise TypeError(f"run_scene needs the resolved scene, got {type(settings).__name__}")
     s = settings
     comm = MPI.COMM_WORLD if comm is None else comm
-    out = Path(out_dir)
-    h = scene_hash(s)
-    ckpt = out / "checkpoint.h5"
-    err = None
-    if comm.rank == 0:
-        try:
-            prepare_output_dir(out, resume=resume)
-            if resume and not ckpt.exists():
-                raise InputError(f"--resume: {out} holds no checkpoint.h5 to continue from")
-            if not resume:
-                (out / "scene.json").write_text(json.dumps(dict(settings_dict(s), scene_hash=h), indent=1,
-                                                           default=str))
-        except InputError as e:
-            err = str(e)
-    err = comm.bcast(err, root=0)
-    if err:
-        raise InputError(err)
+    out, h, ckpt = open_run_folder(s, out_dir, comm, resume)
 
     def log(msg: str) -> None:
         if progress and comm.rank == 0:
@@ -407,10 +388,9 @@ def _write_history(path: Path, cols: dict) -> None:
 
 def plot(summary: dict, cols: dict, path: Path) -> None:
     """Void ratio and Delta D_r per cycle; piston height and temperature against time."""
-    import matplotlib
+    from fem_grains.plotting import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, ax = plt.subplots(1, 3, figsize=(14, 4))
     n = np.arange(0, summary["cycles_completed"] + 1)

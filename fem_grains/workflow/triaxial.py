@@ -50,7 +50,7 @@ import numpy as np
 from mpi4py import MPI
 
 from fem_grains.errors import InputError
-from fem_grains.scene import REQUIRED, prepare_output_dir, read_settings, scene_hash, setting, settings_dict, table
+from fem_grains.scene import SceneSettings, open_run_folder, read_settings, setting, table
 
 __all__ = ["TriaxialScene", "read_scene", "run_scene", "OUTPUTS", "fabric_tensor"]
 
@@ -141,11 +141,9 @@ class Output:
 
 
 @dataclass(frozen=True)
-class TriaxialScene:
+class TriaxialScene(SceneSettings):
     """A resolved ``triaxial`` scene."""
 
-    type: str = setting("str", REQUIRED, choices=("triaxial",), doc="scene type")
-    title: str = setting("str", "", doc="one line shown by fem-grains scene list")
     sample: Sample = table(Sample)
     mesh: Mesh = table(Mesh)
     material: Material = table(Material)
@@ -382,11 +380,7 @@ def run_scene(settings: TriaxialScene, out_dir: Path, comm=None, resume: bool = 
         raise InputError("triaxial: --resume is not supported yet (the membrane contact history is not "
                          "checkpointed); rerun")
     s = settings
-    out = Path(out_dir)
-    h = scene_hash(s)
-    if comm.rank == 0:
-        prepare_output_dir(out, resume=False)
-        (out / "scene.json").write_text(json.dumps(dict(settings_dict(s), scene_hash=h), indent=1, default=str))
+    out, h, _ = open_run_folder(s, out_dir, comm)
 
     def log(msg: str) -> None:
         if progress and comm.rank == 0:
@@ -453,7 +447,7 @@ def run_scene(settings: TriaxialScene, out_dir: Path, comm=None, resume: bool = 
 
 
 def _plot(rows: list[dict], snaps: list[dict], path: Path, r0: float) -> Path:
-    from fem_grains.analysis.plots import pyplot, save_figure
+    from fem_grains.plotting import pyplot, save_figure
 
     plt = pyplot()
     col = {k: np.array([r[k] for r in rows]) for k in rows[0]}
@@ -481,7 +475,7 @@ def _plot(rows: list[dict], snaps: list[dict], path: Path, r0: float) -> Path:
 
 
 def _roses(snaps: list[dict], path: Path) -> Path:
-    from fem_grains.analysis.plots import pyplot, save_figure
+    from fem_grains.plotting import pyplot, save_figure
 
     plt = pyplot()
     planes = (("XY", 0, 1), ("XZ", 0, 2), ("YZ", 1, 2))

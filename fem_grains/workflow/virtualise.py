@@ -143,7 +143,7 @@ def _mesh(rec, out: Path, mesh_size: float | None, progress: bool) -> dict:
 def plot_virtualise(rec, images: np.ndarray, path: str | Path) -> Path:
     """Three photographs with their silhouettes and thresholds, the hull in three views, and the
     hull volume against the number of photographs used."""
-    from fem_grains.analysis.plots import pyplot, save_figure
+    from fem_grains.plotting import pyplot, save_figure
 
     plt = pyplot()
     fig, axs = plt.subplots(2, 4, figsize=(15, 7.2))

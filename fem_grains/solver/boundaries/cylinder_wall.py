@@ -36,8 +36,9 @@ from numba import njit
 
 from fem_grains.errors import InputError
 from fem_grains.geometry import validate_unit_vector, validate_vector3
-from fem_grains.solver.contact.penalty import contact_law_one, penalty_energy_one, penalty_stiffness
+from fem_grains.solver.contact.penalty import node_contact_one, penalty_stiffness
 from fem_grains.solver.interaction import Interaction, SolverView
+from fem_grains.solver.kernels import node_position_increment
 
 __all__ = ["CylinderWall", "ExpandingBase", "expanding_surface_contact"]
 
@@ -60,22 +61,11 @@ def expanding_surface_contact(x0, u, nodes, x_last, origin, axis, radius, cylind
     work = 0.0
     n_act = 0
     a0, a1, a2 = axis[0], axis[1], axis[2]
-    for d in range(3):
-        reaction[d] = 0.0
+    reaction[:] = 0.0
     for i in range(nodes.shape[0]):
         j = 3 * nodes[i]
-        x_0 = x0[j] + u[j]
-        x_1 = x0[j + 1] + u[j + 1]
-        x_2 = x0[j + 2] + u[j + 2]
-        du0 = x_0 - x_last[i, 0]
-        du1 = x_1 - x_last[i, 1]
-        du2 = x_2 - x_last[i, 2]
-        x_last[i, 0] = x_0
-        x_last[i, 1] = x_1
-        x_last[i, 2] = x_2
-        dx = x_0 - origin[0]
-        dy = x_1 - origin[1]
-        dz = x_2 - origin[2]
+        x_0, x_1, x_2, du0, du1, du2 = node_position_increment(x0, u, x_last, i, j)
+        dx, dy, dz = x_0 - origin[0], x_1 - origin[1], x_2 - origin[2]  # from the axis origin
         s = dx * a0 + dy * a1 + dz * a2
         if cylinder:
             rx = dx - s * a0
@@ -98,22 +88,11 @@ def expanding_surface_contact(x0, u, nodes, x_last, origin, axis, radius, cylind
         f1 = 0.0
         f2 = 0.0
         if g < 0.0:
-            f0, f1, f2, fn, ft0, ft1, ft2, dd, sl = contact_law_one(
-                g, n0, n1, n2, du0 - s0, du1 - s1, du2 - s2, kn[i], kt[i], mu,
-                history[i, 0], history[i, 1], history[i, 2])
-            history[i, 0] = ft0
-            history[i, 1] = ft1
-            history[i, 2] = ft2
-            f[j] += f0
-            f[j + 1] += f1
-            f[j + 2] += f2
-            fn_out[i] = fn
+            f0, f1, f2, dd, se = node_contact_one(i, j, g, n0, n1, n2, du0 - s0, du1 - s1, du2 - s2, kn, kt, mu,
+                                                  history, f, fn_out, reaction)
             n_act += 1
             diss += dd
-            stored += penalty_energy_one(kn[i], kt[i], g, ft0, ft1, ft2)
-            reaction[0] -= f0
-            reaction[1] -= f1
-            reaction[2] -= f2
+            stored += se
         else:
             history[i, 0] = 0.0
             history[i, 1] = 0.0

@@ -337,19 +337,11 @@ class RollingPairContact(BodyContact):
         duc[mv] = x_lab - self._x_lab
         dx_frame = duc[mv] - du_body @ q.T
         self._x_lab = x_lab
-        need = self._force_rebuild or self._tracker.needs_rebuild(xc[:n_s])
-        if self.comm.size > 1:
-            need = self.comm.allreduce(bool(need), op=MPI.LOR)
-        if need:
-            self._rebuild(xc[:n_s].copy())
-            self._force_rebuild = False
-            xc, duc = self._xc, self._duc
-        else:
-            self.halo.update(xc, duc)
+        xc, duc, rebuilt = self._update_surface(n_s)
         fc = self._fc
         st = None
         if self.contact is not None:
-            st = self.contact.step(xc, duc, fc, rebuild=bool(need))
+            st = self.contact.step(xc, duc, fc, rebuild=rebuilt)
         self.halo.return_forces(fc)
         f_lab = fc[mv].copy()
         # work of the prescribed frame motion on the contact (trapezoid of the old and new force)

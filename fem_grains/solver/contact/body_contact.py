@@ -318,25 +318,31 @@ class BodyContact(Interaction):
         y.reshape(-1, 3)[self.nodes] -= self._k_bound()[:, None] * x.reshape(-1, 3)[self.nodes]
 
     # ------------------------------------------------------------------ stepping
+    def _update_surface(self, n_s: int) -> tuple[npt.NDArray, npt.NDArray, bool]:
+        """After the owned surface rows of ``_xc``/``_duc`` were filled: rebuild the candidate
+        lists when a surface node has moved far enough on any rank (collective), else refresh
+        the halo rows; returns the surface arrays (x, du) to use (new ones after a rebuild) and
+        whether the lists were rebuilt."""
+        need = self._force_rebuild or self._tracker.needs_rebuild(self._xc[:n_s])
+        if self.comm.size > 1:
+            need = self.comm.allreduce(bool(need), op=MPI.LOR)
+        if need:
+            self._rebuild(self._xc[:n_s].copy())
+            self._force_rebuild = False
+        else:
+            self.halo.update(self._xc, self._duc)
+        return self._xc, self._duc, bool(need)
+
     def apply(self, u: npt.NDArray, f: npt.NDArray, t: float, dt: float) -> None:
         """Detect the contacts at x0 + u, add the forces to ``f``, update the energies
         (collective: every rank takes part in the surface exchange)."""
         n_s = len(self._surf)
-        xc, duc = self._xc, self._duc
-        _gather_surface(self._x0c, u, self._surf, self._uc_prev, xc, duc)
-        need = self._force_rebuild or self._tracker.needs_rebuild(xc[:n_s])
-        if self.comm.size > 1:
-            need = self.comm.allreduce(bool(need), op=MPI.LOR)
-        if need:
-            self._rebuild(xc[:n_s].copy())
-            self._force_rebuild = False
-            xc, duc = self._xc, self._duc
-        else:
-            self.halo.update(xc, duc)
+        _gather_surface(self._x0c, u, self._surf, self._uc_prev, self._xc, self._duc)
+        xc, duc, rebuilt = self._update_surface(n_s)
         fc = self._fc  # zero here: _scatter_surface clears what it adds
         st = None
         if self.contact is not None:
-            st = self.contact.step(xc, duc, fc, rebuild=bool(need))
+            st = self.contact.step(xc, duc, fc, rebuild=rebuilt)
         self.halo.return_forces(fc)
         _scatter_surface(f, self._surf, fc)
         fc[n_s:] = 0.0

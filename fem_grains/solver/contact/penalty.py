@@ -29,7 +29,7 @@ from fem_grains.errors import InputError
 from fem_grains.geometry import vertex_areas
 from fem_grains.solver.contact.friction import coulomb_one, transport_one
 
-__all__ = ["contact_law_one", "penalty_energy_one", "node_areas", "penalty_stiffness"]
+__all__ = ["contact_law_one", "node_contact_one", "penalty_energy_one", "node_areas", "penalty_stiffness"]
 
 
 @njit(cache=True, inline="always")
@@ -56,6 +56,30 @@ def penalty_energy_one(kn, kt, gap, ft0, ft1, ft2):
     """Energy [J] stored in the penalty springs of one contact, ``k_n g^2 / 2 + |ft|^2 / (2 k_t)``
     (compiled, inlined)."""
     return 0.5 * kn * gap * gap + (ft0 * ft0 + ft1 * ft1 + ft2 * ft2) / (2.0 * kt)
+
+
+@njit(cache=True, inline="always")
+def node_contact_one(i, j, gap, n0, n1, n2, r0, r1, r2, kn, kt, mu, history, f, fn_out, reaction):
+    """:func:`contact_law_one` at the penetrating node ``i`` (dofs from ``j``) of a node-to-rigid-
+    surface kernel: its friction history, the nodal force vector ``f``, ``fn_out[i]`` and the
+    surface's ``reaction`` (the opposite of the force on the node) are updated in place.
+
+    Returns ``(f0, f1, f2, dissipation, stored)``: the force on the node (N), the friction
+    dissipation of the increment (J) and the penalty energy stored in the node's springs (J).
+    """
+    f0, f1, f2, fn, ft0, ft1, ft2, dd, _ = contact_law_one(
+        gap, n0, n1, n2, r0, r1, r2, kn[i], kt[i], mu, history[i, 0], history[i, 1], history[i, 2])
+    history[i, 0] = ft0
+    history[i, 1] = ft1
+    history[i, 2] = ft2
+    f[j] += f0
+    f[j + 1] += f1
+    f[j + 2] += f2
+    fn_out[i] = fn
+    reaction[0] -= f0
+    reaction[1] -= f1
+    reaction[2] -= f2
+    return f0, f1, f2, dd, penalty_energy_one(kn[i], kt[i], gap, ft0, ft1, ft2)
 
 
 def node_areas(x: np.ndarray, triangles: np.ndarray, nodes: np.ndarray) -> np.ndarray:

@@ -25,7 +25,8 @@ from numba import njit
 from fem_grains.errors import InputError
 from fem_grains.geometry import validate_points, validate_unit_vector, validate_vector3
 from fem_grains.solver.contact.friction import per_contact
-from fem_grains.solver.contact.penalty import contact_law_one, penalty_energy_one
+from fem_grains.solver.contact.penalty import contact_law_one, node_contact_one, penalty_energy_one
+from fem_grains.solver.kernels import node_position_increment
 
 __all__ = ["RigidContactResult", "rigid_plane_contact", "rigid_cylinder_contact", "plane_contact_nodes"]
 
@@ -140,15 +141,7 @@ def plane_contact_nodes(x0, u, nodes, x_last, p, n, sdu, d_rot, kn, kt, mu, hist
         moment[d] = 0.0
     for i in range(nodes.shape[0]):
         j = 3 * nodes[i]
-        x_0 = x0[j] + u[j]
-        x_1 = x0[j + 1] + u[j + 1]
-        x_2 = x0[j + 2] + u[j + 2]
-        du0 = x_0 - x_last[i, 0]
-        du1 = x_1 - x_last[i, 1]
-        du2 = x_2 - x_last[i, 2]
-        x_last[i, 0] = x_0
-        x_last[i, 1] = x_1
-        x_last[i, 2] = x_2
+        x_0, x_1, x_2, du0, du1, du2 = node_position_increment(x0, u, x_last, i, j)
         px = x_0 - p[0]
         py = x_1 - p[1]
         pz = x_2 - p[2]
@@ -164,21 +157,10 @@ def plane_contact_nodes(x0, u, nodes, x_last, p, n, sdu, d_rot, kn, kt, mu, hist
         r0 = du0 - sdu[0] - (w1 * pz - w2 * py)
         r1 = du1 - sdu[1] - (w2 * px - w0 * pz)
         r2 = du2 - sdu[2] - (w0 * py - w1 * px)
-        f0, f1, f2, fn, ft0, ft1, ft2, dd, sl = contact_law_one(
-            g, n0, n1, n2, r0, r1, r2, kn[i], kt[i], mu, history[i, 0], history[i, 1], history[i, 2])
-        history[i, 0] = ft0
-        history[i, 1] = ft1
-        history[i, 2] = ft2
-        f[j] += f0
-        f[j + 1] += f1
-        f[j + 2] += f2
-        fn_out[i] = fn
+        f0, f1, f2, dd, se = node_contact_one(i, j, g, n0, n1, n2, r0, r1, r2, kn, kt, mu, history, f, fn_out, reaction)
         n_act += 1
         diss += dd
-        stored += penalty_energy_one(kn[i], kt[i], g, ft0, ft1, ft2)
-        reaction[0] -= f0
-        reaction[1] -= f1
-        reaction[2] -= f2
+        stored += se
         moment[0] -= py * f2 - pz * f1
         moment[1] -= pz * f0 - px * f2
         moment[2] -= px * f1 - py * f0

@@ -7,7 +7,7 @@ import pytest
 
 import fem_grains  # noqa: F401  (MPI before dolfinx)
 from fem_grains.errors import InputError
-from fem_grains.validation.reference_sphere import reference_ratio, sphere_between_plates_force
+from fem_grains.analysis.reference_sphere import reference_ratio, sphere_between_plates_force
 
 R, E, NU = 1.1e-3, 63e9, 0.22
 DELTAS = np.array([2e-6, 5e-6, 10e-6])
@@ -94,7 +94,7 @@ def test_bad_input(kwargs):
 
 
 def test_split_errors_separates_the_two_errors():
-    from fem_grains.validation.reference_sphere import split_errors
+    from fem_grains.analysis.reference_sphere import split_errors
 
     ref = sphere_between_plates_force(DELTAS, R, E, NU, resolution=12)
     fake_fe = ref["force"] * np.array([1.01, 0.99, 1.005])  # known discretisation errors
@@ -112,7 +112,7 @@ def test_split_errors_separates_the_two_errors():
 def test_lcp_active_set_solution_and_uniqueness():
     from scipy.optimize import nnls
 
-    from fem_grains.validation.reference_sphere import _solve_lcp
+    from fem_grains.analysis.reference_sphere import _solve_lcp
 
     rng = np.random.default_rng(7)
     m = rng.standard_normal((60, 60))
