@@ -95,15 +95,8 @@ from numba import njit
 
 from fem_grains.errors import InputError, check_positive
 from fem_grains.solver.kernels import subtract_divergence, volume_strain
-from fem_grains.solver.materials.base import (
-    CellGroup,
-    Material,
-    MaterialState,
-    StateField,
-    check_spec_keys,
-    material_label,
-    register_material,
-)
+from fem_grains.solver.materials.base import (CellGroup, Material, MaterialState, StateField, check_spec_keys,
+                                              material_label, register_material)
 from fem_grains.solver.materials.elastic import LinearElastic
 from fem_grains.units import to_si
 
@@ -276,6 +269,14 @@ def _damage_point(c, eps, st, gvc, inv_vol_c, l_fixed, prm, a, w, v, sig, sp, sm
 
 
 @njit(cache=True, fastmath=False, nogil=True)
+def _scratch():  # pragma: no cover - compiled
+    """Work arrays of :func:`_damage_point`: the 3 x 3 tensor, its eigenvalues and vectors, the
+    strain, the stress and its positive and negative parts (Voigt)."""
+    return (np.empty((3, 3)), np.empty(3), np.empty((3, 3)), np.empty(6), np.empty(6), np.empty(6),
+            np.empty(6))
+
+
+@njit(cache=True, fastmath=False, nogil=True)
 def internal_force_damage(cells, gv, inv_vol, vol, d_t, d_c, r_t, r_c, l_t, l_c, y_t, y_c, w_damage, eroded,
                           prm, u, f, sig_out, update_force):  # pragma: no cover - compiled
     """Subtract the internal force of the damage cells from ``f`` (if ``update_force``), updating
@@ -283,13 +284,7 @@ def internal_force_damage(cells, gv, inv_vol, vol, d_t, d_c, r_t, r_c, l_t, l_c,
 
     Returns (recoverable strain energy sum V psi, damage dissipation sum V w_damage), J.
     """
-    a = np.empty((3, 3))
-    w = np.empty(3)
-    v = np.empty((3, 3))
-    eps = np.empty(6)
-    sig = np.empty(6)
-    sp = np.empty(6)
-    sm = np.empty(6)
+    a, w, v, eps, sig, sp, sm = _scratch()
     st = (d_t, d_c, r_t, r_c, l_t, l_c, y_t, y_c, w_damage, eroded)
     e_rec = 0.0
     w_tot = 0.0
@@ -315,13 +310,7 @@ def internal_force_damage(cells, gv, inv_vol, vol, d_t, d_c, r_t, r_c, l_t, l_c,
 @njit(cache=True, fastmath=False, nogil=True)
 def _damage_stress_points(eps_all, d_t, d_c, r_t, r_c, l_t, l_c, y_t, y_c, w_damage, eroded, prm, length,
                           out, psi_out):  # pragma: no cover - compiled
-    a = np.empty((3, 3))
-    w = np.empty(3)
-    v = np.empty((3, 3))
-    eps = np.empty(6)
-    sig = np.empty(6)
-    sp = np.empty(6)
-    sm = np.empty(6)
+    a, w, v, eps, sig, sp, sm = _scratch()
     dummy = np.zeros((4, 3))
     st = (d_t, d_c, r_t, r_c, l_t, l_c, y_t, y_c, w_damage, eroded)
     for c in range(eps_all.shape[0]):
