@@ -211,15 +211,14 @@ def write_msh(path: str | Path, x: npt.ArrayLike, cells: npt.ArrayLike, cell_bod
     """
     import gmsh
 
+    from fem_grains.meshing.primitives import gmsh_session
+
     x = np.asarray(x, dtype=np.float64).reshape(-1, 3)
     cells = np.asarray(cells, dtype=np.int64).reshape(-1, 4)
     cell_body = np.asarray(cell_body).reshape(-1)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    initialized = gmsh.isInitialized()
-    if not initialized:
-        gmsh.initialize(interruptible=False)
-    try:
+    with gmsh_session():
         gmsh.option.setNumber("General.Verbosity", 1)
         gmsh.model.add("bodies")
         next_elem = 1
@@ -236,9 +235,6 @@ def write_msh(path: str | Path, x: npt.ArrayLike, cells: npt.ArrayLike, cell_bod
         gmsh.option.setNumber("Mesh.Binary", 1)
         gmsh.write(str(path))
         gmsh.model.remove()
-    finally:
-        if not initialized:
-            gmsh.finalize()
     return path
 
 

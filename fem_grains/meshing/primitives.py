@@ -13,6 +13,7 @@ sphere, e.g. the ``mindlin`` validation case).
 
 from __future__ import annotations
 
+import contextlib
 import math
 from dataclasses import dataclass, field
 
@@ -20,6 +21,22 @@ import numpy as np
 import numpy.typing as npt
 
 from fem_grains.errors import InputError
+
+
+@contextlib.contextmanager
+def gmsh_session():
+    """gmsh, initialised for the ``with`` block and finalised after it unless the caller had
+    initialised it already (so that meshing functions nest inside a caller's own session)."""
+    import gmsh
+
+    initialized = gmsh.isInitialized()
+    if not initialized:
+        gmsh.initialize(interruptible=False)
+    try:
+        yield gmsh
+    finally:
+        if not initialized:
+            gmsh.finalize()
 
 
 @dataclass(frozen=True)
@@ -199,10 +216,7 @@ def mesh_spheres(
         raise InputError("need one distinct body id per sphere")
     xs, cs, bs = [], [], []
     offset = 0
-    initialized = gmsh.isInitialized()
-    if not initialized:
-        gmsh.initialize(interruptible=False)
-    try:
+    with gmsh_session():
         for spec, bid in zip(specs, body_ids):
             gmsh.model.add(f"sphere{bid}")
             gmsh.option.setNumber("General.Verbosity", 2 if verbose else 0)
@@ -222,9 +236,6 @@ def mesh_spheres(
             cs.append(cells + offset)
             bs.append(np.full(len(cells), bid, dtype=np.int32))
             offset += len(x)
-    finally:
-        if not initialized:
-            gmsh.finalize()
     return np.concatenate(xs), np.concatenate(cs), np.concatenate(bs)
 
 
@@ -267,10 +278,7 @@ def mesh_block(
         raise InputError(f"block needs upper > lower in every coordinate, got {lower} and {upper}")
     if not (math.isfinite(size) and size > 0):
         raise InputError(f"block element size must be > 0, got {size}")
-    initialized = gmsh.isInitialized()
-    if not initialized:
-        gmsh.initialize(interruptible=False)
-    try:
+    with gmsh_session():
         gmsh.model.add("block")
         gmsh.option.setNumber("General.Verbosity", 2 if verbose else 0)
         gmsh.model.occ.addBox(*lo, *(hi - lo))
@@ -288,9 +296,6 @@ def mesh_block(
             gmsh.model.mesh.optimize("Netgen")
         x, cells = _volume_arrays(gmsh)
         gmsh.model.remove()
-    finally:
-        if not initialized:
-            gmsh.finalize()
     return x, cells
 
 

@@ -44,7 +44,7 @@ def mesh_cap(R: float, depth: float, window: float, h_patch: float, h_far: float
     """
     import gmsh
 
-    from fem_grains.meshing.primitives import _set_mesh_options, _volume_arrays
+    from fem_grains.meshing.primitives import _set_mesh_options, _volume_arrays, gmsh_session
 
     R = check_positive(R, "radius R (m)", "mesh_cap")
     depth = check_positive(depth, "cap depth (m)", "mesh_cap")
@@ -56,10 +56,7 @@ def mesh_cap(R: float, depth: float, window: float, h_patch: float, h_far: float
     check_window_fits(R, depth, window, "mesh_cap")
     if h_patch > h_far:
         raise InputError(f"mesh_cap: patch element size {h_patch:.3g} m exceeds the far size {h_far:.3g} m")
-    initialized = gmsh.isInitialized()
-    if not initialized:
-        gmsh.initialize(interruptible=False)
-    try:
+    with gmsh_session():
         gmsh.model.add("rough_cap")
         gmsh.option.setNumber("General.Verbosity", 2 if verbose else 0)
         occ = gmsh.model.occ
@@ -84,9 +81,6 @@ def mesh_cap(R: float, depth: float, window: float, h_patch: float, h_far: float
         gmsh.model.mesh.generate(3)
         x, cells = _volume_arrays(gmsh)
         gmsh.model.remove()
-    finally:
-        if not initialized:
-            gmsh.finalize()
     return x, cells
 
 
