@@ -71,6 +71,8 @@ class Sample:
     aspect: float = setting("float", 2.0, **_POS, doc="height / diameter of the specimen (thesis 22 / 11 mm)")
     gap: float = setting("length", 1e-6, lo=0.0, doc="smallest gap between grains and to the membrane")
     seed: int = setting("int", 1, doc="packing seed")
+    seat: bool = setting("bool", True, doc="fcc: seat the meshes strain-free on their contacts, the platens and "
+                         "the membrane (meshing.seat_packing)")
 
 
 @dataclass(frozen=True)
@@ -287,6 +289,7 @@ def _build(s: TriaxialScene, comm, log):
     from fem_grains.meshing.membrane import cylinder_surface
     from fem_grains.meshing.packings import cylinder_dense_sites, cylinder_fcc_sites
     from fem_grains.meshing.primitives import SphereSpec, mesh_spheres
+    from fem_grains.meshing.seat_packing import seat_sphere_packing
     from fem_grains.solver import build_model
     from fem_grains.solver.boundaries import ServoControl, ServoWall
     from fem_grains.solver.boundaries.membrane import Membrane, MembraneInteraction
@@ -309,6 +312,11 @@ def _build(s: TriaxialScene, comm, log):
         x, cells, body = mesh_spheres([SphereSpec(R, s.mesh.mr, center=tuple(c)) for c in centres])
         # the membrane rests on the outermost grains (their mesh nodes lie on the spheres)
         rc = float(np.max(np.hypot(x[:, 0], x[:, 1]))) + sm.gap
+        if sm.packing == "fcc" and sm.seat:
+            # the lattice's contacts, the platens and the membrane closed at the facets (strain free)
+            hc = float(np.max(x[:, 2])) + sm.gap
+            x, seat_report = seat_sphere_packing(x, cells, body, centres, R, sm.gap, z_lo=0.0, z_hi=hc, r_wall=rc)
+            log(f"seating: {seat_report}")
         dims = (rc, hc, len(centres))
     rc, hc, n_made = comm.bcast(dims, root=0)
     mbm = assembly.from_arrays(comm, x, cells, body)
