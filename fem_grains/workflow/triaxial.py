@@ -103,6 +103,7 @@ class MembraneSettings:
     rho: float = setting("float", 930.0, **_POS, doc="density, kg/m^3 (natural latex)")
     penalty_scale: float = setting("float", 10.0, **_POS, doc="penalty scale of grain-membrane contact")
     damping_ratio: float = setting("float", 0.5, lo=0.0, doc="membrane damping / critical of its breathing mode")
+    wrinkling: bool = setting("bool", False, doc="carries no compression (tension-only energy; solver.boundaries.membrane)")
 
 
 @dataclass(frozen=True)
@@ -335,7 +336,7 @@ def _build(s: TriaxialScene, comm, log):
     surf = cylinder_surface(rm, hc, h_m)
     omega_b = math.sqrt(ms.E / (ms.rho * (1 - ms.nu ** 2))) / rm
     membrane = Membrane(surf, ms.thickness, ms.E, ms.nu, ms.rho, ends="fixed",
-                        damping=2.0 * ms.damping_ratio * omega_b)
+                        damping=2.0 * ms.damping_ratio * omega_b, wrinkling=ms.wrinkling)
     sigma3 = ld.confining_pressure
 
     def stress(t: float) -> float:

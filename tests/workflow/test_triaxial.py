@@ -51,7 +51,7 @@ def test_fabric_tensor():
 def test_a_few_steps_give_every_output(tmp_path):
     if MPI.COMM_WORLD.size > 1:
         pytest.skip("the membrane contact runs on one rank")
-    s, problems = _read("sample.n_grains=10", "sample.solid_fraction=0.25", "mesh.mr=0.5",
+    s, problems = _read("sample.packing=random", "sample.n_grains=10", "sample.solid_fraction=0.25", "mesh.mr=0.5",
                         "numerics.n_records=10", "output.strains=[0.0]")
     assert not problems
     summary = triaxial.run_scene(s, tmp_path, max_steps=20, progress=False)

@@ -16,6 +16,17 @@ Method
   loaded by an external pressure is stable wherever it rests on them; where it would wrinkle
   (compressive hoop stress with no support) the triangles fold without a bending stiffness,
   which the inversion check below stops (not seen in the shipped scenes).
+* **Wrinkling** (``wrinkling=True``, the ``triaxial`` scene's ``membrane.wrinkling``). A
+  membrane without bending stiffness cannot carry compression: a real one wrinkles at a
+  vanishing compressive stress (tension-field theory, Wagner; Roddeman et al. 1987). Without
+  it, a membrane pushed inward onto a sample of a few grains across stays a stiff tube that
+  carries the pressure in hoop compression (measured: 3-17 % of it reached the grains). The
+  wrinkling membrane takes the spectral tension-only energy
+  W+ = k/2 [(1 - nu)(<e_1>^2 + <e_2>^2) + nu <tr E>^2] (<.> the positive part, e_i the principal
+  Green strains, k = E_m / (1 - nu^2)), S = dW+/dE = k [(1 - nu) sum <e_i> v_i v_i^T + nu <tr E> I]:
+  equal to the St Venant-Kirchhoff law when both principal strains are tensile, zero when both
+  are compressive, and a hyperelastic (conservative, C^1) law in between, so the energy
+  balance still closes.
 * **Pressure.** A follower pressure p(t) on the outer side: each triangle's current area vector
   N = (x_b - x_a) x (x_c - x_a) / 2 (outward) gives -p N / 3 to each of its nodes, so the load
   acts on the deformed area along the deformed normal. Its work is accumulated by the
@@ -74,9 +85,12 @@ MEMBRANE_BODY_OFFSET = 1
 
 
 @njit(cache=True, fastmath=True, nogil=True)
-def _membrane_forces(x, tri, grad, a0t, k_plane, nu, pressure, n_ref, a0, f, fp):  # pragma: no cover - compiled
+def _membrane_forces(x, tri, grad, a0t, k_plane, nu, pressure, n_ref, a0, f, fp,
+                     tension_only=False):  # pragma: no cover - compiled
     """Internal (Green strain, plane-stress St Venant-Kirchhoff) and follower-pressure forces of
     every triangle, added to ``f``; the pressure forces alone written to ``fp`` (zeroed here).
+    ``tension_only``: the wrinkling membrane's energy, the compressive principal strains and
+    trace dropped (module docstring).
 
     Returns (strain energy, enclosed volume, smallest N . n_ref / A_0, its triangle).
     """
@@ -102,11 +116,30 @@ def _membrane_forces(x, tri, grad, a0t, k_plane, nu, pressure, n_ref, a0, f, fp)
         e11 = 0.5 * (f00 * f00 + f10 * f10 + f20 * f20 - 1.0)
         e22 = 0.5 * (f01 * f01 + f11 * f11 + f21 * f21 - 1.0)
         e12 = 0.5 * (f00 * f01 + f10 * f11 + f20 * f21)
-        s11 = k_plane * (e11 + nu * e22)
-        s22 = k_plane * (e22 + nu * e11)
-        s12 = c_shear * e12
         w = a0t[e]
-        energy += 0.5 * w * (s11 * e11 + s22 * e22 + 2.0 * s12 * e12)
+        if tension_only:
+            # W+ = k/2 [(1 - nu)(<e1>+^2 + <e2>+^2) + nu <tr E>+^2], S = dW+/dE
+            em = 0.5 * (e11 + e22)
+            rr = math.sqrt(0.25 * (e11 - e22) ** 2 + e12 * e12)
+            ep1, ep2 = em + rr, em - rr
+            if ep2 >= 0.0:
+                q11, q22, q12 = e11, e22, e12
+            elif ep1 <= 0.0:
+                q11, q22, q12 = 0.0, 0.0, 0.0
+            else:
+                # <e1> v1 v1^T, v1 v1^T = (E - e2 I) / (e1 - e2)
+                cc = ep1 / (2.0 * rr)
+                q11, q22, q12 = cc * (e11 - ep2), cc * (e22 - ep2), cc * e12
+            tr = max(e11 + e22, 0.0)
+            s11 = k_plane * ((1.0 - nu) * q11 + nu * tr)
+            s22 = k_plane * ((1.0 - nu) * q22 + nu * tr)
+            s12 = k_plane * (1.0 - nu) * q12
+            energy += 0.5 * w * k_plane * ((1.0 - nu) * (max(ep1, 0.0) ** 2 + max(ep2, 0.0) ** 2) + nu * tr * tr)
+        else:
+            s11 = k_plane * (e11 + nu * e22)
+            s22 = k_plane * (e22 + nu * e11)
+            s12 = c_shear * e12
+            energy += 0.5 * w * (s11 * e11 + s22 * e22 + 2.0 * s12 * e12)
         # first Piola-Kirchhoff P = F S (3 x 2)
         p00 = f00 * s11 + f01 * s12
         p10 = f10 * s11 + f11 * s12
@@ -219,8 +252,9 @@ class Membrane:
     """
 
     def __init__(self, surface: CylinderSurface, thickness: float, E: float, nu: float, rho: float = 930.0,
-                 ends: str = "fixed", damping: float = 0.0):
+                 ends: str = "fixed", damping: float = 0.0, wrinkling: bool = False):
         where = "membrane"
+        self.wrinkling = bool(wrinkling)
         self.thickness = check_positive(thickness, "thickness (m)", where)
         self.E = check_positive(E, "Young's modulus E (Pa)", where)
         self.rho = check_positive(rho, "density rho (kg/m^3)", where)
@@ -300,7 +334,8 @@ class Membrane:
         self.pressure = float(pressure)
         np.add(self.x0, self.u, out=self._x)
         e, vol, worst, we = _membrane_forces(self._x, self.tri, self.grad, self.a0t, self.k_plane, self.nu,
-                                             self.pressure, self.n_ref, self.a0, self.f, self.fp)
+                                             self.pressure, self.n_ref, self.a0, self.f, self.fp,
+                                             self.wrinkling)
         self.strain_energy, self.volume, self.worst_turn, self.worst_element = float(e), float(vol), float(worst), int(we)
 
     def advance(self, dt: float, rim_bottom: npt.NDArray, rim_top: npt.NDArray) -> None:

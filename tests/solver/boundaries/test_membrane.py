@@ -111,3 +111,39 @@ def test_bad_surface_input():
         cylinder_surface(1e-3, 1e-3, 2e-3)
     with pytest.raises(InputError, match="radius"):
         cylinder_surface(0.0, 1e-3, 1e-4)
+
+
+def _forces_wrinkling(mem, x):
+    f = np.zeros_like(x)
+    fp = np.zeros_like(x)
+    e = _membrane_forces(x, mem.tri, mem.grad, mem.a0t, mem.k_plane, mem.nu, 0.0, mem.n_ref, mem.a0, f, fp, True)[0]
+    return f, e
+
+
+def test_wrinkling_membrane_carries_no_compression_and_stays_conservative():
+    mem = _membrane(wrinkling=True)
+    # a radial shrink by 1 %: hoop compression; the plain membrane resists it, the wrinkling one
+    # does not (both principal strains <= 0 in every triangle: no energy, no force)
+    x = mem.x0 * np.array([0.99, 0.99, 1.0])
+    f_plain, e_plain, _ = _forces(mem, x)
+    f_w, e_w = _forces_wrinkling(mem, x)
+    assert e_plain > 0 and np.abs(f_plain).max() > 0
+    assert e_w == 0.0 and np.abs(f_w).max() == 0.0
+    # pure tension (uniform 1 % stretch in every direction): the same as the plain law
+    x = mem.x0 * 1.01
+    f_plain, e_plain, _ = _forces(mem, x)
+    f_w, e_w = _forces_wrinkling(mem, x)
+    assert e_w == pytest.approx(e_plain, rel=1e-12)
+    assert np.allclose(f_w, f_plain, rtol=1e-10, atol=1e-12 * np.abs(f_plain).max())
+    # mixed state (axial stretch, hoop shrink, noise): forces are minus the energy gradient
+    rng = np.random.default_rng(5)
+    x = mem.x0 * np.array([0.995, 0.995, 1.01]) + 2e-6 * rng.standard_normal(mem.x0.shape)
+    f, _ = _forces_wrinkling(mem, x)
+    h = 1e-9
+    for i, c in ((7, 0), (12, 2), (20, 1)):
+        xp, xm = x.copy(), x.copy()
+        xp[i, c] += h
+        xm[i, c] -= h
+        de = (_forces_wrinkling(mem, xp)[1] - _forces_wrinkling(mem, xm)[1]) / (2 * h)
+        # C^1 energy, central difference: truncation ~ (h / strain scale)^2, far below 1e-4
+        assert f[i, c] == pytest.approx(-de, rel=1e-4, abs=1e-9 * np.abs(f).max())
