@@ -25,7 +25,8 @@ Pipeline of :func:`run_scene`:
    the axial strain; the volumetric strain from the volume enclosed by the membrane and the
    platens (divergence theorem); the barrelling profile (membrane radius against height) at the
    ``output.strains``; the volume-averaged grain stress (1/V) sum_grains int sigma dV (V the
-   enclosed volume) against the boundary stress (-sigma_r, -sigma_r, -F_platen / A_platen, 0, 0, 0;
+   enclosed volume) against the boundary stress (-sigma_r, -sigma_r, -F_platen / (V / H), 0, 0, 0;
+   V / H the sample's mean cross-section, the area correction of a lab test, also the servo's area;
    tension positive as the solver's stress; Voigt [xx, yy, zz, yz, xz, xy]) at the end of the
    isotropic stage and at every record; the contact normals (directions of the nodal contact
    forces of the active grain-grain contact nodes) as rose diagrams in the XY, XZ and YZ planes
@@ -174,6 +175,13 @@ def read_scene(scene: dict) -> tuple[TriaxialScene, list[str]]:
     return s, problems
 
 
+def _mean_section(membrane, h0: float, walls) -> float:
+    """The sample's mean cross-section V / H (m^2): the volume enclosed by the membrane and the
+    platens over the platens' distance."""
+    bottom, top = walls
+    return membrane.volume / (h0 - bottom.advance - top.advance)
+
+
 def _cylinder_radius(s: TriaxialScene) -> float:
     v = s.sample.n_grains * 4.0 / 3.0 * math.pi * s.sample.grain_radius ** 3 / s.sample.solid_fraction
     return (v / (2.0 * math.pi * s.sample.aspect)) ** (1.0 / 3.0)
@@ -208,7 +216,10 @@ class _Recorder:
         m = self.mem.membrane
         eps_a = (top.advance + bottom.advance) / self.h0
         f_top = rec[f"{top.name}_force"]
-        sig_a = f_top / self.a_platen
+        # axial stress on the sample's mean cross-section V / H (the area correction of a lab
+        # triaxial test): the membrane wraps into the boundary voids of a few-grain sample, so
+        # V / H falls well below the platen's area (measured: 17 % at 100 kPa)
+        sig_a = f_top / _mean_section(m, self.h0, walls=self.walls)
         sig_r = m.pressure
         vol = m.volume
         sigma = sol.cell_stress()
@@ -233,7 +244,8 @@ class _Recorder:
         row.update({f"boundary_traction_stress_{c}": float(v)
                     for c, v in zip(("xx", "yy", "zz", "yz", "xz", "xy"), bnd_c)})
         self.rows.append(row)
-        if self.iso is None and sol.t >= self.t_iso_end - 0.5 * sol.dt:
+        if sol.t <= self.t_iso_end + 0.5 * sol.dt:
+            # the last record of the isotropic stage (before the axial loading starts)
             self.iso = {"t": sol.t, "average_grain_stress": avg.tolist(), "boundary_stress": bnd.tolist(),
                         "boundary_traction_stress": bnd_c.tolist(),
                         "rel_error_diagonal_vs_tractions": _voigt_diag_error(avg, bnd_c),
@@ -359,8 +371,12 @@ def _build(s: TriaxialScene, comm, log):
     tau = ld.servo_tau_periods * T
     v_max = 20.0 * rate * hc + hc * 1e-3 / T
     walls = []
+
+    def section() -> float:  # the servo's area: V / H once the walls exist (the area correction)
+        return _mean_section(membrane, hc, walls) if len(walls) == 2 else a_platen
+
     for name, z, normal, disp in (("bottom", 0.0, (0, 0, 1.0), lambda t: 0.0), ("top", hc, (0, 0, -1.0), axial)):
-        ctl = ServoControl(stress, lambda: a_platen, k_servo, tau, max_speed=v_max, switch_time=t_shear0,
+        ctl = ServoControl(stress, section, k_servo, tau, max_speed=v_max, switch_time=t_shear0,
                            t_check=t_iso)
         walls.append(ServoWall(name, (0.0, 0.0, z), normal, servo=ctl, displacement=disp,
                                penalty_scale=s.contact.penalty_scale))
