@@ -34,19 +34,14 @@ import math
 
 import numpy as np
 import numpy.typing as npt
-from scipy.spatial import cKDTree
 
 from fem_grains.errors import InputError
 from fem_grains.meshing.from_labels import boundary_triangles
 from fem_grains.meshing.overlap import closest_on_surface
 from fem_grains.meshing.packings import touching_pairs
+from fem_grains.meshing.quality import tet_volumes
 
 __all__ = ["seat_sphere_packing", "chord_sag"]
-
-
-def _signed_volumes(x: npt.NDArray, cells: npt.NDArray) -> npt.NDArray[np.float64]:
-    a, b, c, d = (x[cells[:, k]] for k in range(4))
-    return np.einsum("ij,ij->i", np.cross(b - a, c - a), d - a) / 6.0
 
 
 def chord_sag(x: npt.NDArray, tris: npt.NDArray, centre: npt.ArrayLike, R: float) -> float:
@@ -88,7 +83,7 @@ def seat_sphere_packing(x: npt.NDArray, cells: npt.NDArray, body: npt.NDArray, c
     c = np.asarray(centres, dtype=np.float64).reshape(-1, 3)
     if not (R > 0 and gap >= 0):
         raise InputError(f"seating: need R > 0 and gap >= 0, got R={R}, gap={gap}")
-    vol0 = _signed_volumes(x0, cells)
+    vol0 = tet_volumes(x0, cells)
     cells = cells.copy()
     neg = vol0 < 0
     cells[neg, 0], cells[neg, 1] = cells[neg, 1], cells[neg, 0].copy()
@@ -146,11 +141,11 @@ def seat_sphere_packing(x: npt.NDArray, cells: npt.NDArray, body: npt.NDArray, c
         xn[surf[sel], :2] *= (r_wall / r[sel])[:, None]
         moved[surf[sel]] = True
         n_wall = int(sel.sum())
-    vol1 = _signed_volumes(xn, cells)
+    vol1 = tet_volumes(xn, cells)
     if np.any(vol1 <= 0):
         raise InputError(f"seating: moving nodes by up to {np.abs(xn - x0).max():.3g} m would invert "
                          f"{int(np.count_nonzero(vol1 <= 0))} tetrahedra; refine the grains' mesh (mesh.mr)")
-    v0b = np.bincount(np.searchsorted(ids, body), np.abs(_signed_volumes(x0, cells)), minlength=len(ids))
+    v0b = np.bincount(np.searchsorted(ids, body), np.abs(tet_volumes(x0, cells)), minlength=len(ids))
     v1b = np.bincount(np.searchsorted(ids, body), vol1, minlength=len(ids))
     report = {"tolerance": tol, "chord_sag": sag, "pairs": int(len(pairs)), "pairs_seated": n_seated,
               "nodes_moved_contacts": n_contact, "nodes_moved_platens": int(n_platen), "nodes_moved_wall": n_wall,
