@@ -25,7 +25,8 @@ Pipeline of :func:`run_scene`:
    the axial strain; the volumetric strain from the volume enclosed by the membrane and the
    platens (divergence theorem); the barrelling profile (membrane radius against height) at the
    ``output.strains``; the volume-averaged grain stress (1/V) sum_grains int sigma dV (V the
-   enclosed volume) against the boundary stress (-sigma_r, -sigma_r, -F_platen / A_platen, 0, 0, 0;
+   enclosed volume) against the boundary stress (-sigma_r, -sigma_r, -F_platen / (V / H), 0, 0, 0;
+   V / H the sample's mean cross-section, the area correction of a lab test, also the servo's area;
    tension positive as the solver's stress; Voigt [xx, yy, zz, yz, xz, xy]) at the end of the
    isotropic stage and at every record; the contact normals (directions of the nodal contact
    forces of the active grain-grain contact nodes) as rose diagrams in the XY, XZ and YZ planes
@@ -71,6 +72,8 @@ class Sample:
     aspect: float = setting("float", 2.0, **_POS, doc="height / diameter of the specimen (thesis 22 / 11 mm)")
     gap: float = setting("length", 1e-6, lo=0.0, doc="smallest gap between grains and to the membrane")
     seed: int = setting("int", 1, doc="packing seed")
+    seat: bool = setting("bool", True, doc="fcc: seat the meshes strain-free on their contacts, the platens and "
+                         "the membrane (meshing.seat_packing)")
 
 
 @dataclass(frozen=True)
@@ -101,6 +104,7 @@ class MembraneSettings:
     rho: float = setting("float", 930.0, **_POS, doc="density, kg/m^3 (natural latex)")
     penalty_scale: float = setting("float", 10.0, **_POS, doc="penalty scale of grain-membrane contact")
     damping_ratio: float = setting("float", 0.5, lo=0.0, doc="membrane damping / critical of its breathing mode")
+    wrinkling: bool = setting("bool", False, doc="carries no compression (tension-only energy; solver.boundaries.membrane)")
 
 
 @dataclass(frozen=True)
@@ -169,6 +173,13 @@ def read_scene(scene: dict) -> tuple[TriaxialScene, list[str]]:
     return s, problems
 
 
+def _mean_section(membrane, h0: float, walls) -> float:
+    """The sample's mean cross-section V / H (m^2): the volume enclosed by the membrane and the
+    platens over the platens' distance."""
+    bottom, top = walls
+    return membrane.volume / (h0 - bottom.advance - top.advance)
+
+
 def _cylinder_radius(s: TriaxialScene) -> float:
     v = s.sample.n_grains * 4.0 / 3.0 * math.pi * s.sample.grain_radius ** 3 / s.sample.solid_fraction
     return (v / (2.0 * math.pi * s.sample.aspect)) ** (1.0 / 3.0)
@@ -203,7 +214,10 @@ class _Recorder:
         m = self.mem.membrane
         eps_a = (top.advance + bottom.advance) / self.h0
         f_top = rec[f"{top.name}_force"]
-        sig_a = f_top / self.a_platen
+        # axial stress on the sample's mean cross-section V / H (the area correction of a lab
+        # triaxial test): the membrane wraps into the boundary voids of a few-grain sample, so
+        # V / H falls well below the platen's area (measured: 17 % at 100 kPa)
+        sig_a = f_top / _mean_section(m, self.h0, walls=self.walls)
         sig_r = m.pressure
         vol = m.volume
         sigma = sol.cell_stress()
@@ -228,7 +242,8 @@ class _Recorder:
         row.update({f"boundary_traction_stress_{c}": float(v)
                     for c, v in zip(("xx", "yy", "zz", "yz", "xz", "xy"), bnd_c)})
         self.rows.append(row)
-        if self.iso is None and sol.t >= self.t_iso_end - 0.5 * sol.dt:
+        if sol.t <= self.t_iso_end + 0.5 * sol.dt:
+            # the last record of the isotropic stage (before the axial loading starts)
             self.iso = {"t": sol.t, "average_grain_stress": avg.tolist(), "boundary_stress": bnd.tolist(),
                         "boundary_traction_stress": bnd_c.tolist(),
                         "rel_error_diagonal_vs_tractions": _voigt_diag_error(avg, bnd_c),
@@ -285,6 +300,7 @@ def _build(s: TriaxialScene, comm, log):
     from fem_grains.meshing.membrane import cylinder_surface
     from fem_grains.meshing.packings import cylinder_dense_sites, cylinder_fcc_sites
     from fem_grains.meshing.primitives import SphereSpec, mesh_spheres
+    from fem_grains.meshing.seat_packing import seat_sphere_packing
     from fem_grains.solver import build_model
     from fem_grains.solver.boundaries import ServoControl, ServoWall
     from fem_grains.solver.boundaries.membrane import Membrane, MembraneInteraction
@@ -307,6 +323,11 @@ def _build(s: TriaxialScene, comm, log):
         x, cells, body = mesh_spheres([SphereSpec(R, s.mesh.mr, center=tuple(c)) for c in centres])
         # the membrane rests on the outermost grains (their mesh nodes lie on the spheres)
         rc = float(np.max(np.hypot(x[:, 0], x[:, 1]))) + sm.gap
+        if sm.packing == "fcc" and sm.seat:
+            # the lattice's contacts, the platens and the membrane closed at the facets (strain free)
+            hc = float(np.max(x[:, 2])) + sm.gap
+            x, seat_report = seat_sphere_packing(x, cells, body, centres, R, sm.gap, z_lo=0.0, z_hi=hc, r_wall=rc)
+            log(f"seating: {seat_report}")
         dims = (rc, hc, len(centres))
     rc, hc, n_made = comm.bcast(dims, root=0)
     mbm = assembly.from_arrays(comm, x, cells, body)
@@ -325,7 +346,7 @@ def _build(s: TriaxialScene, comm, log):
     surf = cylinder_surface(rm, hc, h_m)
     omega_b = math.sqrt(ms.E / (ms.rho * (1 - ms.nu ** 2))) / rm
     membrane = Membrane(surf, ms.thickness, ms.E, ms.nu, ms.rho, ends="fixed",
-                        damping=2.0 * ms.damping_ratio * omega_b)
+                        damping=2.0 * ms.damping_ratio * omega_b, wrinkling=ms.wrinkling)
     sigma3 = ld.confining_pressure
 
     def stress(t: float) -> float:
@@ -348,8 +369,12 @@ def _build(s: TriaxialScene, comm, log):
     tau = ld.servo_tau_periods * T
     v_max = 20.0 * rate * hc + hc * 1e-3 / T
     walls = []
+
+    def section() -> float:  # the servo's area: V / H once the walls exist (the area correction)
+        return _mean_section(membrane, hc, walls) if len(walls) == 2 else a_platen
+
     for name, z, normal, disp in (("bottom", 0.0, (0, 0, 1.0), lambda t: 0.0), ("top", hc, (0, 0, -1.0), axial)):
-        ctl = ServoControl(stress, lambda: a_platen, k_servo, tau, max_speed=v_max, switch_time=t_shear0,
+        ctl = ServoControl(stress, section, k_servo, tau, max_speed=v_max, switch_time=t_shear0,
                            t_check=t_iso)
         walls.append(ServoWall(name, (0.0, 0.0, z), normal, servo=ctl, displacement=disp,
                                penalty_scale=s.contact.penalty_scale))
