@@ -202,6 +202,30 @@ def _check_mesh_args(R, mr, core_mr, h_contact):
         raise InputError(f"contact element size must be in (0, 2 R MR) = (0, {2 * R * mr:.3e}) m, got {h_contact}")
 
 
+def _placed_mesh(placed, box, n_cells_sphere: int) -> "FccMesh":
+    """The :class:`FccMesh` of sphere pieces placed as ``[(nodes, cells, centre, part)]``, body
+    ids 1..n in that order (cells positively oriented, node numbers offset piece by piece)."""
+    from fem_grains.meshing.primitives import orient_positive
+
+    offsets = np.cumsum([0] + [len(y) for y, _, _, _ in placed[:-1]])
+    return FccMesh(np.concatenate([y for y, _, _, _ in placed]),
+                   np.concatenate([orient_positive(y, cb) + o for (y, cb, _, _), o in zip(placed, offsets)]),
+                   np.concatenate([np.full(len(cb), i, np.int32) for i, (_, cb, _, _) in enumerate(placed, start=1)]),
+                   np.array([c for _, _, c, _ in placed]), np.arange(1, len(placed) + 1, dtype=np.int32), box,
+                   [p for _, _, _, p in placed], n_cells_sphere)
+
+
+def _check_array(n, m, k, R, mr, core_mr, h_contact, contact_radius) -> float | None:
+    """Validate an FCC array of n x m x k cells with at least one interior sphere and its mesh
+    arguments; returns the radius of the refined contact patches (default 4 h_contact)."""
+    _cells(n, m, k)
+    if min(n, m, k) < 2:
+        raise InputError(f"an FCC array of {n} x {m} x {k} cells has no interior sphere (every sphere touches "
+                         "the boundary); use at least 2 cells in every direction, or the symmetric unit cell")
+    _check_mesh_args(R, mr, core_mr, h_contact)
+    return 4.0 * h_contact if (h_contact is not None and contact_radius is None) else contact_radius
+
+
 def fcc_assembly(n: int, m: int, k: int, R: float = 1.1e-3, mr: float = 0.045, core_mr: float | None = 0.25,
                  h_contact: float | None = None, contact_radius: float | None = None,
                  grading: float = 0.5) -> FccMesh:
@@ -221,14 +245,9 @@ def fcc_assembly(n: int, m: int, k: int, R: float = 1.1e-3, mr: float = 0.045, c
         contacts): element size (m), radius of the refined patch (m, default 4 h_contact) and
         growth rate beyond it.
     """
-    _cells(n, m, k)
-    if min(n, m, k) < 2:
-        raise InputError(f"an FCC array of {n} x {m} x {k} cells has no interior sphere (every sphere touches "
-                         "the boundary); use at least 2 cells in every direction, or the symmetric unit cell")
-    _check_mesh_args(R, mr, core_mr, h_contact)
+    r_c = _check_array(n, m, k, R, mr, core_mr, h_contact, contact_radius)
     from fem_grains.meshing.primitives import translate_copies
 
-    r_c = 4.0 * h_contact if (h_contact is not None and contact_radius is None) else contact_radius
     x1, c1 = _mesh_one(fcc_sphere_spec(R, mr, core_mr, "full", h_contact, r_c or 0.0, grading, walls=True))
     sites = fcc_sites(n, m, k, R)
     x, cells, body = translate_copies(x1, c1, sites)
@@ -257,7 +276,6 @@ def fcc_unit_cell(R: float = 1.1e-3, mr: float = 0.045, core_mr: float | None = 
     the faces (corner to face centre). Arguments as :func:`fcc_assembly`.
     """
     _check_mesh_args(R, mr, core_mr, h_contact)
-    from fem_grains.meshing.primitives import orient_positive
 
     r_c = 4.0 * h_contact if (h_contact is not None and contact_radius is None) else contact_radius
     xo, co = _mesh_one(fcc_sphere_spec(R, mr, core_mr, "octant", h_contact, r_c or 0.0, grading))
@@ -274,9 +292,8 @@ def fcc_unit_cell(R: float = 1.1e-3, mr: float = 0.045, core_mr: float | None = 
             sign = np.ones(3)
             sign[axis] = 1 - 2 * side
             pieces.append((centre, "half", perm, sign))
-    xs, cs, bs, centres, parts = [], [], [], [], []
-    off = 0
-    for bid, (centre, part, perm, sign) in enumerate(pieces, start=1):
+    placed = []  # (nodes, cells, centre, part) of every body, in body-id order
+    for centre, part, perm, sign in pieces:
         xb, cb = (xo, co) if part == "octant" else (xh, ch)
         y = _signed_permutation(xb, perm, sign)
         # cut-face nodes exactly on the cube faces (gmsh leaves round-off)
@@ -284,15 +301,8 @@ def fcc_unit_cell(R: float = 1.1e-3, mr: float = 0.045, core_mr: float | None = 
         y = y + centre
         for ax in range(3):
             y[np.abs(y[:, ax] - a) < 1e-9 * R, ax] = a
-        xs.append(y)
-        cs.append(orient_positive(y, cb) + off)
-        bs.append(np.full(len(cb), bid, np.int32))
-        centres.append(centre)
-        parts.append(part)
-        off += len(y)
-    box = np.array([[0.0, 0.0, 0.0], [a, a, a]])
-    return FccMesh(np.concatenate(xs), np.concatenate(cs), np.concatenate(bs), np.array(centres),
-                   np.arange(1, len(pieces) + 1, dtype=np.int32), box, parts, 4 * len(co))
+        placed.append((y, cb, centre, part))
+    return _placed_mesh(placed, np.array([[0.0, 0.0, 0.0], [a, a, a]]), 4 * len(co))
 
 
 def fcc_octant_sample(n: int, m: int, k: int, R: float = 1.1e-3, mr: float = 0.045, core_mr: float | None = 0.25,
@@ -308,15 +318,9 @@ def fcc_octant_sample(n: int, m: int, k: int, R: float = 1.1e-3, mr: float = 0.0
     mesh joined to its mirror image) and octants, each a copy of one mesh turned into place.
     Arguments as :func:`fcc_assembly`; ``box`` is the eighth (lower corner at the origin).
     """
-    from fem_grains.meshing.primitives import orient_positive
     from fem_grains.meshing.primitives import mirror_merge
 
-    _cells(n, m, k)
-    if min(n, m, k) < 2:
-        raise InputError(f"an FCC array of {n} x {m} x {k} cells has no interior sphere; use at least 2 cells "
-                         "in every direction")
-    _check_mesh_args(R, mr, core_mr, h_contact)
-    r_c = 4.0 * h_contact if (h_contact is not None and contact_radius is None) else contact_radius
+    r_c = _check_array(n, m, k, R, mr, core_mr, h_contact, contact_radius)
     base = {}
     for part in ("full", "half", "octant"):
         x, c = _mesh_one(fcc_sphere_spec(R, mr, core_mr, part, h_contact, r_c or 0.0, grading, walls=True))
@@ -327,9 +331,8 @@ def fcc_octant_sample(n: int, m: int, k: int, R: float = 1.1e-3, mr: float = 0.0
     g = np.stack(np.meshgrid(np.arange(n + 1), np.arange(m + 1), np.arange(k + 1), indexing="ij"), -1).reshape(-1, 3)
     # lattice sites (a/2) (i, j, l) of the whole sample with i + j + l even, shifted by its centre
     g = g[(g.sum(axis=1) + n + m + k) % 2 == 0]
-    xs, cs, bs, centres, parts = [], [], [], [], []
-    off = 0
-    for bid, site in enumerate(g, start=1):
+    placed = []  # (nodes, cells, centre, part) of every body, in body-id order
+    for site in g:
         cut = [ax for ax in range(3) if site[ax] == 0]
         free = [ax for ax in range(3) if site[ax] != 0]
         perm = np.zeros(3, dtype=int)
@@ -348,15 +351,8 @@ def fcc_octant_sample(n: int, m: int, k: int, R: float = 1.1e-3, mr: float = 0.0
         y[np.abs(y) < 1e-9 * R] = 0.0
         centre = h * site.astype(float)
         y = y + centre
-        xs.append(y)
-        cs.append(orient_positive(y, cb) + off)
-        bs.append(np.full(len(cb), bid, np.int32))
-        centres.append(centre)
-        parts.append(part)
-        off += len(y)
-    box = np.array([[0.0, 0.0, 0.0], [n * h + R, m * h + R, k * h + R]])
-    return FccMesh(np.concatenate(xs), np.concatenate(cs), np.concatenate(bs), np.array(centres),
-                   np.arange(1, len(g) + 1, dtype=np.int32), box, parts, len(base["full"][1]))
+        placed.append((y, cb, centre, part))
+    return _placed_mesh(placed, np.array([[0.0, 0.0, 0.0], [n * h + R, m * h + R, k * h + R]]), len(base["full"][1]))
 
 
 def cylinder_dense_sites(n_spheres: int, R: float, solid_fraction: float = 0.5, aspect: float = 2.0,

@@ -110,6 +110,27 @@ DEFAULT_EROSION_LIMIT = 0.99
 
 
 # ----------------------------------------------------------------------------- compiled kernels
+@njit(cache=True, fastmath=False, nogil=True, inline="always")
+def _add_dyad(s, w, x, y, z):  # pragma: no cover - compiled
+    """``s += w n (x) n`` for n = (x, y, z), Voigt [xx, yy, zz, yz, xz, xy]."""
+    s[0] += w * x * x
+    s[1] += w * y * y
+    s[2] += w * z * z
+    s[3] += w * y * z
+    s[4] += w * x * z
+    s[5] += w * x * y
+
+
+@njit(cache=True, fastmath=False, nogil=True, inline="always")
+def _rotate_columns(m, p, q, cs, sn):  # pragma: no cover - compiled
+    """Columns p, q of the 3 x 3 ``m`` turned by the plane rotation (cs, sn), in place."""
+    for k in range(3):
+        mkp = m[k, p]
+        mkq = m[k, q]
+        m[k, p] = cs * mkp - sn * mkq
+        m[k, q] = sn * mkp + cs * mkq
+
+
 @njit(cache=True, fastmath=False, nogil=True)
 def _eigh3(a, w, v):  # pragma: no cover - compiled
     """Cyclic Jacobi eigen-decomposition of the symmetric 3x3 ``a`` (destroyed): values ``w``
@@ -133,21 +154,9 @@ def _eigh3(a, w, v):  # pragma: no cover - compiled
                     t = -t
                 cs = 1.0 / math.sqrt(t * t + 1.0)
                 sn = t * cs
-                for k in range(3):
-                    akp = a[k, p]
-                    akq = a[k, q]
-                    a[k, p] = cs * akp - sn * akq
-                    a[k, q] = sn * akp + cs * akq
-                for k in range(3):
-                    apk = a[p, k]
-                    aqk = a[q, k]
-                    a[p, k] = cs * apk - sn * aqk
-                    a[q, k] = sn * apk + cs * aqk
-                for k in range(3):
-                    vkp = v[k, p]
-                    vkq = v[k, q]
-                    v[k, p] = cs * vkp - sn * vkq
-                    v[k, q] = sn * vkp + cs * vkq
+                _rotate_columns(a, p, q, cs, sn)  # a J
+                _rotate_columns(a.T, p, q, cs, sn)  # J^T (a J): the rows, through the transposed view
+                _rotate_columns(v, p, q, cs, sn)
     for i in range(3):
         w[i] = a[i, i]
 
@@ -228,18 +237,8 @@ def _damage_point(c, eps, st, gvc, inv_vol_c, l_fixed, prm, a, w, v, sig, sp, sm
         yc_new += 0.5 * wm * e_i
         i1m += wm
         x, y, z = v[0, i], v[1, i], v[2, i]
-        sp[0] += wp * x * x
-        sp[1] += wp * y * y
-        sp[2] += wp * z * z
-        sp[3] += wp * y * z
-        sp[4] += wp * x * z
-        sp[5] += wp * x * y
-        sm[0] += wm * x * x
-        sm[1] += wm * y * y
-        sm[2] += wm * z * z
-        sm[3] += wm * y * z
-        sm[4] += wm * x * z
-        sm[5] += wm * x * y
+        _add_dyad(sp, wp, x, y, z)
+        _add_dyad(sm, wm, x, y, z)
     # J2 of the compressive part from its principal values
     w0 = w[0] if w[0] < 0.0 else 0.0
     w1 = w[1] if w[1] < 0.0 else 0.0
