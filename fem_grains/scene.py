@@ -74,6 +74,7 @@ __all__ = [
     "scene_hash",
     "SceneSettings",
     "open_run_folder",
+    "read_scene_tables",
     "prepare_output_dir",
     "RUN_MARKERS",
 ]
@@ -441,6 +442,13 @@ class SceneSettings:
 
     type: str = setting("str", REQUIRED, doc="scene type")
     title: str = setting("str", "", doc="one line shown by fem-grains scene list")
+
+
+def read_scene_tables(cls: type, scene: Mapping[str, Any]) -> tuple[Any, list[str]]:
+    """The first pass of a scene type's ``read_scene``: the settings dataclass ``cls`` read from
+    the whole scene (:func:`read_settings`) and the list of every problem found in it."""
+    problems: list[str] = []
+    return read_settings(cls, scene, "", problems), problems
 
 
 def read_settings(cls: type, raw: Any, where: str, problems: list[str]) -> Any:

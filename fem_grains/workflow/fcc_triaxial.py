@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from fem_grains.errors import InputError
-from fem_grains.scene import SceneSettings, open_run_folder, read_settings, setting, table
+from fem_grains.scene import SceneSettings, open_run_folder, read_scene_tables, setting, table
 from fem_grains.workflow.fcc_array import BOUNDARIES, FccTriaxialParams
 
 __all__ = ["FccTriaxialScene", "read_scene", "run_scene", "OUTPUTS"]
@@ -134,8 +134,7 @@ class FccTriaxialScene(SceneSettings):
 def read_scene(scene: dict) -> tuple[FccTriaxialScene, list[str]]:
     """An ``fcc_triaxial`` scene validated in one pass into its typed settings (nothing is run or
     meshed); returns the settings and every problem found (empty when valid)."""
-    problems: list[str] = []
-    s = read_settings(FccTriaxialScene, scene, "", problems)
+    s, problems = read_scene_tables(FccTriaxialScene, scene)
     if s.sample.boundary in ("rigid", "rigid_full") and any(n < 2 for n in s.sample.cells or [2]):
         problems.append(f"sample.cells = {s.sample.cells}: a rigid-wall FCC sample needs at least 2 cells per side "
                         "to have interior spheres")

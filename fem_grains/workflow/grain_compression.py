@@ -59,7 +59,7 @@ from typing import Any
 import numpy as np
 
 from fem_grains.errors import InputError
-from fem_grains.scene import (SceneSettings, base_dir, derived, open_run_folder, read_settings, setting,
+from fem_grains.scene import (SceneSettings, base_dir, derived, open_run_folder, read_scene_tables, setting,
                               table)
 
 __all__ = ["GrainCompressionScene", "read_scene", "run_scene", "OUTPUTS", "seating_approach", "rigid_rotation"]
@@ -196,8 +196,7 @@ def read_scene(scene: dict) -> tuple[GrainCompressionScene, list[str]]:
     the settings (input paths made absolute, ``input.source`` resolved) and every problem found."""
     import dataclasses
 
-    problems: list[str] = []
-    s = read_settings(GrainCompressionScene, scene, "", problems)
+    s, problems = read_scene_tables(GrainCompressionScene, scene)
     inp = s.input
     given = [k for k in _SOURCES
              if (getattr(getattr(inp, k), _TABLE_SOURCES[k]) if k in _TABLE_SOURCES else getattr(inp, k)) is not None]

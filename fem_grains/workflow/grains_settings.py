@@ -29,6 +29,7 @@ from fem_grains.scene import (
     check_table,
     custom,
     derived,
+    read_scene_tables,
     read_settings,
     setting,
     suggest,
@@ -470,8 +471,7 @@ def read_scene(scene: dict) -> tuple[GrainsScene, list[str]]:
         The settings and every problem found (empty when the scene is valid; with problems the
         settings hold defaults in place of the bad values and must not be run).
     """
-    problems: list[str] = []
-    s = read_settings(GrainsScene, scene, "", problems)
+    s, problems = read_scene_tables(GrainsScene, scene)
     if s.type != "grains":
         return s, problems
     s = dataclasses.replace(

@@ -54,7 +54,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fem_grains.scene import SceneSettings, open_run_folder, read_settings, setting, table
+from fem_grains.scene import SceneSettings, open_run_folder, read_scene_tables, setting, table
 
 __all__ = ["CONTAINER_ALPHA", "ThermalCyclingScene", "read_scene", "run_scene", "OUTPUTS"]
 
@@ -150,8 +150,7 @@ class ThermalCyclingScene(SceneSettings):
 
 def read_scene(scene: dict) -> tuple[ThermalCyclingScene, list[str]]:
     """A ``thermal_cycling`` scene validated in one pass (nothing run); settings and problems."""
-    problems: list[str] = []
-    s = read_settings(ThermalCyclingScene, scene, "", problems)
+    s, problems = read_scene_tables(ThermalCyclingScene, scene)
     if problems:
         return s, problems
     g, c = s.grains, s.container

@@ -51,7 +51,7 @@ import numpy as np
 from mpi4py import MPI
 
 from fem_grains.errors import InputError
-from fem_grains.scene import SceneSettings, open_run_folder, read_settings, setting, table
+from fem_grains.scene import SceneSettings, open_run_folder, read_scene_tables, setting, table
 
 __all__ = ["TriaxialScene", "read_scene", "run_scene", "OUTPUTS", "fabric_tensor"]
 
@@ -160,8 +160,7 @@ class TriaxialScene(SceneSettings):
 
 def read_scene(scene: dict) -> tuple[TriaxialScene, list[str]]:
     """The scene validated in one pass (every problem listed)."""
-    problems: list[str] = []
-    s = read_settings(TriaxialScene, scene, "", problems)
+    s, problems = read_scene_tables(TriaxialScene, scene)
     if problems:
         return s, problems
     # the platens must be able to reach the target: the top one travels eps_a H, which must
