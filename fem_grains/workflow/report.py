@@ -246,8 +246,8 @@ def write_pictures(out_dir: str | Path, solver, acts, stats: dict | None, summar
         return summary
     frames = _read_frames(out / _SECTIONS_FILE) if (out / _SECTIONS_FILE).is_file() else []
     t_end = summary.get("run_time_s") or (frames[-1]["t"] if frames else 0.0)
-    t0 = (summary.get("seating") or {}).get("time_s", 0.0) or 0.0
-    png = plot_section_frames(frames, t_end, out / "sections.png", title=summary.get("title") or "", t0=t0)
+    t_loading = (summary.get("seating") or {}).get("time_s", 0.0) or 0.0  # the loading starts after the seating
+    png = plot_section_frames(frames, t_end, out / "sections.png", title=summary.get("title") or "", t0=t_loading)
     files = [png.name] if png is not None else []
     title = summary.get("title") or ""
     vm = np.asarray(stats["von_mises_mean"], dtype=np.float64)
