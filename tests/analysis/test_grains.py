@@ -154,6 +154,7 @@ def test_stress_invariants_hand_values():
                       [3e6, -1e6, 4e6, 2e6, 0, 0]])
     i1, j2, vm = stress_invariants(sigma)
     # mixed: mean 2e6, deviator (1, -3, 2) MPa, J2 = (1 + 9 + 4)/2 + 2^2 = 11 MPa^2
+    # integer-valued sums of integers below 2^53: exact arithmetic
     assert np.allclose(i1, [s, 3 * s, 0, 0, 6e6], rtol=1e-15, atol=0)
     assert np.allclose(j2, [s**2 / 3, 0, s**2, s**2, 11e12], rtol=1e-14, atol=1e-3)
     assert np.allclose(vm, [s, 0, math.sqrt(3) * s, math.sqrt(3) * s, math.sqrt(33e12)], rtol=1e-14, atol=1e-6)
@@ -288,6 +289,8 @@ def test_material_point_probe_interpolates_linear_fields():
     mat = LinearElastic(E, NU, RHO)
     sig = np.concatenate([mat.lam * STRAIN.sum() + 2 * mat.mu * STRAIN, np.zeros(3)])
     assert np.allclose(out["stress"][:2], sig, rtol=0, atol=1e-9 * np.abs(sig).max())
-    assert np.allclose(out["von_mises"], von_mises(out["stress"]), rtol=1e-15)
+    # the probe's von Mises is the same function of the same stress: equal but for the order of
+    # its six-term sum (a few eps)
+    assert np.allclose(out["von_mises"], von_mises(out["stress"]), rtol=1e-14, atol=0)
     with pytest.raises(InputError, match=r"point 1 at \[0.00125"):
         MaterialPointProbe(s, [[0.5 * A, 0.5 * A, 0.5 * A], [1.25 * A, 0.5 * A, 0.5 * A]])

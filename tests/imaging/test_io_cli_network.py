@@ -79,10 +79,12 @@ def test_cli_analyze(tmp_path):
 def test_fabric_tensor_known_cases():
     axes = np.eye(3)
     f = fabric.fabric_tensor(np.vstack([axes, -axes]))
-    np.testing.assert_allclose(f.tensor, np.eye(3) / 3, atol=1e-15)  # Eq. 2-1, isotropic
+    # Eq. 2-1, isotropic: a mean of six outer products of unit axes, 1/3 rounded once or twice
+    np.testing.assert_allclose(f.tensor, np.eye(3) / 3, atol=4 * np.finfo(np.float64).eps)
     v = np.array([[0, 0, 1.0]] * 3 + [[1, 0, 0.0]])
     f = fabric.fabric_tensor(v)
-    np.testing.assert_allclose(f.eigenvalues, [0.75, 0.25, 0.0], atol=1e-15)
+    # LAPACK's symmetric eigensolver is backward stable: |error| <= a few n eps ||F|| (n = 3)
+    np.testing.assert_allclose(f.eigenvalues, [0.75, 0.25, 0.0], atol=16 * np.finfo(np.float64).eps)
     assert f.anisotropy == pytest.approx(0.75) and f.beta_deg == pytest.approx(90.0)
     c, e, m = fabric.rose_histogram(np.array([[1, 0, 1.0], [-1, 0, -1.0], [0, 0, 1.0]]), bins=4,
                                     scalar=np.array([1.0, 3.0, 5.0]))

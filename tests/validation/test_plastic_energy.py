@@ -35,6 +35,7 @@ def test_series_residual_and_scale():
     eps = np.finfo(np.float64).eps
     assert np.max(np.abs(s["residual"])) <= 64 * eps * np.abs(s["external"]).max()
     s4 = energy.energy_series(h.columns, scale=4.0)  # a mapping works as well as a History
+    # scaling by a power of two is exact in binary floating point
     np.testing.assert_allclose(s4["plastic"], 4.0 * s["plastic"], rtol=1e-15)
     b = energy.balance_residual(h)
     assert b["relative"] < 1e-12 and b["external_max"] == pytest.approx(s["external"][-1])

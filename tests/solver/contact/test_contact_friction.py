@@ -89,8 +89,11 @@ def test_transport_rotates_into_new_plane_keeping_magnitude():
     ft = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 2.0]])
     n = np.array([[np.sin(0.1), 0.0, np.cos(0.1)], [0.0, 0.0, 1.0]])
     out = transport_tangential(ft, n)
-    assert np.isclose(np.linalg.norm(out[0]), 1.0, rtol=1e-15)
-    assert abs(out[0] @ n[0]) < 1e-15
+    # unit vectors a projection, a norm and a rescale deep (about six roundings, FMA or not):
+    # 16 eps on the norm and on the residual normal component
+    eps = np.finfo(np.float64).eps
+    assert np.isclose(np.linalg.norm(out[0]), 1.0, rtol=16 * eps, atol=0)
+    assert abs(out[0] @ n[0]) < 16 * eps
     assert np.all(out[1] == 0.0)  # history along the new normal: dropped
 
 
