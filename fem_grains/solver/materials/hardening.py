@@ -39,6 +39,20 @@ def _where(name: str) -> str:
     return f"{material_label(name)}: "
 
 
+def _check_hardening_modulus(value: Any, what: str, name: str) -> float:
+    """A hardening slope (Pa) read as a finite number >= 0; a negative one is softening."""
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{_where(name)}{what} {value!r} is not a number") from None
+    if not math.isfinite(value) or value < 0.0:
+        raise InputError(
+            f"{_where(name)}{what} must be finite and >= 0, got {value!r} Pa "
+            "(softening belongs to a damage model)"
+        )
+    return value
+
+
 @dataclass(frozen=True, eq=False)
 class HardeningCurve:
     """Piecewise-linear yield stress ``sigma_y(alpha)`` of the equivalent plastic strain ``alpha``.
@@ -228,15 +242,7 @@ def linear_hardening(
     """
     sigma_y0 = check_positive(sigma_y0, "initial yield stress", material_label(name))
     eps_p_max = check_positive(eps_p_max, "eps_p_max", material_label(name))
-    try:
-        H = float(H)
-    except (TypeError, ValueError):
-        raise InputError(f"{_where(name)}plastic modulus {H!r} is not a number") from None
-    if not math.isfinite(H) or H < 0.0:
-        raise InputError(
-            f"{_where(name)}plastic modulus must be finite and >= 0, got {H!r} Pa "
-            "(softening belongs to a damage model)"
-        )
+    H = _check_hardening_modulus(H, "plastic modulus", name)
     return np.array([0.0, eps_p_max]), np.array([sigma_y0, sigma_y0 + H * eps_p_max])
 
 
@@ -279,15 +285,7 @@ def bilinear_hardening(
     29.3
     """
     E = check_positive(E, "Young's modulus", material_label(name))
-    try:
-        E_t = float(E_t)
-    except (TypeError, ValueError):
-        raise InputError(f"{_where(name)}tangent modulus {E_t!r} is not a number") from None
-    if not math.isfinite(E_t) or E_t < 0.0:
-        raise InputError(
-            f"{_where(name)}tangent modulus E_t must be finite and >= 0, got {E_t!r} Pa "
-            "(softening belongs to a damage model)"
-        )
+    E_t = _check_hardening_modulus(E_t, "tangent modulus E_t", name)
     if E_t >= E:
         raise InputError(
             f"{_where(name)}tangent modulus E_t = {E_t!r} Pa must be below Young's modulus "
