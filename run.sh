@@ -119,7 +119,9 @@ case "$cmd" in
     ;;
   test)
     shift || true
-    "$VENV/bin/python" -m pytest -q --ignore=tests/mpi "$@"
+    # serial tests spread over one worker per core (pytest-xdist; every test is independent of
+    # the others and of their order), then the 2-rank MPI tests
+    "$VENV/bin/python" -m pytest -q -n "${FEM_GRAINS_TEST_WORKERS:-auto}" --dist worksteal --ignore=tests/mpi "$@"
     # 2-rank tests: every rank runs pytest; rank 0 prints to the terminal, the others to a log
     # (bounded in time: a rank that fails alone would leave the other waiting in a collective)
     timeout 1200 "$VENV/bin/mpirun" -n 2 bash -c '
