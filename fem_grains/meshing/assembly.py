@@ -57,6 +57,10 @@ class MultiBodyMesh:
         return out
 
 
+#: The partitions :func:`from_arrays` and :func:`read_msh` know.
+PARTITIONS = ("graph", "body", "grains")
+
+
 def _surface_tags(mesh: dolfinx.mesh.Mesh, cell_tags: dolfinx.mesh.MeshTags) -> dolfinx.mesh.MeshTags:
     """Tag every exterior facet with the body id of the cell it bounds."""
     tdim = mesh.topology.dim
@@ -101,7 +105,10 @@ def from_arrays(
     Only ``root`` needs the data (other ranks may pass empty arrays); the mesh is partitioned
     across ``comm`` by dolfinx's graph partitioner (``partition="graph"``), or whole bodies go
     to ranks (``partition="body"``: bodies in id order, cut into ``comm.size`` blocks of about
-    equal cell counts; every contact between blocks then crosses a rank boundary).
+    equal cell counts; every contact between blocks then crosses a rank boundary), or whole
+    bodies in compact blocks of equal step cost (``partition="grains"``:
+    :func:`fem_grains.meshing.partition.grain_partition`, cells plus contact surface; falls
+    back to ``"graph"`` when the bodies are too few or too unequal to balance).
 
     Parameters
     ----------
@@ -114,13 +121,13 @@ def from_arrays(
     cell_body
         (m,) body id of each cell.
     partition
-        ``"graph"`` or ``"body"``.
+        ``"graph"``, ``"body"`` or ``"grains"``.
     """
     import basix.ufl
     import ufl
 
-    if partition not in ("graph", "body"):
-        raise InputError(f"partition must be 'graph' or 'body', got {partition!r}")
+    if partition not in PARTITIONS:
+        raise InputError(f"partition must be one of {list(PARTITIONS)}, got {partition!r}")
 
     if comm.rank == root:
         x = np.asarray(x, dtype=np.float64).reshape(-1, 3)
@@ -136,6 +143,12 @@ def from_arrays(
     partitioner = None
     if partition == "body" and comm.size > 1:
         partitioner = _body_partitioner(cell_body if comm.rank == root else np.zeros(0, np.int32), comm.size)
+    elif partition == "grains" and comm.size > 1:
+        from fem_grains.meshing.partition import grain_partition
+
+        dest = grain_partition(x, cells, cell_body, comm.size) if comm.rank == root else np.zeros(0, np.int32)
+        if comm.bcast(dest is not None, root=root):  # else: too few or unequal bodies, graph partition
+            partitioner = _dest_partitioner(dest)
     mesh = dolfinx.mesh.create_mesh(comm, cells, domain, x, partitioner=partitioner)
     # The body id of each local cell, fetched from the root by the cells' original indices.
     original = mesh.topology.original_cell_index
@@ -155,6 +168,12 @@ def _body_partitioner(cell_body: npt.NDArray, n_parts: int):
         mid = np.cumsum(count) - 0.5 * count
         part = np.minimum((mid / count.sum() * n_parts).astype(np.int32), n_parts - 1)
         dest = part[np.searchsorted(ids, cell_body)]
+    return _dest_partitioner(dest)
+
+
+def _dest_partitioner(dest: npt.NDArray):
+    """A dolfinx cell partitioner that sends cell i of the root's input to rank ``dest[i]``."""
+    dest = np.asarray(dest, dtype=np.int32)
 
     def graph_part(comm, nparts, graph, ghosting):
         d = dest if graph.num_nodes == len(dest) else np.zeros(graph.num_nodes, dtype=np.int32)
@@ -179,14 +198,31 @@ def _validate_msh(path: Path) -> None:
                          f"first bytes {head[:8]!r})")
 
 
-def read_msh(path: str | Path, comm: MPI.Comm = MPI.COMM_WORLD, rank: int = 0) -> MultiBodyMesh:
+def read_msh(path: str | Path, comm: MPI.Comm = MPI.COMM_WORLD, rank: int = 0,
+             partition: str = "graph") -> MultiBodyMesh:
     """Read a multi-body mesh from a gmsh ``.msh`` file (one physical volume per body).
 
     The file is checked first (:func:`_validate_msh`, on every rank); gmsh parses it with its
     terminal output off, and its error on a truncated or corrupt file becomes an InputError.
+    ``partition`` as for :func:`from_arrays`: ``"graph"`` reads through dolfinx's gmsh reader;
+    the others read the arrays on ``rank`` (:func:`msh_arrays`) and go through :func:`from_arrays`
+    (on any number of ranks, so that 1- and 2-rank runs number their nodes alike).
     """
     path = Path(path)
     _validate_msh(path)
+    if partition not in PARTITIONS:
+        raise InputError(f"partition must be one of {list(PARTITIONS)}, got {partition!r}")
+    if partition != "graph":
+        err, arrays = None, (None, None, None)
+        if comm.rank == rank:
+            try:
+                arrays = msh_arrays(path)
+            except InputError as e:
+                err = str(e)
+        err = comm.bcast(err, root=rank)
+        if err:
+            raise InputError(err)
+        return from_arrays(comm, *arrays, root=rank, partition=partition)
     if comm.rank == rank:
         import gmsh
 
@@ -201,6 +237,42 @@ def read_msh(path: str | Path, comm: MPI.Comm = MPI.COMM_WORLD, rank: int = 0) -
         raise InputError(f"mesh {path}: gmsh cannot read it as a multi-body mesh (corrupt, truncated, or "
                          f"without a physical volume per body): {one_line(err)}") from None
     return _finish(data.mesh, data.cell_tags, str(path))
+
+
+def msh_arrays(path: str | Path) -> tuple[npt.NDArray, npt.NDArray, npt.NDArray]:
+    """Node coordinates (m), positively oriented tetrahedra and the body id of each cell of a
+    multi-body ``.msh`` file (this process only; nodes in gmsh tag order, those of no
+    tetrahedron dropped)."""
+    import gmsh
+
+    from fem_grains.meshing.primitives import gmsh_session, orient_positive
+
+    path = Path(path)
+    _validate_msh(path)
+    with gmsh_session():
+        gmsh.option.setNumber("General.Terminal", 0)
+        try:
+            gmsh.open(str(path))
+        except Exception as err:  # gmsh raises bare Exceptions on corrupt files
+            raise InputError(f"mesh {path}: gmsh cannot read it (corrupt or truncated): {one_line(err)}") from None
+        tags, coords, _ = gmsh.model.mesh.getNodes()
+        conn, body = [], []
+        for dim, tag in gmsh.model.getPhysicalGroups(3):
+            for ent in gmsh.model.getEntitiesForPhysicalGroup(dim, tag):
+                _, nodes = gmsh.model.mesh.getElementsByType(4, int(ent))
+                c = np.asarray(nodes, dtype=np.int64).reshape(-1, 4)
+                conn.append(c)
+                body.append(np.full(len(c), tag, np.int32))
+        gmsh.model.remove()
+    if not conn or not sum(len(c) for c in conn):
+        raise InputError(f"mesh {path}: no tetrahedra in a physical volume group (one group per body)")
+    conn, body = np.concatenate(conn), np.concatenate(body)
+    order = np.argsort(tags)
+    tags, x_all = np.asarray(tags)[order], coords.reshape(-1, 3)[order]
+    used, inverse = np.unique(conn, return_inverse=True)
+    cells = inverse.reshape(-1, 4)
+    x = x_all[np.searchsorted(tags, used)]
+    return x, orient_positive(x, cells), body
 
 
 def write_msh(path: str | Path, x: npt.ArrayLike, cells: npt.ArrayLike, cell_body: npt.ArrayLike) -> Path:

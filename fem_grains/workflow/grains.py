@@ -515,8 +515,10 @@ def _run_one(s: GrainsScene, out: Path, comm, resume: bool, max_steps, progress:
     t0 = time.perf_counter()
     made = _rank0(comm, make)
     t_mesh = time.perf_counter() - t0
-    reader = assembly.read_xdmf if made["mesh_file"].endswith(".xdmf") else assembly.read_msh
-    mbm = reader(made["mesh_file"], comm)
+    if made["mesh_file"].endswith(".xdmf"):
+        mbm = assembly.read_xdmf(made["mesh_file"], comm)
+    else:  # whole grains to ranks by step cost (meshing.partition), or dolfinx's graph partition
+        mbm = assembly.read_msh(made["mesh_file"], comm, partition=s.numerics.partition)
     body_ids = [int(b) for b in mbm.body_ids]
     if s.input.source == "mesh":
         problems = _grain_ids_problems(s, set(body_ids), "mesh")

@@ -241,6 +241,8 @@ class Numerics:
     damping_per_load_time: float | None = setting("float", lo=0.0, doc="alpha times the loading time")
     contact_mass_ratio: float = setting("float", 0.25, 0.0, doc="beta of the contact mass scaling (0: off)")
     n_records: int = setting("int", 200, 2, doc="history records")
+    partition: str = setting("str", "grains", choices=("grains", "graph"), hashed=False,
+                             doc="MPI partition: whole grains by step cost, or dolfinx's graph partition of cells")
 
     def damping_for(self, t_load: float) -> float:
         """The damping alpha (1/s) of a run whose loading lasts ``t_load`` s."""

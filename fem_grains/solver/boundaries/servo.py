@@ -309,7 +309,8 @@ class ServoWall(_ServoState, RigidPlane):
     """
 
     hooks = ("apply", "stiffness", "record")
-    step_collectives = ("allreduce (sum) of the wall's compressive force and active penalty stiffness (servo input)",)
+    step_collectives = ("allreduce (sum) of the wall's compressive force and active penalty stiffness (servo input; "
+                        "none once the wall is under displacement control)",)
     state_fields = RigidPlane.state_fields + ("advance", "_switch_advance", "_target", "_last_force", "_k_active",
                                               "_servo_state")
 
@@ -350,10 +351,12 @@ class ServoWall(_ServoState, RigidPlane):
             self.advance = self._switch_advance + float(self.displacement(t)) - float(self.displacement(t0))
 
     def apply(self, u: npt.NDArray, f: npt.NDArray, t: float, dt: float) -> None:
-        """Move the wall (servo or prescribed), then apply the wall contact."""
+        """Move the wall (servo or prescribed), then apply the wall contact; the servo's input
+        (one reduction) is measured only while the servo drives the next step."""
         self._advance(t, dt)
         super().apply(u, f, t, dt)
-        self._measure(self.normal, self.advance)
+        if self._servo_on(t):
+            self._measure(self.normal, self.advance)
 
     def area(self) -> float:
         return math.nan if self.servo is None or self.servo.area is None else float(self.servo.area())

@@ -147,10 +147,10 @@ class BodyContact(Interaction):
     """
 
     hooks = ("apply", "stiffness", "record")
-    step_collectives = ("allreduce (logical or) of the candidate-list rebuild flag (more than one rank)",
-                        "alltoallv of the halo's surface positions and increments (alltoall and gathers "
-                        "when the halo is rebuilt)",
-                        "alltoallv returning the contact forces on halo nodes to their owners")
+    step_collectives = ("alltoallv of the halo's surface positions and increments, with every rank's "
+                        "candidate-list rebuild flag (more than one rank; allgather, alltoalls and a second "
+                        "alltoallv when the halo is rebuilt)",
+                        "alltoallv returning the contact forces on halo nodes to their owners (more than one rank)")
 
     def __init__(
         self,
@@ -319,18 +319,17 @@ class BodyContact(Interaction):
 
     # ------------------------------------------------------------------ stepping
     def _update_surface(self, n_s: int) -> tuple[npt.NDArray, npt.NDArray, bool]:
-        """After the owned surface rows of ``_xc``/``_duc`` were filled: rebuild the candidate
-        lists when a surface node has moved far enough on any rank (collective), else refresh
-        the halo rows; returns the surface arrays (x, du) to use (new ones after a rebuild) and
+        """After the owned surface rows of ``_xc``/``_duc`` were filled: refresh the halo rows
+        (the exchange carries the rebuild flags), and rebuild the candidate lists when a surface
+        node has moved far enough on any rank (collective); returns the surface arrays (x, du) to use (new ones after a rebuild) and
         whether the lists were rebuilt."""
         need = self._force_rebuild or self._tracker.needs_rebuild(self._xc[:n_s])
-        if self.comm.size > 1:
-            need = self.comm.allreduce(bool(need), op=MPI.LOR)
+        # the halo's exchange carries every rank's flag (no reduction of its own); after a
+        # rebuild the halo rows are exchanged again on the new halo
+        need = self.halo.update(self._xc, self._duc, bool(need))
         if need:
             self._rebuild(self._xc[:n_s].copy())
             self._force_rebuild = False
-        else:
-            self.halo.update(self._xc, self._duc)
         return self._xc, self._duc, bool(need)
 
     def apply(self, u: npt.NDArray, f: npt.NDArray, t: float, dt: float) -> None:

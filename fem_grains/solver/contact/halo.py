@@ -12,7 +12,7 @@ that this rank does not hold. :class:`SurfaceHalo` builds and refreshes the halo
   whose boxes overlap that rank's box (as global node ids and body ids), and answers which of
   their nodes the receiver lacks;
 * every step, the owners of those nodes send their current positions and displacement
-  increments (6 numbers per halo node), and after the contact law the receiver sends back the
+  increments (6 numbers per halo node, and every rank's rebuild flag on the same exchange), and after the contact law the receiver sends back the
   master-side forces that it put on halo nodes, which the owner adds to its force vector
   before the solver's reverse ghost scatter.
 
@@ -234,15 +234,27 @@ class SurfaceHalo:
         self._recv_counts = np.array([len(r) for r in requests], dtype=np.int64)
         return remote_gid, remote_body
 
-    def update(self, x: npt.NDArray, du: npt.NDArray) -> None:
-        """Fill the halo rows of ``x`` and ``du`` ((n_ext, 3) each) from their owners (collective)."""
+    def update(self, x: npt.NDArray, du: npt.NDArray, flag: bool = False) -> bool:
+        """Fill the halo rows of ``x`` and ``du`` ((n_ext, 3) each) from their owners (collective).
+
+        ``flag`` rides on the same exchange (one number to every rank, its own included, after
+        the rows it gets): the return value is the logical or of every rank's flag (the
+        candidate-list rebuild decision), so that the decision costs no reduction of its own.
+        """
         if self.comm.size == 1:
-            return
-        sbuf = np.concatenate([x[self._send_idx], du[self._send_idx]], axis=1)
-        rbuf = np.empty((len(self._recv_slots), 6))
-        self.comm.Alltoallv([sbuf, 6 * self._send_counts], [rbuf, 6 * self._recv_counts])
-        x[self._recv_slots] = rbuf[:, :3]
-        du[self._recv_slots] = rbuf[:, 3:]
+            return bool(flag)
+        rows = np.concatenate([x[self._send_idx], du[self._send_idx]], axis=1).ravel()
+        send = 6 * self._send_counts
+        sbuf = np.insert(rows, np.cumsum(send), 1.0 if flag else 0.0)
+        recv = 6 * self._recv_counts + 1
+        rbuf = np.empty(int(recv.sum()))
+        self.comm.Alltoallv([sbuf, send + 1], [rbuf, recv])
+        flags = np.cumsum(recv) - 1
+        any_flag = bool(np.any(rbuf[flags] != 0.0))
+        data = np.delete(rbuf, flags).reshape(-1, 6)
+        x[self._recv_slots] = data[:, :3]
+        du[self._recv_slots] = data[:, 3:]
+        return any_flag
 
     def return_forces(self, f: npt.NDArray) -> None:
         """Send the forces on halo rows of ``f`` (n_ext, 3) to their owners and add what this

@@ -563,17 +563,19 @@ class ExplicitSolver:
 
     def _check(self, e_int: float, i: int, out_dir: str | Path | None) -> bool:
         """The check of a step: one fused allreduce of the energy ledger, the number of active
-        contacts and the stop flag, then the stability checks; returns the global stop flag."""
+        contacts, the stop flag and the count of ranks with a non-finite displacement, then the
+        stability checks; returns the global stop flag."""
         acts = self.interactions
         own = self._own
         en = self.energies
         local = np.array([kinetic_energy(self.mass[own], self.v.array[own]), e_int, self._w_plastic_local,
                           self._w_damp, sum(p.stored for p in acts), sum(p.dissipated for p in acts),
                           sum(p.work for p in acts), sum(p.n_active() for p in acts),
-                          float(self._stop_signal is not None)])
+                          float(self._stop_signal is not None), float(not np.all(np.isfinite(self.u.array)))])
         glob = np.empty_like(local)
         self.comm.Allreduce(local, glob, op=MPI.SUM)
-        en.kinetic, en.internal, en.plastic, wd, en.penalty, en.friction, en.external, n_act, stop = glob
+        en.kinetic, en.internal, en.plastic, wd, en.penalty, en.friction, en.external, n_act, stop, n_bad = glob
+        self._u_finite = n_bad == 0  # rides on the same reduction (no second one in the check)
         en.damping += wd
         self._w_damp = 0.0
         self._n_contact = int(n_act)
@@ -727,8 +729,9 @@ class ExplicitSolver:
     # ------------------------------------------------------------------ stability
     def _check_stability(self, step: int, out_dir: str | Path | None) -> None:
         en = self.energies
-        finite = np.isfinite(en.kinetic) and np.isfinite(en.internal) and np.isfinite(en.penalty)
-        finite = self.comm.allreduce(bool(finite and np.all(np.isfinite(self.u.array))), op=MPI.LAND)
+        # global values (the check's reduction): a non-finite local term makes the sum non-finite
+        finite = bool(np.isfinite(en.kinetic) and np.isfinite(en.internal) and np.isfinite(en.penalty)
+                      and self._u_finite)
         stored = en.kinetic + en.internal + en.penalty + en.friction + en.damping
         # A stable run keeps E_K + E_U + penalty + dissipation <= W_ext (+ round-off); a diverging
         # one creates energy from nothing, exponentially fast.
