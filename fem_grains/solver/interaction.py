@@ -42,8 +42,11 @@ _ACCUMULATORS = ("stored", "dissipated", "work")
 
 #: The hooks an interaction may implement (the methods of the same names; ``time_step`` is
 #: :meth:`Interaction.stable_time_step`, for an interaction that owns and advances dofs of its own;
-#: ``eigenstress`` is ``add_eigenstress``, the stress of an eigenstrain it imposes).
-HOOKS = ("prescribe", "apply", "stiffness", "record", "time_step", "eigenstress")
+#: ``eigenstress`` is ``add_eigenstress``, the stress of an eigenstrain it imposes; ``exchange`` is
+#: ``begin_exchange``, which starts the step's communication before the internal force so that
+#: it overlaps with it).
+HOOKS = ("prescribe", "apply", "stiffness", "record", "time_step", "eigenstress",
+         "exchange")
 
 
 def read_only(a: npt.NDArray) -> npt.NDArray:
@@ -266,6 +269,12 @@ class Interaction:
     def apply(self, u: npt.NDArray, f: npt.NDArray, t: float, dt: float) -> None:
         """Add the forces at time t (displacement u, flat local arrays) to ``f``."""
 
+    def begin_exchange(self, u: npt.NDArray, t: float) -> None:
+        """Start, without waiting, the communication that :meth:`apply` at the same ``u`` and
+        ``t`` needs (hook ``"exchange"``: the solver calls it after the ghost update of u and
+        before the internal force, which then overlaps with the exchange); :meth:`apply` must
+        still work when it was not called (a run's first force evaluation)."""
+
     def record(self, comm) -> dict[str, float]:
         """Global values for the history at a record step (collective)."""
         return {}
@@ -317,7 +326,8 @@ class Interaction:
 
 
 _HOOK_METHODS = {"prescribe": ("prescribe",), "apply": ("apply",), "stiffness": ("stiffness_action", "penalty_nodes"),
-                 "record": ("record",), "time_step": ("stable_time_step",), "eigenstress": ("add_eigenstress",)}
+                 "record": ("record",), "time_step": ("stable_time_step",), "eigenstress": ("add_eigenstress",),
+                 "exchange": ("begin_exchange",)}
 
 
 def check_hooks(p: Interaction) -> None:

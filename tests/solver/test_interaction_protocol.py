@@ -97,7 +97,8 @@ def test_step_collectives_are_listed_in_order():
     solver = ExplicitSolver(_model(), [RigidPlane("bottom", (0, 0, 0), (0, 0, 1)), servo, BodyContact("contact")])
     got = solver.step_collectives()
     assert got[0].startswith("forward scatter") and got[-1].startswith("reverse scatter")
-    assert [c.split(":")[0] for c in got[1:-1]] == ["top", "contact", "contact", "contact"]
+    # the contact: the halo's positions (with the rebuild flags: no reduction of their own) and forces
+    assert [c.split(":")[0] for c in got[1:-1]] == ["top", "contact", "contact"]
 
 
 def _servo_run(k_true, k_servo, r, tau=1.0, dt=1e-3, t_end=40.0, F_t=95.0, F0=20.0, t_drift=5.0,

@@ -146,10 +146,10 @@ class BodyContact(Interaction):
         Symmetry multiplier of the reported force (e.g. 4 for a quarter model).
     """
 
-    hooks = ("apply", "stiffness", "record")
-    step_collectives = ("alltoallv of the halo's surface positions and increments, with every rank's "
-                        "candidate-list rebuild flag (more than one rank; allgather, alltoalls and a second "
-                        "alltoallv when the halo is rebuilt)",
+    hooks = ("apply", "stiffness", "record", "exchange")
+    step_collectives = ("non-blocking alltoallv of the halo's surface positions and increments, with every rank's "
+                        "candidate-list rebuild flag, started before the internal force and finished in apply "
+                        "(more than one rank; allgather, alltoalls and an alltoallv when the halo is rebuilt)",
                         "alltoallv returning the contact forces on halo nodes to their owners (more than one rank)")
 
     def __init__(
@@ -263,6 +263,7 @@ class BodyContact(Interaction):
             raise InputError(f"contact {self.name!r}: " + "; ".join(dict.fromkeys(errs)))
         self.pressure = np.zeros(len(slaves))
         self._pending_hist = None
+        self._pending = None  # a halo exchange started by begin_exchange
         self._force_rebuild = False
         self._n_active = 0
         self._force = 0.0
@@ -318,15 +319,26 @@ class BodyContact(Interaction):
         y.reshape(-1, 3)[self.nodes] -= self._k_bound()[:, None] * x.reshape(-1, 3)[self.nodes]
 
     # ------------------------------------------------------------------ stepping
+    def begin_exchange(self, u: npt.NDArray, t: float) -> None:
+        """Gather the owned surface rows at ``u`` and start the halo exchange (with this rank's
+        rebuild flag) without waiting; :meth:`apply` at the same ``u`` finishes it."""
+        n_s = len(self._surf)
+        _gather_surface(self._x0c, u, self._surf, self._uc_prev, self._xc, self._duc)
+        need = self._force_rebuild or self._tracker.needs_rebuild(self._xc[:n_s])
+        self._pending = self.halo.start_update(self._xc, self._duc, bool(need))
+
     def _update_surface(self, n_s: int) -> tuple[npt.NDArray, npt.NDArray, bool]:
         """After the owned surface rows of ``_xc``/``_duc`` were filled: refresh the halo rows
         (the exchange carries the rebuild flags), and rebuild the candidate lists when a surface
         node has moved far enough on any rank (collective); returns the surface arrays (x, du) to use (new ones after a rebuild) and
         whether the lists were rebuilt."""
-        need = self._force_rebuild or self._tracker.needs_rebuild(self._xc[:n_s])
         # the halo's exchange carries every rank's flag (no reduction of its own); after a
         # rebuild the halo rows are exchanged again on the new halo
-        need = self.halo.update(self._xc, self._duc, bool(need))
+        pending, self._pending = self._pending, None
+        if pending is None:  # not started by begin_exchange (a run's first force evaluation)
+            need = self._force_rebuild or self._tracker.needs_rebuild(self._xc[:n_s])
+            pending = self.halo.start_update(self._xc, self._duc, bool(need))
+        need = self.halo.finish_update(pending, self._xc, self._duc)
         if need:
             self._rebuild(self._xc[:n_s].copy())
             self._force_rebuild = False
@@ -336,7 +348,8 @@ class BodyContact(Interaction):
         """Detect the contacts at x0 + u, add the forces to ``f``, update the energies
         (collective: every rank takes part in the surface exchange)."""
         n_s = len(self._surf)
-        _gather_surface(self._x0c, u, self._surf, self._uc_prev, self._xc, self._duc)
+        if self._pending is None:  # else begin_exchange gathered them at this u
+            _gather_surface(self._x0c, u, self._surf, self._uc_prev, self._xc, self._duc)
         xc, duc, rebuilt = self._update_surface(n_s)
         fc = self._fc  # zero here: _scatter_surface clears what it adds
         st = None

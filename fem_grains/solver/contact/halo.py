@@ -29,6 +29,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 from mpi4py import MPI
+from numba import njit
 
 __all__ = ["SurfaceHalo", "canonical_triangles", "triangle_ranks"]
 
@@ -68,6 +69,15 @@ def _rows_in(sorted_keys: npt.NDArray, keys: npt.NDArray) -> npt.NDArray[np.bool
     b = np.ascontiguousarray(keys).view([("", np.int64)] * 3).ravel()
     i = np.minimum(np.searchsorted(a, b), len(a) - 1)
     return a[i] == b
+
+
+@njit(cache=True, nogil=True)
+def _add_rows(f, idx, rows):  # pragma: no cover - compiled
+    """f[idx[i]] += rows[i] in the order of i (np.add.at's result, without its per-element cost)."""
+    for i in range(idx.shape[0]):
+        j = idx[i]
+        for k in range(3):
+            f[j, k] += rows[i, k]
 
 
 def _lexsorted(keys: npt.NDArray) -> npt.NDArray:
@@ -241,6 +251,11 @@ class SurfaceHalo:
         the rows it gets): the return value is the logical or of every rank's flag (the
         candidate-list rebuild decision), so that the decision costs no reduction of its own.
         """
+        return self.finish_update(self.start_update(x, du, flag), x, du)
+
+    def start_update(self, x: npt.NDArray, du: npt.NDArray, flag: bool = False):
+        """:meth:`update` without waiting: the owned rows are sent (a non-blocking alltoallv);
+        :meth:`finish_update` with the returned handle waits and fills the halo rows."""
         if self.comm.size == 1:
             return bool(flag)
         rows = np.concatenate([x[self._send_idx], du[self._send_idx]], axis=1).ravel()
@@ -248,7 +263,16 @@ class SurfaceHalo:
         sbuf = np.insert(rows, np.cumsum(send), 1.0 if flag else 0.0)
         recv = 6 * self._recv_counts + 1
         rbuf = np.empty(int(recv.sum()))
-        self.comm.Alltoallv([sbuf, send + 1], [rbuf, recv])
+        req = self.comm.Ialltoallv([sbuf, send + 1], [rbuf, recv])
+        return req, sbuf, rbuf, recv
+
+    def finish_update(self, handle, x: npt.NDArray, du: npt.NDArray) -> bool:
+        """Wait for the exchange :meth:`start_update` began; fill the halo rows of ``x`` and
+        ``du``; returns the logical or of every rank's flag."""
+        if self.comm.size == 1:
+            return bool(handle)
+        req, _, rbuf, recv = handle
+        req.Wait()
         flags = np.cumsum(recv) - 1
         any_flag = bool(np.any(rbuf[flags] != 0.0))
         data = np.delete(rbuf, flags).reshape(-1, 6)
@@ -264,4 +288,4 @@ class SurfaceHalo:
         sbuf = np.ascontiguousarray(f[self._recv_slots])
         rbuf = np.empty((len(self._send_idx), 3))
         self.comm.Alltoallv([sbuf, 3 * self._recv_counts], [rbuf, 3 * self._send_counts])
-        np.add.at(f, self._send_idx, rbuf)
+        _add_rows(f, self._send_idx, rbuf)

@@ -234,6 +234,7 @@ class ExplicitSolver:
         self._stiff = [p for p in self.interactions if "stiffness" in p.hooks]
         self._recorders = [p for p in self.interactions if "record" in p.hooks]
         self._eigenstressers = [p for p in self.interactions if "eigenstress" in p.hooks]
+        self._exchangers = [p for p in self.interactions if "exchange" in p.hooks]
         self.free = self._free_dofs()
         self._own = slice(0, 3 * model.n_owned)
         self._n_contact = 0
@@ -411,7 +412,8 @@ class ExplicitSolver:
            the dofs it drives over the step (from the force at t);
         2. central-difference update of the owned dofs (Eqs. 3-2, 3-3 with a = M^-1 F, Eq. 3-4;
            driven and symmetry dofs keep their velocity), damping work accumulated;
-        3. ghost exchange: forward scatter of the new displacement;
+        3. ghost exchange: forward scatter of the new displacement; the interactions with an
+           ``exchange`` hook start their own exchanges (the contact halo), not waiting;
         4. forces at t + dt (:meth:`compute_forces`): the materials' internal forces, the
            interactions' ``apply`` hooks, and the reverse scatter (add) of the ghost forces.
 
@@ -427,6 +429,8 @@ class ExplicitSolver:
         self.t += dt
         self.step_count += 1
         self._clock.t = self.t
+        for p in self._exchangers:  # their exchanges overlap with the internal force
+            p.begin_exchange(self.u.array, self.t)
         return self.compute_forces(self.t)
 
     # ------------------------------------------------------------------ run

@@ -15,7 +15,9 @@ Two measuring instruments for benchmarks and tests (the solver itself is not cha
   interaction's ``prescribe`` and ``apply``, the dolfinx ghost scatters (forward of u, reverse of
   f: neighbourhood communication, counted and timed apart); the MPI time inside each phase is
   booked to that phase too, so that ``compute = phase - comm`` is the rank's own work and
-  ``comm`` the exchange and the wait for the slower rank.
+  ``comm`` the exchange and the wait for the slower rank; the checks and records, which
+  :meth:`~fem_grains.solver.time.explicit.ExplicitSolver.run` does between steps, are booked
+  apart (``outside_step``).
 
 On a shared machine the waits include time the other rank spent descheduled: read the per-rank
 *work* (cells, surface and candidate nodes, candidate pairs; :func:`rank_work`) and the
@@ -44,13 +46,14 @@ class CountingComm:
 
     def __init__(self, comm):
         self._comm = comm
-        self.phase = "other"
+        self.phase = "outside_step"
         self.reset()
 
     def reset(self) -> None:
         self.counts: dict[str, int] = defaultdict(int)
         self.seconds: dict[str, float] = defaultdict(float)
         self.phase_seconds: dict[str, float] = defaultdict(float)
+        self.phase_cpu: dict[str, float] = defaultdict(float)
         self.phase_counts: dict[str, int] = defaultdict(int)
 
     def __getattr__(self, name):
@@ -59,7 +62,7 @@ class CountingComm:
             return attr
 
         def call(*args, **kwargs):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             try:
                 return attr(*args, **kwargs)
             finally:
@@ -67,6 +70,7 @@ class CountingComm:
                 self.counts[name] += 1
                 self.seconds[name] += dt
                 self.phase_seconds[self.phase] += dt
+                self.phase_cpu[self.phase] += time.thread_time() - c0
                 self.phase_counts[self.phase] += 1
 
         return call
@@ -94,6 +98,7 @@ class StepProfile:
     def __init__(self, solver, comm: CountingComm | None = None):
         self.solver, self.comm = solver, comm
         self.seconds: dict[str, float] = defaultdict(float)
+        self.cpu: dict[str, float] = defaultdict(float)
         self.counts: dict[str, int] = defaultdict(int)
         self.steps = 0
         self._wrap(solver, "step", "step", outer=True)
@@ -114,13 +119,14 @@ class StepProfile:
         def timed(*args, **kwargs):
             comm = prof.comm
             prev = None
-            if comm is not None and not outer:
-                prev, comm.phase = comm.phase, key
-            t0 = time.perf_counter()
+            if comm is not None:
+                prev, comm.phase = comm.phase, ("update_and_rest" if outer else key)
+            t0, c0 = time.perf_counter(), time.thread_time()
             try:
                 return fn(*args, **kwargs)
             finally:
                 prof.seconds[key] += time.perf_counter() - t0
+                prof.cpu[key] += time.thread_time() - c0
                 if scatter:
                     prof.counts[key] += 1
                 if outer:
@@ -132,30 +138,45 @@ class StepProfile:
 
     def reset(self) -> None:
         self.seconds.clear()
+        self.cpu.clear()
         self.counts.clear()
         self.steps = 0
         if self.comm is not None:
             self.comm.reset()
 
     def breakdown(self) -> dict:
-        """This rank's seconds per step: each phase's total, its MPI part and its compute part;
-        ``update_and_rest`` is the step minus the timed phases; ``mpi_calls_per_step``."""
+        """This rank's seconds per step: each phase's total, its MPI part and its compute part
+        (wall clock), and its compute CPU time (``compute_cpu_s_per_step``: the thread's CPU time
+        outside MPI calls, which a descheduled rank does not accrue: the work measure that holds
+        on a loaded machine); ``update_and_rest`` is the step minus the timed phases;
+        ``mpi_calls_per_step``."""
         n = max(self.steps, 1)
         step = self.seconds.get("step", 0.0)
         phases = {k: v for k, v in self.seconds.items() if k != "step"}
         comm_in = dict(self.comm.phase_seconds) if self.comm is not None else {}
+        cpu_in = dict(self.comm.phase_cpu) if self.comm is not None else {}
         out = {}
         for k, v in phases.items():
-            c = v if k.startswith("ghost_scatter") else comm_in.get(k, 0.0)
-            out[k] = {"s_per_step": v / n, "comm_s_per_step": c / n, "compute_s_per_step": (v - c) / n}
+            scatter = k.startswith("ghost_scatter")
+            c = v if scatter else comm_in.get(k, 0.0)
+            cc = 0.0 if scatter else self.cpu.get(k, 0.0) - cpu_in.get(k, 0.0)
+            out[k] = {"s_per_step": v / n, "comm_s_per_step": c / n, "compute_s_per_step": (v - c) / n,
+                      "compute_cpu_s_per_step": cc / n}
         rest = step - sum(phases.values())
-        out["update_and_rest"] = {"s_per_step": rest / n, "comm_s_per_step": comm_in.get("other", 0.0) / n,
-                                  "compute_s_per_step": (rest - comm_in.get("other", 0.0)) / n}
+        own = "update_and_rest"
+        rest_cpu = self.cpu.get("step", 0.0) - sum(self.cpu.get(k, 0.0) for k in phases) - cpu_in.get(own, 0.0)
+        out[own] = {"s_per_step": rest / n, "comm_s_per_step": comm_in.get(own, 0.0) / n,
+                    "compute_s_per_step": (rest - comm_in.get(own, 0.0)) / n, "compute_cpu_s_per_step": rest_cpu / n}
         comm_total = sum(d["comm_s_per_step"] for d in out.values())
         calls = dict(self.comm.counts) if self.comm is not None else {}
         return {"steps": self.steps, "step_s": step / n, "comm_s_per_step": comm_total,
-                "compute_s_per_step": step / n - comm_total, "phases": out,
+                "compute_s_per_step": step / n - comm_total,
+                "compute_cpu_s_per_step": sum(d["compute_cpu_s_per_step"] for d in out.values()), "phases": out,
                 "mpi_calls_per_step": {k: v / n for k, v in calls.items()},
+                "mpi_calls_outside_step_per_step": (self.comm.phase_counts.get("outside_step", 0) / n
+                                                    if self.comm is not None else 0.0),
+                "mpi_s_outside_step_per_step": (self.comm.phase_seconds.get("outside_step", 0.0) / n
+                                                if self.comm is not None else 0.0),
                 "ghost_scatters_per_step": {k: v / n for k, v in self.counts.items()}}
 
 
