@@ -84,6 +84,38 @@ def make_mesh(mesh_dir: Path) -> dict:
 
 
 # ============================================================================ worker
+def _measure(comm, prof, solver, profile, label: str, n: int) -> dict:
+    """``n`` steps of ``solver.run`` (checks included) with the profile reset; rank 0 returns
+    the stage's record (per-rank breakdown and work, imbalance ratios), the others {}."""
+    comm.Barrier()
+    profile.reset()
+    dt = solver.dt
+    w0, c0 = time.perf_counter(), time.process_time()
+    solver.run(solver.t + (n - 0.5) * dt, n_records=1, progress=False)
+    wall, cpu = time.perf_counter() - w0, time.process_time() - c0
+    bd = profile.breakdown()
+    work = prof.rank_work(solver)
+    per_rank = comm.gather(dict(bd, work=work, wall_s=wall, cpu_s=cpu), root=0)
+    if comm.rank:
+        return {}
+    walls_ = [r["wall_s"] for r in per_rank]
+    cpu_c = [r["compute_cpu_s_per_step"] for r in per_rank]
+    return {"stage": label, "steps": bd["steps"], "wall_s": max(walls_),
+            "s_per_step": max(walls_) / max(bd["steps"], 1), "per_rank": per_rank,
+            # the slowest rank's compute CPU time per step: the step's floor on an idle machine
+            "compute_cpu_s_per_step_max": max(cpu_c),
+            "imbalance_compute_cpu": prof.imbalance(cpu_c),
+            "imbalance_compute_wall": prof.imbalance([r["compute_s_per_step"] for r in per_rank]),
+            "imbalance_cells": prof.imbalance([r["work"]["cells"] for r in per_rank]),
+            "imbalance_candidate_pairs": prof.imbalance([r["work"]["candidate_pairs"] for r in per_rank]),
+            "imbalance_slave_nodes": prof.imbalance([r["work"]["slave_nodes"] for r in per_rank]),
+            "comm_share_per_rank": [r["comm_s_per_step"] / max(r["step_s"], 1e-300) for r in per_rank],
+            "contact_share_per_rank": [r["phases"].get("apply:contact", {}).get("s_per_step", 0.0)
+                                       / max(r["step_s"], 1e-300) for r in per_rank],
+            "contact_cpu_share_per_rank": [r["phases"].get("apply:contact", {}).get("compute_cpu_s_per_step", 0.0)
+                                           / max(r["compute_cpu_s_per_step"], 1e-300) for r in per_rank]}
+
+
 def worker(args) -> None:
     import fem_grains  # noqa: F401
     import numpy as np
@@ -100,6 +132,19 @@ def worker(args) -> None:
 
     prof = _profiling()
     comm = MPI.COMM_WORLD
+    if args.grains:
+        solver, counter, t_read, n_grains = assembly_solver(comm, args.grains, args.partition)
+        profile = prof.StepProfile(solver, counter)
+        solver.run(args.warmup * solver.dt * 0.999, n_records=1, progress=False)
+        out = {"configuration": args.partition, "code": args.code, "ranks": comm.size, "mesh_read_s": t_read,
+               "cells": solver.model.n_global_cells(), "grains": n_grains, "dt": solver.dt,
+               "declared_step_collectives": solver.step_collectives()}
+        stages = [_measure(comm, prof, solver, profile, "loading (open contacts, oedometer.py's assembly)",
+                           args.steps)]
+        if comm.rank == 0:
+            out["stages"] = stages
+            Path(args.part).write_text(json.dumps(out, indent=1, default=float))
+        return
     made = json.loads((Path(args.mesh_dir) / "mesh" / "made.json").read_text())
     s = resolve_scene(load_scene("default"))
     t0 = time.perf_counter()
@@ -137,37 +182,57 @@ def worker(args) -> None:
            "cells": model.n_global_cells(), "grains": len(ids), "dt": dt,
            "declared_step_collectives": solver.step_collectives()}
 
-    def measure(label: str, n: int) -> dict:
-        comm.Barrier()
-        profile.reset()
-        w0, c0 = time.perf_counter(), time.process_time()
-        solver.run(solver.t + (n - 0.5) * dt, n_records=1, progress=False)
-        wall, cpu = time.perf_counter() - w0, time.process_time() - c0
-        bd = profile.breakdown()
-        work = prof.rank_work(solver)
-        per_rank = comm.gather(dict(bd, work=work, wall_s=wall, cpu_s=cpu), root=0)
-        if comm.rank:
-            return {}
-        walls_ = [r["wall_s"] for r in per_rank]
-        return {"stage": label, "steps": bd["steps"], "wall_s": max(walls_),
-                "s_per_step": max(walls_) / max(bd["steps"], 1), "per_rank": per_rank,
-                "imbalance_compute": prof.imbalance([r["compute_s_per_step"] for r in per_rank]),
-                "imbalance_cells": prof.imbalance([r["work"]["cells"] for r in per_rank]),
-                "imbalance_candidate_pairs": prof.imbalance([r["work"]["candidate_pairs"] for r in per_rank]),
-                "comm_share_per_rank": [r["comm_s_per_step"] / max(r["step_s"], 1e-300) for r in per_rank],
-                "contact_share_per_rank": [r["phases"].get("apply:contact", {}).get("s_per_step", 0.0)
-                                           / max(r["step_s"], 1e-300) for r in per_rank]}
-
     solver.run(args.warmup * dt * 0.999 + solver.t, n_records=1, progress=False)  # numba caches, first rebuild
-    stages = [measure("seating (servo on)", args.seating_steps)] if args.seating_steps else []
+    stages = ([_measure(comm, prof, solver, profile, "seating (servo on)", args.seating_steps)]
+              if args.seating_steps else [])
     seat.platen_.servo.switch_time = solver.t  # as Seating.run does once seated
     seat.load(motion)
     solver.settings = __import__("dataclasses").replace(solver.settings, damping=num.damping_for(t_load))
     solver.run(solver.t + 10.5 * dt, n_records=1, progress=False)
-    stages.append(measure("loading (displacement control)", args.steps))
+    stages.append(_measure(comm, prof, solver, profile, "loading (displacement control)", args.steps))
     if comm.rank == 0:
         out["stages"] = stages
         Path(args.part).write_text(json.dumps(out, indent=1, default=float))
+
+
+def assembly_solver(comm, n_grains: int, partition: str):
+    """The 630-grain oedometer assembly of ``benchmarks/oedometer.py`` (copies of cluster10,
+    J2 grains, six rigid walls, Coulomb contact), distributed by ``partition``; the step fixed at
+    the value that benchmark's solver takes (4.33e-10 s, no contact mass scaling: the power
+    iterations on 512k cells would take most of the run on a loaded machine and change no
+    per-step cost)."""
+    import numpy as np
+
+    sys.path.insert(0, str(HERE))
+    import oedometer as oe
+    from fem_grains.meshing.assembly import from_arrays
+    from fem_grains.solver import build_model
+    from fem_grains.solver.boundaries import RigidPlane, linear_ramp
+    from fem_grains.solver.contact import BodyContact
+    from fem_grains.solver.materials import J2Plastic
+    from fem_grains.solver.time import ExplicitSolver, Settings
+
+    arrays = oe.assembly_arrays(n_grains) if comm.rank == 0 else (None, None, None)
+    kw = {} if partition == "old" else {"partition": partition}
+    t0 = time.perf_counter()
+    mbm = from_arrays(comm, *arrays, **kw)
+    t_read = time.perf_counter() - t0
+    mat = J2Plastic(oe.MATERIAL["E"], oe.MATERIAL["nu"], oe.MATERIAL["rho"], oe.HARDENING, name="grain")
+    model = build_model(mbm, {int(b): mat for b in mbm.body_ids})
+    counter = _profiling().counted_model(model)
+    lo, hi = model.bounding_box()
+    travel = oe.STRAIN * (hi[2] - lo[2])
+    reach = oe.WALL_REACH * float((hi - lo).min())
+    walls = [RigidPlane("bottom", lo, (0, 0, 1), reach=reach),
+             RigidPlane("x_lo", lo, (1, 0, 0), reach=reach), RigidPlane("x_hi", hi, (-1, 0, 0), reach=reach),
+             RigidPlane("y_lo", lo, (0, 1, 0), reach=reach), RigidPlane("y_hi", hi, (0, -1, 0), reach=reach),
+             RigidPlane("top", hi, (0, 0, -1), motion=linear_ramp((0, 0, -1), travel, 0.000166))]
+    solver = ExplicitSolver(model, [BodyContact("contact", mu=oe.MU)] + walls, travel=travel,
+                            settings=Settings(contact_mass_ratio=None))
+    solver.dt = 4.33e-10
+    solver._clock.dt = solver.dt
+    solver._inv_m = np.where(solver.mass > 0, 1.0 / solver.mass, 0.0)
+    return solver, counter, t_read, len(mbm.body_ids)
 
 
 # ============================================================================ driver
@@ -193,7 +258,7 @@ def run_config(args, conf: str, ranks: int) -> dict:
         part = tf.name
     cmd = [sys.executable, __file__, "--worker", "--partition", conf, "--code", code, "--part", part,
            "--mesh-dir", str(args.mesh_dir), "--steps", str(args.steps), "--warmup", str(args.warmup),
-           "--seating-steps", str(args.seating_steps)]
+           "--seating-steps", str(args.seating_steps), "--grains", str(args.grains)]
     if ranks > 1:
         cmd = [str(Path(sys.executable).parent / "mpirun"), "-n", str(ranks)] + cmd
     load0 = os.getloadavg()
@@ -211,12 +276,21 @@ def ratios(runs: dict) -> dict:
         r = runs.get(key)
         return r["stages"][-1]["s_per_step"] if r else None
 
+    def cpu(key):
+        r = runs.get(key)
+        return r["stages"][-1]["compute_cpu_s_per_step_max"] if r else None
+
     out = {}
     for conf in ("old", "graph", "grains"):
         one = t(f"{conf},1") or t("graph,1")
         two = t(f"{conf},2")
         if one and two:
             out[f"speedup_2_over_1_{conf}"] = one / two
+        one_c, two_c = cpu(f"{conf},1") or cpu("graph,1"), cpu(f"{conf},2")
+        if one_c and two_c:
+            # the serial compute CPU time over the slowest rank's: the speed-up the division of
+            # the work allows on an idle machine (no wait, no memory-bandwidth contention)
+            out[f"work_bound_speedup_2_over_1_{conf}"] = one_c / two_c
     if t("old,2") and t("grains,2"):
         out["new_grains_2_over_old_2_step_time"] = t("grains,2") / t("old,2")
     if t("old,1") and t("graph,1"):
@@ -229,23 +303,23 @@ def plot(data: dict, png: Path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import numpy as np
 
     runs = data["runs"]
     fig, axes = plt.subplots(1, 2, figsize=(13, 5), gridspec_kw={"width_ratios": [2.2, 1]})
     ax = axes[0]
     labels, x = [], 0
     colors = {"internal_force": "#4477aa", "apply:contact": "#ee6677", "walls": "#ccbb44", "update_and_rest": "#aaaaaa",
-              "ghost": "#66ccee", "comm": "#222222"}
+              "ghost": "#66ccee"}
     for key, r in runs.items():
         st = r["stages"][-1]
         for k, pr in enumerate(st["per_rank"]):
             ph = pr["phases"]
-            parts = {"internal_force": ph.get("internal_force", {}).get("compute_s_per_step", 0.0),
-                     "apply:contact": ph.get("apply:contact", {}).get("compute_s_per_step", 0.0),
-                     "walls": sum(v["compute_s_per_step"] for n, v in ph.items()
-                                  if n.startswith("apply:") and n != "apply:contact"),
-                     "update_and_rest": ph.get("update_and_rest", {}).get("compute_s_per_step", 0.0),
-                     "comm": pr["comm_s_per_step"]}
+            cpu = "compute_cpu_s_per_step"
+            parts = {"internal_force": ph.get("internal_force", {}).get(cpu, 0.0),
+                     "apply:contact": ph.get("apply:contact", {}).get(cpu, 0.0),
+                     "walls": sum(v[cpu] for n, v in ph.items() if n.startswith("apply:") and n != "apply:contact"),
+                     "update_and_rest": ph.get("update_and_rest", {}).get(cpu, 0.0)}
             bottom = 0.0
             for name, v in parts.items():
                 ax.bar(x, 1e3 * v, bottom=1e3 * bottom, color=colors[name],
@@ -255,8 +329,8 @@ def plot(data: dict, png: Path) -> None:
             x += 1
         x += 0.5
     ax.set_xticks([i for i in range(len(labels))] if False else [], [])
-    ax.set_ylabel("ms per step (loading stage)")
-    ax.set_title("per rank: compute phases and MPI (exchange + wait)")
+    ax.set_ylabel("compute CPU ms per step (loading stage)")
+    ax.set_title("per rank: CPU time of each phase (outside MPI; load-independent work)")
     pos = []
     x = 0
     for key, r in runs.items():
@@ -268,15 +342,19 @@ def plot(data: dict, png: Path) -> None:
     ax.legend(fontsize=8)
     ax = axes[1]
     rat = data["ratios"]
-    keys = [k for k in rat if k.startswith("speedup")]
-    ax.bar(range(len(keys)), [rat[k] for k in keys], color=["#999999", "#4477aa", "#228833"][: len(keys)])
+    confs = [c for c in ("old", "graph", "grains") if f"speedup_2_over_1_{c}" in rat]
+    xs = np.arange(len(confs))
+    ax.bar(xs - 0.2, [rat[f"speedup_2_over_1_{c}"] for c in confs], 0.4, color="#4477aa", label="wall clock")
+    ax.bar(xs + 0.2, [rat.get(f"work_bound_speedup_2_over_1_{c}", 0.0) for c in confs], 0.4, color="#228833",
+           label="compute CPU (work bound)")
     ax.axhline(1.5, color="k", ls="--", lw=0.8, label="target 1.5x")
     ax.axhline(1.0, color="r", ls=":", lw=0.8)
-    ax.set_xticks(range(len(keys)), [k.replace("speedup_2_over_1_", "") for k in keys])
-    ax.set_ylabel("step time 1 rank / 2 ranks (same run)")
+    ax.set_xticks(xs, confs)
+    ax.set_ylabel("1 rank / 2 ranks per step (same run)")
     ax.set_title(f"speed-up, load {data['load_average'][0]:.1f}-{data['load_average'][1]:.1f}")
     ax.legend(fontsize=8)
-    fig.suptitle(f"default scene ({data['cells']} cells, {data['grains']} grains), {data['steps']} loading steps")
+    what = "default scene" if not data.get("assembly_grains") else "oedometer.py assembly"
+    fig.suptitle(f"{what} ({data['cells']} cells, {data['grains']} grains), {data['steps']} steps measured")
     fig.tight_layout()
     fig.savefig(png, dpi=110)
 
@@ -291,6 +369,8 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=300)
     ap.add_argument("--warmup", type=int, default=30)
     ap.add_argument("--seating-steps", type=int, default=100)
+    ap.add_argument("--grains", type=int, default=0,
+                    help="measure oedometer.py's assembly of this many grains instead of the default scene")
     ap.add_argument("--configs", nargs="+", default=["old", "graph", "grains"])
     ap.add_argument("--ranks", nargs="+", type=int, default=[1, 2])
     ap.add_argument("--old-commit", default="de1670c")
@@ -300,7 +380,8 @@ def main() -> None:
         worker(args)
         return
     sys.path.insert(0, str(TREE))
-    made = make_mesh(Path(args.mesh_dir))
+    made = {"mesh_file": f"oedometer.py assembly of {args.grains} grains"} if args.grains else \
+        make_mesh(Path(args.mesh_dir))
     runs = {}
     load0 = os.getloadavg()
     for conf in args.configs:
@@ -315,6 +396,7 @@ def main() -> None:
             "machine": {"node": platform.node(), "processor": platform.processor(), "cpu_count": os.cpu_count()},
             "load_average": [load0[0], os.getloadavg()[0]], "cells": first["cells"], "grains": first["grains"],
             "steps": args.steps, "seating_steps": args.seating_steps, "mesh_file": made["mesh_file"],
+            "assembly_grains": args.grains,
             "runs": runs}
     data["ratios"] = ratios(runs)
     out = Path(args.out)

@@ -204,15 +204,15 @@ def read_msh(path: str | Path, comm: MPI.Comm = MPI.COMM_WORLD, rank: int = 0,
 
     The file is checked first (:func:`_validate_msh`, on every rank); gmsh parses it with its
     terminal output off, and its error on a truncated or corrupt file becomes an InputError.
-    ``partition`` as for :func:`from_arrays`: ``"graph"`` reads through dolfinx's gmsh reader;
-    the others read the arrays on ``rank`` (:func:`msh_arrays`) and go through :func:`from_arrays`
-    (on any number of ranks, so that 1- and 2-rank runs number their nodes alike).
+    ``partition`` as for :func:`from_arrays`: ``"graph"``, and any partition on one rank, read
+    through dolfinx's gmsh reader (a serial run is the same whatever the partition asked); the
+    others read the arrays on ``rank`` (:func:`msh_arrays`) and go through :func:`from_arrays`.
     """
     path = Path(path)
     _validate_msh(path)
     if partition not in PARTITIONS:
         raise InputError(f"partition must be one of {list(PARTITIONS)}, got {partition!r}")
-    if partition != "graph":
+    if partition != "graph" and comm.size > 1:
         err, arrays = None, (None, None, None)
         if comm.rank == rank:
             try:

@@ -182,12 +182,13 @@ class StepProfile:
 
 def rank_work(solver) -> dict:
     """This rank's work in a step: owned cells, ghost nodes, contact surface, slave and halo
-    nodes, candidate pairs and active contacts at the last step (BodyContact interactions)."""
+    nodes, candidate pairs and active contacts at the last step (BodyContact interactions), and
+    the halo's rebuilds so far."""
     m = solver.model
     out = {"cells": int(len(m.cells)), "owned_nodes": int(m.n_owned),
            "ghost_nodes": int(len(m.x0) // 3 - m.n_owned),
            "surface_nodes": 0, "slave_nodes": 0, "halo_nodes": 0, "candidate_pairs": 0, "active_contacts": 0,
-           "wall_candidate_nodes": 0}
+           "wall_candidate_nodes": 0, "halo_rebuilds": 0}
     from fem_grains.solver.boundaries import RigidPlane
     from fem_grains.solver.contact import BodyContact
 
@@ -196,6 +197,7 @@ def rank_work(solver) -> dict:
             out["surface_nodes"] += int(len(p._surf))
             out["slave_nodes"] += int(len(p.nodes))
             out["halo_nodes"] += int(p.halo.n_ext - len(p._surf))
+            out["halo_rebuilds"] += int(p.halo.n_rebuilds)
             if p.last is not None:
                 out["candidate_pairs"] += int(p.last.n_candidates)
                 out["active_contacts"] += int(p.last.n_active)
