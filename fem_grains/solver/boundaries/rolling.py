@@ -21,7 +21,7 @@ from fem_grains.solver.boundaries.platens import smoothstep
 from fem_grains.solver.boundaries.rigid_core import rotation_matrix
 from fem_grains.solver.boundaries.servo import ServoControl, ServoPlane
 from fem_grains.solver.contact.body_contact import BodyContact, _gather_surface, _scatter_surface
-from fem_grains.solver.interaction import SolverView
+from fem_grains.solver.interaction import Interaction, SolverView
 
 __all__ = ["RollingPairContact", "RollingPlane", "force_moment_radius"]
 
@@ -248,6 +248,9 @@ class RollingPairContact(BodyContact):
 
     step_collectives = BodyContact.step_collectives + (
         "allreduce (sum) of the force, moment and force moments on the held sphere (servo input)",)
+    # the halo's positions are the frame-mapped ones, known only in apply: no early exchange
+    hooks = ("apply", "stiffness", "record")
+    begin_exchange = Interaction.begin_exchange
 
     def __init__(self, name: str, held: int, rolling: int, center_held: npt.ArrayLike,
                  center_rolling: npt.ArrayLike, radius: float, axis: npt.ArrayLike, roll: Callable[[float], float],
