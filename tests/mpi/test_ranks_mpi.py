@@ -53,7 +53,7 @@ def test_grains_partition_runs_like_serial_with_two_exchanges_per_step():
     assert len(model.x0) // 3 == model.n_owned
     # the measured collectives of a plain step: the halo's two exchanges (positions with the
     # rebuild flags, non-blocking, started before the internal force; forces back), nothing else
-    assert counts == {"Ialltoallv": 1, "Alltoallv": 1}, counts
+    assert counts == {"Ialltoallv": 1, "Wait": 1, "Alltoallv": 1}, counts
     declared = [c for c in s.step_collectives() if "scatter" not in c]
     assert len(declared) == 2
     n_act = world.allreduce(contact.n_active())

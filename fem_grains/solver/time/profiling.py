@@ -111,6 +111,30 @@ class StepProfile:
             self._wrap(p, "apply", f"apply:{p.name}")
         for p, _ in solver._driven:
             self._wrap(p, "prescribe", f"prescribe:{p.name}")
+        if comm is not None and comm.size > 1:  # a non-blocking exchange's wait is MPI time, not work
+            for p in solver.interactions:
+                halo = getattr(p, "halo", None)
+                if halo is not None and hasattr(halo, "finish_update"):
+                    self._wrap_wait(halo, "finish_update")
+
+    def _wrap_wait(self, obj, meth: str) -> None:
+        """Book ``obj.meth`` (a request's wait and the unpacking of what it received) to the
+        communicator's time of the current phase, counted as ``Wait``."""
+        fn, comm = getattr(obj, meth), self.comm
+
+        def timed(*args, **kwargs):
+            t0, c0 = time.perf_counter(), time.thread_time()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                dt = time.perf_counter() - t0
+                comm.counts["Wait"] += 1
+                comm.seconds["Wait"] += dt
+                comm.phase_seconds[comm.phase] += dt
+                comm.phase_cpu[comm.phase] += time.thread_time() - c0
+                comm.phase_counts[comm.phase] += 1
+
+        setattr(obj, meth, timed)
 
     def _wrap(self, obj, meth: str, key: str, outer: bool = False, scatter: bool = False) -> None:
         fn = getattr(obj, meth)
