@@ -343,6 +343,9 @@ def plot(data: dict, png: Path) -> None:
     ax = axes[1]
     rat = data["ratios"]
     confs = [c for c in ("old", "graph", "grains") if f"speedup_2_over_1_{c}" in rat]
+    if not confs:
+        ax.text(0.5, 0.5, "no 1-rank run measured:\nsee the per-rank work (left)", ha="center", va="center",
+                transform=ax.transAxes)
     xs = np.arange(len(confs))
     ax.bar(xs - 0.2, [rat[f"speedup_2_over_1_{c}"] for c in confs], 0.4, color="#4477aa", label="wall clock")
     ax.bar(xs + 0.2, [rat.get(f"work_bound_speedup_2_over_1_{c}", 0.0) for c in confs], 0.4, color="#228833",
