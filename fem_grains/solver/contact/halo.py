@@ -12,7 +12,7 @@ that this rank does not hold. :class:`SurfaceHalo` builds and refreshes the halo
   whose boxes overlap that rank's box (as global node ids and body ids), and answers which of
   their nodes the receiver lacks;
 * every step, the owners of those nodes send their current positions and displacement
-  increments (6 numbers per halo node), and after the contact law the receiver sends back the
+  increments (6 numbers per halo node, and every rank's rebuild flag on the same exchange), and after the contact law the receiver sends back the
   master-side forces that it put on halo nodes, which the owner adds to its force vector
   before the solver's reverse ghost scatter.
 
@@ -29,6 +29,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 from mpi4py import MPI
+from numba import njit
 
 __all__ = ["SurfaceHalo", "canonical_triangles", "triangle_ranks"]
 
@@ -68,6 +69,15 @@ def _rows_in(sorted_keys: npt.NDArray, keys: npt.NDArray) -> npt.NDArray[np.bool
     b = np.ascontiguousarray(keys).view([("", np.int64)] * 3).ravel()
     i = np.minimum(np.searchsorted(a, b), len(a) - 1)
     return a[i] == b
+
+
+@njit(cache=True, nogil=True)
+def _add_rows(f, idx, rows):  # pragma: no cover - compiled
+    """f[idx[i]] += rows[i] in the order of i (np.add.at's result, without its per-element cost)."""
+    for i in range(idx.shape[0]):
+        j = idx[i]
+        for k in range(3):
+            f[j, k] += rows[i, k]
 
 
 def _lexsorted(keys: npt.NDArray) -> npt.NDArray:
@@ -234,15 +244,41 @@ class SurfaceHalo:
         self._recv_counts = np.array([len(r) for r in requests], dtype=np.int64)
         return remote_gid, remote_body
 
-    def update(self, x: npt.NDArray, du: npt.NDArray) -> None:
-        """Fill the halo rows of ``x`` and ``du`` ((n_ext, 3) each) from their owners (collective)."""
+    def update(self, x: npt.NDArray, du: npt.NDArray, flag: bool = False) -> bool:
+        """Fill the halo rows of ``x`` and ``du`` ((n_ext, 3) each) from their owners (collective).
+
+        ``flag`` rides on the same exchange (one number to every rank, its own included, after
+        the rows it gets): the return value is the logical or of every rank's flag (the
+        candidate-list rebuild decision), so that the decision costs no reduction of its own.
+        """
+        return self.finish_update(self.start_update(x, du, flag), x, du)
+
+    def start_update(self, x: npt.NDArray, du: npt.NDArray, flag: bool = False):
+        """:meth:`update` without waiting: the owned rows are sent (a non-blocking alltoallv);
+        :meth:`finish_update` with the returned handle waits and fills the halo rows."""
         if self.comm.size == 1:
-            return
-        sbuf = np.concatenate([x[self._send_idx], du[self._send_idx]], axis=1)
-        rbuf = np.empty((len(self._recv_slots), 6))
-        self.comm.Alltoallv([sbuf, 6 * self._send_counts], [rbuf, 6 * self._recv_counts])
-        x[self._recv_slots] = rbuf[:, :3]
-        du[self._recv_slots] = rbuf[:, 3:]
+            return bool(flag)
+        rows = np.concatenate([x[self._send_idx], du[self._send_idx]], axis=1).ravel()
+        send = 6 * self._send_counts
+        sbuf = np.insert(rows, np.cumsum(send), 1.0 if flag else 0.0)
+        recv = 6 * self._recv_counts + 1
+        rbuf = np.empty(int(recv.sum()))
+        req = self.comm.Ialltoallv([sbuf, send + 1], [rbuf, recv])
+        return req, sbuf, rbuf, recv
+
+    def finish_update(self, handle, x: npt.NDArray, du: npt.NDArray) -> bool:
+        """Wait for the exchange :meth:`start_update` began; fill the halo rows of ``x`` and
+        ``du``; returns the logical or of every rank's flag."""
+        if self.comm.size == 1:
+            return bool(handle)
+        req, _, rbuf, recv = handle
+        req.Wait()
+        flags = np.cumsum(recv) - 1
+        any_flag = bool(np.any(rbuf[flags] != 0.0))
+        data = np.delete(rbuf, flags).reshape(-1, 6)
+        x[self._recv_slots] = data[:, :3]
+        du[self._recv_slots] = data[:, 3:]
+        return any_flag
 
     def return_forces(self, f: npt.NDArray) -> None:
         """Send the forces on halo rows of ``f`` (n_ext, 3) to their owners and add what this
@@ -252,4 +288,4 @@ class SurfaceHalo:
         sbuf = np.ascontiguousarray(f[self._recv_slots])
         rbuf = np.empty((len(self._send_idx), 3))
         self.comm.Alltoallv([sbuf, 3 * self._recv_counts], [rbuf, 3 * self._send_counts])
-        np.add.at(f, self._send_idx, rbuf)
+        _add_rows(f, self._send_idx, rbuf)

@@ -234,6 +234,7 @@ class ExplicitSolver:
         self._stiff = [p for p in self.interactions if "stiffness" in p.hooks]
         self._recorders = [p for p in self.interactions if "record" in p.hooks]
         self._eigenstressers = [p for p in self.interactions if "eigenstress" in p.hooks]
+        self._exchangers = [p for p in self.interactions if "exchange" in p.hooks]
         self.free = self._free_dofs()
         self._own = slice(0, 3 * model.n_owned)
         self._n_contact = 0
@@ -411,7 +412,8 @@ class ExplicitSolver:
            the dofs it drives over the step (from the force at t);
         2. central-difference update of the owned dofs (Eqs. 3-2, 3-3 with a = M^-1 F, Eq. 3-4;
            driven and symmetry dofs keep their velocity), damping work accumulated;
-        3. ghost exchange: forward scatter of the new displacement;
+        3. ghost exchange: forward scatter of the new displacement; the interactions with an
+           ``exchange`` hook start their own exchanges (the contact halo), not waiting;
         4. forces at t + dt (:meth:`compute_forces`): the materials' internal forces, the
            interactions' ``apply`` hooks, and the reverse scatter (add) of the ghost forces.
 
@@ -427,6 +429,8 @@ class ExplicitSolver:
         self.t += dt
         self.step_count += 1
         self._clock.t = self.t
+        for p in self._exchangers:  # their exchanges overlap with the internal force
+            p.begin_exchange(self.u.array, self.t)
         return self.compute_forces(self.t)
 
     # ------------------------------------------------------------------ run
@@ -563,17 +567,19 @@ class ExplicitSolver:
 
     def _check(self, e_int: float, i: int, out_dir: str | Path | None) -> bool:
         """The check of a step: one fused allreduce of the energy ledger, the number of active
-        contacts and the stop flag, then the stability checks; returns the global stop flag."""
+        contacts, the stop flag and the count of ranks with a non-finite displacement, then the
+        stability checks; returns the global stop flag."""
         acts = self.interactions
         own = self._own
         en = self.energies
         local = np.array([kinetic_energy(self.mass[own], self.v.array[own]), e_int, self._w_plastic_local,
                           self._w_damp, sum(p.stored for p in acts), sum(p.dissipated for p in acts),
                           sum(p.work for p in acts), sum(p.n_active() for p in acts),
-                          float(self._stop_signal is not None)])
+                          float(self._stop_signal is not None), float(not np.all(np.isfinite(self.u.array)))])
         glob = np.empty_like(local)
         self.comm.Allreduce(local, glob, op=MPI.SUM)
-        en.kinetic, en.internal, en.plastic, wd, en.penalty, en.friction, en.external, n_act, stop = glob
+        en.kinetic, en.internal, en.plastic, wd, en.penalty, en.friction, en.external, n_act, stop, n_bad = glob
+        self._u_finite = n_bad == 0  # rides on the same reduction (no second one in the check)
         en.damping += wd
         self._w_damp = 0.0
         self._n_contact = int(n_act)
@@ -727,8 +733,9 @@ class ExplicitSolver:
     # ------------------------------------------------------------------ stability
     def _check_stability(self, step: int, out_dir: str | Path | None) -> None:
         en = self.energies
-        finite = np.isfinite(en.kinetic) and np.isfinite(en.internal) and np.isfinite(en.penalty)
-        finite = self.comm.allreduce(bool(finite and np.all(np.isfinite(self.u.array))), op=MPI.LAND)
+        # global values (the check's reduction): a non-finite local term makes the sum non-finite
+        finite = bool(np.isfinite(en.kinetic) and np.isfinite(en.internal) and np.isfinite(en.penalty)
+                      and self._u_finite)
         stored = en.kinetic + en.internal + en.penalty + en.friction + en.damping
         # A stable run keeps E_K + E_U + penalty + dissipation <= W_ext (+ round-off); a diverging
         # one creates energy from nothing, exponentially fast.
