@@ -386,6 +386,18 @@ class _Monitor:
 # --------------------------------------------------------------------------------------------
 # running
 # --------------------------------------------------------------------------------------------
+def _checkpoint_damping(path: Path) -> float | None:
+    """The damping alpha stored in a checkpoint's solver settings (rank 0; None if absent)."""
+    import h5py
+
+    with h5py.File(path, "r") as h:
+        st = h.attrs.get("settings")
+        if st is None:
+            return None
+        st = json.loads(st.decode() if isinstance(st, bytes) else str(st) or "null")
+    return None if not isinstance(st, dict) else st.get("damping")
+
+
 def _checkpoint_hash(path: Path) -> str | None:
     """The scene hash stored in a checkpoint's ``meta`` attribute (rank 0; None if absent)."""
     import h5py
@@ -558,8 +570,13 @@ def _run_one(s: GrainsScene, out: Path, comm, resume: bool, max_steps, progress:
     # ---- the solver
     num = s.numerics
     damping = num.damping_for(t_load)
+    start_damping = seat.damping if seat is not None else damping
+    if status[0] == "resume" and seat is not None and start_damping != damping:
+        # a checkpoint written after the seating has the loading's damping in its settings
+        if _rank0(comm, _checkpoint_damping, ckpt) == damping:
+            start_damping = damping
     settings = Settings(dt_safety=num.dt_safety, mass_scaling_dt=num.mass_scaling_dt,
-                        damping=seat.damping if seat is not None else damping,
+                        damping=start_damping,
                         contact_mass_ratio=num.contact_mass_ratio or None)
     solver = ExplicitSolver(model, acts, settings=settings, travel=travel)
     meta = {"scene_hash": h}
@@ -590,7 +607,13 @@ def _run_one(s: GrainsScene, out: Path, comm, resume: bool, max_steps, progress:
         qs = {"d0": seated["deflection_m"], "tau": ld.ramp_tau_transits * transit}
         motion, t_load, t_end_load, _ = _motion(ld, np.asarray(top["normal"]), seated["height_m"], mat0.wave_speed,
                                                 qs)
-        if ld.ramp == "quasi_static":
+        if ld.ramp == "kinetic_bound":
+            motion = _kinetic_ramp(ld, model, solver, seat.platen_, seated, t_load, transit)
+            t_load = t_end_load = math.nan  # an outcome of the loading (motion.t_end once planned)
+            log(f"kinetic-bound ramp: m v^2 / 6 <= {ld.kinetic_ratio:g} of the work done (sample mass "
+                f"{motion.m:.4g} kg, seated internal energy {motion.W0:.3g} J), top speed {motion.v_c:.3g} m/s "
+                f"({ld.transit_times:g} transit times at that speed)")
+        elif ld.ramp == "quasi_static":
             seated["ramp"] = {k: qs[k] for k in ("tau_s", "d0_m", "switch_m", "switch_s", "speed_m_per_s",
                                                  "deceleration_s")}
             log(f"quasi-static ramp: exponential (tau = {ld.ramp_tau_transits:g} transit times, from the seating "
@@ -602,6 +625,10 @@ def _run_one(s: GrainsScene, out: Path, comm, resume: bool, max_steps, progress:
     t0_load = seated["t_s"] if seated else 0.0
     fields = None
     field_times = [t0_load + f * (t_end - t0_load) for f in s.output.field_times]
+    kinetic = seated is not None and ld.ramp == "kinetic_bound"
+    if kinetic:  # the end is not known yet: the start's field now, the others once it is (_run_kinetic)
+        field_times = [t0_load] if 0.0 in s.output.field_times else []
+        t_end = t0_load + ld.transit_times * transit  # for the progress line until the motion is planned
     if s.output.fields:
         from fem_grains.solver.io import FieldWriter
 
@@ -616,7 +643,15 @@ def _run_one(s: GrainsScene, out: Path, comm, resume: bool, max_steps, progress:
                        t0=t0_load, strain0=seated["platen_travel_m"] if seated else 0.0,
                        height0=seated["height_m"] if seated else height)
     try:
-        runner.run(t_end, num.n_records, monitor, fields=fields, field_times=field_times)
+        if kinetic:
+            t_end = _run_kinetic(runner, motion, monitor, fields, field_times, s.output.field_times, t0_load,
+                                 ld.transit_times * transit, num.n_records, transit, log)
+            if t_end is not None:
+                t_load = t_end - t0_load
+                seated["ramp"] = dict(motion.info(), **{
+                    k + "_transit_times": motion.info()[k + "_s"] / transit for k in ("switch", "end", "deceleration")})
+        else:
+            runner.run(t_end, num.n_records, monitor, fields=fields, field_times=field_times)
     finally:
         if fields is not None:
             fields.close()
@@ -628,6 +663,77 @@ def _run_one(s: GrainsScene, out: Path, comm, resume: bool, max_steps, progress:
                probe_names=names, probe_labels=None if probe is None else probe.labels.tolist(),
                probe_points=pts.tolist(), seated=seated)
     return _finish(s, out, solver, acts, made, run)
+
+
+#: Chunk of the kinetic-bound loading before its end is known, transit times H / c_d.
+LOADING_CHUNK_TRANSITS = 20.0
+#: Longest kinetic-bound loading, in units of the scene's loading time at the top speed.
+KINETIC_MAX_LOADING = 10.0
+
+
+def _kinetic_ramp(ld: Loading, model, solver, platen, seated: dict, t_cap: float, transit: float):
+    """The :class:`~fem_grains.workflow.kinetic_ramp.KineticBoundRamp` from the seated state: the
+    sample's mass, its seated internal energy, the platen's measured force; top speed
+    ``strain * H_s / t_cap``; the start over ``ramp_tau_transits`` and the deceleration over
+    ``2 ramp_tau_transits`` transit times."""
+    from fem_grains.workflow.kinetic_ramp import KineticBoundRamp
+
+    rho = np.array([m.rho for m in model.materials])[model.mat]
+    mass = solver.comm.allreduce(float(np.sum(model.vol * rho)))
+    hist = solver.history.columns  # the seated record (a resumed run's history goes on past it)
+    i_seat = int(np.argmin(np.abs(np.asarray(hist["t"]) - seated["t_s"])))
+    w0 = max(float(hist["internal"][i_seat]), 1e-300)
+    distance = ld.vertical_strain * seated["height_m"]
+    return KineticBoundRamp(platen.normal, distance, distance / t_cap, ld.kinetic_ratio, mass, w0,
+                            lambda: platen._last_force, t_dec=2.0 * ld.ramp_tau_transits * transit,
+                            t_max=KINETIC_MAX_LOADING * t_cap, t_start=ld.ramp_tau_transits * transit)
+
+
+def _run_kinetic(runner, motion, monitor, fields, field_times, fractions, t0: float, t_cap: float, n_records: int,
+                 transit: float, log) -> float | None:
+    """The kinetic-bound loading (collective): chunks of :data:`LOADING_CHUNK_TRANSITS` on a fixed
+    grid from ``t0`` until the motion's end is known (a field of a fraction of the strain the
+    chunk passed is written at its end), then one call to that end (the remaining fields at the
+    times the planned motion reaches their strain). Records every ``t_cap / n_records`` s.
+    Returns the end time, or None when the step budget ran out."""
+    sol = runner.solver
+    every = t_cap / n_records
+    chunk = LOADING_CHUNK_TRANSITS * transit
+    per_chunk = max(1, round(chunk / every))
+    inner = sorted(f for f in fractions if 0.0 < f < 1.0)
+
+    def travel_at(t: float) -> float:  # the platen's loading travel at a recorded time (history)
+        h = sol.history.columns
+        return float(np.interp(t, h["t"], h["top_platen_disp"])) - monitor.d0
+
+    while not motion.planned:
+        k = math.floor((sol.t - t0) / chunk + 1e-6) + 1
+        if not runner.run(t0 + k * chunk, per_chunk, monitor, fields=fields, field_times=field_times):
+            return None
+        d_prev, d_now = travel_at(t0 + (k - 1) * chunk) if k > 1 else 0.0, motion.advance_to(sol.t - t0)
+        for f in inner:
+            if fields is not None and d_prev < f * motion.D <= d_now:
+                fields.write(sol.t, sol.u.array, sol.v.array, sol.cell_stress())
+    t_end = t0 + motion.t_end
+    monitor.t_end = t_end
+    if fields is not None and hasattr(fields, "t_end"):
+        fields.t_end = t_end
+    log(f"kinetic-bound ramp: top speed {motion.v_switch:.3g} m/s from {(motion.t_switch) / transit:.0f} transit times "
+        f"(strain {motion.d_switch / monitor.h0:.4f}); loading ends at "
+        f"{motion.t_end / transit:.0f} transit times")
+    d_start = motion.advance_to(sol.t - t0)
+    times = []
+    for f in inner + ([1.0] if 1.0 in fractions else []):
+        if f * motion.D > d_start or f == 1.0:
+            lo, hi = sol.t - t0, motion.t_end
+            for _ in range(100):  # the planned motion is monotone: bisection for its time at f * D
+                mid = 0.5 * (lo + hi)
+                lo, hi = (mid, hi) if motion.advance_to(mid) < f * motion.D * (1 - 1e-12) else (lo, mid)
+            times.append(t0 + (motion.t_end if f == 1.0 else hi))
+    n = max(1, round((t_end - sol.t) / every))
+    if t_end > sol.t and not runner.run(t_end, n, monitor, fields=fields, field_times=times):
+        return None
+    return t_end
 
 
 def _stopped(solver, ckpt: Path, max_steps, log) -> dict:

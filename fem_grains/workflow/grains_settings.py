@@ -210,12 +210,17 @@ class Loading:
     """``[loading]``: vertical displacement control of the top platen."""
 
     vertical_strain: float = setting("float", REQUIRED, 0.0, 0.5, open_lo=True, doc="compressive vertical strain target")
-    ramp: str = setting("str", "smooth", choices=("smooth", "linear", "quasi_static"),
-                        doc="platen motion in time (quasi_static: exponential start from the seated state)")
+    ramp: str = setting("str", "smooth", choices=("smooth", "linear", "quasi_static", "kinetic_bound"),
+                        doc="platen motion in time (quasi_static: exponential start from the seated state; "
+                        "kinetic_bound: as fast as E_K <= kinetic_ratio x the work done allows, from the seated state)")
     ramp_tau_transits: float = setting("float", 25.0, 0.0, open_lo=True,
                                        doc="quasi_static ramp: time constant of its exponential start, transit times")
+    kinetic_ratio: float = setting("float", 0.005, 0.0, 0.1, open_lo=True,
+                                   doc="kinetic_bound ramp: the platen's speed keeps m v^2 / 6 at this fraction of the "
+                                   "work done on the sample (the quasi-static bound on E_K / E_U is 0.01)")
     transit_times: float | None = setting("float", lo=0.0, open_lo=True,
-                                          doc="loading time / (H / c_d) (default 400 unless time is given)")
+                                          doc="loading time / (H / c_d) (default 400 unless time is given; kinetic_bound: "
+                                          "sets the top speed, strain x H / that time, the loading lasts longer)")
     time: float | None = setting("time", lo=0.0, open_lo=True, doc="loading time (e.g. '50us')")
     unload_to_strain: float | None = setting("float", lo=0.0, doc="unload the platen back to this vertical strain")
     unload_transit_times: float | None = setting("float", lo=0.0, open_lo=True, doc="unloading time / (H / c_d)")
@@ -480,8 +485,11 @@ def read_scene(scene: dict) -> tuple[GrainsScene, list[str]]:
         source_file=scene.get("_source"))
     if s.input.source == "mesh" and s.walls.box == "image":
         problems.append("walls.box = \"image\" needs an image, labels or synthetic input (use \"mesh\")")
-    if s.loading.ramp == "quasi_static" and s.loading.seating_stress == 0:
-        problems.append("loading.ramp = \"quasi_static\" starts from the seated state: give loading.seating_stress > 0")
+    if s.loading.ramp in ("quasi_static", "kinetic_bound") and s.loading.seating_stress == 0:
+        problems.append(f"loading.ramp = \"{s.loading.ramp}\" starts from the seated state: give loading.seating_stress > 0")
+    if s.loading.ramp == "kinetic_bound" and s.loading.unload_to_strain is not None:
+        problems.append("loading.ramp = \"kinetic_bound\" has no unloading (its loading time is an outcome): use "
+                        "ramp = \"quasi_static\" with loading.unload_to_strain")
     if s.meshing.adjust_tolerance > 1.0:
         problems.append(f"meshing.adjust_tolerance = {s.meshing.adjust_tolerance:g} voxel: the adjustment would move "
                         "nodes by more than a voxel, further than the image can place a surface; use 0..1")

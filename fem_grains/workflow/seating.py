@@ -33,6 +33,7 @@ import numpy as np
 from fem_grains.errors import InputError
 from fem_grains.solver.boundaries.servo import ServoControl, ServoWall
 from fem_grains.solver.interaction import Interaction
+from fem_grains.workflow.kinetic_ramp import KineticBoundRamp
 
 __all__ = ["Seating", "SeatingPlaten", "ContactFabric", "quasi_static_ramp", "CHUNK_TRANSITS", "REST_RATIO", "STRESS_TOLERANCE"]
 
@@ -59,10 +60,13 @@ class SeatingPlaten(ServoWall):
     with the seated advance, is checkpointed). ``mu``: the platen's friction (the ServoWall is
     frictionless)."""
 
-    state_fields = ServoWall.state_fields + ("_seat_state",)
+    state_fields = ServoWall.state_fields + ("_seat_state", "_ramp_state")
+    #: Length of a stateful loading motion's state (:class:`~fem_grains.workflow.kinetic_ramp.KineticBoundRamp`).
+    RAMP_STATE_SIZE = len(KineticBoundRamp.STATE)
 
     def __init__(self, name, point, normal, servo: ServoControl, mu: float, penalty_scale: float):
         self._load = None
+        self._ramp_pending = np.full(self.RAMP_STATE_SIZE, np.nan)
         self.seated_advance = math.nan
         super().__init__(name, point, normal, servo=servo, displacement=self._displacement,
                          penalty_scale=penalty_scale)
@@ -80,6 +84,18 @@ class SeatingPlaten(ServoWall):
         sw, adv = (float(x) for x in value)
         self.servo.switch_time = None if math.isnan(sw) else sw
         self.seated_advance = adv
+
+    @property
+    def _ramp_state(self) -> np.ndarray:
+        """The state of a stateful loading motion (one with a ``state`` array), else NaNs."""
+        st = getattr(self._load, "state", None)
+        return np.array(st, dtype=np.float64) if st is not None else np.array(self._ramp_pending)
+
+    @_ramp_state.setter
+    def _ramp_state(self, value) -> None:
+        self._ramp_pending = np.array(value, dtype=np.float64).reshape(self.RAMP_STATE_SIZE)
+        if getattr(self._load, "state", None) is not None and np.all(np.isfinite(self._ramp_pending[:4])):
+            self._load.state = self._ramp_pending
 
     def _displacement(self, t: float) -> float:
         """Advance prescribed after seating (m): the loading motion from the switch time."""
@@ -135,8 +151,13 @@ class Seating:
         return self.platen_
 
     def load(self, motion) -> None:
-        """Displacement control from the seated position: ``motion(t - t_seat)`` (a vector, m)."""
-        self.platen_._load = motion
+        """Displacement control from the seated position: ``motion(t - t_seat)`` (a vector, m). A
+        stateful motion (a ``state`` array: the kinetic-bound ramp) takes the state a resumed
+        checkpoint restored."""
+        p = self.platen_
+        p._load = motion
+        if getattr(motion, "state", None) is not None and np.all(np.isfinite(p._ramp_pending[:4])):
+            motion.state = p._ramp_pending
 
     def _seated_now(self, hist: dict, i0: int) -> bool:
         st = np.asarray(hist["top_platen_force"][i0:]) / self.area

@@ -113,6 +113,8 @@ def sphere(tmp_path_factory):
     if MPI.COMM_WORLD.rank == 0:
         assembly.write_msh(d / "sphere.msh", x, cells, body)
     text = SCENE.format(labels="", seat="5kPa").replace('labels = ""\nvoxel_size = "20um"', f'mesh = "{d / "sphere.msh"}"')
+    # the shipped scenes' loading: the kinetic-bound ramp from the seated state (start over 2, stop over 4 transits)
+    text = text.replace("transit_times = 20", 'transit_times = 20\nramp = "kinetic_bound"\nramp_tau_transits = 2')
     (d / "sphere.toml").write_text(text)
     assert main(["run", str(d / "sphere.toml"), "--out", str(d / "out"), "--quiet"]) == 0
     return d, json.loads((d / "out" / "summary.json").read_text())
@@ -145,3 +147,22 @@ def test_seating_interrupted_then_resumed_equals_one_run(sphere):
         assert res[k] == full[k], k
     for k in ("steps", "time_s", "platen_travel_m", "stress_reached_Pa"):
         assert res["seating"][k] == full["seating"][k], k
+
+
+def test_kinetic_bound_loading_interrupted_then_resumed_equals_one_run(sphere):
+    """--max-steps within the kinetic-bound ramp's energy phase (its end not yet known), then
+    --resume: the ramp's state (travel, speed, work done; checkpointed by the platen) carries on,
+    the loading ends at the same step with the same figures as the uninterrupted run."""
+    d, full = sphere
+    ramp = full["seating"]["loading_ramp"]
+    assert ramp["kind"] == "kinetic_bound"
+    assert full["loading_transit_times"] == pytest.approx(ramp["end_transit_times"], rel=1e-9)
+    part = d / "part_loading"
+    n_load = full["steps"] - full["seating"]["steps"]
+    n = full["seating"]["steps"] + int(n_load * 0.5 * ramp["switch_s"] / ramp["end_s"])  # mid energy phase
+    assert main(["run", str(d / "sphere.toml"), "--out", str(part), "--quiet", "--max-steps", str(n)]) == 0
+    assert main(["run", str(d / "sphere.toml"), "--out", str(part), "--quiet", "--resume"]) == 0
+    res = json.loads((part / "summary.json").read_text())
+    for k in ("steps", "final_vertical_strain", "vertical_stress", "max_kinetic_to_internal", "loading_transit_times"):
+        assert res[k] == full[k], k
+    assert res["seating"]["loading_ramp"] == ramp
