@@ -18,6 +18,12 @@ For each finished run folder (``history.csv`` + ``summary.json``) over the loadi
   response assumed), for a few R and v_c.
 
 Writes ``NAME.json`` and ``NAME.png`` (E_K / E_U and the platen speed against the strain, each run).
+
+    python benchmarks/loading_speed.py --partial RUN_DIR [RUN_DIR ...] --out NAME
+
+reads the history of interrupted runs from their ``checkpoint.h5`` (``--max-steps`` or SIGTERM;
+the seating's end from the platen's switch state, the sample's height and mass from ``mesh/``
+and ``scene.json``) and writes the same per-record figures over the loading done so far.
 """
 
 from __future__ import annotations
@@ -107,12 +113,80 @@ def predicted_times(ref: dict) -> list[dict]:
     return rows
 
 
+def analyse_partial(run: Path) -> dict:
+    """E_K / E_U of an interrupted run (its checkpoint's history) over the loading so far."""
+    import h5py
+
+    with h5py.File(run / "checkpoint.h5", "r") as h:
+        g = h["history"]
+        hist = {}
+        for k in g:
+            n = g[k].attrs["name"]
+            hist[n.decode() if isinstance(n, bytes) else str(n)] = np.asarray(g[k][()])
+        seat = None
+        for r in (k for k in h if k.startswith("rank_0")):
+            grp = h[r]
+            def find(gg):
+                nonlocal seat
+                for kk in gg:
+                    if kk == "_seat_state" and seat is None:
+                        seat = np.asarray(gg[kk][()])
+                    elif isinstance(gg[kk], h5py.Group):
+                        find(gg[kk])
+            find(grp)
+    scene = json.loads((run / "scene.json").read_text())
+    t, ke, ie, d = hist["t"], hist["kinetic"], hist["internal"], hist["top_platen_disp"]
+    t_s = float(seat[0])
+    load = t >= t_s - 1e-15
+    rho = float(scene["materials"]["default"]["rho"])
+    E, nu = float(scene["materials"]["default"]["E"]), float(scene["materials"]["default"]["nu"])
+    c_d = np.sqrt(E * (1 - nu) / ((1 + nu) * (1 - 2 * nu)) / rho)
+    made = json.loads((run / "mesh" / "made.json").read_text())
+    lo, hi = np.asarray(made["image_box"][0]), np.asarray(made["image_box"][1])
+    H = float(hi[2] - lo[2])
+    T_d = H / c_d
+    r = ke / np.maximum(ie, 1e-300)
+    L = np.where(load)[0]
+    i = L[int(np.argmax(r[L]))]
+    eps = (d - d[L[0]]) / H
+    rows = [{"transit_times_from_seated": float((t[j] - t_s) / T_d), "strain": float(eps[j]),
+             "kinetic_to_internal": float(r[j]), "vertical_stress_Pa": float(hist["top_platen_force"][j] / ((hi[0] - lo[0]) * (hi[1] - lo[1]))),
+             "kinetic_J": float(ke[j]), "internal_J": float(ie[j]), "friction_J": float(hist["friction"][j]),
+             "penalty_J": float(hist["penalty"][j]), "external_J": float(hist["external"][j])} for j in L]
+    return {"run": str(run), "interrupted_at_step": int(hist["step"][-1]), "kinetic_ratio": scene["loading"].get("kinetic_ratio"),
+            "ramp": scene["loading"].get("ramp"), "transit_time_s": T_d,
+            "max_kinetic_to_internal_so_far": float(r[i]), "max_at_strain": float(eps[i]),
+            "max_at_transit_times": float((t[i] - t_s) / T_d), "final_strain_so_far": float(eps[L[-1]]),
+            "records": rows}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("runs", nargs="+", type=Path)
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--labels", nargs="*", default=None)
+    ap.add_argument("--partial", action="store_true", help="interrupted runs: read their checkpoint's history")
+    ap.add_argument("--reference", type=Path, default=None,
+                    help="with --partial: a finished run of the same sample whose stress-strain curve to compare with")
     a = ap.parse_args()
+    if a.partial:
+        labels = a.labels or [r.name for r in a.runs]
+        out = {lab: analyse_partial(r) for r, lab in zip(a.runs, labels)}
+        if a.reference is not None:
+            ref = analyse(a.reference)["_curves"]
+            for v in out.values():
+                e = np.array([r["strain"] for r in v["records"]])
+                sg = np.array([r["vertical_stress_Pa"] for r in v["records"]])
+                sel = e > 1e-5  # above the seating stress's own scatter (5 kPa: 0.5 % of the stress there)
+                if sel.any():
+                    s0 = np.interp(e[sel], ref["strain"], ref["stress"])
+                    v["stress_vs_reference"] = {"reference": str(a.reference), "strain_range": [float(e[sel][0]), float(e[sel][-1])],
+                                                "max_rel_difference": float(np.max(np.abs(sg[sel] / s0 - 1))),
+                                                "mean_rel_difference": float(np.mean(sg[sel] / s0 - 1))}
+        a.out.parent.mkdir(parents=True, exist_ok=True)
+        a.out.with_suffix(".json").write_text(json.dumps(out, indent=1))
+        print(json.dumps({k: {kk: vv for kk, vv in v.items() if kk != "records"} for k, v in out.items()}, indent=1))
+        return
     res = [analyse(r) for r in a.runs]
     labels = a.labels or [r.name for r in a.runs]
     import matplotlib

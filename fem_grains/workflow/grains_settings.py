@@ -215,7 +215,7 @@ class Loading:
                         "kinetic_bound: as fast as E_K <= kinetic_ratio x the work done allows, from the seated state)")
     ramp_tau_transits: float = setting("float", 25.0, 0.0, open_lo=True,
                                        doc="quasi_static ramp: time constant of its exponential start, transit times")
-    kinetic_ratio: float = setting("float", 0.005, 0.0, 0.1, open_lo=True,
+    kinetic_ratio: float = setting("float", 0.0035, 0.0, 0.1, open_lo=True,
                                    doc="kinetic_bound ramp: the platen's speed keeps m v^2 / 6 at this fraction of the "
                                    "work done on the sample (the quasi-static bound on E_K / E_U is 0.01)")
     transit_times: float | None = setting("float", lo=0.0, open_lo=True,
