@@ -102,7 +102,7 @@ def predicted_times(ref: dict) -> list[dict]:
     xf = np.linspace(0.0, x[-1], 200001)
     wf = np.exp(np.interp(xf, x, np.log(w)))
     rows = []
-    for R in (0.004, 0.005, 0.006):
+    for R in (0.003, 0.0035, 0.004, 0.005):
         vE = np.sqrt(6 * R * wf / ref["mass_kg"])
         for vc in (0.8, 1.0, 1.6, 2.0, np.inf):
             vv = np.minimum(vE, vc)
