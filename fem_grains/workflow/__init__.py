@@ -17,4 +17,6 @@ scene in one pass (``read_scene``) and runs the pipeline from those settings (``
 :mod:`fem_grains.workflow.cli` adds the ``run`` and ``scene`` commands.
 :mod:`fem_grains.workflow.report` draws a grains run's pictures (sections, chains, 3-D grains) and
 writes its ``report.html``.
+:mod:`fem_grains.workflow.kinetic_ramp` moves a grains run's platen after the seating as fast as
+keeps the sample's kinetic energy at a set fraction of the work done (``ramp = "kinetic_bound"``).
 """
