@@ -101,7 +101,12 @@ def from_arrays(
     Only ``root`` needs the data (other ranks may pass empty arrays); the mesh is partitioned
     across ``comm`` by dolfinx's graph partitioner (``partition="graph"``), or whole bodies go
     to ranks (``partition="body"``: bodies in id order, cut into ``comm.size`` blocks of about
-    equal cell counts; every contact between blocks then crosses a rank boundary).
+    equal cell counts; every contact between blocks then crosses a rank boundary). With the
+    graph partition the root first scatters contiguous blocks of its arrays to the ranks
+    (:func:`from_local_bodies` takes it from there), so dolfinx never partitions or distributes
+    the whole mesh from one rank; the root's extra memory is its input arrays, about 45 bytes
+    per cell. Where the ranks can build their own bodies, :func:`from_local_bodies` avoids even
+    that.
 
     Parameters
     ----------
@@ -132,6 +137,11 @@ def from_arrays(
             raise InputError("cells refer to nodes that do not exist")
     else:
         x, cells, cell_body = np.zeros((0, 3)), np.zeros((0, 4), np.int64), np.zeros(0, np.int32)
+    if partition == "graph" and comm.size > 1:
+        # each rank gets a block of the cells and of the nodes before dolfinx partitions them,
+        # so that neither the partitioner nor the distribution runs on one rank's whole mesh
+        x, cells, cell_body = _scatter_blocks(comm, root, x, cells, cell_body)
+        return from_local_bodies(comm, x, cells, cell_body, node_offset=False)
     domain = ufl.Mesh(basix.ufl.element("Lagrange", "tetrahedron", 1, shape=(3,)))
     partitioner = None
     if partition == "body" and comm.size > 1:
@@ -144,6 +154,100 @@ def from_arrays(
     local = np.arange(n_local, dtype=np.int32)
     tags = dolfinx.mesh.meshtags(mesh, 3, local, all_body[original[:n_local]])
     return _finish(mesh, tags, "arrays")
+
+
+def from_local_bodies(
+    comm: MPI.Comm,
+    x: npt.ArrayLike,
+    cells: npt.ArrayLike,
+    cell_body: npt.ArrayLike,
+    node_offset: bool = True,
+) -> MultiBodyMesh:
+    """Build the multi-body mesh from every rank's own piece, without gathering it anywhere.
+
+    Each rank passes the nodes, tetrahedra and body ids of the bodies it built (for example the
+    grains it meshed or read); dolfinx's graph partitioner then distributes the cells (whole
+    bodies stay whole: bodies share no cells' faces, so the dual graph has no edge between
+    them), and the body id of every cell follows it by a point-to-point lookup of its input
+    index. No rank ever holds more than its own piece and dolfinx's share, which is what lets
+    the mesh grow with the number of ranks (issue 19 item 4; ``benchmarks/memory.py``).
+
+    Parameters
+    ----------
+    comm
+        Communicator of the mesh (collective).
+    x
+        (n_r, 3) coordinates of this rank's nodes, m.
+    cells
+        (m_r, 4) positively oriented tetrahedra of this rank: indices into its own ``x``
+        (``node_offset=True``), or global node numbers of the nodes of all ranks in rank order
+        (``node_offset=False``).
+    cell_body
+        (m_r,) body id of each of them. A body's cells and nodes belong to one rank.
+    """
+    import basix.ufl
+    import ufl
+
+    x = np.ascontiguousarray(x, dtype=np.float64).reshape(-1, 3)
+    cells = np.ascontiguousarray(cells, dtype=np.int64).reshape(-1, 4)
+    cell_body = np.ascontiguousarray(cell_body, dtype=np.int32).reshape(-1)
+    if cells.shape[0] != cell_body.shape[0]:
+        raise InputError(f"{cells.shape[0]} cells but {cell_body.shape[0]} body ids")
+    start = (comm.exscan(len(x)) if comm.size > 1 else 0) or 0
+    total = comm.allreduce(len(x))
+    lo, hi = (0, len(x)) if node_offset else (0, total)
+    bad = bool(cells.size and (cells.min() < lo or cells.max() >= hi))
+    if comm.allreduce(bad, op=MPI.LOR):
+        raise InputError("cells refer to nodes that do not exist")
+    if node_offset and start:
+        cells = cells + start
+    domain = ufl.Mesh(basix.ufl.element("Lagrange", "tetrahedron", 1, shape=(3,)))
+    mesh = dolfinx.mesh.create_mesh(comm, cells, domain, x)
+    del cells, x
+    n_local = mesh.topology.index_map(3).size_local
+    body = _fetch_rows(comm, cell_body, mesh.topology.original_cell_index[:n_local])
+    tags = dolfinx.mesh.meshtags(mesh, 3, np.arange(n_local, dtype=np.int32), body)
+    return _finish(mesh, tags, "arrays")
+
+
+def _block_counts(n: int, size: int) -> npt.NDArray[np.int64]:
+    """Rows of each of ``size`` contiguous blocks of ``n`` rows (the first ``n % size`` get one more)."""
+    return np.array([n // size + (1 if r < n % size else 0) for r in range(size)], dtype=np.int64)
+
+
+def _scatter_blocks(comm: MPI.Comm, root: int, x, cells, cell_body):
+    """Contiguous blocks of the root's nodes, cells (global node numbers) and body ids, one per rank."""
+    shapes = comm.bcast((len(x), len(cells)) if comm.rank == root else None, root=root)
+    out = []
+    for arr, n, width, dtype in ((x, shapes[0], 3, np.float64), (cells, shapes[1], 4, np.int64),
+                                 (cell_body, shapes[1], 1, np.int32)):
+        counts = _block_counts(n, comm.size) * width
+        mine = np.empty(int(counts[comm.rank]), dtype=dtype)
+        send = [np.ascontiguousarray(arr, dtype=dtype).reshape(-1), counts] if comm.rank == root else None
+        comm.Scatterv(send, mine, root=root)
+        out.append(mine.reshape(-1, width) if width > 1 else mine)
+    return out
+
+
+def _fetch_rows(comm: MPI.Comm, values: npt.NDArray, index: npt.NDArray) -> npt.NDArray:
+    """``values`` of the distributed array (each rank's block in rank order) at global ``index``."""
+    index = np.asarray(index, dtype=np.int64)
+    if comm.size == 1:
+        return values[index]
+    starts = np.concatenate([[0], np.cumsum(comm.allgather(len(values)))]).astype(np.int64)
+    owner = np.searchsorted(starts, index, side="right") - 1
+    order = np.argsort(owner, kind="stable")
+    send_n = np.bincount(owner, minlength=comm.size).astype(np.int64)
+    recv_n = np.empty(comm.size, dtype=np.int64)
+    comm.Alltoall(send_n, recv_n)
+    asked = np.empty(int(recv_n.sum()), dtype=np.int64)
+    comm.Alltoallv([index[order], send_n], [asked, recv_n])
+    answer = np.ascontiguousarray(values[asked - starts[comm.rank]])
+    got = np.empty(len(index), dtype=values.dtype)
+    comm.Alltoallv([answer, recv_n], [got, send_n])
+    out = np.empty_like(got)
+    out[order] = got
+    return out
 
 
 def _body_partitioner(cell_body: npt.NDArray, n_parts: int):

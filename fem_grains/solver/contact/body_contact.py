@@ -92,6 +92,38 @@ def oriented_surface_triangles(model) -> npt.NDArray[np.int64]:
     return tris
 
 
+def global_percentile(comm, values: npt.NDArray, q: float) -> float:
+    """``np.percentile(all_values, q)`` (linear method, to the bit) of the values spread over the
+    ranks of ``comm``, without gathering them: the two order statistics it interpolates are
+    found by bisection on the bit patterns of the non-negative float64 values (monotone in the
+    value), one allreduce of a count per bisection step (collective; ``values >= 0``)."""
+    v = np.ascontiguousarray(values, dtype=np.float64).reshape(-1)
+    if v.size and v.min() < 0:
+        raise InputError("global_percentile takes non-negative values")
+    n = comm.allreduce(v.size)
+    if n == 0:
+        raise InputError("global_percentile of an empty set")
+    bits = np.sort(v.view(np.int64))
+    virtual = np.true_divide(q, 100) * (n - 1)  # numpy's 'linear' virtual index
+    k = int(np.floor(virtual))
+    t = virtual - k
+
+    def kth(k: int) -> float:  # the k-th smallest (0-based) of the global set
+        lo, hi = 0, comm.allreduce(int(bits[-1]) if bits.size else 0, op=MPI.MAX)
+        while lo < hi:  # smallest pattern with more than k values at or below it
+            mid = (lo + hi) // 2
+            if comm.allreduce(int(np.searchsorted(bits, mid, side="right"))) > k:
+                hi = mid
+            else:
+                lo = mid + 1
+        return float(np.array([lo], dtype=np.int64).view(np.float64)[0])
+
+    a = kth(k)
+    b = kth(min(k + 1, n - 1))
+    d = b - a
+    return float(b - d * (1 - t)) if t >= 0.5 else float(a + d * t)
+
+
 @njit(cache=True, nogil=True)
 def _gather_surface(x0c, u, surf, uc_prev, xc, duc):  # pragma: no cover - compiled
     """Rows of the surface node array from the flat displacement ``u``: position x0 + u, the
@@ -226,12 +258,10 @@ class BodyContact(Interaction):
         if comm.allreduce(len(slaves)) == 0:
             raise InputError(f"contact {self.name!r}: the model has no contact surface")
         edges = np.linalg.norm(x0[tris[:, [1, 2, 0]]] - x0[tris], axis=2).ravel()
-        all_edges = comm.gather(edges, root=0)
-        stats = None
-        if comm.rank == 0:
-            e = np.concatenate(all_edges)
-            stats = (float(e.mean()), float(np.percentile(e, 5))) if e.size else (0.0, 0.0)
-        mean_edge, fine = comm.bcast(stats, root=0)
+        # statistics of the global edge set without gathering it on one rank (issue 19 item 4)
+        n_edges = comm.allreduce(len(edges))
+        mean_edge = comm.allreduce(float(edges.sum())) / n_edges if n_edges else 0.0
+        fine = global_percentile(comm, edges, 5.0) if n_edges else 0.0
         self.mean_edge = mean_edge
         # the search only needs to see penetrations (a few per cent of an element) and the list
         # is rebuilt whenever a node moved more than skin / 2: both are sized from the finest

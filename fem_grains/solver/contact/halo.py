@@ -30,6 +30,8 @@ import numpy as np
 import numpy.typing as npt
 from mpi4py import MPI
 
+from fem_grains.solver.contact.surface_bins import SurfaceGrid
+
 __all__ = ["SurfaceHalo", "canonical_triangles", "triangle_ranks"]
 
 
@@ -183,13 +185,25 @@ class SurfaceHalo:
         if len(self.tri):
             p = x_surf[self.tri]
             tlo, thi = p.min(axis=1), p.max(axis=1)
+            near = [q != rank and np.any(np.all(tlo <= boxes[q, 3:], axis=1) & np.all(thi >= boxes[q, :3], axis=1))
+                    for q in range(size)]
+        else:
+            tlo = thi = np.empty((0, 3))
+            near = [False] * size
+        # the slave boxes of a rank interleave with the others' parts: the grid cells around its
+        # slaves say which of the triangles inside its box it needs (surface_bins)
+        corner = np.concatenate([x_surf.min(axis=0), x_surf.max(axis=0)]) if len(x_surf) else box
+        grid = SurfaceGrid(comm, np.minimum(box[:3], corner[:3]), np.maximum(box[3:], corner[3:]), reach,
+                           float(np.max(thi - tlo)) if len(tlo) else 0.0)
+        mine = grid.node_cells(x_surf[: self.n_slaves], reach)
+        wanted = comm.alltoall(near)  # q wants my cells when its triangles come near my box
+        cells_of = comm.alltoall([mine if w else None for w in wanted])
         outgoing = []
         for q in range(size):
-            if q == rank or not len(self.tri):
+            if not near[q]:
                 outgoing.append(None)
                 continue
-            lo, hi = boxes[q, :3], boxes[q, 3:]
-            sel = np.all(tlo <= hi, axis=1) & np.all(thi >= lo, axis=1)
+            sel = grid.triangles_touching(tlo, thi, cells_of[q])
             outgoing.append((self.gid[self.tri[sel]], self.tri_body[sel]) if sel.any() else None)
         incoming = comm.alltoall(outgoing)
         gids, bodies, source = [], [], []
