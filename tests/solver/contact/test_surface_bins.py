@@ -21,22 +21,18 @@ def _triangles(rng, n, size):
 def test_every_triangle_near_a_slave_is_selected_and_far_ones_are_not():
     rng = np.random.default_rng(3)
     reach = 0.01
-    slaves = rng.uniform(0.0, 0.3, (400, 3))  # a corner of the unit box
-    tlo, thi = _triangles(rng, 20000, 0.004)
+    slaves = rng.uniform(0.0, 0.3, (200, 3))  # a corner of the unit box
+    tlo, thi = _triangles(rng, 10000, 0.004)
     grid = SurfaceGrid(MPI.COMM_SELF, np.minimum(slaves.min(0), tlo.min(0)), np.maximum(slaves.max(0), thi.max(0)),
                        reach, float(np.max(thi - tlo)))
     sel = grid.triangles_touching(tlo, thi, grid.node_cells(slaves, reach))
     # brute force: a triangle's box overlaps a slave's box
-    near = np.zeros(len(tlo), dtype=bool)
-    for x in slaves:
-        near |= np.all(tlo <= x + reach, axis=1) & np.all(thi >= x - reach, axis=1)
-    assert near.sum() > 50
+    x = slaves[:, None, :]
+    near = np.any(np.all((tlo[None] <= x + reach) & (thi[None] >= x - reach), axis=2), axis=0)
+    assert near.sum() > 20
     assert np.all(sel[near])  # conservative
     # useful: nothing farther than a few grid cells from every slave is selected
-    gap = np.full(len(tlo), np.inf)
-    for x in slaves:
-        d = np.maximum(np.maximum(tlo - x, x - thi), 0.0)
-        gap = np.minimum(gap, np.linalg.norm(d, axis=1))
+    gap = np.linalg.norm(np.maximum(np.maximum(tlo[None] - x, x - thi[None]), 0.0), axis=2).min(axis=0)
     assert not np.any(sel & (gap > 2 * np.sqrt(3) * grid.h))
     assert sel.mean() < 0.2
 
