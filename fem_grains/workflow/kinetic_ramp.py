@@ -126,6 +126,12 @@ class KineticBoundRamp:
         """True once the motion to the end is explicit (:attr:`t_end` known)."""
         return math.isfinite(self.t_end)
 
+    @property
+    def reads_force(self) -> bool:
+        """True while the next step reads the platen's measured force (until the plan is explicit):
+        the platen keeps its per-step force reduction only that long."""
+        return not self.planned
+
     def _v_energy(self) -> float:
         return math.sqrt(6.0 * self.R * max(self.W0 + self.work, 0.0) / self.m)
 

@@ -97,6 +97,11 @@ class SeatingPlaten(ServoWall):
         if getattr(self._load, "state", None) is not None and np.all(np.isfinite(self._ramp_pending[:4])):
             self._load.state = self._ramp_pending
 
+    def _force_needed(self, t: float) -> bool:
+        """The servo's input while seating; afterwards the loading motion's while it still integrates
+        the work of the measured force (the kinetic-bound ramp until its end is planned)."""
+        return super()._force_needed(t) or (self._load is not None and getattr(self._load, "reads_force", False))
+
     def _displacement(self, t: float) -> float:
         """Advance prescribed after seating (m): the loading motion from the switch time."""
         if self._load is None or self.servo.switch_time is None:

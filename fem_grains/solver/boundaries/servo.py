@@ -310,7 +310,7 @@ class ServoWall(_ServoState, RigidPlane):
 
     hooks = ("apply", "stiffness", "record")
     step_collectives = ("allreduce (sum) of the wall's compressive force and active penalty stiffness (servo input; "
-                        "none once the wall is under displacement control)",)
+                        "none once the wall is under displacement control, unless its motion reads the force)",)
     state_fields = RigidPlane.state_fields + ("advance", "_switch_advance", "_target", "_last_force", "_k_active",
                                               "_servo_state")
 
@@ -350,12 +350,17 @@ class ServoWall(_ServoState, RigidPlane):
             t0 = 0.0 if self.servo is None else self.servo.switch_time
             self.advance = self._switch_advance + float(self.displacement(t)) - float(self.displacement(t0))
 
+    def _force_needed(self, t: float) -> bool:
+        """Whether the next step reads the measured force: while the servo drives it (a subclass
+        whose prescribed motion reads the force too says so here)."""
+        return self._servo_on(t)
+
     def apply(self, u: npt.NDArray, f: npt.NDArray, t: float, dt: float) -> None:
-        """Move the wall (servo or prescribed), then apply the wall contact; the servo's input
-        (one reduction) is measured only while the servo drives the next step."""
+        """Move the wall (servo or prescribed), then apply the wall contact; the measured force
+        (one reduction) is taken only while the next step reads it (:meth:`_force_needed`)."""
         self._advance(t, dt)
         super().apply(u, f, t, dt)
-        if self._servo_on(t):
+        if self._force_needed(t):
             self._measure(self.normal, self.advance)
 
     def area(self) -> float:
