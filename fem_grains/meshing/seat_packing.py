@@ -19,12 +19,18 @@ configuration (no displacement, hence no strain or stress)
   is at most ``tol`` (gap or overlap) are moved to their closest point on it; then the neighbour's nodes there
   that the seated surface now overlaps are moved onto it (a chord of the curved neighbour cuts
   into it);
+* a clean-up sweep over the pairs puts back onto the neighbour's surface any node that a later
+  contact's pass left inside it;
 * surface nodes within ``tol`` of a platen plane (``z_lo``, ``z_hi``) are moved onto it;
 * surface nodes within ``tol`` of the confining cylinder of radius ``r_wall`` (axis z) are moved
   radially onto it.
 
-``tol`` defaults to the gap plus twice the largest measured chord sag of the meshes (the most a
-node can be from a neighbouring facet at a contact the packing defines). Checks: no tetrahedron
+``tol`` defaults, per contact, to the gap plus the two meshes' measured chord sags (the most a
+node can be from a neighbouring facet at a contact the packing defines), and to the gap plus
+twice a mesh's sag at a platen or the wall; so one coarser mesh (gmsh gives one sphere in 163 of
+the FCC cylinder 115 tetrahedra and a 44 um sag against 21 um) widens only its own contacts'
+patches (with the largest sag for every contact, the wider patches cut chords into the
+neighbours: 0.3-5.6 um overlaps there). Checks: no tetrahedron
 inverts, and each grain's volume change is reported. SI units (m).
 """
 
@@ -68,7 +74,8 @@ def seat_sphere_packing(x: npt.NDArray, cells: npt.NDArray, body: npt.NDArray, c
     z_lo, z_hi, r_wall
         Platen planes and confining cylinder radius (axis through x = y = 0), m; None: not seated.
     tol
-        Largest gap closed (m); default ``gap + 2 x`` the largest chord sag.
+        Largest gap closed (m), the same at every contact; default per contact from the two
+        meshes' chord sags (module docstring).
 
     Returns
     -------
@@ -94,17 +101,30 @@ def seat_sphere_packing(x: npt.NDArray, cells: npt.NDArray, body: npt.NDArray, c
     ids = np.arange(1, len(c) + 1)
     tris_of = {int(b): tris[tri_body == b] for b in ids}
     surf_of = {int(b): np.unique(t) for b, t in tris_of.items()}
-    sag = max(chord_sag(x0, tris_of[int(b)], c[int(b) - 1], R) for b in ids)
-    tol = gap + 2.0 * sag if tol is None else float(tol)
-    if not (math.isfinite(tol) and tol > 0):
-        raise InputError(f"seating: tolerance must be > 0, got {tol}")
+    sags = np.array([chord_sag(x0, tris_of[int(b)], c[int(b) - 1], R) for b in ids])
+    sag = float(sags.max())
+    if tol is None:
+        # each mesh's own sag: a pair's facets are at most gap + sag_a + sag_b apart, a grain's
+        # facets at most gap + 2 sag from a plane or wall its outermost node touches (one
+        # coarser mesh must not widen every other contact's patch: wider patches cut chords
+        # into the neighbours)
+        tol_of = gap + 2.0 * sags
+        tol_pair = lambda a, b: gap + sags[a - 1] + sags[b - 1]  # noqa: E731
+    else:
+        tol = float(tol)
+        if not (math.isfinite(tol) and tol > 0):
+            raise InputError(f"seating: tolerance must be > 0, got {tol}")
+        tol_of = np.full(len(ids), tol)
+        tol_pair = lambda a, b: tol  # noqa: E731
+    tol = float(tol_of.max())
     xn = x0.copy()
     moved = np.zeros(len(x0), bool)
-    radius = math.sqrt(R * tol) + gap
     pairs = touching_pairs(c, R + 0.5 * gap, tol=1e-6)
     n_seated = n_contact = 0
     for a, b in pairs:
         a, b = int(a), int(b)
+        tol = float(tol_pair(a, b))
+        radius = math.sqrt(R * tol) + gap
         cp = 0.5 * (c[a - 1] + c[b - 1])
         sa = surf_of[a]
         near = sa[(np.linalg.norm(xn[sa] - cp, axis=1) <= radius) & ~moved[sa]]
@@ -126,18 +146,35 @@ def seat_sphere_packing(x: npt.NDArray, cells: npt.NDArray, body: npt.NDArray, c
             xn[near_b[inside]] = cb[inside]
             moved[near_b[inside]] = True
             n_contact += int(inside.sum())
+    # clean-up sweep: a node that a later contact's pass left inside a neighbour (a chord of a
+    # coarser mesh cuts into it) goes back onto that neighbour's surface
+    n_swept = 0
+    for a, b in pairs:
+        a, b = int(a), int(b)
+        radius = math.sqrt(R * float(tol_pair(a, b))) + gap
+        cp = 0.5 * (c[a - 1] + c[b - 1])
+        for p, q in ((a, b), (b, a)):
+            sp = surf_of[p]
+            near = sp[np.linalg.norm(xn[sp] - cp, axis=1) <= radius]
+            if len(near) == 0:
+                continue
+            closest, dist = closest_on_surface(xn[near], xn, tris_of[q])
+            inside = dist < 0.0
+            xn[near[inside]] = closest[inside]
+            n_swept += int(inside.sum())
     surf = np.unique(tris)
+    tol_node = tol_of[np.searchsorted(ids, node_body[surf])]
     n_platen = n_wall = 0
     for z, sign in ((z_lo, 1.0), (z_hi, -1.0)):
         if z is None:
             continue
-        sel = surf[(sign * (xn[surf, 2] - z) <= tol)]
+        sel = surf[(sign * (xn[surf, 2] - z) <= tol_node)]
         xn[sel, 2] = z
         moved[sel] = True
         n_platen += len(sel)
     if r_wall is not None:
         r = np.hypot(xn[surf, 0], xn[surf, 1])
-        sel = (r_wall - r <= tol) & (r > 0)
+        sel = (r_wall - r <= tol_node) & (r > 0)
         xn[surf[sel], :2] *= (r_wall / r[sel])[:, None]
         moved[surf[sel]] = True
         n_wall = int(sel.sum())
@@ -147,8 +184,9 @@ def seat_sphere_packing(x: npt.NDArray, cells: npt.NDArray, body: npt.NDArray, c
                          f"{int(np.count_nonzero(vol1 <= 0))} tetrahedra; refine the grains' mesh (mesh.mr)")
     v0b = np.bincount(np.searchsorted(ids, body), np.abs(tet_volumes(x0, cells)), minlength=len(ids))
     v1b = np.bincount(np.searchsorted(ids, body), vol1, minlength=len(ids))
-    report = {"tolerance": tol, "chord_sag": sag, "pairs": int(len(pairs)), "pairs_seated": n_seated,
-              "nodes_moved_contacts": n_contact, "nodes_moved_platens": int(n_platen), "nodes_moved_wall": n_wall,
+    report = {"tolerance": float(tol_of.max()), "chord_sag": sag, "chord_sag_median": float(np.median(sags)),
+              "pairs": int(len(pairs)), "pairs_seated": n_seated,
+              "nodes_moved_contacts": n_contact, "nodes_swept_back": n_swept, "nodes_moved_platens": int(n_platen), "nodes_moved_wall": n_wall,
               "max_move": float(np.linalg.norm(xn - x0, axis=1).max()),
               "max_grain_volume_change": float(np.max(np.abs(v1b - v0b) / v0b))}
     return xn, report

@@ -55,7 +55,8 @@ from fem_grains.scene import SceneSettings, open_run_folder, read_scene_tables, 
 
 __all__ = ["TriaxialScene", "read_scene", "run_scene", "OUTPUTS", "fabric_tensor"]
 
-OUTPUTS = ("summary.json", "triaxial.csv", "triaxial.png", "roses.png", "scene.json", "last_good_state.h5")
+OUTPUTS = ("summary.json", "triaxial.csv", "triaxial.png", "roses.png", "scene.json", "last_good_state.h5",
+           "checkpoint.h5.tmp", "records.json", "snapshots.json")
 
 _POS = dict(lo=0.0, open_lo=True)
 
@@ -142,6 +143,8 @@ class Output:
 
     strains: list[float] = setting("floats", [0.025, 0.055, 0.075, 0.095], lo=0.0,
                                    doc="axial strains of the rose diagrams and barrelling profiles")
+    checkpoint_every: int = setting("int", 20000, lo=0, hashed=False,
+                                    doc="checkpoint interval, steps (0: only at --max-steps / SIGTERM)")
 
 
 @dataclass(frozen=True)
@@ -192,6 +195,11 @@ def fabric_tensor(normals: np.ndarray) -> np.ndarray:
     return np.einsum("ki,kj->ij", n, n) / len(n)
 
 
+def _voigt(m: np.ndarray) -> np.ndarray:
+    """Voigt [xx, yy, zz, yz, xz, xy] of a symmetric 3 x 3."""
+    return np.array([m[0, 0], m[1, 1], m[2, 2], m[1, 2], m[0, 2], m[0, 1]])
+
+
 def _voigt_diag_error(avg: np.ndarray, bnd: np.ndarray) -> list[float]:
     return [float(avg[i] / bnd[i] - 1.0) if bnd[i] != 0 else math.nan for i in range(3)]
 
@@ -207,6 +215,36 @@ class _Recorder:
         self.snapshots: list[dict] = []
         self.pending = sorted(s.output.strains)
         self.iso: dict | None = None
+        self.out: Path | None = None
+
+    def save(self, snapshots: bool = False) -> None:
+        """Rank 0 keeps the records (``records.json``) and, when one was added, the snapshots
+        (``snapshots.json``) in the run folder, so that a resumed run has every record before
+        its checkpoint."""
+        if self.out is None or self.solver.model.comm.rank != 0:
+            return
+        (self.out / "records.json").write_text(json.dumps({"rows": self.rows, "isotropic_stage": self.iso},
+                                                          default=float))
+        if snapshots:
+            (self.out / "snapshots.json").write_text(json.dumps(self.snapshots, default=float))
+
+    def restore(self, out: Path, step: int) -> None:
+        """The records and snapshots of the run that wrote the checkpoint at ``step``
+        (collective: rank 0 reads, all get them); those after ``step`` are dropped (the resumed
+        run takes them again)."""
+        comm = self.solver.model.comm
+        data = None
+        if comm.rank == 0:
+            rec = json.loads((out / "records.json").read_text()) if (out / "records.json").exists() else {}
+            snaps = json.loads((out / "snapshots.json").read_text()) if (out / "snapshots.json").exists() else []
+            data = (rec, snaps)
+        rec, snaps = comm.bcast(data, root=0)
+        self.rows = [r for r in rec.get("rows", []) if r["step"] <= step]
+        iso = rec.get("isotropic_stage")
+        self.iso = iso if iso is not None and iso.get("step", math.inf) <= step else None
+        self.snapshots = [sn for sn in snaps if sn.get("step", math.inf) <= step]
+        done = {sn["target_strain"] for sn in self.snapshots}
+        self.pending = [e for e in sorted(self.s.output.strains) if e not in done]
 
     def __call__(self, sol, rec: dict) -> None:
         bottom, top = self.walls
@@ -229,6 +267,9 @@ class _Recorder:
             bottom.position(sol.t)[2]
         mom = 0.5 * (mom + mom.T) / vol
         bnd_c = np.array([mom[0, 0], mom[1, 1], mom[2, 2], mom[1, 2], mom[0, 2], mom[0, 1]])
+        # where the confining pressure goes (membrane's moments over V): what the grains
+        # receive from the membrane = pressure + membrane internal + rim reactions
+        split = {k: _voigt(0.5 * (m_ + m_.T) / vol) for k, m_ in self.mem.force_moments().items()}
         p = (sig_a + 2.0 * sig_r) / 3.0
         q = sig_a - sig_r
         row = {"t": sol.t, "step": sol.step_count, "axial_strain": eps_a,
@@ -240,16 +281,22 @@ class _Recorder:
         row.update({f"boundary_stress_{c}": float(v) for c, v in zip(("xx", "yy", "zz", "yz", "xz", "xy"), bnd)})
         row.update({f"boundary_traction_stress_{c}": float(v)
                     for c, v in zip(("xx", "yy", "zz", "yz", "xz", "xy"), bnd_c)})
+        for k in ("pressure", "internal", "rim"):
+            row.update({f"membrane_{k}_stress_{c}": float(v) for c, v in zip(("xx", "yy", "zz"), split[k][:3])})
         self.rows.append(row)
         if sol.t <= self.t_iso_end + 0.5 * sol.dt:
             # the last record of the isotropic stage (before the axial loading starts)
-            self.iso = {"t": sol.t, "average_grain_stress": avg.tolist(), "boundary_stress": bnd.tolist(),
+            self.iso = {"t": sol.t, "step": sol.step_count, "average_grain_stress": avg.tolist(),
+                        "boundary_stress": bnd.tolist(),
                         "boundary_traction_stress": bnd_c.tolist(),
                         "rel_error_diagonal_vs_tractions": _voigt_diag_error(avg, bnd_c),
                         "difference": (avg - bnd).tolist(), "rel_error_diagonal": _voigt_diag_error(avg, bnd),
-                        "kinetic_to_internal": rec["kinetic"] / max(rec["internal"], 1e-300)}
+                        "kinetic_to_internal": rec["kinetic"] / max(rec["internal"], 1e-300),
+                        "membrane_share": {f"{k}_stress": split[k].tolist() for k in ("pressure", "internal", "rim")}}
+        n_snap = len(self.snapshots)
         while self.pending and eps_a >= self.pending[0]:
             self.snapshots.append(self.snapshot(self.pending.pop(0), eps_a))
+        self.save(snapshots=len(self.snapshots) > n_snap)
 
     def snapshot(self, target: float, eps_a: float) -> dict:
         z, r = self.mem.membrane.radius_profile()
@@ -258,7 +305,8 @@ class _Recorder:
         if st is not None and st.n_active:
             f = st.force[st.fn > 0]
             normals = f / np.linalg.norm(f, axis=1)[:, None]
-        return {"target_strain": target, "axial_strain": eps_a, "profile_z": z.tolist(), "profile_r": r.tolist(),
+        return {"target_strain": target, "axial_strain": eps_a, "step": self.solver.step_count,
+                "profile_z": z.tolist(), "profile_r": r.tolist(),
                 "n_active_nodes": int(len(normals)), "normals": normals.tolist(),
                 "fabric_tensor": fabric_tensor(normals).tolist(), "chains": self.chains()}
 
@@ -400,11 +448,8 @@ def run_scene(settings: TriaxialScene, out_dir: Path, comm=None, resume: bool = 
     if not isinstance(settings, TriaxialScene):
         raise TypeError(f"run_scene needs the resolved scene, got {type(settings).__name__}")
     comm = MPI.COMM_WORLD if comm is None else comm
-    if resume:
-        raise InputError("triaxial: --resume is not supported yet (the membrane contact history is not "
-                         "checkpointed); rerun")
     s = settings
-    out, h, _ = open_run_folder(s, out_dir, comm)
+    out, h, ckpt = open_run_folder(s, out_dir, comm, resume)
 
     def log(msg: str) -> None:
         if progress and comm.rank == 0:
@@ -413,16 +458,26 @@ def run_scene(settings: TriaxialScene, out_dir: Path, comm=None, resume: bool = 
     t0 = time.perf_counter()
     b = _build(s, comm, log)
     solver, mem = b["solver"], b["membrane"]
-    st = solver.prepare()
-    log(f"triaxial: {b['n_cells']} cells, membrane {mem.membrane.n} nodes; {st.describe()}; dt {solver.dt:.3g} s")
-    v0 = mem.membrane.volume
+    meta = {"scene_hash": h}
+    v0 = mem.membrane.enclosed_volume(mem.membrane.x0)
     recorder = _Recorder(s, solver, b["walls"], mem, b["contact"], b["hc"], v0, b["a_platen"], b["t_shear0"])
+    recorder.out = out
+    if resume:
+        solver.load_checkpoint(ckpt, meta)
+        recorder.restore(out, solver.step_count)
+        log(f"triaxial: resumed at t = {solver.t:.4e} s (step {solver.step_count}), {len(recorder.rows)} records "
+            f"and {len(recorder.snapshots)} snapshots kept")
+    else:
+        solver.prepare()
+    log(f"triaxial: {b['n_cells']} cells, membrane {mem.membrane.n} nodes; {solver.stable.describe()}; "
+        f"dt {solver.dt:.3g} s")
     t_setup = time.perf_counter() - t0
     n_steps_total = int(math.ceil(b["t_end"] / solver.dt))
     records = max(10, s.numerics.n_records)
     t1 = time.perf_counter()
     solver.run(b["t_end"], n_records=records, on_record=recorder, out_dir=out, progress=progress, label="triaxial",
-               max_steps=max_steps)
+               max_steps=max_steps, checkpoint=ckpt, checkpoint_meta=meta,
+               checkpoint_every=s.output.checkpoint_every or None)
     wall = time.perf_counter() - t1
     if not recorder.rows or recorder.rows[-1]["step"] != solver.step_count:
         # a run stopped before its next record (--max-steps): record the state it stopped at
@@ -431,6 +486,7 @@ def run_scene(settings: TriaxialScene, out_dir: Path, comm=None, resume: bool = 
                "n_contact": solver._n_contact}
         for wl in b["walls"]:
             rec.update(wl.record(comm))
+        recorder.out = None  # off the record schedule: in this summary, not in the resumable records
         recorder(solver, rec)
     rows = recorder.rows
     summary: dict[str, Any] = {

@@ -67,3 +67,33 @@ def test_a_few_steps_give_every_output(tmp_path):
     assert "nodal normal contact forces" in chains[0]["definition"] and "overlap_percent_major_principal_stress" in chains[0]
     assert set(chains[0]["stress_chain_grains"]) <= set(range(1, 11))
     assert len(chains[0]["stress_chain_grains"]) == chains[0]["n_force_chain_grains"]
+
+
+def test_resume_continues_bitwise(tmp_path):
+    """A run stopped after 30 steps and resumed for 30 more ends where the uninterrupted run
+    ends: grains, membrane (its volume feeds the servo's area at once) and every record kept."""
+    if MPI.COMM_WORLD.size > 1:
+        pytest.skip("the membrane contact runs on one rank")
+    from fem_grains.solver.io.checkpoint import read_checkpoint
+
+    s, problems = _read("sample.packing=random", "sample.n_grains=6", "sample.solid_fraction=0.25", "mesh.mr=0.5",
+                        "numerics.n_records=5000", "output.strains=[0.0]")
+    assert not problems
+    straight, split = tmp_path / "straight", tmp_path / "split"
+    full = triaxial.run_scene(s, straight, max_steps=60, progress=False)
+    first = triaxial.run_scene(s, split, max_steps=30, progress=False)
+    assert first["stopped_early"] and first["steps"] == 30
+    with pytest.raises(Exception, match="previous run"):
+        triaxial.run_scene(s, split, max_steps=30, progress=False)  # not without --resume
+    second = triaxial.run_scene(s, split, resume=True, max_steps=30, progress=False)
+    assert second["steps"] == full["steps"] == 60
+    a = read_checkpoint(straight / "checkpoint.h5", MPI.COMM_WORLD)[2]
+    b = read_checkpoint(split / "checkpoint.h5", MPI.COMM_WORLD)[2]
+    assert np.array_equal(a["u"], b["u"]) and np.array_equal(a["v"], b["v"])
+    mem_a = next(v for v in a["interactions"].values() if v["__name__"] == "membrane")
+    mem_b = next(v for v in b["interactions"].values() if v["__name__"] == "membrane")
+    assert np.array_equal(mem_a["m_u"], mem_b["m_u"]) and np.array_equal(mem_a["m_v"], mem_b["m_v"])
+    rows_a = json.loads((straight / "records.json").read_text())["rows"]
+    rows_b = json.loads((split / "records.json").read_text())["rows"]
+    assert len(rows_a) >= 2 and [r["step"] for r in rows_a] == [r["step"] for r in rows_b]
+    assert rows_a[-1] == rows_b[-1]

@@ -37,9 +37,10 @@ Method
   three displacement components to the platen (the rubber clamped by O-rings),
   ``ends="sliding"`` only the axial one (the rims slide radially on frictionless platens: the
   ``membrane`` validation case). The work of the rims on the membrane is accumulated.
-* **Dynamics.** Lumped mass rho t A / 3 per node, the solver's own central-difference kernel
-  (:func:`~fem_grains.solver.kernels.central_difference_update`, Eqs. 3-2 to 3-4) with the
-  membrane's own mass-proportional damping (reported). The membrane nodes are not dofs of the
+* **Dynamics.** Lumped mass rho t A / 3 per node, the solver's central-difference update
+  (Eqs. 3-2 to 3-4, as :func:`~fem_grains.solver.kernels.central_difference_update`, fused
+  here with the rims' motion and the step's work in compiled array-in/array-out kernels) with
+  the membrane's own mass-proportional damping (reported). The membrane nodes are not dofs of the
   dolfinx mesh: :class:`MembraneInteraction` owns them and advances them inside its ``apply``
   hook, from the force at the previous step, exactly as the solver advances its own, so both
   move from t to t + dt on the forces at t. Its critical step (power iteration on its own
@@ -76,12 +77,15 @@ from numba import njit
 from fem_grains.errors import InputError, InstabilityError, check_positive
 from fem_grains.meshing.membrane import CylinderSurface
 from fem_grains.solver.interaction import Interaction
-from fem_grains.solver.kernels import central_difference_update, kinetic_energy
 
 __all__ = ["Membrane", "MembraneInteraction", "MEMBRANE_BODY_OFFSET"]
 
 #: The membrane's body id in contact is the largest grain id plus this.
 MEMBRANE_BODY_OFFSET = 1
+
+#: The friction history of a SurfaceContact that a checkpoint keeps (attribute: dtype).
+_CONTACT_HISTORY = {"hist_key": np.int64, "hist_ft": np.float64, "hist_f": np.float64, "hist_slave": np.int64,
+                    "hist_m": np.int64, "hist_w": np.float64}
 
 
 @njit(cache=True, fastmath=True, nogil=True)
@@ -178,6 +182,88 @@ def _membrane_forces(x, tri, grad, a0t, k_plane, nu, pressure, n_ref, a0, f, fp,
         f[i, 1] += fp[i, 1]
         f[i, 2] += fp[i, 2]
     return energy, vol, worst, worst_e
+
+
+@njit(cache=True, fastmath=True, nogil=True)
+def _advance_kernel(u, v, f, fp, inv_m, drive_ring, drive_comp, rims, dt, damp, fp_old, f_driven_old, driven,
+                    du):  # pragma: no cover - compiled
+    """One central-difference step of the membrane (flat (3n,) arrays): Eqs. 3-2 to 3-4 with
+    mass-proportional damping on the free dofs (as
+    :func:`~fem_grains.solver.kernels.central_difference_update`); a driven dof (``drive_ring``
+    0 / 1: bottom / top rim, -1: free) takes the rim's displacement ``rims[ring, drive_comp]``
+    and the velocity of that move. Keeps the pressure forces and the driven dofs' forces of the
+    old state (``fp_old``, ``f_driven_old``) and the increment ``du`` for the work of the step.
+    Returns the damping work."""
+    for k in range(driven.shape[0]):
+        f_driven_old[k] = f[driven[k]]
+    c1 = 1.0 - 0.5 * damp * dt
+    c2 = 1.0 / (1.0 + 0.5 * damp * dt)
+    w_damp = 0.0
+    for i in range(u.shape[0]):
+        fp_old[i] = fp[i]
+        u_old = u[i]
+        ring = drive_ring[i]
+        if ring >= 0:
+            u[i] = rims[ring, drive_comp[i]]
+            du[i] = u[i] - u_old
+            v[i] = du[i] / dt
+        else:
+            v_old = v[i]
+            v_new = (c1 * v_old + dt * f[i] * inv_m[i]) * c2
+            v_mid = 0.5 * (v_old + v_new)
+            w_damp += damp * v_mid * v_mid * dt / inv_m[i]
+            v[i] = v_new
+            u[i] = u_old + dt * v_new
+            du[i] = u[i] - u_old
+    return w_damp
+
+
+@njit(cache=True, fastmath=True, nogil=True)
+def _close_kernel(fp_old, fp, du, f_driven_old, f, driven, mass, free, v):  # pragma: no cover - compiled
+    """The step's pressure work and rim work (trapezoidal rule) and the kinetic energy of the
+    free dofs (flat (3n,) arrays)."""
+    w_p = 0.0
+    for i in range(du.shape[0]):
+        w_p += (fp_old[i] + fp[i]) * du[i]
+    w_r = 0.0
+    for k in range(driven.shape[0]):
+        d = driven[k]
+        w_r += (f_driven_old[k] + f[d]) * du[d]
+    ke = 0.0
+    for i in range(v.shape[0]):
+        if free[i]:
+            ke += mass[i] * v[i] * v[i]
+    return 0.5 * w_p, -0.5 * w_r, 0.5 * ke
+
+
+@njit(cache=True, fastmath=True, nogil=True)
+def _gather_contact(x0c, u, grain_nodes, mx, xc, xc_prev, duc, fc):  # pragma: no cover - compiled
+    """The contact's node array: grain surface nodes (reference ``x0c`` + the solver's flat
+    ``u``) then the membrane's current positions ``mx``; its increment since the last call; the
+    contact force buffer zeroed."""
+    n_g = grain_nodes.shape[0]
+    for k in range(xc.shape[0]):
+        for c in range(3):
+            if k < n_g:
+                xk = x0c[k, c] + u[3 * grain_nodes[k] + c]
+            else:
+                xk = mx[k - n_g, c]
+            xc[k, c] = xk
+            duc[k, c] = xk - xc_prev[k, c]
+            xc_prev[k, c] = xk
+            fc[k, c] = 0.0
+
+
+@njit(cache=True, fastmath=True, nogil=True)
+def _scatter_contact(fc, grain_nodes, f, mf):  # pragma: no cover - compiled
+    """Contact forces to the grains' flat force ``f`` and the membrane's ``mf`` (n, 3)."""
+    n_g = grain_nodes.shape[0]
+    for k in range(fc.shape[0]):
+        for c in range(3):
+            if k < n_g:
+                f[3 * grain_nodes[k] + c] += fc[k, c]
+            else:
+                mf[k - n_g, c] += fc[k, c]
 
 
 @njit(cache=True, fastmath=True, nogil=True)
@@ -285,6 +371,13 @@ class Membrane:
         for c in comps:
             self.free[3 * ends_nodes + c] = 0
         self.driven = np.flatnonzero(self.free == 0)
+        # which rim drives each dof (-1: free) and along which component
+        self._drive_ring = np.full(3 * n, -1, np.int64)
+        self._drive_comp = np.tile(np.arange(3, dtype=np.int64), n)
+        for ring, nodes in ((0, self.bottom), (1, self.top)):
+            for c in comps:
+                self._drive_ring[3 * np.asarray(nodes, dtype=np.int64) + c] = ring
+        self._rims = np.zeros((2, 3))
         self.inv_m = np.where(self.free > 0, 1.0 / self.mass, 0.0)
         self.u = np.zeros((n, 3))
         self.v = np.zeros((n, 3))
@@ -292,7 +385,6 @@ class Membrane:
         self.fp = np.zeros((n, 3))
         self._x = self.x0.copy()
         self._du = np.zeros((n, 3))
-        self._u_old = np.zeros(3 * n)
         self._fp_old = np.zeros((n, 3))
         self._f_driven_old = np.zeros(len(self.driven))
         self.strain_energy = 0.0
@@ -342,35 +434,23 @@ class Membrane:
         """Central-difference update t -> t + dt from the force ``f`` at t (Eqs. 3-2 to 3-4);
         the rims take the displacements ``rim_bottom`` / ``rim_top`` (3-vectors, m; only z is
         used with sliding ends)."""
-        u, v = self.u.reshape(-1), self.v.reshape(-1)
-        self._fp_old[:] = self.fp
-        self._f_driven_old[:] = self.f.reshape(-1)[self.driven]
-        u_old = self._u_old
-        u_old[:] = u
-        self.damping_work += central_difference_update(u, v, self.f.reshape(-1), self.inv_m, self.free, dt,
-                                                       self.damping)
-        u3 = self.u
-        if self.ends == "fixed":
-            u3[self.bottom] = rim_bottom
-            u3[self.top] = rim_top
-        else:
-            u3[self.bottom, 2] = rim_bottom[2]
-            u3[self.top, 2] = rim_top[2]
-        d = self.driven
-        v[d] = (u[d] - u_old[d]) / dt
-        np.subtract(u, u_old, out=self._du.reshape(-1))
+        self._rims[0], self._rims[1] = rim_bottom, rim_top
+        self.damping_work += _advance_kernel(self.u.reshape(-1), self.v.reshape(-1), self.f.reshape(-1),
+                                             self.fp.reshape(-1), self.inv_m, self._drive_ring, self._drive_comp,
+                                             self._rims, dt, self.damping, self._fp_old.reshape(-1),
+                                             self._f_driven_old, self.driven, self._du.reshape(-1))
         self._stepped = True
 
     def close_step(self) -> None:
         """After the forces at the new state are complete (contact added): the pressure and rim
         work of the step (trapezoidal rule) and the kinetic energy."""
+        w_p, w_r, self.kinetic = _close_kernel(self._fp_old.reshape(-1), self.fp.reshape(-1), self._du.reshape(-1),
+                                               self._f_driven_old, self.f.reshape(-1), self.driven, self.mass,
+                                               self.free, self.v.reshape(-1))
         if getattr(self, "_stepped", False):
-            du = self._du.reshape(-1)
-            self.pressure_work += 0.5 * float(np.dot((self._fp_old + self.fp).reshape(-1), du))
-            d = self.driven
-            self.rim_work += -0.5 * float(np.dot(self._f_driven_old + self.f.reshape(-1)[d], du[d]))
+            self.pressure_work += w_p
+            self.rim_work += w_r
             self._stepped = False
-        self.kinetic = kinetic_energy(self.mass * self.free, self.v.reshape(-1))
 
     def stable_time_step(self, node_springs: npt.NDArray | None = None, iterations: int = 200) -> float:
         """Critical step 2 / omega_max of the membrane's lumped system (Eq. 3-5) by power iteration
@@ -412,7 +492,9 @@ class Membrane:
     # ------------------------------------------------------------------ checkpoint
     def state(self) -> dict[str, npt.NDArray | float]:
         return {"u": self.u.copy(), "v": self.v.copy(), "f": self.f.copy(), "fp": self.fp.copy(),
-                "damping_work": self.damping_work, "pressure_work": self.pressure_work, "rim_work": self.rim_work}
+                "damping_work": self.damping_work, "pressure_work": self.pressure_work, "rim_work": self.rim_work,
+                "strain_energy": self.strain_energy, "volume": self.volume, "pressure": self.pressure,
+                "worst_turn": self.worst_turn, "worst_element": float(self.worst_element)}
 
     def load_state(self, d) -> None:
         for key in ("u", "v", "f", "fp"):
@@ -423,6 +505,14 @@ class Membrane:
             getattr(self, key)[:] = a
         self.damping_work, self.pressure_work, self.rim_work = (float(d[k]) for k in
                                                                 ("damping_work", "pressure_work", "rim_work"))
+        # what the last force evaluation left (the enclosed volume is read before the next one,
+        # e.g. by a servo's area); older checkpoints without them: recomputed from u
+        if "volume" in d:
+            self.strain_energy, self.volume, self.pressure, self.worst_turn = (
+                float(d[k]) for k in ("strain_energy", "volume", "pressure", "worst_turn"))
+            self.worst_element = int(d["worst_element"])
+        else:
+            self.volume = self.enclosed_volume()
         self.close_step()
 
 
@@ -607,17 +697,10 @@ class MembraneInteraction(Interaction):
         mem.compute_forces(self.pressure(t))
         st = None
         if self.contact is not None:
-            n_g = len(self.grain_nodes)
-            xc = self._xc
-            xc[:n_g] = self._x0c[:n_g] + u.reshape(-1, 3)[self.grain_nodes]
-            xc[n_g:] = mem.x0 + mem.u
-            np.subtract(xc, self._xc_prev, out=self._duc)
-            self._xc_prev[:] = xc
             fc = self._fc
-            fc[:] = 0.0
-            st = self.contact.step(xc, self._duc, fc)
-            f.reshape(-1, 3)[self.grain_nodes] += fc[:n_g]
-            mem.f += fc[n_g:]
+            _gather_contact(self._x0c, u, self.grain_nodes, mem._x, self._xc, self._xc_prev, self._duc, fc)
+            st = self.contact.step(self._xc, self._duc, fc)
+            _scatter_contact(fc, self.grain_nodes, f, mem.f)
             self._penalty = st.stored_energy
             self._friction += st.dissipation
             self.last = st
@@ -670,6 +753,29 @@ class MembraneInteraction(Interaction):
         on_grain = np.where((st.slave < n_g)[:, None], st.force, -st.force)
         return np.einsum("ki,kj->ij", on_grain, x)
 
+    def force_moments(self) -> dict[str, npt.NDArray[np.float64]]:
+        """Where the confining pressure goes: sum f (x) x (3 x 3, N m, x the current node
+        positions) of the membrane's nodal forces at the last step, split into ``pressure``
+        (the follower load; -p V in xx and yy for the closed surface), ``internal`` (its own
+        membrane stresses: minus their volume integral), ``rim`` (the platens' reactions on the
+        two rims, -f at the driven rim dofs) and ``contact`` (the grains' forces on it).
+        Quasi-statically they sum to zero, so the grains receive
+        -contact = pressure + internal + rim: with the pressure's -p V what the membrane keeps
+        is ``internal + rim`` (e.g. the meridional tension that carries the pressure on the
+        membrane spanning a void next to a rim into that rim)."""
+        mem = self.membrane
+        x = mem.x0 + mem.u
+        n_g = len(self.grain_nodes)
+        f_c = self._fc[n_g:] if self.contact is not None else np.zeros_like(mem.f)
+        f_int = mem.f - mem.fp - f_c
+        rim = mem.driven // 3
+        f_rim = np.zeros_like(mem.f)
+        f_rim.reshape(-1)[mem.driven] = -mem.f.reshape(-1)[mem.driven]
+        out = {"pressure": np.einsum("ki,kj->ij", mem.fp, x), "internal": np.einsum("ki,kj->ij", f_int, x),
+               "rim": np.einsum("ki,kj->ij", f_rim[np.unique(rim)], x[np.unique(rim)]),
+               "contact": np.einsum("ki,kj->ij", f_c, x)}
+        return out
+
     def n_active(self) -> int:
         return 0 if self.last is None else int(self.last.n_active)
 
@@ -687,13 +793,31 @@ class MembraneInteraction(Interaction):
                "friction": self._friction, "calls": float(self._calls)}
         out.update({f"m_{k}": v for k, v in self.membrane.state().items()})
         if self.contact is not None:
+            c = self.contact
             out["xc_prev"] = self._xc_prev.copy()
+            out["penalty"] = self._penalty
+            # the friction history of the membrane's contacts (node ids of its own contact
+            # array, fixed for the run: one rank, no halo)
+            out.update({f"c_{k}": np.array(getattr(c, k)) for k in _CONTACT_HISTORY})
         return out
 
     def load_state(self, d) -> None:
-        """Restore :meth:`state` (the friction history of membrane contacts restarts empty)."""
+        """Restore :meth:`state` after :meth:`attach` of the same set-up: the membrane, the
+        energy ledger and the friction history of its contacts (the candidate lists are rebuilt
+        at the next step, in the same canonical order)."""
         self.stored, self.dissipated, self.work = float(d["stored"]), float(d["dissipated"]), float(d["work"])
         self._t_last, self._friction, self._calls = float(d["t_last"]), float(d["friction"]), int(d["calls"])
         self.membrane.load_state({k[2:]: v for k, v in d.items() if k.startswith("m_")})
         if self.contact is not None:
-            self._xc_prev[:] = np.asarray(d["xc_prev"])
+            xc_prev = np.asarray(d["xc_prev"], dtype=np.float64)
+            if xc_prev.shape != self._xc_prev.shape:
+                raise InputError(f"interaction {self.name!r}: checkpoint holds {xc_prev.shape[0]} contact nodes, "
+                                 f"this run {self._xc_prev.shape[0]} (another mesh or membrane?)")
+            self._xc_prev[:] = xc_prev
+            self._xc[:] = xc_prev
+            self._penalty = float(d.get("penalty", 0.0))
+            c = self.contact
+            for k, dtype in _CONTACT_HISTORY.items():
+                if f"c_{k}" in d:
+                    val = np.ascontiguousarray(np.asarray(d[f"c_{k}"]), dtype=dtype)
+                    setattr(c, k, val.reshape(-1, 3) if getattr(c, k).ndim == 2 else val.reshape(-1))

@@ -1,0 +1,193 @@
+# %% [markdown]
+# # Chapter 7: triaxial compression of sand in a flexible membrane
+#
+# The thesis's headline experiment (ch. 7): a micro-CT image of 3,158 grains of a Martian
+# regolith-like sand in an 11 mm x 22 mm latex membrane between rigid platens, compressed
+# isotropically to 100 kPa, then axially to 10 % axial strain under constant confinement. The
+# chapter reads the macroscopic response (q, q/p' and the volumetric strain against the axial
+# strain, Fig. 7-3, and the membrane's barrelling, Fig. 7-2), checks that the averaged stress in
+# the grains matches what the boundary applies, looks at the contact normals as rose diagrams
+# with their fabric tensor (Figs. 7-5, 7-6) and compares the grains on the strong force chains
+# with the grains that carry the highest stress (47.8 % overlap at 9.5 % strain, Fig. 7-8).
+#
+# This script tells the same story on the shipped scene `triaxial` (the command
+# `fem-grains run triaxial --out DIR` runs it): 41 spheres on an FCC lattice clipped to a
+# cylinder 3 grains across, seated strain-free on their contacts, inside a membrane of
+# triangles. Everything it prints is read from the run's outputs (`summary.json`,
+# `triaxial.csv`, `triaxial.png`, `roses.png`).
+#
+# Run: `.venv/bin/python demos/ch7_triaxial.py [OUT_DIR] [--quick | --full]`. By default the
+# isotropic stage of the shipped scene and 1.5 % of axial strain at the shipped rate (about
+# 57,000 steps: a few minutes on a laptop core); `--full` is the shipped 10 %; `--quick` a
+# shortened loading (not quasi-static; a smoke run of a minute).
+
+# %%
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import fem_grains  # noqa: F401  (MPI before dolfinx)
+import numpy as np
+from mpi4py import MPI
+
+from fem_grains.meshing.membrane import cylinder_surface
+from fem_grains.scene import apply_overrides, load_scene, prepare_output_dir
+from fem_grains.solver.boundaries.membrane import Membrane
+from fem_grains.validation.membrane import MembraneParams, run_membrane
+from fem_grains.workflow import triaxial
+
+ap = argparse.ArgumentParser()
+ap.add_argument("out", nargs="?", default="out/ch7_triaxial")
+mode = ap.add_mutually_exclusive_group()
+mode.add_argument("--quick", action="store_true", help="short stages (not quasi-static): a smoke run")
+mode.add_argument("--full", action="store_true", help="the shipped scene: 10 % axial strain")
+args = ap.parse_args([] if "ipykernel" in sys.modules else None)
+out = Path(args.out)
+rank0 = MPI.COMM_WORLD.rank == 0
+
+# %% [markdown]
+# ## 1. The membrane alone (ch. 7.2): a thin cylinder under pressure
+#
+# The membrane is a body of its own: constant-strain triangles in a Green-strain formulation
+# (large rotations, small strain), a follower pressure on its outer side, lumped mass, advanced
+# by the solver's central-difference kernel. Before it wraps grains it must pass the closed form
+# of a thin cylinder between frictionless platens: hoop strain (1 - nu^2) p R / (E t) with no
+# axial strain. The thesis's latex: E = 125 MPa, nu = 0.49, t = 0.3 mm around R = 5.5 mm.
+
+# %%
+rec = run_membrane(MembraneParams(), MPI.COMM_WORLD, progress=False)
+sc = rec["scalars"]
+print(f"membrane validation: u_r = {sc['radial_displacement'] * 1e6:.3f} um against the closed form "
+      f"{sc['radial_displacement_theory'] * 1e6:.3f} um ({100 * rec['max_rel_error']:.2f} %; target 1 %); "
+      f"pressure work against the integral of p dV: {rec['work']['rel_error']:.1e}")
+
+# %% [markdown]
+# ## 2. The sample and its membrane
+#
+# The thesis's specimen is 11 mm across for grains of about 0.3 mm: 37 grains across, and a
+# 0.3 mm membrane is thin against it (t / R = 0.055). The shipped sample is 3 grains across
+# (0.25 mm spheres, radius 0.75 mm): to keep the membrane's *hoop stiffness* E t / R the
+# thesis's (125 MPa x 0.3 mm / 5.5 mm = 6.8 MPa, hoop strain 1.5 % at 100 kPa), its E is scaled
+# to 17 MPa at the thesis's thickness. It carries no compression (`membrane.wrinkling`: a
+# membrane without bending stiffness wrinkles instead). Its rims are fixed to the platens.
+
+# %%
+scene = load_scene("triaxial")
+sets = ["loading.axial_strain=0.015", "loading.shear_periods=90", "output.strains=[0.005, 0.01, 0.015]"]
+if args.full:
+    sets = []
+elif args.quick:
+    sets = ["loading.iso_periods=40", "loading.hold_periods=40", "loading.axial_strain=0.01",
+            "loading.shear_periods=60", "output.strains=[0.005, 0.01]"]
+settings, problems = triaxial.read_scene(apply_overrides(scene, sets))
+if problems:  # every problem of the scene before any work
+    raise SystemExit("; ".join(problems))
+ms, ld = settings.membrane, settings.loading
+print(f"membrane: t = {ms.thickness * 1e3:g} mm, E = {ms.E / 1e6:g} MPa, nu = {ms.nu}, wrinkling {ms.wrinkling}; "
+      f"confining pressure {ld.confining_pressure / 1e3:g} kPa, target axial strain {ld.axial_strain:g}")
+surf = cylinder_surface(0.75e-3, 3.34e-3, 0.7 * 2 * settings.sample.grain_radius * settings.mesh.mr)
+mem = Membrane(surf, ms.thickness, ms.E, ms.nu, ms.rho)
+print(f"a membrane around such a sample: {len(surf.x)} nodes in {surf.n_rings} rings of {surf.n_theta}, "
+      f"{len(surf.triangles)} triangles, own critical step {mem.stable_time_step():.3g} s")
+
+# %% [markdown]
+# ## 3. Isotropic then axial compression (ch. 7.3, Fig. 7-3)
+#
+# The platens are servo-controlled to the confining pressure while the membrane's pressure
+# rises (a smoothstep over `iso_periods` transit times of the sample), both are held, then the
+# top platen moves down at a constant axial strain rate with the membrane pressure kept. The
+# axial stress is the platen force over the sample's mean section V / H (V enclosed by the
+# membrane and the platens, by the divergence theorem): the area correction of a lab test.
+
+# %%
+if rank0:
+    prepare_output_dir(out, overwrite=True, outputs=triaxial.OUTPUTS)
+MPI.COMM_WORLD.barrier()
+summary = triaxial.run_scene(settings, out, MPI.COMM_WORLD, progress=True)
+print(f"{summary['n_grains']} grains, {summary['n_cells']} tetrahedra, membrane {summary['membrane_nodes']} "
+      f"nodes; {summary['steps']} steps in {summary['wall_s']:.0f} s (set-up {summary['setup_s']:.0f} s); "
+      f"the membrane took {100 * summary['membrane_time_fraction']:.0f} % of the stepping")
+
+# %% [markdown]
+# ## 4. Does the sample carry what the boundary applies? (ch. 7.3.2)
+#
+# At equilibrium the volume average of the grains' stress, (1/V) sum_grains int sigma dV,
+# equals the boundary's: the membrane pressure radially, the platen's stress axially. Two
+# boundary forms are reported: the applied one (what the issue checks, target 3 %), and the
+# Love form of the forces the grains actually receive (membrane contacts and platens,
+# (1/V) sym sum f (x) x), which equals the grains' average whatever the membrane carries itself.
+# The difference between the two is the membrane's own share, split here into its internal
+# (tension) part and the reactions of its rims on the platens.
+
+# %%
+iso = summary["isotropic_stage"]
+names = ("xx", "yy", "zz")
+print("end of the isotropic stage (kPa):      " + "  ".join(f"{n:>7s}" for n in names))
+for key in ("average_grain_stress", "boundary_stress", "boundary_traction_stress"):
+    print(f"  {key:36s}" + "  ".join(f"{v / 1e3:7.1f}" for v in iso[key][:3]))
+print("  grains vs applied (%)               " + "  ".join(f"{100 * e:7.1f}" for e in iso["rel_error_diagonal"]))
+print("  grains vs received (%)              "
+      + "  ".join(f"{100 * e:7.1f}" for e in iso["rel_error_diagonal_vs_tractions"]))
+for key, vals in iso.get("membrane_share", {}).items():
+    print(f"  membrane {key:27s}" + "  ".join(f"{v / 1e3:7.1f}" for v in vals[:3]))
+print(f"  E_K / E_U = {iso['kinetic_to_internal']:.2%} (quasi-static: below 1 %)")
+
+# %% [markdown]
+# ## 5. The macroscopic response and the barrelling (Figs. 7-2, 7-3)
+#
+# q = sigma_a - sigma_r, p' = (sigma_a + 2 sigma_r) / 3, volumetric strain from the enclosed
+# volume (compression positive), the membrane's mean radius of each ring against its height.
+
+# %%
+rows = list(json.loads((out / "records.json").read_text())["rows"]) if rank0 else []
+for frac in (0.25, 0.5, 0.75, 1.0):
+    if not rows:
+        break
+    target = frac * rows[-1]["axial_strain"]
+    r = min(rows, key=lambda row: abs(row["axial_strain"] - target))
+    print(f"axial strain {100 * r['axial_strain']:5.2f} %: q = {r['q'] / 1e3:7.1f} kPa, q/p' = {r['q_over_p']:5.2f}, "
+          f"volumetric strain {100 * r['volumetric_strain']:6.2f} %")
+for sn in summary["snapshots"]:
+    r = np.asarray(sn["profile_r"])
+    print(f"barrelling at {100 * sn['axial_strain']:.2f} %: membrane radius {r.min() * 1e3:.3f} to "
+          f"{r.max() * 1e3:.3f} mm (mid-height {r[len(r) // 2] * 1e3:.3f} mm)")
+
+# %% [markdown]
+# ## 6. Contact normals and fabric (ch. 7.3.3, Figs. 7-5, 7-6)
+#
+# An active contact node is one with a normal contact force > 0; its normal is the direction of
+# its nodal contact-force vector. `roses.png` has their rose diagrams in the XY, XZ and YZ
+# planes at each snapshot strain; the fabric tensor <n (x) n> (trace 1) says how they lean: an
+# isotropic set has 1/3 on the diagonal, axial loading gathers them along z.
+
+# %%
+for sn in summary["snapshots"]:
+    phi = np.asarray(sn["fabric_tensor"])
+    print(f"{100 * sn['axial_strain']:.2f} %: {sn['n_active_nodes']} active contact nodes, fabric diagonal "
+          f"{np.diag(phi).round(3).tolist()}, anisotropy phi_zz - (phi_xx + phi_yy) / 2 = "
+          f"{phi[2, 2] - 0.5 * (phi[0, 0] + phi[1, 1]):.3f}")
+
+# %% [markdown]
+# ## 7. Force chains against stress chains (ch. 7.3.5, Fig. 7-8)
+#
+# Force chains: the grains in grain-pair contacts whose normal force (the sum of the pair's
+# nodal normal forces) exceeds 3 x the mean; stress chains: the same number of grains with the
+# highest volume-mean von Mises stress (and beside it the highest major principal stress). The
+# thesis found them only partly the same grains: 47.8 % at 9.5 % axial strain.
+
+# %%
+for ch in summary["force_chains_vs_stress_chains"]:
+    ov, ovp = ch.get("overlap_percent"), ch.get("overlap_percent_major_principal_stress")
+    fmt = lambda v: "n/a" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.1f} %"  # noqa: E731
+    print(f"{100 * ch['axial_strain']:.2f} %: {ch.get('n_force_chain_grains', 0)} force-chain grains, overlap "
+          f"with the von Mises stress chains {fmt(ov)}, with the major-principal-stress chains {fmt(ovp)}")
+
+# %% [markdown]
+# ## 8. Files
+#
+# `summary.json` (every figure above), `triaxial.csv` (one row per record), `triaxial.png`
+# (q, q/p', volumetric strain, barrelling), `roses.png` (contact normals). The thesis's sample
+# (`fem-grains run triaxial_3158 --check`) is checked but not run here: docs/triaxial.md
+# projects its time to solution.
