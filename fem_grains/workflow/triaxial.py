@@ -32,9 +32,20 @@ Pipeline of :func:`run_scene`:
    forces of the active grain-grain contact nodes) as rose diagrams in the XY, XZ and YZ planes
    with their fabric tensor at the ``output.strains``.
 
-Not done here (issue 14): the force-balance scatter between two strain levels, force chains
-against stress chains (a marked place below takes the chain analysis of issue 13), 2-rank runs
-(the membrane's contact runs on one rank), grains from images.
+Checkpoints: ``checkpoint.h5`` every ``output.checkpoint_every`` steps, at ``--max-steps`` and on
+SIGTERM; the records and snapshots are kept beside it (``records.json``, ``snapshots.json``), so
+``--resume`` continues the run bitwise with every record before the checkpoint (the membrane's
+state and the friction history of its contacts are in the checkpoint).
+
+Where the confining pressure goes (``membrane_share`` of ``isotropic_stage``, the
+``membrane_*_stress`` columns): the membrane's nodal forces in the Love form (1/V) sum f (x) x,
+split into the pressure (-p in xx, yy), its own in-plane tension (``internal``) and the platens'
+reactions on its rims (``rim``); the grains receive the sum (module docstring of
+:meth:`~fem_grains.solver.boundaries.membrane.MembraneInteraction.force_moments`).
+
+Not done here (issue 14): the force-balance scatter between two strain levels, 2-rank runs (the
+membrane's contact runs on one rank: more than one is refused before any work), grains from
+images.
 """
 
 from __future__ import annotations
@@ -266,7 +277,7 @@ class _Recorder:
         mom[2, 2] += -rec[f"{top.name}_force"] * top.position(sol.t)[2] + rec[f"{bottom.name}_force"] * \
             bottom.position(sol.t)[2]
         mom = 0.5 * (mom + mom.T) / vol
-        bnd_c = np.array([mom[0, 0], mom[1, 1], mom[2, 2], mom[1, 2], mom[0, 2], mom[0, 1]])
+        bnd_c = _voigt(mom)
         # where the confining pressure goes (membrane's moments over V): what the grains
         # receive from the membrane = pressure + membrane internal + rim reactions
         split = {k: _voigt(0.5 * (m_ + m_.T) / vol) for k, m_ in self.mem.force_moments().items()}
@@ -448,6 +459,11 @@ def run_scene(settings: TriaxialScene, out_dir: Path, comm=None, resume: bool = 
     if not isinstance(settings, TriaxialScene):
         raise TypeError(f"run_scene needs the resolved scene, got {type(settings).__name__}")
     comm = MPI.COMM_WORLD if comm is None else comm
+    if comm.size > 1:
+        # refused before any meshing: the membrane is replicated on every rank and its contact
+        # with grains owned by several ranks is not reconciled (solver.boundaries.membrane)
+        raise InputError(f"triaxial: the membrane's contact with the grains runs on one MPI rank for now (got "
+                         f"{comm.size}); run the scene serially")
     s = settings
     out, h, ckpt = open_run_folder(s, out_dir, comm, resume)
 

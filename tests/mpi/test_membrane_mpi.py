@@ -37,3 +37,17 @@ def test_membrane_contact_refuses_two_ranks():
     mem = Membrane(surf, 0.1e-3, 1e6, 0.49)
     with pytest.raises(InputError, match="one MPI rank"):
         ExplicitSolver(model, [MembraneInteraction(mem, lambda t: 1e5)])
+
+
+def test_triaxial_scene_refuses_two_ranks_before_any_work(tmp_path):
+    from fem_grains.scene import load_scene
+    from fem_grains.workflow import triaxial
+
+    s, problems = triaxial.read_scene(load_scene("triaxial"))
+    assert not problems
+    out = comm.bcast(str(tmp_path), root=0)
+    with pytest.raises(InputError, match="one MPI rank"):
+        triaxial.run_scene(s, out, comm, progress=False)
+    from pathlib import Path
+
+    assert not (Path(out) / "scene.json").exists()  # refused before the run folder was touched

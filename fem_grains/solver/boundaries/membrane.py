@@ -768,13 +768,10 @@ class MembraneInteraction(Interaction):
         n_g = len(self.grain_nodes)
         f_c = self._fc[n_g:] if self.contact is not None else np.zeros_like(mem.f)
         f_int = mem.f - mem.fp - f_c
-        rim = mem.driven // 3
         f_rim = np.zeros_like(mem.f)
         f_rim.reshape(-1)[mem.driven] = -mem.f.reshape(-1)[mem.driven]
-        out = {"pressure": np.einsum("ki,kj->ij", mem.fp, x), "internal": np.einsum("ki,kj->ij", f_int, x),
-               "rim": np.einsum("ki,kj->ij", f_rim[np.unique(rim)], x[np.unique(rim)]),
-               "contact": np.einsum("ki,kj->ij", f_c, x)}
-        return out
+        return {"pressure": np.einsum("ki,kj->ij", mem.fp, x), "internal": np.einsum("ki,kj->ij", f_int, x),
+                "rim": np.einsum("ki,kj->ij", f_rim, x), "contact": np.einsum("ki,kj->ij", f_c, x)}
 
     def n_active(self) -> int:
         return 0 if self.last is None else int(self.last.n_active)
