@@ -147,3 +147,32 @@ def test_wrinkling_membrane_carries_no_compression_and_stays_conservative():
         de = (_forces_wrinkling(mem, xp)[1] - _forces_wrinkling(mem, xm)[1]) / (2 * h)
         # C^1 energy, central difference: truncation ~ (h / strain scale)^2, far below 1e-4
         assert f[i, c] == pytest.approx(-de, rel=1e-4, abs=1e-9 * np.abs(f).max())
+
+
+def test_force_moments_split_the_pressure():
+    """MembraneInteraction.force_moments: the follower pressure's Love moment is -p V in xx and
+    yy (divergence theorem over the closed surface), and pressure + internal + rim + contact is
+    the moment of the free nodes' unbalanced forces (the rim reaction is -f at the driven dofs)."""
+    from fem_grains.solver.boundaries.membrane import MembraneInteraction
+
+    mem = _membrane()
+    rng = np.random.default_rng(3)
+    mem.u[:] = 1e-5 * rng.standard_normal(mem.u.shape)  # a stretched, distorted state
+    mem.u[mem.bottom] = 0.0
+    mem.u[mem.top] = 2e-5
+    p = 1e5
+    mem.compute_forces(p)
+    mi = MembraneInteraction(mem, lambda t: p, contact=False)
+    mi.grain_nodes = np.zeros(0, np.int64)
+    mi._fc = np.zeros((mem.n, 3))
+    m = mi.force_moments()
+    v = mem.volume
+    assert m["pressure"][0, 0] == pytest.approx(-p * v, rel=1e-9)
+    assert m["pressure"][1, 1] == pytest.approx(-p * v, rel=1e-9)
+    x = mem.x0 + mem.u
+    free = mem.free.reshape(-1, 3).astype(float)
+    expected = np.einsum("ki,kj->ij", mem.f * free, x)
+    total = m["pressure"] + m["internal"] + m["rim"] + m["contact"]
+    scale = np.abs(m["internal"]).max()
+    assert scale > 0 and np.abs(m["rim"]).max() > 1e-3 * scale
+    assert np.allclose(total, expected, atol=1e-9 * scale)
