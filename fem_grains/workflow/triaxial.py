@@ -466,6 +466,16 @@ def run_scene(settings: TriaxialScene, out_dir: Path, comm=None, resume: bool = 
                          f"{comm.size}); run the scene serially")
     s = settings
     out, h, ckpt = open_run_folder(s, out_dir, comm, resume)
+    if resume:
+        done = None
+        if comm.rank == 0 and (out / "summary.json").exists():
+            prev = json.loads((out / "summary.json").read_text())
+            done = prev if not prev.get("stopped_early", True) else None
+        done = comm.bcast(done, root=0)
+        if done is not None:
+            if progress and comm.rank == 0:
+                sys.stderr.write(f"{out}: the run had finished; nothing to resume (summary.json kept)\n")
+            return done
 
     def log(msg: str) -> None:
         if progress and comm.rank == 0:
