@@ -8,7 +8,8 @@ platens' reactions on its rims (``rim``), and the grains' volume-averaged stress
 equilibrium is their sum; plus the same for zz. Writes ``benchmarks/results/triaxial_membrane_share.png``
 and prints the shares at the last record of each run.
 
-Usage: ``python benchmarks/triaxial_membrane_share.py [--T=LABEL:SECONDS ...] LABEL=RUN_DIR_OR_CSV [...]``
+Usage: ``python benchmarks/triaxial_membrane_share.py [--T=LABEL:SECONDS ...] [--t-iso=400] [--at=T_OVER_T]
+LABEL=RUN_DIR_OR_CSV [...]``
 (``--T``: the run's transit time, ``transit_time`` of its summary, for the t / T axis)
 """
 
@@ -47,6 +48,10 @@ def main(argv: list[str]) -> None:
         col = read(Path(where))
         T = sys_T.get(label)  # the sample's transit time H / c (summary.json: transit_time)
         t = col["t"] / T if T else col["t"] * 1e6
+        if T:  # the isotropic stage only (the switch to the axial stage is a transient of its own)
+            keep = t <= t_iso
+            col = {k: v[keep] for k, v in col.items()}
+            t = t[keep]
         rad = {k: 0.5 * (col[f"membrane_{k}_stress_xx"] + col[f"membrane_{k}_stress_yy"]) / 1e3
                for k in ("pressure", "internal", "rim")}
         g = 0.5 * (col["average_grain_stress_xx"] + col["average_grain_stress_yy"]) / 1e3
@@ -58,11 +63,19 @@ def main(argv: list[str]) -> None:
         ax[1].plot(t, -col["sigma_a"] / 1e3, ":", color=colr, label=f"{label}: platen F / (V/H)")
         ax[1].plot(t, col["membrane_internal_stress_zz"] / 1e3, "--", color=colr, label=f"{label}: membrane tension zz")
         ax[1].plot(t, col["membrane_rim_stress_zz"] / 1e3, "-.", color=colr, label=f"{label}: rim reactions zz")
-        i = len(t) - 1
-        p = rad["pressure"][i]
-        print(f"{label}: t/T {t[i]:.0f}: grains {g[i]:.1f} kPa radially = pressure {p:.1f} + tension "
-              f"{rad['internal'][i]:.1f} + rims {rad['rim'][i]:+.1f} ({100 * (g[i] / p - 1):+.1f} % of the applied); "
-              f"zz grains {col['average_grain_stress_zz'][i] / 1e3:.1f} vs {-col['sigma_a'][i] / 1e3:.1f} kPa")
+        # the last record of the isotropic stage (t <= t_iso, default 150 + 250 T), and the record
+        # nearest a t / T common to all runs (--at)
+        for name, i in (("end of the isotropic stage", int(np.flatnonzero(t <= t_iso)[-1])),
+                        (f"t/T ~ {at:g}", int(np.argmin(abs(t - at))) if at else None)):
+            if i is None:
+                continue
+            p = rad["pressure"][i]
+            print(f"{label}, {name}: t/T {t[i]:.0f}: grains {g[i]:.1f} kPa radially = pressure {p:.1f} + tension "
+                  f"{rad['internal'][i]:.1f} + rims {rad['rim'][i]:+.1f} (the membrane keeps "
+                  f"{100 * (rad['internal'][i] + rad['rim'][i]) / -p:.1f} %; grains {100 * (g[i] / p - 1):+.1f} % of the "
+                  f"applied, KE/IE {col['kinetic'][i] / max(col['internal'][i], 1e-300):.3g}); zz grains "
+                  f"{col['average_grain_stress_zz'][i] / 1e3:.1f} vs {-col['sigma_a'][i] / 1e3:.1f} kPa")
+
     for a, title in zip(ax, ("radial: (xx + yy) / 2", "axial: zz")):
         a.set_xlabel("t / T (transit times)" if sys_T else "t (us)")
         a.set_ylabel("Love-form stress (kPa, tension +)")
@@ -75,6 +88,8 @@ def main(argv: list[str]) -> None:
 
 
 sys_T: dict[str, float] = {}
+t_iso = 400.0
+at = 0.0
 
 if __name__ == "__main__":
     args = []
@@ -82,6 +97,10 @@ if __name__ == "__main__":
         if a.startswith("--T="):  # --T=label:seconds
             k, v = a[4:].split(":")
             sys_T[k] = float(v)
+        elif a.startswith("--t-iso="):  # end of the isotropic stage, t / T
+            t_iso = float(a[8:])
+        elif a.startswith("--at="):  # a t / T to compare the runs at
+            at = float(a[5:])
         else:
             args.append(a)
     main(args)
