@@ -61,7 +61,7 @@ from typing import Any
 import numpy as np
 from mpi4py import MPI
 
-from fem_grains.errors import InputError
+from fem_grains.errors import InputError, InstabilityError
 from fem_grains.scene import SceneSettings, open_run_folder, read_scene_tables, setting, table
 
 __all__ = ["TriaxialScene", "read_scene", "run_scene", "OUTPUTS", "fabric_tensor"]
@@ -501,9 +501,16 @@ def run_scene(settings: TriaxialScene, out_dir: Path, comm=None, resume: bool = 
     n_steps_total = int(math.ceil(b["t_end"] / solver.dt))
     records = max(10, s.numerics.n_records)
     t1 = time.perf_counter()
-    solver.run(b["t_end"], n_records=records, on_record=recorder, out_dir=out, progress=progress, label="triaxial",
-               max_steps=max_steps, checkpoint=ckpt, checkpoint_meta=meta,
-               checkpoint_every=s.output.checkpoint_every or None)
+    try:
+        solver.run(b["t_end"], n_records=records, on_record=recorder, out_dir=out, progress=progress,
+                   label="triaxial", max_steps=max_steps, checkpoint=ckpt, checkpoint_meta=meta,
+                   checkpoint_every=s.output.checkpoint_every or None)
+    except InstabilityError as e:
+        if e.last_good is not None:
+            raise
+        # the membrane's own stops (a folded triangle, a grain through it) come from inside its
+        # hook: the last state that passed the solver's checks is written here
+        raise InstabilityError(str(e), solver.write_last_good_state(out)) from None
     wall = time.perf_counter() - t1
     if not recorder.rows or recorder.rows[-1]["step"] != solver.step_count:
         # a run stopped before its next record (--max-steps): record the state it stopped at

@@ -97,3 +97,22 @@ def test_resume_continues_bitwise(tmp_path):
     rows_b = json.loads((split / "records.json").read_text())["rows"]
     assert len(rows_a) >= 2 and [r["step"] for r in rows_a] == [r["step"] for r in rows_b]
     assert rows_a[-1] == rows_b[-1]
+
+
+def test_a_membrane_stop_writes_the_last_good_state(tmp_path, monkeypatch):
+    """The membrane's own stops (a fold, a grain through it) are raised inside its hook: the
+    scene writes the last state that passed the solver's checks and names it."""
+    if MPI.COMM_WORLD.size > 1:
+        pytest.skip("the membrane contact runs on one rank")
+    from fem_grains.errors import InstabilityError
+    from fem_grains.solver.boundaries.membrane import MembraneInteraction
+
+    def fold(self, t):
+        raise InstabilityError(f"membrane element 7 inverted at t = {t:.4e} s (step {self._calls})")
+
+    monkeypatch.setattr(MembraneInteraction, "_check", fold)
+    s, problems = _read("sample.packing=random", "sample.n_grains=6", "sample.solid_fraction=0.25", "mesh.mr=0.5")
+    assert not problems
+    with pytest.raises(InstabilityError, match="membrane element 7 inverted") as err:
+        triaxial.run_scene(s, tmp_path, max_steps=80, progress=False)
+    assert err.value.last_good is not None and (tmp_path / "last_good_state.h5").exists()

@@ -812,6 +812,12 @@ class ExplicitSolver:
                      "the estimate may be off for a distorted mesh: reduce dt_safety")
         return f"{what} {where}: {cause}"
 
+    def write_last_good_state(self, out_dir: str | Path | None) -> str | None:
+        """Write the last state that passed the stability checks to ``OUT/last_good_state.h5``
+        (collective), for a stop raised outside the solver's own checks (e.g. by an interaction
+        that owns dofs of its own, a membrane folding); returns its path, or None."""
+        return self._write_last_good(out_dir)
+
     def _write_last_good(self, out_dir: str | Path | None) -> str | None:
         if out_dir is None or self._good is None:
             return None
