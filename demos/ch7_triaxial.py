@@ -18,8 +18,8 @@
 #
 # Run: `.venv/bin/python demos/ch7_triaxial.py [OUT_DIR] [--quick | --full]`. By default the
 # isotropic stage of the shipped scene and 1.5 % of axial strain at the shipped rate (about
-# 57,000 steps: a few minutes on a laptop core); `--full` is the shipped 10 %; `--quick` a
-# shortened loading (not quasi-static; a smoke run of a minute).
+# 55,000 steps at about 3.6 ms of CPU each: 3-4 minutes on a free core); `--full` is the
+# shipped 10 %; `--quick` a shortened loading (10,000 steps; not quasi-static: a smoke run).
 
 # %%
 import argparse
