@@ -32,9 +32,20 @@ Pipeline of :func:`run_scene`:
    forces of the active grain-grain contact nodes) as rose diagrams in the XY, XZ and YZ planes
    with their fabric tensor at the ``output.strains``.
 
-Not done here (issue 14): the force-balance scatter between two strain levels, force chains
-against stress chains (a marked place below takes the chain analysis of issue 13), 2-rank runs
-(the membrane's contact runs on one rank), grains from images.
+Checkpoints: ``checkpoint.h5`` every ``output.checkpoint_every`` steps, at ``--max-steps`` and on
+SIGTERM; the records and snapshots are kept beside it (``records.json``, ``snapshots.json``), so
+``--resume`` continues the run bitwise with every record before the checkpoint (the membrane's
+state and the friction history of its contacts are in the checkpoint).
+
+Where the confining pressure goes (``membrane_share`` of ``isotropic_stage``, the
+``membrane_*_stress`` columns): the membrane's nodal forces in the Love form (1/V) sum f (x) x,
+split into the pressure (-p in xx, yy), its own in-plane tension (``internal``) and the platens'
+reactions on its rims (``rim``); the grains receive the sum (module docstring of
+:meth:`~fem_grains.solver.boundaries.membrane.MembraneInteraction.force_moments`).
+
+Not done here (issue 14): the force-balance scatter between two strain levels, 2-rank runs (the
+membrane's contact runs on one rank: more than one is refused before any work), grains from
+images.
 """
 
 from __future__ import annotations
@@ -50,12 +61,13 @@ from typing import Any
 import numpy as np
 from mpi4py import MPI
 
-from fem_grains.errors import InputError
+from fem_grains.errors import InputError, InstabilityError
 from fem_grains.scene import SceneSettings, open_run_folder, read_scene_tables, setting, table
 
 __all__ = ["TriaxialScene", "read_scene", "run_scene", "OUTPUTS", "fabric_tensor"]
 
-OUTPUTS = ("summary.json", "triaxial.csv", "triaxial.png", "roses.png", "scene.json", "last_good_state.h5")
+OUTPUTS = ("summary.json", "triaxial.csv", "triaxial.png", "roses.png", "scene.json", "last_good_state.h5",
+           "checkpoint.h5.tmp", "records.json", "snapshots.json")
 
 _POS = dict(lo=0.0, open_lo=True)
 
@@ -142,6 +154,8 @@ class Output:
 
     strains: list[float] = setting("floats", [0.025, 0.055, 0.075, 0.095], lo=0.0,
                                    doc="axial strains of the rose diagrams and barrelling profiles")
+    checkpoint_every: int = setting("int", 20000, lo=0, hashed=False,
+                                    doc="checkpoint interval, steps (0: only at --max-steps / SIGTERM)")
 
 
 @dataclass(frozen=True)
@@ -192,6 +206,11 @@ def fabric_tensor(normals: np.ndarray) -> np.ndarray:
     return np.einsum("ki,kj->ij", n, n) / len(n)
 
 
+def _voigt(m: np.ndarray) -> np.ndarray:
+    """Voigt [xx, yy, zz, yz, xz, xy] of a symmetric 3 x 3."""
+    return np.array([m[0, 0], m[1, 1], m[2, 2], m[1, 2], m[0, 2], m[0, 1]])
+
+
 def _voigt_diag_error(avg: np.ndarray, bnd: np.ndarray) -> list[float]:
     return [float(avg[i] / bnd[i] - 1.0) if bnd[i] != 0 else math.nan for i in range(3)]
 
@@ -207,6 +226,36 @@ class _Recorder:
         self.snapshots: list[dict] = []
         self.pending = sorted(s.output.strains)
         self.iso: dict | None = None
+        self.out: Path | None = None
+
+    def save(self, snapshots: bool = False) -> None:
+        """Rank 0 keeps the records (``records.json``) and, when one was added, the snapshots
+        (``snapshots.json``) in the run folder, so that a resumed run has every record before
+        its checkpoint."""
+        if self.out is None or self.solver.model.comm.rank != 0:
+            return
+        (self.out / "records.json").write_text(json.dumps({"rows": self.rows, "isotropic_stage": self.iso},
+                                                          default=float))
+        if snapshots:
+            (self.out / "snapshots.json").write_text(json.dumps(self.snapshots, default=float))
+
+    def restore(self, out: Path, step: int) -> None:
+        """The records and snapshots of the run that wrote the checkpoint at ``step``
+        (collective: rank 0 reads, all get them); those after ``step`` are dropped (the resumed
+        run takes them again)."""
+        comm = self.solver.model.comm
+        data = None
+        if comm.rank == 0:
+            rec = json.loads((out / "records.json").read_text()) if (out / "records.json").exists() else {}
+            snaps = json.loads((out / "snapshots.json").read_text()) if (out / "snapshots.json").exists() else []
+            data = (rec, snaps)
+        rec, snaps = comm.bcast(data, root=0)
+        self.rows = [r for r in rec.get("rows", []) if r["step"] <= step]
+        iso = rec.get("isotropic_stage")
+        self.iso = iso if iso is not None and iso.get("step", math.inf) <= step else None
+        self.snapshots = [sn for sn in snaps if sn.get("step", math.inf) <= step]
+        done = {sn["target_strain"] for sn in self.snapshots}
+        self.pending = [e for e in sorted(self.s.output.strains) if e not in done]
 
     def __call__(self, sol, rec: dict) -> None:
         bottom, top = self.walls
@@ -228,7 +277,10 @@ class _Recorder:
         mom[2, 2] += -rec[f"{top.name}_force"] * top.position(sol.t)[2] + rec[f"{bottom.name}_force"] * \
             bottom.position(sol.t)[2]
         mom = 0.5 * (mom + mom.T) / vol
-        bnd_c = np.array([mom[0, 0], mom[1, 1], mom[2, 2], mom[1, 2], mom[0, 2], mom[0, 1]])
+        bnd_c = _voigt(mom)
+        # where the confining pressure goes (membrane's moments over V): what the grains
+        # receive from the membrane = pressure + membrane internal + rim reactions
+        split = {k: _voigt(0.5 * (m_ + m_.T) / vol) for k, m_ in self.mem.force_moments().items()}
         p = (sig_a + 2.0 * sig_r) / 3.0
         q = sig_a - sig_r
         row = {"t": sol.t, "step": sol.step_count, "axial_strain": eps_a,
@@ -240,16 +292,22 @@ class _Recorder:
         row.update({f"boundary_stress_{c}": float(v) for c, v in zip(("xx", "yy", "zz", "yz", "xz", "xy"), bnd)})
         row.update({f"boundary_traction_stress_{c}": float(v)
                     for c, v in zip(("xx", "yy", "zz", "yz", "xz", "xy"), bnd_c)})
+        for k in ("pressure", "internal", "rim"):
+            row.update({f"membrane_{k}_stress_{c}": float(v) for c, v in zip(("xx", "yy", "zz"), split[k][:3])})
         self.rows.append(row)
         if sol.t <= self.t_iso_end + 0.5 * sol.dt:
             # the last record of the isotropic stage (before the axial loading starts)
-            self.iso = {"t": sol.t, "average_grain_stress": avg.tolist(), "boundary_stress": bnd.tolist(),
+            self.iso = {"t": sol.t, "step": sol.step_count, "average_grain_stress": avg.tolist(),
+                        "boundary_stress": bnd.tolist(),
                         "boundary_traction_stress": bnd_c.tolist(),
                         "rel_error_diagonal_vs_tractions": _voigt_diag_error(avg, bnd_c),
                         "difference": (avg - bnd).tolist(), "rel_error_diagonal": _voigt_diag_error(avg, bnd),
-                        "kinetic_to_internal": rec["kinetic"] / max(rec["internal"], 1e-300)}
+                        "kinetic_to_internal": rec["kinetic"] / max(rec["internal"], 1e-300),
+                        "membrane_share": {f"{k}_stress": split[k].tolist() for k in ("pressure", "internal", "rim")}}
+        n_snap = len(self.snapshots)
         while self.pending and eps_a >= self.pending[0]:
             self.snapshots.append(self.snapshot(self.pending.pop(0), eps_a))
+        self.save(snapshots=len(self.snapshots) > n_snap)
 
     def snapshot(self, target: float, eps_a: float) -> dict:
         z, r = self.mem.membrane.radius_profile()
@@ -258,7 +316,8 @@ class _Recorder:
         if st is not None and st.n_active:
             f = st.force[st.fn > 0]
             normals = f / np.linalg.norm(f, axis=1)[:, None]
-        return {"target_strain": target, "axial_strain": eps_a, "profile_z": z.tolist(), "profile_r": r.tolist(),
+        return {"target_strain": target, "axial_strain": eps_a, "step": self.solver.step_count,
+                "profile_z": z.tolist(), "profile_r": r.tolist(),
                 "n_active_nodes": int(len(normals)), "normals": normals.tolist(),
                 "fabric_tensor": fabric_tensor(normals).tolist(), "chains": self.chains()}
 
@@ -400,11 +459,23 @@ def run_scene(settings: TriaxialScene, out_dir: Path, comm=None, resume: bool = 
     if not isinstance(settings, TriaxialScene):
         raise TypeError(f"run_scene needs the resolved scene, got {type(settings).__name__}")
     comm = MPI.COMM_WORLD if comm is None else comm
-    if resume:
-        raise InputError("triaxial: --resume is not supported yet (the membrane contact history is not "
-                         "checkpointed); rerun")
+    if comm.size > 1:
+        # refused before any meshing: the membrane is replicated on every rank and its contact
+        # with grains owned by several ranks is not reconciled (solver.boundaries.membrane)
+        raise InputError(f"triaxial: the membrane's contact with the grains runs on one MPI rank for now (got "
+                         f"{comm.size}); run the scene serially")
     s = settings
-    out, h, _ = open_run_folder(s, out_dir, comm)
+    out, h, ckpt = open_run_folder(s, out_dir, comm, resume)
+    if resume:
+        done = None
+        if comm.rank == 0 and (out / "summary.json").exists():
+            prev = json.loads((out / "summary.json").read_text())
+            done = prev if not prev.get("stopped_early", True) else None
+        done = comm.bcast(done, root=0)
+        if done is not None:
+            if progress and comm.rank == 0:
+                sys.stderr.write(f"{out}: the run had finished; nothing to resume (summary.json kept)\n")
+            return done
 
     def log(msg: str) -> None:
         if progress and comm.rank == 0:
@@ -413,16 +484,33 @@ def run_scene(settings: TriaxialScene, out_dir: Path, comm=None, resume: bool = 
     t0 = time.perf_counter()
     b = _build(s, comm, log)
     solver, mem = b["solver"], b["membrane"]
-    st = solver.prepare()
-    log(f"triaxial: {b['n_cells']} cells, membrane {mem.membrane.n} nodes; {st.describe()}; dt {solver.dt:.3g} s")
-    v0 = mem.membrane.volume
+    meta = {"scene_hash": h}
+    v0 = mem.membrane.enclosed_volume(mem.membrane.x0)
     recorder = _Recorder(s, solver, b["walls"], mem, b["contact"], b["hc"], v0, b["a_platen"], b["t_shear0"])
+    recorder.out = out
+    if resume:
+        solver.load_checkpoint(ckpt, meta)
+        recorder.restore(out, solver.step_count)
+        log(f"triaxial: resumed at t = {solver.t:.4e} s (step {solver.step_count}), {len(recorder.rows)} records "
+            f"and {len(recorder.snapshots)} snapshots kept")
+    else:
+        solver.prepare()
+    log(f"triaxial: {b['n_cells']} cells, membrane {mem.membrane.n} nodes; {solver.stable.describe()}; "
+        f"dt {solver.dt:.3g} s")
     t_setup = time.perf_counter() - t0
     n_steps_total = int(math.ceil(b["t_end"] / solver.dt))
     records = max(10, s.numerics.n_records)
     t1 = time.perf_counter()
-    solver.run(b["t_end"], n_records=records, on_record=recorder, out_dir=out, progress=progress, label="triaxial",
-               max_steps=max_steps)
+    try:
+        solver.run(b["t_end"], n_records=records, on_record=recorder, out_dir=out, progress=progress,
+                   label="triaxial", max_steps=max_steps, checkpoint=ckpt, checkpoint_meta=meta,
+                   checkpoint_every=s.output.checkpoint_every or None)
+    except InstabilityError as e:
+        if e.last_good is not None:
+            raise
+        # the membrane's own stops (a folded triangle, a grain through it) come from inside its
+        # hook: the last state that passed the solver's checks is written here
+        raise InstabilityError(str(e), solver.write_last_good_state(out)) from None
     wall = time.perf_counter() - t1
     if not recorder.rows or recorder.rows[-1]["step"] != solver.step_count:
         # a run stopped before its next record (--max-steps): record the state it stopped at
@@ -431,6 +519,7 @@ def run_scene(settings: TriaxialScene, out_dir: Path, comm=None, resume: bool = 
                "n_contact": solver._n_contact}
         for wl in b["walls"]:
             rec.update(wl.record(comm))
+        recorder.out = None  # off the record schedule: in this summary, not in the resumable records
         recorder(solver, rec)
     rows = recorder.rows
     summary: dict[str, Any] = {
