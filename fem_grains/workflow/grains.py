@@ -560,7 +560,8 @@ def _run_one(s: GrainsScene, out: Path, comm, resume: bool, max_steps, progress:
     damping = num.damping_for(t_load)
     settings = Settings(dt_safety=num.dt_safety, mass_scaling_dt=num.mass_scaling_dt,
                         damping=seat.damping if seat is not None else damping,
-                        contact_mass_ratio=num.contact_mass_ratio or None)
+                        contact_mass_ratio=num.contact_mass_ratio or None,
+                        added_mass_limit=num.added_mass_limit or None)
     solver = ExplicitSolver(model, acts, settings=settings, travel=travel)
     meta = {"scene_hash": h}
     if status[0] == "resume":

@@ -240,6 +240,8 @@ class Numerics:
     damping: float | None = setting("float", lo=0.0, doc="mass-proportional damping alpha, 1/s")
     damping_per_load_time: float | None = setting("float", lo=0.0, doc="alpha times the loading time")
     contact_mass_ratio: float = setting("float", 0.25, 0.0, doc="beta of the contact mass scaling (0: off)")
+    added_mass_limit: float = setting("float", 0.01, 0.0, 1.0, doc="largest mass the mass scaling adds, fraction of "
+                                      "the total: beta is raised until it holds (0: no limit)")
     n_records: int = setting("int", 200, 2, doc="history records")
 
     def damping_for(self, t_load: float) -> float:

@@ -43,8 +43,8 @@ from fem_grains.solver.materials import CellGroup, group_cells
 from fem_grains.solver.model import DiscreteModel
 from fem_grains.solver.interaction import Interaction, SolverClock, check_hooks, solver_view
 from fem_grains.solver.boundaries.symmetry import Symmetry
-from fem_grains.solver.time.stability import (MassScaling, StableStep, critical_time_step, interaction_time_step,
-                                              selective_mass_scaling)
+from fem_grains.solver.time.stability import (MassScaling, StableStep, contact_mass_scaling, critical_time_step,
+                                              interaction_time_step, selective_mass_scaling)
 
 
 @dataclass
@@ -67,6 +67,10 @@ class Settings:
         the mass k_i / (beta omega_max^2), so that the penalty lowers the critical step by at most
         1/sqrt(1 + beta) (the bound omega_c^2 <= omega^2 + max k/m). The added mass sits only at
         contact nodes and is reported; ``None`` keeps the mass and reduces the step instead.
+    added_mass_limit
+        If set, the largest mass the contact mass scaling may add together with the selective
+        one, as a fraction of the total mass: beta is raised until it holds
+        (:func:`~fem_grains.solver.time.stability.contact_mass_scaling`).
     damping
         Mass-proportional damping coefficient alpha (1/s): force -alpha M v.
     check_every
@@ -83,6 +87,7 @@ class Settings:
     reduce_dt_for_contact: bool = True
     mass_scaling_dt: float | None = None
     contact_mass_ratio: float | None = 0.25
+    added_mass_limit: float | None = None
     damping: float = 0.0
     check_every: int = 10
     inversion_check_every: int = 100
@@ -240,6 +245,7 @@ class ExplicitSolver:
         self.mass_scaling = None
         self.contact_added_mass = 0.0
         self.contact_scaled_nodes = 0
+        self.contact_scaling = None
         self.stable: StableStep | None = None
         self.step_count = 0
         self.energies = Energies()
@@ -302,6 +308,7 @@ class ExplicitSolver:
         s = self.settings
         stable = critical_time_step(self.model, self.free, iterations=s.power_iterations,
                                     contact_stiffness=self._contact_stiffness)
+        dt_mesh_unscaled = stable.dt_mesh  # the step the mesh allows with its own mass
         if s.mass_scaling_dt is not None and s.mass_scaling_dt > stable.dt_mesh * s.dt_safety:
             ratio = stable.dt_element_min / stable.dt_mesh
             target = s.mass_scaling_dt / s.dt_safety
@@ -320,7 +327,8 @@ class ExplicitSolver:
                 iterations=s.power_iterations, contact_stiffness=self._contact_stiffness,
             )
         dt_own, limiting = interaction_time_step(self.interactions, self.comm)
-        stable = replace(stable, dt_interactions=dt_own, limiting_interaction=limiting)
+        stable = replace(stable, dt_interactions=dt_own, limiting_interaction=limiting,
+                         dt_mesh_unscaled=dt_mesh_unscaled)
         self.stable = stable
         if s.dt is not None:
             self.dt = s.dt
@@ -333,18 +341,20 @@ class ExplicitSolver:
         return stable
 
     def _scale_contact_mass(self, omega: float, beta: float) -> None:
-        """Raise the mass of contact nodes so that k_i / m_i <= beta omega^2 (added mass reported)."""
+        """Raise the mass of contact nodes so that k_i / m_i <= beta omega^2 (added mass reported;
+        within ``added_mass_limit`` with the selective scaling's, beta raised if needed)."""
         mass = self.mass.copy()
-        need = np.zeros(len(mass) // 3)
-        for p in self._stiff:
-            nodes, k = p.penalty_nodes()
-            np.maximum.at(need, nodes, k / (beta * omega**2))
-        node_mass = mass[0::3]
-        extra = np.maximum(need - node_mass, 0.0)
-        own = slice(0, self.model.n_owned)
-        total = self.comm.allreduce(float(node_mass[own].sum()))
-        self.contact_added_mass = self.comm.allreduce(float(extra[own].sum())) / total
-        self.contact_scaled_nodes = self.comm.allreduce(int(np.count_nonzero(extra[own] > 0)))
+        n_owned = self.model.n_owned
+        limit = self.settings.added_mass_limit
+        if limit is not None and self.mass_scaling is not None:
+            limit = max(limit - self.mass_scaling.added_mass_fraction, 0.0)
+        total = self.comm.allreduce(float(self.model.mass[: 3 * n_owned : 3].sum()))
+        cs = contact_mass_scaling(mass[0::3], [p.penalty_nodes() for p in self._stiff], omega, beta, n_owned,
+                                  self.comm, total_mass=total, added_mass_limit=limit)
+        self.contact_scaling = cs
+        extra = cs.extra
+        self.contact_added_mass = cs.added_mass_fraction
+        self.contact_scaled_nodes = cs.n_scaled_nodes
         # owned nodes only carry candidate contact nodes; ghosts follow by a forward scatter
         vec = self.model.new_vector()
         vec.array[:] = mass + np.repeat(extra, 3)
@@ -841,8 +851,19 @@ class ExplicitSolver:
         out.update(contact_mass_ratio=self.settings.contact_mass_ratio,
                    contact_added_mass_fraction=self.contact_added_mass,
                    contact_mass_scaled_nodes=self.contact_scaled_nodes)
+        if self.contact_scaling is not None:
+            cs = self.contact_scaling
+            out.update(contact_mass_ratio_used=cs.beta if math.isfinite(cs.beta) else None,
+                       added_mass_limit=self.settings.added_mass_limit)
         if self.mass_scaling is not None:
             ms = self.mass_scaling
             out.update(mass_scaling_dt=ms.dt_target, mass_scaled_cells=ms.n_scaled_cells,
                        added_mass_fraction=ms.added_mass_fraction)
+        if st is not None and self.dt is not None:
+            # the step against the mesh's critical step with the run's mass (springs off) and
+            # with the mesh's own mass (the step the mesh allows before any scaling)
+            out.update(dt_critical_mesh_unscaled=st.dt_mesh_physical, dt_over_mesh_critical=self.dt / st.dt_mesh,
+                       dt_over_mesh_critical_unscaled=self.dt / st.dt_mesh_physical,
+                       total_added_mass_fraction=self.contact_added_mass + (
+                           0.0 if self.mass_scaling is None else self.mass_scaling.added_mass_fraction))
         return out

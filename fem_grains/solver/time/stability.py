@@ -6,6 +6,17 @@ omega_max of the lumped system M^-1 K is estimated by power iteration with matri
 of the initial stiffness (every material's initial Lame constants ``lam``, ``mu`` of the
 material protocol, :func:`~fem_grains.solver.materials.initial_stiffness_action`). The element bound (from each material's ``E``, ``nu``,
 ``rho``) still names the element that limits the step.
+
+Contact mass scaling (:func:`contact_mass_scaling`): the penalty springs k_i of the candidate
+contact nodes (all assumed closed, :meth:`penalty_nodes` of the interactions) raise omega_max to at
+most sqrt(omega^2 + max_i k_i / m_i) (Weyl's bound on M^-1/2 (K + K_c) M^-1/2); a node whose
+k_i / m_i exceeds beta omega^2 gets the mass k_i / (beta omega^2), so that the penalty lowers the
+step by at most 1 / sqrt(1 + beta). The ratio k_i / K_ii of a node's penalty to its own stiffness
+does not depend on its mass (k = E A^2 / V and K_ii ~ E V / h^2 both scale with E and the
+geometry only), so on meshes whose limiting nodes are contact nodes (surface slivers of small
+grains) the mass that tames the penalty also lifts the mesh's own step, and no finite added mass
+brings the penalty's factor against that lifted step near 1 (measured: docs/time_step.md). ``added_mass_limit`` keeps the added mass below a fraction of the total: beta is
+raised (bisection on the closed form of the added mass) until it holds.
 """
 
 from __future__ import annotations
@@ -19,6 +30,7 @@ import numpy as np
 import numpy.typing as npt
 from mpi4py import MPI
 
+from fem_grains.errors import InputError
 from fem_grains.meshing.quality import element_max_frequency
 from fem_grains.solver.materials import initial_stiffness_action
 from fem_grains.solver.model import DiscreteModel
@@ -56,6 +68,7 @@ class StableStep:
     residual: float
     dt_interactions: float = float("inf")
     limiting_interaction: str = ""
+    dt_mesh_unscaled: float = float("nan")
 
     def describe(self) -> str:
         own = (f", {self.limiting_interaction} {self.dt_interactions:.4g} s"
@@ -64,6 +77,12 @@ class StableStep:
             f"critical dt {self.dt_contact:.4g} s (mesh alone {self.dt_mesh:.4g} s, element bound "
             f"{self.dt_element_min:.4g} s at cell {self.limiting_cell} of body {self.limiting_body}{own})"
         )
+
+    @property
+    def dt_mesh_physical(self) -> float:
+        """2 / omega_max of the mesh with its own (unscaled) lumped mass and no springs (s): the
+        step the mesh allows before any mass scaling."""
+        return self.dt_mesh if math.isnan(self.dt_mesh_unscaled) else self.dt_mesh_unscaled
 
     @property
     def dt_critical(self) -> float:
@@ -210,6 +229,107 @@ def selective_mass_scaling(model: DiscreteModel, dt_target: float, conservativen
     n_scaled = comm.allreduce(int(np.count_nonzero(factor > 1.0)))
     return MassScaling(dt_target=dt_target, n_scaled_cells=n_scaled, added_mass_fraction=extra / total, mass=mass,
                        cell_factor=factor)
+
+
+@dataclass(frozen=True)
+class ContactMassScaling:
+    """What contact mass scaling did (reported in the run's summary).
+
+    Attributes
+    ----------
+    beta
+        The ratio used: max k_i / m_i = beta omega^2 after scaling (raised above the requested
+        one when ``added_mass_limit`` bound; ``inf``: no node scaled because the limit was used
+        up by the selective mass scaling).
+    beta_requested
+        The ratio asked for.
+    omega
+        The omega_max (rad/s) the ratio refers to.
+    n_scaled_nodes
+        Nodes whose mass was raised (global).
+    added_mass_fraction
+        Added mass over the original total mass.
+    extra
+        Added mass of each local node (kg; owned and ghost entries).
+    """
+
+    beta: float
+    beta_requested: float
+    omega: float
+    n_scaled_nodes: int
+    added_mass_fraction: float
+    extra: npt.NDArray[np.float64]
+
+
+def contact_mass_scaling(
+    node_mass: npt.NDArray[np.float64],
+    penalties: Sequence[tuple[npt.NDArray, npt.NDArray]],
+    omega: float,
+    beta: float,
+    n_owned: int,
+    comm: MPI.Comm,
+    total_mass: float | None = None,
+    added_mass_limit: float | None = None,
+) -> ContactMassScaling:
+    """Masses of the candidate contact nodes so that k_i / m_i <= beta omega^2 (module docstring).
+
+    Parameters
+    ----------
+    node_mass
+        (n_local,) lumped mass of each node (kg), possibly already scaled.
+    penalties
+        ``(nodes, k)`` of every interaction with penalty springs (local node indices, N/m).
+    omega
+        omega_max of the mesh (rad/s) the ratio refers to.
+    beta
+        Requested ratio (> 0).
+    n_owned
+        Owned nodes (the first ``n_owned`` entries).
+    comm
+        Communicator (collective).
+    total_mass
+        The original total mass the fraction refers to (kg; default the sum of ``node_mass``).
+    added_mass_limit
+        If set, the largest mass this scaling may add, as a fraction of ``total_mass``: beta is
+        raised to the smallest ratio (3 significant digits, rounded up) that keeps it.
+    """
+    if not (beta > 0 and math.isfinite(beta)):
+        raise InputError(f"contact mass ratio beta must be > 0, got {beta}")
+    if added_mass_limit is not None and not (added_mass_limit >= 0 and math.isfinite(added_mass_limit)):
+        raise InputError(f"added mass limit must be >= 0, got {added_mass_limit}")
+    # the mass node i needs: k_max,i / (beta omega^2), k_max the largest penalty over the interactions
+    k_max = np.zeros(len(node_mass))
+    for nodes, k in penalties:
+        if len(nodes):
+            np.maximum.at(k_max, np.asarray(nodes), np.asarray(k, dtype=np.float64))
+    own = slice(0, n_owned)
+    total = comm.allreduce(float(node_mass[own].sum())) if total_mass is None else float(total_mass)
+
+    def extra_of(b: float, sel=slice(None)) -> npt.NDArray:
+        return np.maximum(k_max[sel] / (b * omega**2) - node_mass[sel], 0.0)
+
+    def added(b: float) -> float:
+        return comm.allreduce(float(extra_of(b, own).sum())) / total
+
+    used = beta
+    if added_mass_limit is not None and added(beta) > added_mass_limit:
+        # added(b) falls monotonically with b; b_hi: no node scaled at all
+        hi_local = float((k_max[own] / omega**2 / np.maximum(node_mass[own], 1e-300)).max(initial=0.0))
+        hi = comm.allreduce(hi_local, op=MPI.MAX)
+        if added_mass_limit <= 0.0 or hi <= beta:
+            used = math.inf
+        else:
+            lo = beta
+            for _ in range(60):  # log-bisection to ~1e-9 relative
+                mid = math.sqrt(lo * hi)
+                lo, hi = (mid, hi) if added(mid) > added_mass_limit else (lo, mid)
+            e = math.floor(math.log10(hi)) - 2
+            used = math.ceil(hi / 10.0**e) * 10.0**e  # 3 digits, rounded up: within the limit
+    extra = np.zeros(len(node_mass)) if math.isinf(used) else extra_of(used)
+    n_scaled = comm.allreduce(int(np.count_nonzero(extra[own] > 0)))
+    fraction = comm.allreduce(float(extra[own].sum())) / total
+    return ContactMassScaling(beta=used, beta_requested=beta, omega=omega, n_scaled_nodes=n_scaled,
+                              added_mass_fraction=fraction, extra=extra)
 
 
 def _power_iteration(model, free, mass, contact_stiffness, iterations, tol, seed):

@@ -134,3 +134,67 @@ def test_bad_inputs_fail_before_stepping(octant_arrays):
     model = build_model(mbm, {1: LinearElastic(E, NU, RHO)})
     with pytest.raises(InputError, match="starts inside"):
         ExplicitSolver(model, [RigidPlane("top", (0, 0, 0.9 * R), (0, 0, -1))], [], Settings())
+
+
+def test_contact_mass_scaling_adds_the_mass_it_reports():
+    """k_i / m_i <= beta omega^2 after scaling, the added mass is max(k/(beta omega^2) - m, 0) at
+    each node (the largest penalty of the interactions sharing a node), reported as a fraction of
+    the total; with a limit, beta is the smallest 3-digit ratio that keeps the added mass within
+    it (one digit step below adds more)."""
+    from fem_grains.solver.time import contact_mass_scaling
+
+    rng = np.random.default_rng(3)
+    n, omega = 200, 2.0e9
+    m = rng.uniform(1e-9, 3e-9, n)
+    nodes_a, nodes_b = rng.choice(n, 60, replace=False), rng.choice(n, 40, replace=False)
+    k_a = m[nodes_a] * omega**2 * rng.uniform(0.0, 2.0, 60)
+    k_b = m[nodes_b] * omega**2 * rng.uniform(0.0, 2.0, 40)
+    cs = contact_mass_scaling(m, [(nodes_a, k_a), (nodes_b, k_b)], omega, 0.25, n, MPI.COMM_SELF)
+    k = np.zeros(n)
+    np.maximum.at(k, nodes_a, k_a)
+    np.maximum.at(k, nodes_b, k_b)
+    want = np.maximum(k / (0.25 * omega**2) - m, 0.0)
+    np.testing.assert_allclose(cs.extra, want, rtol=1e-14, atol=0)
+    assert cs.added_mass_fraction == pytest.approx(want.sum() / m.sum(), rel=1e-13)
+    assert cs.n_scaled_nodes == np.count_nonzero(want)
+    assert np.all(k / (m + cs.extra) <= 0.25 * omega**2 * (1 + 1e-12))
+    limit = 0.3 * cs.added_mass_fraction
+    cl = contact_mass_scaling(m, [(nodes_a, k_a), (nodes_b, k_b)], omega, 0.25, n, MPI.COMM_SELF,
+                              added_mass_limit=limit)
+    assert cl.beta > 0.25 and cl.added_mass_fraction <= limit
+    e = 10.0 ** (math.floor(math.log10(cl.beta)) - 2)
+    below = contact_mass_scaling(m, [(nodes_a, k_a), (nodes_b, k_b)], omega, cl.beta - e, n, MPI.COMM_SELF)
+    assert below.added_mass_fraction > limit
+    with pytest.raises(InputError, match="beta"):
+        contact_mass_scaling(m, [], omega, 0.0, n, MPI.COMM_SELF)
+
+
+def test_contact_mass_scaling_keeps_the_result(octant_arrays):
+    """The octant pressed by the smooth ramp with and without contact mass scaling: the scaled run
+    takes a longer step, its report's added mass is the mass the update divides by, and the platen
+    force agrees with the unscaled run's within the added mass's own effect.
+
+    Tolerance: the difference e = u_s - u_u of the two runs obeys M_s e'' + K e = -dM u_u'' (the
+    added mass dM carries the acceleration of the unscaled motion); the added mass sits at the
+    contact nodes, which follow the platen, so at quasi-static loading the reaction differs by the
+    inertial force of dM at the platen's largest acceleration, 6 delta / T^2 (smoothstep), x 8
+    octants; a factor 3 for the transient (the impulse of dM u'' excites the modes once, amplitude
+    <= twice the static response) and the stepping's own difference (dt^2 omega^2 / 24 on the
+    resolved modes, < 1e-6 here). Measured: 1.5e-4 of the force at 0.99 % added mass, the
+    bound 1.4e-3."""
+    s_u, t_load = _solver(octant_arrays, Settings(contact_mass_ratio=None))
+    s_s, _ = _solver(octant_arrays, Settings(contact_mass_ratio=0.25, added_mass_limit=0.01))
+    s_u.run(t_load, n_records=20, progress=False)
+    s_s.run(t_load, n_records=20, progress=False)
+    assert s_s.dt > 1.3 * s_u.dt  # the scaling buys a step (else the test compares nothing)
+    rep, m = s_s.report(), s_s.model
+    own = slice(0, 3 * m.n_owned, 3)
+    total = MPI.COMM_WORLD.allreduce(float(m.mass[own].sum()))
+    added = MPI.COMM_WORLD.allreduce(float((s_s.mass[own] - m.mass[own]).sum()))
+    assert rep["total_added_mass_fraction"] == pytest.approx(added / total, rel=1e-9)
+    assert 0.0 < rep["total_added_mass_fraction"] <= 0.01
+    assert rep["dt_over_mesh_critical_unscaled"] == pytest.approx(s_s.dt / s_s.stable.dt_mesh_unscaled)
+    f_u, f_s = s_u.history.array("top_force")[-1], s_s.history.array("top_force")[-1]
+    tol = 3.0 * 8.0 * added * 6.0 * DELTA / t_load**2
+    assert abs(f_s - f_u) <= tol, (f_s, f_u, tol)
+    assert tol < 0.01 * f_u  # a tolerance that still says something
