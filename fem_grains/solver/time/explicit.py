@@ -245,7 +245,7 @@ class ExplicitSolver:
         self.mass_scaling = None
         self.contact_added_mass = 0.0
         self.contact_scaled_nodes = 0
-        self.contact_scaling = None
+        self.contact_mass_ratio_used: float | None = None  # beta after the added-mass limit
         self.stable: StableStep | None = None
         self.step_count = 0
         self.energies = Energies()
@@ -351,7 +351,7 @@ class ExplicitSolver:
         total = self.comm.allreduce(float(self.model.mass[: 3 * n_owned : 3].sum()))
         cs = contact_mass_scaling(mass[0::3], [p.penalty_nodes() for p in self._stiff], omega, beta, n_owned,
                                   self.comm, total_mass=total, added_mass_limit=limit)
-        self.contact_scaling = cs
+        self.contact_mass_ratio_used = cs.beta if math.isfinite(cs.beta) else None
         extra = cs.extra
         self.contact_added_mass = cs.added_mass_fraction
         self.contact_scaled_nodes = cs.n_scaled_nodes
@@ -655,6 +655,7 @@ class ExplicitSolver:
             energies=asdict(self.energies),
             stable=None if self.stable is None else asdict(self.stable),
             contact_added_mass=self.contact_added_mass, contact_scaled_nodes=self.contact_scaled_nodes,
+            contact_mass_ratio_used=self.contact_mass_ratio_used,
             mass_scaling=None if ms is None else {"dt_target": ms.dt_target, "n_scaled_cells": ms.n_scaled_cells,
                                                    "added_mass_fraction": ms.added_mass_fraction},
         )
@@ -728,6 +729,7 @@ class ExplicitSolver:
         self.stable = None if header["stable"] is None else StableStep(**header["stable"])
         self.contact_added_mass = float(header["contact_added_mass"])
         self.contact_scaled_nodes = int(header["contact_scaled_nodes"])
+        self.contact_mass_ratio_used = header.get("contact_mass_ratio_used")
         self.energies = Energies(**header["energies"])
         self.history = History({k: list(vals) for k, vals in history.items()})
         self._call = header["call"]
@@ -851,10 +853,7 @@ class ExplicitSolver:
         out.update(contact_mass_ratio=self.settings.contact_mass_ratio,
                    contact_added_mass_fraction=self.contact_added_mass,
                    contact_mass_scaled_nodes=self.contact_scaled_nodes)
-        if self.contact_scaling is not None:
-            cs = self.contact_scaling
-            out.update(contact_mass_ratio_used=cs.beta if math.isfinite(cs.beta) else None,
-                       added_mass_limit=self.settings.added_mass_limit)
+        out.update(contact_mass_ratio_used=self.contact_mass_ratio_used, added_mass_limit=self.settings.added_mass_limit)
         if self.mass_scaling is not None:
             ms = self.mass_scaling
             out.update(mass_scaling_dt=ms.dt_target, mass_scaled_cells=ms.n_scaled_cells,

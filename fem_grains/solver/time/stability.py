@@ -324,7 +324,7 @@ def contact_mass_scaling(
                 mid = math.sqrt(lo * hi)
                 lo, hi = (mid, hi) if added(mid) > added_mass_limit else (lo, mid)
             e = math.floor(math.log10(hi)) - 2
-            used = math.ceil(hi / 10.0**e) * 10.0**e  # 3 digits, rounded up: within the limit
+            used = float(f"{math.ceil(hi / 10.0**e) * 10.0**e:.3g}")  # 3 digits, rounded up: within the limit
     extra = np.zeros(len(node_mass)) if math.isinf(used) else extra_of(used)
     n_scaled = comm.allreduce(int(np.count_nonzero(extra[own] > 0)))
     fraction = comm.allreduce(float(extra[own].sum())) / total

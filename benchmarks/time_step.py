@@ -1,0 +1,270 @@
+"""The time step the mesh allows, and what mass scaling does to the result (issue 19, item 2).
+
+For each ``grains`` scene named (default: ``default`` and ``oedometer``) the scene's grains are
+meshed once (the scene's own synthetic image, segmentation and meshing) and the oedometer is run
+twice from that mesh, as ``fem-grains run`` runs it (:func:`fem_grains.workflow.grains.run_scene`:
+seating at the scene's stress, then the quasi-static loading), side by side in one invocation:
+
+* ``unscaled``: no mass scaling at all (``numerics.contact_mass_ratio = 0``, no
+  ``mass_scaling_dt``): the step is 0.9 of the critical step of the mesh *with* the contact
+  penalty springs (Eq. 3-5, power iteration);
+* ``scaled``: the scene's defaults: selective mass scaling of the limiting (sliver) cells toward
+  ``numerics.mass_scaling_dt``, contact mass scaling (beta = ``contact_mass_ratio``, raised until
+  the total added mass is within ``numerics.added_mass_limit``, 1 % by default).
+
+Reported per run (from its ``summary.json``): the step, the critical steps (the mesh with its own
+mass and no springs = the step the mesh allows, ``dt_critical_mesh_unscaled``; the mesh with the
+run's mass, ``dt_critical_mesh``; with the springs, ``dt_critical_contact``), the ratios of the
+step to both, the added mass (contact and selective, fraction of the total, nodes and cells
+scaled), steps, wall time. Between the two runs: the vertical stress-strain curves (both charted)
+compared on the common strain range at the unscaled run's records (linear interpolation of the
+scaled one): ``max_rel_difference`` = max |sigma_s - sigma_u| / max |sigma_u| over that range
+(target <= 1 %), and the pointwise relative difference where |sigma_u| >= 10 % of its peak; the
+step ratio and the wall time ratio (the time gained).
+
+Loading: ``--vertical-strain`` (default 0.005) at the scene's platen speed (the scene's
+``vertical_strain / transit_times``), i.e. a tenth of the default scene's strain: the unscaled
+runs take ~6x more steps. The same strain range and loading both ways.
+
+Usage::
+
+    python benchmarks/time_step.py [--scenes default oedometer] [--vertical-strain 0.005]
+        [--work DIR] [--out benchmarks/results/time_step.json] [--jobs 2]
+
+Each (scene, config) runs in its own process (``--worker``), ``--jobs`` at a time; the machine's
+load average is recorded at the start and end. ``--report-only`` merges the finished runs of
+``--work`` again (JSON + chart) without running anything.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+RESULTS = HERE / "results"
+CONFIGS = ("unscaled", "scaled")
+TARGET_REL_DIFF = 0.01
+SOLVER_KEYS = ("dt", "dt_critical_mesh_unscaled", "dt_critical_mesh", "dt_critical_contact", "dt_element_bound",
+               "dt_over_mesh_critical", "dt_over_mesh_critical_unscaled", "contact_mass_ratio",
+               "contact_mass_ratio_used", "added_mass_limit", "contact_added_mass_fraction",
+               "contact_mass_scaled_nodes", "mass_scaling_dt", "mass_scaled_cells", "added_mass_fraction",
+               "total_added_mass_fraction", "limiting_cell", "limiting_body", "n_cells", "steps")
+
+
+def _log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def _scene(name: str, strain: float | None) -> dict:
+    """The scene as a dict, single run (no sweep), no pictures or fields, loading shortened to
+    ``strain`` at the scene's own platen speed."""
+    from fem_grains.scene import load_scene
+
+    sc = load_scene(name)
+    sc.pop("sweep", None)
+    ld = sc.setdefault("loading", {})
+    if strain is not None:
+        speed = ld["vertical_strain"] / ld["transit_times"]  # strain per transit time
+        ld["vertical_strain"] = strain
+        ld["transit_times"] = strain / speed
+    out = sc.setdefault("output", {})
+    out.update(plots=False, fields=False, checkpoint_every=0)
+    return sc
+
+
+def mesh_scene(name: str, strain: float | None, work: Path) -> dict:
+    """Mesh the scene's grains once (rank 0, serial): ``work/NAME/mesh/grains.msh`` and the
+    walls' box of the image."""
+    from fem_grains.scene import resolve_scene
+    from fem_grains.workflow import grains
+
+    d = work / name
+    made_file = d / "mesh" / "made.json"
+    if made_file.exists():
+        return json.loads(made_file.read_text())
+    d.mkdir(parents=True, exist_ok=True)
+    s = resolve_scene(_scene(name, strain))
+    made = grains._make_mesh(s, d, _log)  # the workflow's own meshing step (labels -> grains.msh)
+    made_file.write_text(json.dumps(made, default=float))
+    return made
+
+
+def run_config(name: str, config: str, strain: float | None, work: Path) -> dict:
+    """One oedometer run of the scene from its mesh, with or without mass scaling."""
+    from fem_grains.scene import resolve_scene
+    from fem_grains.workflow import grains
+
+    made = json.loads((work / name / "mesh" / "made.json").read_text())
+    sc = _scene(name, strain)
+    sc.pop("input", None)
+    lo, hi = made["image_box"]
+    sc["input"] = {"mesh": str(Path(made["mesh_file"]).resolve())}
+    sc.setdefault("walls", {}).update(lo=lo, hi=hi)  # the image's box, as the synthetic run has it
+    num = sc.setdefault("numerics", {})
+    if config == "unscaled":
+        num.pop("mass_scaling_dt", None)
+        num.update(contact_mass_ratio=0.0, added_mass_limit=0.0)
+    s = resolve_scene(sc)
+    out = work / name / config
+    t0 = time.perf_counter()
+    summary = grains.run_scene(s, out, progress=False)
+    return {"wall_s": time.perf_counter() - t0, "out": str(out), "summary_steps": summary.get("steps")}
+
+
+def _curve(out: Path) -> tuple[np.ndarray, np.ndarray]:
+    from fem_grains.workflow.plots import read_history
+
+    h = read_history(out / "history.h5")
+    return np.asarray(h["vertical_strain"], float), np.asarray(h["vertical_stress"], float)
+
+
+def compare(eps_u, sig_u, eps_s, sig_s) -> dict:
+    """sigma_s against sigma_u on the common strain range, at the unscaled run's records."""
+    order = np.argsort(eps_s, kind="stable")
+    lo, hi = max(eps_u.min(), eps_s.min()), min(eps_u.max(), eps_s.max())
+    sel = (eps_u >= lo) & (eps_u <= hi)
+    e, su = eps_u[sel], sig_u[sel]
+    ss = np.interp(e, eps_s[order], sig_s[order])
+    peak = float(np.abs(su).max())
+    diff = np.abs(ss - su)
+    big = np.abs(su) >= 0.1 * peak
+    return {"strain_range": [float(lo), float(hi)], "points": int(sel.sum()), "peak_stress_unscaled_Pa": peak,
+            "max_rel_difference": float(diff.max() / peak),
+            "max_pointwise_rel_difference_above_10pct_peak": float((diff[big] / np.abs(su[big])).max()),
+            "final_stress_Pa": {"unscaled": float(su[-1]), "scaled": float(ss[-1])}}
+
+
+def _plot(result: dict, curves: dict, path: Path) -> None:
+    from fem_grains.plotting import pyplot
+
+    plt = pyplot()
+    names = list(curves)
+    fig, axes = plt.subplots(1, len(names), figsize=(5.6 * len(names), 4.4), squeeze=False)
+    for ax, name in zip(axes[0], names):
+        r = result["scenes"][name]
+        for config, style in zip(CONFIGS, ("-", "--")):
+            e, s = curves[name][config]
+            sv = r["runs"][config]["solver"]
+            lab = (f"{config}: dt {sv['dt'] * 1e9:.3g} ns, {sv['steps']} steps, "
+                   f"added mass {100 * sv.get('total_added_mass_fraction', 0.0):.2f} %")
+            ax.plot(e, s / 1e3, style, label=lab)
+        c = r["comparison"]
+        ax.set_title(f"{name}: max |diff| / peak = {100 * c['max_rel_difference']:.2f} %\n"
+                     f"step x{r['dt_ratio']:.2f}, wall time x{r['wall_ratio']:.2f} (scaled / unscaled)", fontsize=9)
+        ax.set_xlabel("vertical strain (from the seated state)")
+        ax.set_ylabel("vertical stress (kPa)")
+        ax.legend(fontsize=7, loc="upper left")
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _load() -> list[float]:
+    return list(os.getloadavg())
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenes", nargs="+", default=["default", "oedometer"])
+    ap.add_argument("--vertical-strain", type=float, default=0.005,
+                    help="strain of the loading (at the scene's platen speed); 0: the scene's own")
+    ap.add_argument("--work", type=Path, default=Path("out/time_step"))
+    ap.add_argument("--out", type=Path, default=RESULTS / "time_step.json")
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--worker", nargs=2, metavar=("SCENE", "CONFIG"), help=argparse.SUPPRESS)
+    ap.add_argument("--mesh-only", metavar="SCENE", help=argparse.SUPPRESS)
+    ap.add_argument("--report-only", action="store_true", help="only merge the finished runs in --work")
+    a = ap.parse_args(argv)
+    strain = a.vertical_strain or None
+    import fem_grains  # noqa: F401  (MPI before dolfinx)
+
+    if a.mesh_only:
+        mesh_scene(a.mesh_only, strain, a.work)
+        return 0
+    if a.worker:
+        name, config = a.worker
+        res = run_config(name, config, strain, a.work)
+        (a.work / name / f"{config}.json").write_text(json.dumps(res))
+        return 0
+    load0, t_start = _load(), time.perf_counter()
+    base = [sys.executable, str(Path(__file__).resolve()), "--vertical-strain", str(a.vertical_strain),
+            "--work", str(a.work)]
+
+    def launch(jobs: list[list[str]]) -> None:
+        running: list = []
+        for cmd in jobs:
+            while len(running) >= a.jobs:
+                running = [p for p in running if p.poll() is None] or []
+                time.sleep(1.0)
+            _log("run: " + " ".join(cmd[2:]))
+            running.append(subprocess.Popen(base + cmd))
+        for p in running:
+            if p.wait() != 0:
+                raise SystemExit(f"a worker failed ({p.args})")
+
+    if not a.report_only:
+        launch([["--mesh-only", n] for n in a.scenes])
+        # the slow (unscaled) runs first
+        launch([["--worker", n, c] for c in CONFIGS for n in a.scenes])
+    result = {"benchmark": "time_step", "description": __doc__.splitlines()[0],
+              "updated": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+              "machine": {"node": platform.node(), "cpu_count": os.cpu_count(), "python": platform.python_version(),
+                          "load_average_start": load0, "load_average_end": _load(), "jobs_in_parallel": a.jobs,
+                          "note": "2-core machine shared with other jobs: wall times are upper bounds; the step and "
+                                  "step counts are exact"},
+              "vertical_strain": strain, "target": {"max_rel_difference": TARGET_REL_DIFF,
+                                                    "min_dt_over_mesh_critical": 0.85},
+              "scenes": {}, "total_wall_s": None}
+    curves = {}
+    for name in a.scenes:
+        made = json.loads((a.work / name / "mesh" / "made.json").read_text())
+        runs, curves[name] = {}, {}
+        for config in CONFIGS:
+            out = a.work / name / config
+            summ = json.loads((out / "summary.json").read_text())
+            wk = json.loads((a.work / name / f"{config}.json").read_text())
+            runs[config] = {"wall_s": wk["wall_s"], "solve_s": summ.get("timings_s", {}).get("solve"),
+                            "steps": summ["steps"], "loading_time_s": summ.get("loading_time_s"),
+                            "final_vertical_strain": summ.get("final_vertical_strain"),
+                            "max_kinetic_to_internal_loaded": summ.get("max_kinetic_to_internal_loaded"),
+                            "seating_steps": (summ.get("seating") or {}).get("steps"),
+                            "solver": {k: summ["solver"][k] for k in SOLVER_KEYS if k in summ["solver"]}}
+            curves[name][config] = _curve(out)
+        cmp_ = compare(*curves[name]["unscaled"], *curves[name]["scaled"])
+        su, ss = runs["unscaled"], runs["scaled"]
+        result["scenes"][name] = {
+            "cells": su["solver"]["n_cells"], "grains": made.get("info", {}).get("meshed_grains"),
+            "runs": runs, "comparison": cmp_,
+            "dt_ratio": ss["solver"]["dt"] / su["solver"]["dt"],
+            "steps_ratio": ss["steps"] / su["steps"],
+            "wall_ratio": (ss["solve_s"] or ss["wall_s"]) / (su["solve_s"] or su["wall_s"]),
+            "met": {"max_rel_difference": cmp_["max_rel_difference"] <= TARGET_REL_DIFF,
+                    "added_mass_below_1pct": ss["solver"].get("total_added_mass_fraction", 0.0) < 0.01,
+                    "dt_over_mesh_critical_unscaled": ss["solver"]["dt_over_mesh_critical_unscaled"] >= 0.85,
+                    "dt_over_mesh_critical_scaled_mass": ss["solver"]["dt_over_mesh_critical"] >= 0.85},
+        }
+    result["total_wall_s"] = time.perf_counter() - t_start
+    result["machine"]["load_average_end"] = _load()
+    a.out.parent.mkdir(parents=True, exist_ok=True)
+    a.out.write_text(json.dumps(result, indent=1))
+    _plot(result, curves, a.out.with_suffix(".png"))
+    _log(f"wrote {a.out} and {a.out.with_suffix('.png')}")
+    for name, r in result["scenes"].items():
+        _log(f"{name}: max rel diff {r['comparison']['max_rel_difference']:.3%}, dt x{r['dt_ratio']:.2f}, "
+             f"wall x{r['wall_ratio']:.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
