@@ -22,13 +22,17 @@ scaled one): ``max_rel_difference`` = max |sigma_s - sigma_u| / max |sigma_u| ov
 (target <= 1 %), and the pointwise relative difference where |sigma_u| >= 10 % of its peak; the
 step ratio and the wall time ratio (the time gained).
 
-Loading: ``--vertical-strain`` (default 0.005) at the scene's platen speed (the scene's
-``vertical_strain / transit_times``), i.e. a tenth of the default scene's strain: the unscaled
-runs take ~6x more steps. The same strain range and loading both ways.
+Loading, shortened (the unscaled runs take ~6x more steps): ``--vertical-strain`` (default
+0.003, the default scene's is 0.05) at the scene's platen speed (its ``vertical_strain /
+transit_times``), with the quasi-static ramp's exponential start at ``--ramp-tau-transits``
+(default 2.5 transit times H / c_d; the scenes' 25 make the start alone ~300 transit times long,
+the log of the strain over the seating deflection times tau). The same mesh, strain range and
+loading both ways. ``--grains N``: a smaller sample of the same scene (its synthetic generator
+at about N grains; the same grain size, mesh settings, material, contact and walls).
 
 Usage::
 
-    python benchmarks/time_step.py [--scenes default oedometer] [--vertical-strain 0.005]
+    python benchmarks/time_step.py [--scenes default oedometer] [--vertical-strain 0.003] [--ramp-tau-transits 2.5]
         [--work DIR] [--out benchmarks/results/time_step.json] [--jobs 2]
 
 Each (scene, config) runs in its own process (``--worker``), ``--jobs`` at a time; the machine's
@@ -65,24 +69,29 @@ def _log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
-def _scene(name: str, strain: float | None) -> dict:
+def _scene(name: str, strain: float | None, tau_transits: float | None = None, grains: int | None = None) -> dict:
     """The scene as a dict, single run (no sweep), no pictures or fields, loading shortened to
-    ``strain`` at the scene's own platen speed."""
+    ``strain`` at the scene's own platen speed, the quasi-static ramp's exponential start with the
+    time constant ``tau_transits`` (transit times)."""
     from fem_grains.scene import load_scene
 
     sc = load_scene(name)
     sc.pop("sweep", None)
+    if grains is not None:  # a smaller sample of the same scene (the same grains, mesh, material, contact)
+        sc["input"]["synthetic"]["n_grains"] = grains
     ld = sc.setdefault("loading", {})
     if strain is not None:
         speed = ld["vertical_strain"] / ld["transit_times"]  # strain per transit time
         ld["vertical_strain"] = strain
         ld["transit_times"] = strain / speed
+    if tau_transits is not None:
+        ld["ramp_tau_transits"] = tau_transits
     out = sc.setdefault("output", {})
     out.update(plots=False, fields=False, checkpoint_every=0)
     return sc
 
 
-def mesh_scene(name: str, strain: float | None, work: Path) -> dict:
+def mesh_scene(name: str, strain: float | None, work: Path, grains: int | None = None) -> dict:
     """Mesh the scene's grains once (rank 0, serial): ``work/NAME/mesh/grains.msh`` and the
     walls' box of the image."""
     from fem_grains.scene import resolve_scene
@@ -93,19 +102,19 @@ def mesh_scene(name: str, strain: float | None, work: Path) -> dict:
     if made_file.exists():
         return json.loads(made_file.read_text())
     d.mkdir(parents=True, exist_ok=True)
-    s = resolve_scene(_scene(name, strain))
+    s = resolve_scene(_scene(name, strain, grains=grains))
     made = grains._make_mesh(s, d, _log)  # the workflow's own meshing step (labels -> grains.msh)
     made_file.write_text(json.dumps(made, default=float))
     return made
 
 
-def run_config(name: str, config: str, strain: float | None, work: Path) -> dict:
+def run_config(name: str, config: str, strain: float | None, work: Path, tau: float | None = None) -> dict:
     """One oedometer run of the scene from its mesh, with or without mass scaling."""
     from fem_grains.scene import resolve_scene
     from fem_grains.workflow import grains
 
     made = json.loads((work / name / "mesh" / "made.json").read_text())
-    sc = _scene(name, strain)
+    sc = _scene(name, strain, tau)
     sc.pop("input", None)
     lo, hi = made["image_box"]
     sc["input"] = {"mesh": str(Path(made["mesh_file"]).resolve())}
@@ -177,8 +186,12 @@ def _load() -> list[float]:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenes", nargs="+", default=["default", "oedometer"])
-    ap.add_argument("--vertical-strain", type=float, default=0.005,
+    ap.add_argument("--vertical-strain", type=float, default=0.003,
                     help="strain of the loading (at the scene's platen speed); 0: the scene's own")
+    ap.add_argument("--ramp-tau-transits", type=float, default=2.5,
+                    help="time constant of the quasi-static ramp's exponential start (the scenes: 25 transit times, "
+                         "whose start alone takes ~300 transit times); 0: the scene's")
+    ap.add_argument("--grains", type=int, help="about this many grains instead of the scene's (input.synthetic.n_grains)")
     ap.add_argument("--work", type=Path, default=Path("out/time_step"))
     ap.add_argument("--out", type=Path, default=RESULTS / "time_step.json")
     ap.add_argument("--jobs", type=int, default=2)
@@ -187,19 +200,21 @@ def main(argv=None) -> int:
     ap.add_argument("--report-only", action="store_true", help="only merge the finished runs in --work")
     a = ap.parse_args(argv)
     strain = a.vertical_strain or None
+    a.ramp_tau_transits = a.ramp_tau_transits or None
     import fem_grains  # noqa: F401  (MPI before dolfinx)
 
     if a.mesh_only:
-        mesh_scene(a.mesh_only, strain, a.work)
+        mesh_scene(a.mesh_only, strain, a.work, a.grains)
         return 0
     if a.worker:
         name, config = a.worker
-        res = run_config(name, config, strain, a.work)
+        res = run_config(name, config, strain, a.work, a.ramp_tau_transits)
         (a.work / name / f"{config}.json").write_text(json.dumps(res))
         return 0
     load0, t_start = _load(), time.perf_counter()
     base = [sys.executable, str(Path(__file__).resolve()), "--vertical-strain", str(a.vertical_strain),
-            "--work", str(a.work)]
+            "--ramp-tau-transits", str(a.ramp_tau_transits), "--work", str(a.work)] + (
+        ["--grains", str(a.grains)] if a.grains else [])
 
     def launch(jobs: list[list[str]]) -> None:
         running: list = []
@@ -223,7 +238,7 @@ def main(argv=None) -> int:
                           "load_average_start": load0, "load_average_end": _load(), "jobs_in_parallel": a.jobs,
                           "note": "2-core machine shared with other jobs: wall times are upper bounds; the step and "
                                   "step counts are exact"},
-              "vertical_strain": strain, "target": {"max_rel_difference": TARGET_REL_DIFF,
+              "vertical_strain": strain, "n_grains_asked": a.grains, "ramp_tau_transits": a.ramp_tau_transits, "target": {"max_rel_difference": TARGET_REL_DIFF,
                                                     "min_dt_over_mesh_critical": 0.85},
               "scenes": {}, "total_wall_s": None}
     curves = {}
