@@ -87,11 +87,11 @@ def _scene(name: str, strain: float | None, tau_transits: float | None = None, g
     if tau_transits is not None:
         ld["ramp_tau_transits"] = tau_transits
     out = sc.setdefault("output", {})
-    out.update(plots=False, fields=False, checkpoint_every=0)
+    out.update(plots=False, fields=False, checkpoint_every=0, probe_grains=[])  # no probes: not compared
     return sc
 
 
-def mesh_scene(name: str, strain: float | None, work: Path, grains: int | None = None) -> dict:
+def mesh_scene(name: str, strain: float | None, work: Path, n_grains: int | None = None) -> dict:
     """Mesh the scene's grains once (rank 0, serial): ``work/NAME/mesh/grains.msh`` and the
     walls' box of the image."""
     from fem_grains.scene import resolve_scene
@@ -102,7 +102,7 @@ def mesh_scene(name: str, strain: float | None, work: Path, grains: int | None =
     if made_file.exists():
         return json.loads(made_file.read_text())
     d.mkdir(parents=True, exist_ok=True)
-    s = resolve_scene(_scene(name, strain, grains=grains))
+    s = resolve_scene(_scene(name, strain, grains=n_grains))
     made = grains._make_mesh(s, d, _log)  # the workflow's own meshing step (labels -> grains.msh)
     made_file.write_text(json.dumps(made, default=float))
     return made
@@ -154,26 +154,40 @@ def compare(eps_u, sig_u, eps_s, sig_s) -> dict:
 
 
 def _plot(result: dict, curves: dict, path: Path) -> None:
+    """Top: both stress-strain curves of each scene; bottom: their difference over the peak."""
     from fem_grains.plotting import pyplot
 
     plt = pyplot()
     names = list(curves)
-    fig, axes = plt.subplots(1, len(names), figsize=(5.6 * len(names), 4.4), squeeze=False)
-    for ax, name in zip(axes[0], names):
+    fig, axes = plt.subplots(2, len(names), figsize=(5.6 * len(names), 7.0), squeeze=False,
+                             gridspec_kw={"height_ratios": [2.2, 1.0]})
+    for col, name in enumerate(names):
+        ax, bx = axes[0, col], axes[1, col]
         r = result["scenes"][name]
         for config, style in zip(CONFIGS, ("-", "--")):
             e, s = curves[name][config]
             sv = r["runs"][config]["solver"]
-            lab = (f"{config}: dt {sv['dt'] * 1e9:.3g} ns, {sv['steps']} steps, "
+            lab = (f"{config}: dt {sv['dt'] * 1e9:.3g} ns, {r['runs'][config]['steps']} steps, "
                    f"added mass {100 * sv.get('total_added_mass_fraction', 0.0):.2f} %")
             ax.plot(e, s / 1e3, style, label=lab)
         c = r["comparison"]
-        ax.set_title(f"{name}: max |diff| / peak = {100 * c['max_rel_difference']:.2f} %\n"
+        ax.set_title(f"{name} ({r.get('cells', '?')} cells): max |diff| / peak = {100 * c['max_rel_difference']:.2f} %\n"
                      f"step x{r['dt_ratio']:.2f}, wall time x{r['wall_ratio']:.2f} (scaled / unscaled)", fontsize=9)
-        ax.set_xlabel("vertical strain (from the seated state)")
         ax.set_ylabel("vertical stress (kPa)")
         ax.legend(fontsize=7, loc="upper left")
         ax.grid(alpha=0.3)
+        (eu, su), (es, ss) = curves[name]["unscaled"], curves[name]["scaled"]
+        lo, hi = c["strain_range"]
+        sel = (eu >= lo) & (eu <= hi)
+        order = np.argsort(es, kind="stable")
+        d = (np.interp(eu[sel], es[order], ss[order]) - su[sel]) / c["peak_stress_unscaled_Pa"]
+        bx.plot(eu[sel], 100 * d, "k-", lw=1)
+        bx.axhline(100 * TARGET_REL_DIFF, color="r", ls=":", lw=1, label="target +-1 %")
+        bx.axhline(-100 * TARGET_REL_DIFF, color="r", ls=":", lw=1)
+        bx.set_xlabel("vertical strain (from the seated state)")
+        bx.set_ylabel("(scaled - unscaled) / peak (%)")
+        bx.legend(fontsize=7)
+        bx.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

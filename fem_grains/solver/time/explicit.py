@@ -214,6 +214,8 @@ class ExplicitSolver:
             raise InputError(f"time step must be > 0, got {s.dt}")
         if not (0 < s.dt_safety <= 1):
             raise InputError(f"dt_safety must be in (0, 1], got {s.dt_safety}")
+        if s.added_mass_limit is not None and not (0 <= s.added_mass_limit <= 1):
+            raise InputError(f"added_mass_limit must be a fraction in [0, 1], got {s.added_mass_limit}")
         if s.damping < 0 or not math.isfinite(s.damping):
             raise InputError(f"damping must be >= 0, got {s.damping}")
         if s.check_every < 1 or s.inversion_check_every < 1:

@@ -182,6 +182,8 @@ def test_contact_mass_scaling_keeps_the_result(octant_arrays):
     <= twice the static response) and the stepping's own difference (dt^2 omega^2 / 24 on the
     resolved modes, < 1e-6 here). Measured: 1.5e-4 of the force at 0.99 % added mass, the
     bound 1.4e-3."""
+    with pytest.raises(InputError, match="added_mass_limit"):
+        _solver(octant_arrays, Settings(added_mass_limit=-0.1))
     s_u, t_load = _solver(octant_arrays, Settings(contact_mass_ratio=None))
     s_s, _ = _solver(octant_arrays, Settings(contact_mass_ratio=0.25, added_mass_limit=0.01))
     s_u.run(t_load, n_records=20, progress=False)
