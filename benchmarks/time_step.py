@@ -130,11 +130,39 @@ def run_config(name: str, config: str, strain: float | None, work: Path, tau: fl
     return {"wall_s": time.perf_counter() - t0, "out": str(out), "summary_steps": summary.get("steps")}
 
 
-def _curve(out: Path) -> tuple[np.ndarray, np.ndarray]:
+def _history(out: Path) -> tuple[dict, dict | None]:
+    """The run's history columns (``history.h5`` of a finished run, else the ``checkpoint.h5`` a
+    stopped one wrote) and the checkpoint's header (None for a finished run)."""
+    from mpi4py import MPI
+
+    from fem_grains.solver.io.checkpoint import read_checkpoint
     from fem_grains.workflow.plots import read_history
 
-    h = read_history(out / "history.h5")
-    return np.asarray(h["vertical_strain"], float), np.asarray(h["vertical_stress"], float)
+    if (out / "history.h5").exists():
+        return read_history(out / "history.h5"), None
+    header, history, _ = read_checkpoint(out / "checkpoint.h5", MPI.COMM_SELF)
+    return {k: np.asarray(v) for k, v in history.items()}, header
+
+
+def _curve(h: dict, height: float, area: float) -> tuple[np.ndarray, np.ndarray]:
+    """Vertical strain (platen travel over the initial height, seating included: its travel is
+    ~1e-4 of the loading's) and vertical stress (platen force over the box's cross-section)."""
+    return (np.asarray(h["top_platen_disp"], float) / height, np.asarray(h["top_platen_force"], float) / area)
+
+
+def _solver_from_checkpoint(header: dict) -> dict:
+    """The solver figures of a stopped run from its checkpoint header."""
+    st, ms = header["stable"], header.get("mass_scaling") or {}
+    dt = header["dt"]
+    sel = ms.get("added_mass_fraction", 0.0)
+    return {"dt": dt, "steps": header["step"], "dt_critical_mesh": st["dt_mesh"],
+            "dt_critical_contact": st["dt_contact"], "dt_critical_mesh_unscaled": st["dt_mesh_unscaled"],
+            "dt_element_bound": st["dt_element_min"], "dt_over_mesh_critical": dt / st["dt_mesh"],
+            "dt_over_mesh_critical_unscaled": dt / st["dt_mesh_unscaled"],
+            "contact_added_mass_fraction": header["contact_added_mass"],
+            "contact_mass_scaled_nodes": header["contact_scaled_nodes"],
+            "contact_mass_ratio_used": header.get("contact_mass_ratio_used"), "added_mass_fraction": sel,
+            "total_added_mass_fraction": header["contact_added_mass"] + sel}
 
 
 def compare(eps_u, sig_u, eps_s, sig_s) -> dict:
@@ -172,7 +200,9 @@ def _plot(result: dict, curves: dict, path: Path) -> None:
             ax.plot(e, s / 1e3, style, label=lab)
         c = r["comparison"]
         ax.set_title(f"{name} ({r.get('cells', '?')} cells): max |diff| / peak = {100 * c['max_rel_difference']:.2f} %\n"
-                     f"step x{r['dt_ratio']:.2f}, wall time x{r['wall_ratio']:.2f} (scaled / unscaled)", fontsize=9)
+                     f"step x{r['dt_ratio']:.2f}, wall time "
+                     + (f"x{r['wall_ratio']:.2f}" if r["wall_ratio"] else "n/a (a run stopped early)")
+                     + " (scaled / unscaled)", fontsize=9)
         ax.set_ylabel("vertical stress (kPa)")
         ax.legend(fontsize=7, loc="upper left")
         ax.grid(alpha=0.3)
@@ -184,7 +214,7 @@ def _plot(result: dict, curves: dict, path: Path) -> None:
         bx.plot(eu[sel], 100 * d, "k-", lw=1)
         bx.axhline(100 * TARGET_REL_DIFF, color="r", ls=":", lw=1, label="target +-1 %")
         bx.axhline(-100 * TARGET_REL_DIFF, color="r", ls=":", lw=1)
-        bx.set_xlabel("vertical strain (from the seated state)")
+        bx.set_xlabel("vertical strain (platen travel / initial height)")
         bx.set_ylabel("(scaled - unscaled) / peak (%)")
         bx.legend(fontsize=7)
         bx.grid(alpha=0.3)
@@ -258,26 +288,41 @@ def main(argv=None) -> int:
     curves = {}
     for name in a.scenes:
         made = json.loads((a.work / name / "mesh" / "made.json").read_text())
-        runs, curves[name] = {}, {}
+        runs, curves[name], hist = {}, {}, {}
         for config in CONFIGS:
             out = a.work / name / config
-            summ = json.loads((out / "summary.json").read_text())
-            wk = json.loads((a.work / name / f"{config}.json").read_text())
-            runs[config] = {"wall_s": wk["wall_s"], "solve_s": summ.get("timings_s", {}).get("solve"),
-                            "steps": summ["steps"], "loading_time_s": summ.get("loading_time_s"),
-                            "final_vertical_strain": summ.get("final_vertical_strain"),
-                            "max_kinetic_to_internal_loaded": summ.get("max_kinetic_to_internal_loaded"),
-                            "seating_steps": (summ.get("seating") or {}).get("steps"),
-                            "solver": {k: summ["solver"][k] for k in SOLVER_KEYS if k in summ["solver"]}}
-            curves[name][config] = _curve(out)
+            hist[config], header = _history(out)
+            if header is None:
+                summ = json.loads((out / "summary.json").read_text())
+                wk = json.loads((a.work / name / f"{config}.json").read_text())
+                runs[config] = {"complete": True, "wall_s": wk["wall_s"],
+                                "solve_s": summ.get("timings_s", {}).get("solve"), "steps": summ["steps"],
+                                "loading_time_s": summ.get("loading_time_s"),
+                                "final_vertical_strain": summ.get("final_vertical_strain"),
+                                "max_kinetic_to_internal_loaded": summ.get("max_kinetic_to_internal_loaded"),
+                                "seating_steps": (summ.get("seating") or {}).get("steps"),
+                                "sample_height_m": summ["sample_height_m"], "sample_area_m2": summ["sample_area_m2"],
+                                "seating_travel_m": (summ.get("seating") or {}).get("platen_travel_m", 0.0),
+                                "solver": {k: summ["solver"][k] for k in SOLVER_KEYS if k in summ["solver"]}}
+            else:  # stopped (SIGTERM) before the end: compared on the strain it reached
+                sv = _solver_from_checkpoint(header)
+                runs[config] = {"complete": False, "steps": sv["steps"], "t_s": header["t"], "solver": sv,
+                                "note": "stopped before the end of the loading (time limit of the session); its "
+                                        "history up to the checkpoint is compared"}
+        done = next(r for r in runs.values() if r["complete"])
+        height0 = done["sample_height_m"] + done["seating_travel_m"]  # the initial height (the box's)
+        for config in CONFIGS:
+            curves[name][config] = _curve(hist[config], height0, done["sample_area_m2"])
+            runs[config]["solver"].setdefault("n_cells", done["solver"].get("n_cells"))
         cmp_ = compare(*curves[name]["unscaled"], *curves[name]["scaled"])
         su, ss = runs["unscaled"], runs["scaled"]
         result["scenes"][name] = {
             "cells": su["solver"]["n_cells"], "grains": made.get("info", {}).get("meshed_grains"),
             "runs": runs, "comparison": cmp_,
             "dt_ratio": ss["solver"]["dt"] / su["solver"]["dt"],
-            "steps_ratio": ss["steps"] / su["steps"],
-            "wall_ratio": (ss["solve_s"] or ss["wall_s"]) / (su["solve_s"] or su["wall_s"]),
+            "steps_ratio": ss["steps"] / su["steps"] if su["complete"] and ss["complete"] else None,
+            "wall_ratio": ((ss["solve_s"] or ss["wall_s"]) / (su["solve_s"] or su["wall_s"])
+                           if su["complete"] and ss["complete"] else None),
             "met": {"max_rel_difference": cmp_["max_rel_difference"] <= TARGET_REL_DIFF,
                     "added_mass_below_1pct": ss["solver"].get("total_added_mass_fraction", 0.0) < 0.01,
                     "dt_over_mesh_critical_unscaled": ss["solver"]["dt_over_mesh_critical_unscaled"] >= 0.85,
@@ -291,7 +336,7 @@ def main(argv=None) -> int:
     _log(f"wrote {a.out} and {a.out.with_suffix('.png')}")
     for name, r in result["scenes"].items():
         _log(f"{name}: max rel diff {r['comparison']['max_rel_difference']:.3%}, dt x{r['dt_ratio']:.2f}, "
-             f"wall x{r['wall_ratio']:.2f}")
+             f"wall x{r['wall_ratio'] or float('nan'):.2f}")
     return 0
 
 
