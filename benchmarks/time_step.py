@@ -309,15 +309,15 @@ def main(argv=None) -> int:
                 runs[config] = {"complete": False, "steps": sv["steps"], "t_s": header["t"], "solver": sv,
                                 "note": "stopped before the end of the loading (time limit of the session); its "
                                         "history up to the checkpoint is compared"}
-        done = next(r for r in runs.values() if r["complete"])
-        height0 = done["sample_height_m"] + done["seating_travel_m"]  # the initial height (the box's)
+        lo, hi = (np.asarray(v, float) for v in made["image_box"])  # the walls' box (vertical axis z)
+        height0, area = float(hi[2] - lo[2]), float((hi[0] - lo[0]) * (hi[1] - lo[1]))
         for config in CONFIGS:
-            curves[name][config] = _curve(hist[config], height0, done["sample_area_m2"])
-            runs[config]["solver"].setdefault("n_cells", done["solver"].get("n_cells"))
+            curves[name][config] = _curve(hist[config], height0, area)
         cmp_ = compare(*curves[name]["unscaled"], *curves[name]["scaled"])
         su, ss = runs["unscaled"], runs["scaled"]
         result["scenes"][name] = {
-            "cells": su["solver"]["n_cells"], "grains": made.get("info", {}).get("meshed_grains"),
+            "cells": json.loads((a.work / name / "mesh" / "quality.json").read_text())["totals"]["n_cells"],
+            "grains": made.get("info", {}).get("meshed_grains"), "sample_height_m": height0, "sample_area_m2": area,
             "runs": runs, "comparison": cmp_,
             "dt_ratio": ss["solver"]["dt"] / su["solver"]["dt"],
             "steps_ratio": ss["steps"] / su["steps"] if su["complete"] and ss["complete"] else None,
