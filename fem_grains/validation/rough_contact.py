@@ -80,8 +80,24 @@ class RoughContactParams:
     E: float = param(70e9, "Young's modulus (Pa, or e.g. '70GPa')", unit="pressure", check="positive")
     nu: float = param(0.2, "Poisson's ratio", check=(-1.0, 0.5))
     mu: float = param(0.2, "friction coefficient (used by --tangential)", check="nonneg")
-    yield_stress: float | None = param(None, "initial yield stress (elastic-plastic VoI, with --history)",
+    yield_stress: float | None = param(None, "initial yield stress of the elastic-plastic VoI of --history (default "
+                                             "10 MPa, ch. 3; giving it implies --history)",
                                        unit="pressure", check="positive")
+    plastic_modulus: float = param(2e9, "--history: hardening slope d sigma_y / d eps_p (thesis E_t = 2 GPa: 10 to "
+                                        "110 MPa at 0.05)", unit="pressure", check="positive")
+    hardening_strain: float = param(0.05, "--history: plastic strain where the hardening ends (perfectly plastic "
+                                          "beyond)", check="positive")
+    unload_fraction: float = param(0.5, "--history: the normal force after unloading, a fraction of each --forces "
+                                        "value (thesis 2/4/8 N to 1/2/4 N)", check=(0.0, 1.0))
+    slide_ratio: float = param(2.0, "--history: shear travel / Mindlin's delta_t,max at the unloaded force",
+                               check="positive")
+    mass_scaling: float = param(2.0, "--history: explicit step asked / the unscaled mesh step (selective mass "
+                                     "scaling of the small patch cells; 1: none)", check=(1.0, 100.0))
+    damping_periods: float = param(2.0, "--history: mass-proportional damping 2 / (this * T) during the holds and "
+                                        "the release (T = 2 depth / c_d)", check="positive")
+    rho: float = param(2500.0, "density (kg/m^3; --history)", check="positive")
+    history_time_scale: float = param(1.0, "--history: factor on every phase duration (quasi-static check)",
+                                      check="positive")
     forces: str = param("1,2,4,6,8,10", "normal forces F1,F2,... (N)", kind=str)
     window: float = param(100e-6, "side of the square window carrying the map", unit="length", check="positive")
     taper: float = param(0.2, "fraction of the window's half-width over which the heights taper to 0",
@@ -216,8 +232,10 @@ def _shear(C, f_nodes, F, mu, tol) -> dict:
     return {"normal_force": float(F), "displacement": disp, "force": force}
 
 
-def _solve_fe(p: RoughContactParams, heights, spacing, forces, h_patch, progress, tangential=False):
-    """The FE normal loading; returns a dict of arrays and sizes."""
+def _solve_fe(p: RoughContactParams, heights, spacing, forces, h_patch, progress, tangential=False,
+              shear_at=None):
+    """The FE normal loading (and, with ``tangential``, the shear at each force, or at those in
+    ``shear_at`` only); returns a dict of arrays and sizes, and the mesh (``x``, ``cells``)."""
     from fem_grains.geometry import vertex_areas
     from fem_grains.meshing.quality import check_cells
     from fem_grains.meshing.rough_cap import apply_heights, boundary_faces, mesh_cap
@@ -252,7 +270,7 @@ def _solve_fe(p: RoughContactParams, heights, spacing, forces, h_patch, progress
     f_nodes = None
     for F in forces:
         f_nodes, delta, it = solve_flat_contact(C, gap0, F, 1.0, tol=p.tol, p0=f_nodes)
-        if tangential:
+        if tangential and (shear_at is None or any(math.isclose(F, s, rel_tol=1e-12) for s in shear_at)):
             shear.append(_shear(C, f_nodes, F, p.mu, p.tol))
         on = f_nodes > 0
         if np.any(np.maximum(np.abs(x[cand[on], 0]), np.abs(x[cand[on], 1])) > edge_r):
@@ -269,7 +287,8 @@ def _solve_fe(p: RoughContactParams, heights, spacing, forces, h_patch, progress
     C.close()
     return {"area": np.array(area), "approach": np.array(appr), "max_pressure": np.array(pmax), "iterations": its,
             "n_nodes": len(x), "n_cells": len(cells), "n_candidates": int(cand.size), "mesh_s": t_mesh,
-            "factor_s": t_fact, "contact_s": t_contact, "last_field": field_out, "shear": shear}
+            "factor_s": t_fact, "contact_s": t_contact, "last_field": field_out, "shear": shear, "x": x,
+            "cells": cells}
 
 
 def run_rough_contact(p: RoughContactParams, comm: MPI.Comm = MPI.COMM_WORLD, out_dir: str | Path | None = None,
@@ -277,12 +296,21 @@ def run_rough_contact(p: RoughContactParams, comm: MPI.Comm = MPI.COMM_WORLD, ou
                       bem: bool = True) -> dict:
     """Run the case (on rank 0; the record is broadcast) and return its record."""
     p.validate()
-    if history or p.yield_stress is not None:
-        raise InputError(f"{p.case_name}: --history and --yield-stress need the explicit elastic-plastic "
-                         "volume of interest, which is not built yet (issue 16 item 4); run without them")
-    if tangential and not p.mu > 0:
-        raise InputError(f"{p.case_name}: --tangential needs a friction coefficient --mu > 0")
-    forces = p.force_list()
+    history = history or p.yield_stress is not None  # --yield-stress: the elastic-plastic VoI of --history
+    if (tangential or history) and not p.mu > 0:
+        raise InputError(f"{p.case_name}: --tangential and --history need a friction coefficient --mu > 0")
+    forces = peaks = lows = p.force_list()
+    if history:
+        if not 0.0 < p.unload_fraction <= 1.0:
+            raise InputError(f"{p.case_name}: --unload-fraction must be in (0, 1], got {p.unload_fraction}")
+        from fem_grains.solver.materials import J2Plastic
+
+        lows = p.unload_fraction * peaks
+        forces = np.unique(np.concatenate([peaks, lows]))  # the static elastic reference at both
+        sy = 10e6 if p.yield_stress is None else p.yield_stress
+        from fem_grains.validation.rough_history import history_hardening
+
+        J2Plastic(p.E, p.nu, p.rho, history_hardening(sy, p.plastic_modulus, p.hardening_strain))  # checks
     heights, spacing, form_info = _load_map(p)
     from fem_grains import theory
 
@@ -312,7 +340,8 @@ def run_rough_contact(p: RoughContactParams, comm: MPI.Comm = MPI.COMM_WORLD, ou
     record = None
     if comm.rank == 0:
         t0 = time.perf_counter()
-        fe = _solve_fe(p, heights, spacing, forces, h_patch, progress, tangential)
+        fe = _solve_fe(p, heights, spacing, forces, h_patch, progress, tangential or history,
+                       shear_at=None if tangential else lows)
         area_hertz = np.pi * a0**2
         t_bem = time.perf_counter()
         if bem:
@@ -378,6 +407,12 @@ def run_rough_contact(p: RoughContactParams, comm: MPI.Comm = MPI.COMM_WORLD, ou
             scalars |= {"effective_mu": mus, "effective_mu_note": (
                 "mu of the Mindlin-Deresiewicz curve (Eq. 4-3, Hertz delta_n at F_N) fitting the computed "
                 "tangential force-displacement points best (least squares); uncoupled shear, normal forces held")}
+        if history:
+            from fem_grains.validation.rough_history import history_study
+
+            series_h, scalars_h = history_study(p, fe, forces, peaks, lows, sy, h_patch, progress)
+            series_t |= {"history": series_h}
+            scalars |= scalars_h
         max_err = scalars["max_rel_error_vs_bem"] if (heights is not None and bem) else scalars["max_rel_error_vs_hertz"]
         record = make_record(
             p.case_name, params_record(p, h_patch=h_patch, map_spacing=spacing), max_err, time.perf_counter() - t0,
@@ -420,6 +455,10 @@ def plot(record: dict, path) -> Path:
     kind = "rough map" if record["params"].get("height_map") else "smooth cap"
     if s.get("tangential"):
         _tangential_chart(record, Path(path).with_name(Path(path).stem + "_tangential.png"), kind)
+    if s.get("history"):
+        from fem_grains.validation.rough_history import plot_history
+
+        plot_history(record, Path(path).with_name(Path(path).stem + "_history.png"))
     return curve_chart(path, f, curves, errors, xlabel="normal force F_N (N)", ylabel="contact area (um^2)",
                        title=f"Contact area of a {kind} on a rigid flat (cf. Fig. 6-13)",
                        error_title=f"max |FE/BEM - 1| {100 * (sc['max_rel_error_vs_bem'] or float('nan')):.1f} %, "
@@ -477,9 +516,12 @@ def _summary(record: dict) -> str:
 CASE = Case(
     "rough_contact", RoughContactParams, run_rough_contact,
     options=("height_map", "spacing", "form", "R", "E", "nu", "mu", "yield_stress", "forces", "window", "taper",
-             "h_patch", "h_far", "fine_depth", "grading", "depth", "bem_refine", "tol",
+             "h_patch", "h_far", "fine_depth", "grading", "depth", "bem_refine", "tol", "plastic_modulus",
+             "hardening_strain", "unload_fraction", "slide_ratio", "mass_scaling", "damping_periods", "rho",
+             "history_time_scale",
              Switch("--tangential", "shear along x at each normal force (uncoupled, static)", "tangential"),
-             Switch("--history", "load, unload, shear an elastic-plastic VoI (not built yet)", "history"),
+             Switch("--history", "load, unload to --unload-fraction, shear and release an elastic and an "
+                    "elastic-plastic VoI (explicit, quasi-static)", "history"),
              Switch("--no-bem", "skip the boundary-element reference", "bem", invert=True)),
     plot=plot, summary=_summary, help="rough/smooth cap on a rigid flat: contact area vs Hertz, BEM, Pastewka-Robbins (ch. 6)",
     description=__doc__, raw_description=True)

@@ -65,8 +65,8 @@ def test_bad_inputs(tmp_path):
         _run(depth=1e-6)
     with pytest.raises(InputError, match="forces"):
         _run(forces="1,x")
-    with pytest.raises(InputError, match="not built"):
-        run_rough_contact(RoughContactParams(**COARSE), history=True)
+    with pytest.raises(InputError, match="mu"):  # --history shears: it needs friction
+        run_rough_contact(RoughContactParams(**(COARSE | {"mu": 0.0})), history=True)
     with pytest.raises(InputError, match="mu"):
         run_rough_contact(RoughContactParams(**(COARSE | {"mu": 0.0})), tangential=True)
     with pytest.warns(UserWarning, match="coarse"):
@@ -85,7 +85,8 @@ def test_cli_record(tmp_path):
     assert rec["series"]["force"] == [1.5]
     assert rec["series"]["contact_area_bem"] == [None]
     assert js.with_suffix(".png").is_file()
-    assert cli.main(["validate", "rough_contact", "--history", "--json", str(js)]) == 2
+    # --yield-stress implies --history, which refuses a frictionless platen before any meshing
+    assert cli.main(["validate", "rough_contact", "--yield-stress", "10MPa", "--mu", "0", "--json", str(js)]) == 2
 
 
 def test_tangential_smooth_cap():
