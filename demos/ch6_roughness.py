@@ -16,8 +16,13 @@ g, cf. Fig. 6-13). With ``--from DIR`` the records and fields of ``benchmarks/ro
 are plotted instead of recomputed.
 
 Tangential loading against Mindlin-Deresiewicz (Fig. 6-7): ``fem-grains validate rough_contact
---tangential`` draws it (``..._tangential.png``; records in benchmarks/results). Not built: the
-loading history of an elastic-plastic VoI (Figs. 6-8, 6-9).
+--tangential`` draws it (``..._tangential.png``; records in benchmarks/results).
+
+Loading history (Figs. 6-8, 6-9): ``ch6_history.png``, from ``rough_contact_history_rough.json``
+of ``benchmarks/rough_history.py`` with ``--from DIR``, or computed with ``--history`` (the
+benchmark's set-up: an 80 x 80 map of 4 um with the same statistics, loaded to 2/4/8 N, unloaded
+to 1/2/4 N and sheared, elastic and elastic-plastic with yield 10 MPa hardening to 110 MPa at
+0.05: about 40 min on a loaded 2-core machine).
 """
 
 # %%
@@ -40,6 +45,7 @@ ap = argparse.ArgumentParser()
 ap.add_argument("out", nargs="?", default="out/ch6")
 ap.add_argument("--from", dest="source", type=Path, default=None, help="benchmarks/results of rough_contact.py")
 ap.add_argument("--h-patch", default="2um")
+ap.add_argument("--history", action="store_true", help="also run the loading history (long; see the docstring)")
 args = ap.parse_args()
 out = Path(args.out)
 out.mkdir(parents=True, exist_ok=True)
@@ -111,3 +117,32 @@ save_figure(fig, out / "ch6_area_load.png")
 print(f"ch6: rough area / Hertz at {F[0]:g} N: {rs['contact_area'][0] / ss['contact_area_hertz'][0]:.3f}, at "
       f"{F[-1]:g} N: {rs['contact_area'][-1] / ss['contact_area_hertz'][-1]:.3f}; g = {sc['rms_slope']:.3f}, best-fit "
       f"g = {sc['pr_best_fit_g']:.3f}; pictures in {out}")
+
+# %% loading history (cf. Figs. 6-8, 6-9)
+from fem_grains.validation.rough_history import plot_history  # noqa: E402
+
+hist = None
+if args.source is not None and (args.source / "rough_contact_history_rough.json").is_file():
+    hist = json.loads((args.source / "rough_contact_history_rough.json").read_text())
+elif args.history:
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("rough_history_bench",
+                                                  Path(__file__).resolve().parents[1] / "benchmarks" / "rough_history.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    m = dict(bench.MAP)
+    hm = self_affine_surface(m.pop("n"), m.pop("spacing"), m.pop("hurst"), m.pop("rms_height"), **m)
+    kw = dict(bench.CASE_ARGS, forces="2,4,8", height_map=str(write_height_map(hm, out / "ch6_history_map.npy",
+                                                                               meta=bench.MAP)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        hist = run_rough_contact(RoughContactParams(**kw), history=True)
+    (out / "ch6_history.json").write_text(json.dumps(hist, indent=1))
+if hist is not None:
+    plot_history(hist, out / "ch6_history.png")
+    hs = hist["scalars"]
+    print("ch6 history: effective mu elastic / pre-loaded / virgin: "
+          + ", ".join(f"{a:.3f}/{b:.3f}/{c:.3f}" for a, b, c in zip(hs["history_elastic_effective_mu"],
+                                                                  hs["history_plastic_effective_mu"],
+                                                                  hs["history_virgin_effective_mu"])))

@@ -230,7 +230,9 @@ def run_history_level(x, cells, p, material, peak: float, low: float, unload: bo
         "residual_indentation": float(max(0.0, -uz.min())),
         "contact_beyond_window": out_of_window,
         "residual_profile_x": x0[line, 0].tolist(), "residual_profile_uz": u[line, 2].tolist(),
-        "max_kinetic_to_internal_quasistatic": float(np.max(r["kinetic_to_internal"][marks["approach"] + 1:])),
+        # loaded phases only (after the release the internal energy tends to 0)
+        "max_kinetic_to_internal_quasistatic": float(np.max(r["kinetic_to_internal"][marks["approach"] + 1:
+                                                                                     marks["shear"] + 1])),
         "wave_transit_T": T, "wall_s": time.perf_counter() - t0, "solver": solver.report(),
         "energies": {k: float(v) for k, v in vars(solver.energies).items()},
     }
@@ -334,7 +336,7 @@ _STYLE = {"elastic": ("-", "elastic, pre-loaded path"), "plastic": ("--", "elast
           "virgin": (":", "elastic-plastic, virgin (loaded to F* only)")}
 
 
-def plot_history(record: dict, path) -> "Path":
+def plot_history(record: dict, path):
     """Four panels (cf. Figs. 6-8, 6-9): normal force against approach, contact area against
     normal force over the history, tangential force against displacement in the shear (with the
     static elastic solve and Eq. 4-3), residual surface displacement along y = 0 after release."""
@@ -360,7 +362,7 @@ def plot_history(record: dict, path) -> "Path":
             a_a.plot(s["force"][: i0 + 1], np.asarray(s["contact_area"][: i0 + 1]) * 1e12, ls, color=col, lw=1.1,
                      label=lab)
             a_t.plot(np.asarray(s["tangential_displacement"][i0: i1 + 1]) * 1e6, s["tangential_force"][i0: i1 + 1],
-                     ls, color=col, lw=1.2, label=(f"{tag}: " + key) if key != "elastic" or True else None)
+                     ls, color=col, lw=1.2, label=f"{tag}: {key}")
             a_r.plot(np.asarray(run["residual_profile_x"]) * 1e6, np.asarray(run["residual_profile_uz"]) * 1e6, ls,
                      color=col, lw=1.0, label=f"{tag} {key}" if key != "elastic" else None)
         st = lev["static"]

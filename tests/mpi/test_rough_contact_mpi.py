@@ -21,3 +21,19 @@ def test_rough_contact_two_ranks_same_record():
     assert areas[0] == areas[1]
     a0 = np.cbrt(3 * 1.5 * p.R / (4 * p.e_star))
     assert abs(areas[0][0] / (np.pi * a0**2) - 1) < 0.08  # as the serial coarse test
+
+
+def test_rough_contact_history_two_ranks_same_record():
+    """--history runs its explicit solves on rank 0 alone (one-rank meshes, MPI.COMM_SELF) while
+    rank 1 waits for the broadcast record."""
+    world = MPI.COMM_WORLD
+    assert world.size == 2, "run under mpirun -n 2"
+    p = RoughContactParams(forces="1", window=80e-6, h_patch=10e-6, h_far=30e-6, depth=60e-6, fine_depth=10e-6,
+                           yield_stress=100e6, history_time_scale=0.5)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        rec = run_rough_contact(p, world, progress=False, bem=False)
+    runs = rec["series"]["history"][0]["runs"]
+    got = world.allgather((runs["plastic"]["residual_indentation"], runs["elastic"]["contact_area_peak"]))
+    assert got[0] == got[1]
+    assert runs["plastic"]["residual_indentation"] > 3 * runs["elastic"]["residual_indentation"]

@@ -3,7 +3,6 @@ unloaded, sheared and released by the explicit solver, against the static elasti
 
 import warnings
 
-import numpy as np
 import pytest
 
 from fem_grains.errors import InputError
