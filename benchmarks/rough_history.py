@@ -40,9 +40,19 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results"))
     ap.add_argument("--surface", choices=("rough", "smooth"), default="rough")
     ap.add_argument("--forces", default="2,4,8")
+    ap.add_argument("--h-patch", type=float, default=CASE_ARGS["h_patch"] * 1e6, help="patch element size (um)")
+    ap.add_argument("--tag", default="", help="suffix of the record's name (one process per force level)")
+    ap.add_argument("--merge", nargs="+", type=Path, default=None,
+                    help="merge these per-level records into rough_contact_history_<surface>.json instead of running")
     args = ap.parse_args()
+    if args.merge:
+        rec = merge(args.merge)
+        name = f"rough_contact_history_{args.surface}"
+        (args.out / f"{name}.json").write_text(json.dumps(rec, indent=1))
+        CASE.plot(rec, args.out / f"{name}.png")
+        return
     args.out.mkdir(parents=True, exist_ok=True)
-    kw = dict(CASE_ARGS, forces=args.forces)
+    kw = dict(CASE_ARGS, forces=args.forces, h_patch=args.h_patch * 1e-6)
     if args.surface == "rough":
         m = dict(MAP)
         hm = self_affine_surface(m.pop("n"), m.pop("spacing"), m.pop("hurst"), m.pop("rms_height"), **m)
@@ -57,13 +67,48 @@ def main() -> None:
                         "load_average": os.getloadavg(),
                         "machine": {"node": platform.node(), "cpus": os.cpu_count(),
                                     "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS")}}
-    name = f"rough_contact_history_{args.surface}"
+    name = f"rough_contact_history_{args.surface}{args.tag}"
     (args.out / f"{name}.json").write_text(json.dumps(rec, indent=1))
     CASE.plot(rec, args.out / f"{name}.png")
     sc = rec["scalars"]
     for k in sorted(k for k in sc if k.startswith("history_") and isinstance(sc[k], list)):
         print(f"{k}: {sc[k]}")
     print(f"{name}: wall {rec['benchmark']['wall_s']:.0f} s")
+
+
+def merge(paths: list[Path]) -> dict:
+    """One record from per-level records of the same set-up (run as parallel processes): the
+    static series over the union of their forces, the history levels and the per-level
+    ``history_*`` scalars concatenated in order of the peak force."""
+    import numpy as np
+
+    recs = sorted((json.loads(p.read_text()) for p in paths), key=lambda r: r["series"]["history"][0]["peak_force"])
+    out = json.loads(json.dumps(recs[0]))
+    per_force = {}
+    for r in recs:
+        s = r["series"]
+        for i, f in enumerate(s["force"]):
+            per_force[f] = {k: v[i] for k, v in s.items() if isinstance(v, list) and len(v) == len(s["force"])}
+    forces = sorted(per_force)
+    for k in per_force[forces[0]]:
+        out["series"][k] = [per_force[f][k] for f in forces]
+    out["series"]["history"] = [lev for r in recs for lev in r["series"]["history"]]
+    for k, v in recs[0]["scalars"].items():
+        if k.startswith("history_") and isinstance(v, list):
+            out["scalars"][k] = [x for r in recs for x in r["scalars"][k]]
+    for k in ("max_rel_error_vs_hertz", "max_rel_error_vs_bem"):
+        vals = [r["scalars"][k] for r in recs if r["scalars"].get(k) is not None]
+        out["scalars"][k] = max(vals) if vals else None
+    out["max_rel_error"] = max(r["max_rel_error"] for r in recs)
+    out["params"]["forces"] = ",".join(f"{lev['peak_force']:g}" for lev in out["series"]["history"])
+    out["wall_s"] = float(np.sum([r["wall_s"] for r in recs]))
+    out["benchmark"]["merged_from"] = [p.name for p in paths]
+    out["benchmark"]["wall_s_per_level"] = [r["benchmark"]["wall_s"] for r in recs]
+    out["benchmark"]["load_average_per_level"] = [r["benchmark"]["load_average"] for r in recs]
+    out["benchmark"]["warnings"] = sorted({w for r in recs for w in r["benchmark"]["warnings"]})
+    out["benchmark"]["note"] = ("the levels ran as parallel processes (one per peak force) on a 2-core machine shared "
+                                "by seven sessions; wall_s is their sum")
+    return out
 
 
 if __name__ == "__main__":
