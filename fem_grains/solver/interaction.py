@@ -10,7 +10,10 @@ never the solver itself, and hands back what it computes through declared output
 * :meth:`Interaction.prescribe` -- before the update from t to t + dt, the velocities of those
   dofs;
 * :meth:`Interaction.apply` -- its nodal forces at t, added to the force vector ``f``;
-* :meth:`Interaction.record` -- its history columns at a record step.
+* :meth:`Interaction.record` -- its history columns at a record step;
+* :meth:`Interaction.rebuild_surface` -- after cells left the model (erosion), when the view's
+  surface getters give the surface of the remaining cells: re-select its nodes (newly exposed
+  faces take part in contact), carrying its per-node state over.
 
 Each one declares the hooks it implements (``hooks``: the loop calls only those), the state a
 checkpoint must hold (``state_fields``) and the collective communication it performs in every
@@ -42,8 +45,9 @@ _ACCUMULATORS = ("stored", "dissipated", "work")
 
 #: The hooks an interaction may implement (the methods of the same names; ``time_step`` is
 #: :meth:`Interaction.stable_time_step`, for an interaction that owns and advances dofs of its own;
-#: ``eigenstress`` is ``add_eigenstress``, the stress of an eigenstrain it imposes).
-HOOKS = ("prescribe", "apply", "stiffness", "record", "time_step", "eigenstress")
+#: ``eigenstress`` is ``add_eigenstress``, the stress of an eigenstrain it imposes; ``surface`` is
+#: ``rebuild_surface``, called when the surface changes because cells left the model).
+HOOKS = ("prescribe", "apply", "stiffness", "record", "time_step", "eigenstress", "surface")
 
 
 def read_only(a: npt.NDArray) -> npt.NDArray:
@@ -122,6 +126,9 @@ class SolverView:
     _surface_triangles: Callable
     _new_vector: Callable
     _global_ids: Callable
+    _surface_facets: Callable | None = None
+    _removed_cells: Callable | None = None
+    _node_piece: Callable | None = None
 
     @property
     def t(self) -> float:
@@ -140,6 +147,23 @@ class SolverView:
     def surface_triangles(self, bodies: list[int] | None = None) -> npt.NDArray[np.int32]:
         """(k, 3) local nodes of the exterior triangles of the given bodies (default all)."""
         return self._surface_triangles(bodies)
+
+    def surface_facets(self, bodies: list[int] | None = None) -> tuple[npt.NDArray, npt.NDArray]:
+        """(local facets, the owned cell each bounds) of the exterior surface, in the order of
+        :meth:`surface_triangles`."""
+        return self._surface_facets(bodies)
+
+    def removed_cells(self) -> npt.NDArray[np.bool_]:
+        """(m,) True for the owned cells that have left the model (eroded); all False before."""
+        r = self._removed_cells() if self._removed_cells is not None else None
+        return np.zeros(len(self.cells), dtype=bool) if r is None else read_only(r)
+
+    def node_piece(self) -> npt.NDArray[np.int64]:
+        """(n_local,) contact label of every local node: its body id, or, once its body has split
+        (cells removed), a label of its own for every piece but the first
+        (:func:`~fem_grains.solver.active_surface.piece_labels`)."""
+        p = self._node_piece() if self._node_piece is not None else None
+        return np.asarray(self.node_body, dtype=np.int64) if p is None else read_only(p)
 
     def new_vector(self) -> dolfinx.la.Vector:
         """A zeroed ghosted vector of the model's space (for accumulations across ranks)."""
@@ -196,7 +220,8 @@ def solver_view(model, symmetry, travel: float, u, v, mass, clock: SolverClock) 
         body_ids=tuple(int(b) for b in model.mbm.body_ids), size=float(model.size()), symmetry=tuple(symmetry),
         mbm=model.mbm, travel=float(travel), _clock=clock, _surface_nodes=model.surface_nodes,
         _surface_triangles=model.surface_triangles, _new_vector=model.new_vector,
-        _global_ids=imap.local_to_global,
+        _global_ids=imap.local_to_global, _surface_facets=model.surface_facets,
+        _removed_cells=lambda: model.removed, _node_piece=lambda: model.node_piece,
     )
 
 
@@ -275,6 +300,18 @@ class Interaction:
         stress of an eigenstrain it imposes at time t (hook ``"eigenstress"``, e.g. a thermal
         strain: -3 K alpha dT on the diagonal); called for output, never in the step."""
 
+    def rebuild_surface(self) -> None:
+        """The model's surface has changed (cells left it: erosion; hook ``"surface"``).
+
+        Called by the solver on every rank (collective) between two steps, at the check after
+        the cells left, and when a checkpoint whose surface was rebuilt is restored (before
+        :meth:`load_state`). The view's :meth:`~SolverView.surface_nodes`,
+        :meth:`~SolverView.surface_triangles`, :meth:`~SolverView.surface_facets` and
+        :meth:`~SolverView.node_piece` give the new surface; its ``u`` is the displacement of the
+        last step. The interaction re-selects its nodes and carries their state over, so that
+        the newly exposed faces take part in contact. Deterministic: it depends only on the set
+        of removed cells."""
+
     def n_active(self) -> int:
         """Local number of active contacts (nodes in contact)."""
         return 0
@@ -317,7 +354,8 @@ class Interaction:
 
 
 _HOOK_METHODS = {"prescribe": ("prescribe",), "apply": ("apply",), "stiffness": ("stiffness_action", "penalty_nodes"),
-                 "record": ("record",), "time_step": ("stable_time_step",), "eigenstress": ("add_eigenstress",)}
+                 "record": ("record",), "time_step": ("stable_time_step",), "eigenstress": ("add_eigenstress",),
+                 "surface": ("rebuild_surface",)}
 
 
 def check_hooks(p: Interaction) -> None:

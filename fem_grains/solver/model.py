@@ -65,6 +65,12 @@ class DiscreteModel:
     n_owned: int = 0
     node_body: npt.NDArray[np.int32] = field(default=None, repr=False)
     v2n: npt.NDArray[np.int32] = field(default=None, repr=False)
+    #: (m,) True for the owned cells that have left the model (:meth:`remove_cells`); None: none
+    removed: npt.NDArray[np.bool_] | None = field(default=None, repr=False)
+    #: (local facets, their owned cell) of the surface rebuilt by :meth:`remove_cells`
+    _rebuilt: tuple | None = field(default=None, repr=False)
+    #: (n_local,) contact label of every local node (body id, or a piece split off it)
+    node_piece: npt.NDArray[np.int64] | None = field(default=None, repr=False)
 
     @property
     def comm(self) -> MPI.Comm:
@@ -98,14 +104,50 @@ class DiscreteModel:
     def n_global_cells(self) -> int:
         return self.comm.allreduce(len(self.cells))
 
+    def remove_cells(self, removed: npt.NDArray[np.bool_]) -> None:
+        """Take the given owned cells out of the model's surface (collective): the exterior
+        surface becomes the faces of the remaining cells that no remaining cell shares
+        (:func:`~fem_grains.solver.active_surface.exterior_facets`) and every node gets the
+        label of its piece (:attr:`node_piece`). The cells' own stress is their material's
+        (an eroded ``damage`` cell carries none); the mesh, the mass and the dofs are unchanged.
+        """
+        from fem_grains.solver.active_surface import exterior_facets, piece_labels
+
+        removed = np.asarray(removed, dtype=bool)
+        if removed.shape != (len(self.cells),):
+            raise InputError(f"remove_cells: expected a mask of the {len(self.cells)} owned cells, got {removed.shape}")
+        self.removed = removed.copy()
+        self._rebuilt = exterior_facets(self.mbm.mesh, len(self.cells), removed)
+        self.node_piece = piece_labels(self, removed, int(max(self.mbm.body_ids)) + 1)
+
+    def surface_facets(self, bodies: list[int] | None = None) -> tuple[npt.NDArray, npt.NDArray]:
+        """(local facets, the owned local cell each bounds) of the exterior surface of the given
+        bodies (default all): the facet tags, or the surface rebuilt by :meth:`remove_cells`."""
+        if self._rebuilt is None:
+            ft = self.mbm.facet_tags
+            keep = ft.values >= 0 if bodies is None else np.isin(ft.values, bodies)
+            facets = ft.indices[keep]
+            mesh = self.mbm.mesh
+            mesh.topology.create_connectivity(2, 3)
+            f2c = mesh.topology.connectivity(2, 3)
+            return facets, f2c.array[f2c.offsets[facets]]
+        facets, cells = self._rebuilt
+        if bodies is not None:
+            keep = np.isin(self.cell_body[cells], bodies)
+            facets, cells = facets[keep], cells[keep]
+        return facets, cells
+
     def _surface_vertices(self, bodies: list[int] | None) -> npt.NDArray:
         """(k, 3) local node indices of the exterior triangles of the given bodies (all: None)."""
-        ft = self.mbm.facet_tags
-        keep = ft.values >= 0 if bodies is None else np.isin(ft.values, bodies)
         mesh = self.mbm.mesh
         mesh.topology.create_connectivity(2, 0)
         f2v = mesh.topology.connectivity(2, 0)
-        facets = ft.indices[keep]
+        if self._rebuilt is None:
+            ft = self.mbm.facet_tags
+            keep = ft.values >= 0 if bodies is None else np.isin(ft.values, bodies)
+            facets = ft.indices[keep]
+        else:
+            facets = self.surface_facets(bodies)[0]
         verts = f2v.array[(f2v.offsets[facets][:, None] + np.arange(3)).ravel()]
         return self._vertex_to_node(verts).reshape(-1, 3)
 

@@ -90,7 +90,7 @@ class RigidPlane(Interaction):
         friction slip. Default: no spin.
     """
 
-    hooks = ("apply", "stiffness", "record")
+    hooks = ("apply", "stiffness", "record", "surface")
     state_fields = ("history_ft", "gap", "pressure_area", "_x_last", "_p_last", "_t_last", "_reaction", "_moment",
                     "_angle", "_n_active")
 
@@ -154,6 +154,7 @@ class RigidPlane(Interaction):
                 f"up to {worst:.3e} m deep"
             )
         self.nodes = nodes[gap0 < reach].astype(np.int32)
+        self._view, self._reach = view, reach
         self.k = penalty_stiffness(*view.penalty_geometry(self.nodes), self.penalty_scale)
         self.gap = np.zeros(len(self.nodes))
         self.pressure_area = np.zeros(len(self.nodes))
@@ -168,6 +169,46 @@ class RigidPlane(Interaction):
         self.history_ft = np.zeros((len(self.nodes), 3))
         self._x_last = x0[self.nodes].copy()
         self._kt = self.tangential_scale * self.k
+
+    def rebuild_surface(self) -> None:
+        """Cells left the model (erosion): the candidate nodes are re-selected from the exterior
+        of the remaining cells (hook ``"surface"``; collective), by the rule of :meth:`attach`
+        (initial gap below the reach), so that newly exposed faces of fragments touch the platen.
+        Nodes that remain keep their penalty and friction state; new ones start free, their
+        penalty from the one law capped at the largest k / m before
+        (:func:`~fem_grains.solver.contact.body_contact.carry_penalty`); the spring energy of a
+        node that leaves while in contact is counted as dissipated."""
+        from fem_grains.solver.contact.body_contact import carry_penalty
+
+        view = self._view
+        x0 = view.x0.reshape(-1, 3)
+        m3 = view.mass.reshape(-1, 3)
+        k_old = self.penalty_nodes()[1]
+        ratio = view.comm.allreduce(float(np.max(k_old / m3[self.nodes, 0])) if len(self.nodes) else 0.0, op=MPI.MAX)
+        nodes = view.surface_nodes(self.bodies)
+        gap0 = (x0[nodes] - self.point) @ self.normal
+        new = nodes[gap0 < self._reach].astype(np.int32)
+        old = self.nodes.astype(np.int64)
+        lut = np.full(len(x0), -1, dtype=np.int64)
+        lut[old] = np.arange(len(old))
+        j = lut[new]
+        was = j >= 0
+        gone = np.setdiff1d(np.arange(len(old)), j[was])
+        closed = gone[self.gap[gone] < 0.0]
+        kt_old = self._kt[closed]
+        self.dissipated += float(np.sum(0.5 * self.k[closed] * self.gap[closed] ** 2)
+                                 + np.sum(0.5 * np.einsum("ij,ij->i", self.history_ft[closed],
+                                                          self.history_ft[closed]) / kt_old))
+        k_law = penalty_stiffness(*view.penalty_geometry(new), self.penalty_scale)
+        self.k = carry_penalty(old, self.k, new, k_law, ratio * m3[new, 0] / max(1.0, self.tangential_scale))
+        self._kt = self.tangential_scale * self.k
+        x_now = x0[new] + view.u.reshape(-1, 3)[new]
+        hist, x_last = np.zeros((len(new), 3)), x_now.copy()
+        gap = (x_now - self._p_last) @ self.normal
+        area = np.zeros(len(new))
+        hist[was], x_last[was] = self.history_ft[j[was]], self._x_last[j[was]]
+        gap[was], area[was] = self.gap[j[was]], self.pressure_area[j[was]]
+        self.nodes, self.history_ft, self._x_last, self.gap, self.pressure_area = new, hist, x_last, gap, area
 
     def stiffness_action(self, x: npt.NDArray, y: npt.NDArray) -> None:
         """y -= K_c x for the penalty springs of all candidate nodes (as if all were closed);

@@ -241,7 +241,7 @@ class ServoPlane(_ServoState, RigidPlane):
         Bound of the servo's speed (m/s); default none.
     """
 
-    hooks = ("apply", "stiffness", "record")
+    hooks = ("apply", "stiffness", "record", "surface")
     step_collectives = ("allreduce (sum) of the platen's compressive force and active penalty stiffness (servo input)",)
     state_fields = RigidPlane.state_fields + ("_dn", "_last_force", "_k_active", "_servo_state")
 
@@ -308,7 +308,7 @@ class ServoWall(_ServoState, RigidPlane):
     and ``<name>_k_servo`` (N/m).
     """
 
-    hooks = ("apply", "stiffness", "record")
+    hooks = ("apply", "stiffness", "record", "surface")
     step_collectives = ("allreduce (sum) of the wall's compressive force and active penalty stiffness (servo input)",)
     state_fields = RigidPlane.state_fields + ("advance", "_switch_advance", "_target", "_last_force", "_k_active",
                                               "_servo_state")

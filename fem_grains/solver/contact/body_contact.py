@@ -39,7 +39,7 @@ from fem_grains.solver.contact.node_to_surface import SurfaceContact
 from fem_grains.solver.contact.penalty import penalty_stiffness
 from fem_grains.solver.interaction import Interaction
 
-__all__ = ["BodyContact", "symmetry_plane_triangles", "oriented_surface_triangles"]
+__all__ = ["BodyContact", "symmetry_plane_triangles", "oriented_surface_triangles", "carry_penalty"]
 
 
 def symmetry_plane_triangles(x: npt.NDArray, triangles: npt.NDArray, symmetry, size: float) -> npt.NDArray[np.bool_]:
@@ -64,24 +64,36 @@ def symmetry_plane_triangles(x: npt.NDArray, triangles: npt.NDArray, symmetry, s
     return on
 
 
+def carry_penalty(old_nodes: npt.NDArray, old_k: npt.NDArray, nodes: npt.NDArray, k_law: npt.NDArray,
+                  k_cap: npt.NDArray) -> npt.NDArray[np.float64]:
+    """Penalties after a surface rebuild: a node that was already a contact node keeps its
+    ``old_k`` (its spring's energy does not jump); a new one takes the law's ``k_law``, at most
+    ``k_cap`` (the largest k / m of the old nodes times its mass: the stable step, estimated with
+    the old nodes, stays valid)."""
+    k = np.minimum(np.asarray(k_law, dtype=np.float64), k_cap)
+    old_nodes = np.asarray(old_nodes, dtype=np.int64)
+    order = np.argsort(old_nodes, kind="stable")
+    j = np.minimum(np.searchsorted(old_nodes[order], nodes), max(len(old_nodes) - 1, 0))
+    if len(old_nodes):
+        was = old_nodes[order][j] == nodes
+        k[was] = np.asarray(old_k)[order][j[was]]
+    return k
+
+
 def oriented_surface_triangles(model) -> npt.NDArray[np.int64]:
     """Exterior triangles of the model as local node ids, oriented outward from their body.
 
-    The facet tags give the triangles in arbitrary vertex order; each is flipped so that its
-    normal ``(b - a) x (c - a)`` points away from the centroid of the cell it bounds.
+    The facet tags (or the surface rebuilt after erosion) give the triangles in arbitrary vertex
+    order; each is flipped so that its normal ``(b - a) x (c - a)`` points away from the centroid
+    of the (remaining) cell it bounds.
     """
     import dolfinx.mesh
 
-    mbm = model.mbm
-    mesh = mbm.mesh
-    ft = mbm.facet_tags
-    facets = ft.indices[ft.values >= 0]
+    mesh = model.mbm.mesh
+    facets, cell = model.surface_facets()  # the facet tags, or the surface rebuilt after erosion
     tris = model.surface_triangles().astype(np.int64)
     if len(facets) == 0:
         return tris.reshape(0, 3)
-    mesh.topology.create_connectivity(2, 3)
-    f2c = mesh.topology.connectivity(2, 3)
-    cell = f2c.array[f2c.offsets[facets]]
     geo = dolfinx.mesh.entities_to_geometry(mesh, 3, cell.astype(np.int32))
     centroid = mesh.geometry.x[geo].mean(axis=1)
     x = model.x0.reshape(-1, 3)
@@ -146,7 +158,7 @@ class BodyContact(Interaction):
         Symmetry multiplier of the reported force (e.g. 4 for a quarter model).
     """
 
-    hooks = ("apply", "stiffness", "record")
+    hooks = ("apply", "stiffness", "record", "surface")
     step_collectives = ("allreduce (logical or) of the candidate-list rebuild flag (more than one rank)",
                         "alltoallv of the halo's surface positions and increments (alltoall and gathers "
                         "when the halo is rebuilt)",
@@ -200,25 +212,11 @@ class BodyContact(Interaction):
             if any(a == b for a, b in self.pairs):
                 raise InputError(f"contact {self.name!r}: a pair names the same body twice (no self-contact)")
         x0 = view.x0.reshape(-1, 3)
-        n_local = len(x0)
-        size = view.size
-        tris = oriented_surface_triangles(view)  # the view has the model's mesh getters
-        tris = tris[~symmetry_plane_triangles(x0, tris, view.symmetry, size)]
-        # slaves: owned nodes on a contact triangle of any rank (a node's triangles may all
-        # lie in cells of another rank)
-        flag = view.new_vector()
-        f3 = flag.array.reshape(-1, 3)
-        f3[np.unique(tris), 0] = 1.0
-        flag.scatter_reverse(dolfinx.la.InsertMode.add)
-        slaves = np.flatnonzero(f3[: view.n_owned, 0] > 0).astype(np.int64)
-        others = np.setdiff1d(np.unique(tris), slaves)
-        surf = np.concatenate([slaves, others]).astype(np.int64)
-        lut = np.full(n_local, -1, dtype=np.int64)
-        lut[surf] = np.arange(len(surf))
-        gid_all = view.global_node_ids(np.arange(n_local, dtype=np.int32))
-        gid = gid_all[surf]
-        tri_c = canonical_triangles(lut[tris], gid)
+        tris, slaves, surf, gid, tri_c = self._surface_arrays(view)
         tri_body = view.node_body[tris[:, 0]].astype(np.int64)
+        self._view = view
+        self._labels = np.asarray(ids, dtype=np.int64)  # contact labels: the bodies, until one splits
+        self._label_body = self._labels.copy()
         self.nodes = slaves.astype(np.int32)
         self._surf = surf
         self._x0c = np.ascontiguousarray(x0[surf])
@@ -269,6 +267,130 @@ class BodyContact(Interaction):
         self._min_gap = np.inf
         first = self.pairs[0][0] if self.pairs else ids[0]
         self._report_body = first
+
+    def _surface_arrays(self, view) -> tuple[npt.NDArray, ...]:
+        """The contact surface of the view's current exterior (collective): oriented triangles
+        (local nodes, symmetry-plane faces left out), slaves (owned nodes on a contact triangle
+        of any rank: a node's triangles may all lie in cells of another rank), the compact
+        surface node array (slaves first), its global ids and the triangles into it."""
+        x0 = view.x0.reshape(-1, 3)
+        n_local = len(x0)
+        tris = oriented_surface_triangles(view)  # the view has the model's mesh getters
+        tris = tris[~symmetry_plane_triangles(x0, tris, view.symmetry, view.size)]
+        flag = view.new_vector()
+        f3 = flag.array.reshape(-1, 3)
+        f3[np.unique(tris), 0] = 1.0
+        flag.scatter_reverse(dolfinx.la.InsertMode.add)
+        slaves = np.flatnonzero(f3[: view.n_owned, 0] > 0).astype(np.int64)
+        others = np.setdiff1d(np.unique(tris), slaves)
+        surf = np.concatenate([slaves, others]).astype(np.int64)
+        lut = np.full(n_local, -1, dtype=np.int64)
+        lut[surf] = np.arange(len(surf))
+        gid = view.global_node_ids(np.arange(n_local, dtype=np.int32))[surf]
+        return tris, slaves, surf, gid, canonical_triangles(lut[tris], gid)
+
+    def _to_body(self, labels: npt.NDArray) -> npt.NDArray[np.int64]:
+        """Body id of each contact label (a piece of a split body has a label of its own)."""
+        j = np.searchsorted(self._labels, np.asarray(labels, dtype=np.int64))
+        return self._label_body[np.minimum(j, len(self._labels) - 1)]
+
+    def _label_pairs(self) -> list[tuple[int, int]] | None:
+        """The interacting pairs of contact labels: those of the pairs of bodies asked for, and
+        the pieces of one body with each other (fragments of a split grain touch); None: all."""
+        if self.pairs is None:
+            return None
+        want = {tuple(sorted(p)) for p in self.pairs}
+        lab, body = self._labels, self._label_body
+        out = []
+        for i in range(len(lab)):
+            for j in range(i + 1, len(lab)):
+                a, b = int(body[i]), int(body[j])
+                if a == b or tuple(sorted((a, b))) in want:
+                    out.append((int(lab[i]), int(lab[j])))
+        return out
+
+    def rebuild_surface(self) -> None:
+        """Cells left the model (erosion): the contact surface becomes the exterior of the
+        remaining cells (collective; hook ``"surface"``).
+
+        Every piece of a body that split gets a contact label of its own (the view's
+        :meth:`~fem_grains.solver.interaction.SolverView.node_piece`), so that fragments touch
+        each other as well as the other bodies and the pairs asked for extend to their pieces.
+        The slave nodes that remain keep their penalty (no jump of a spring's energy); those of
+        the new faces follow the one law, capped so that no node's k / m exceeds the largest
+        before the rebuild (the stable step stays valid, :func:`carry_penalty`); the surface positions,
+        the halo and the candidate lists are rebuilt at the current displacement; the friction
+        history is carried over for the contacts whose slave node and master piece remain (the
+        energy held in the stick springs of the others is counted as dissipated). Search radius
+        and skin stay those of the set-up.
+        """
+        view = self._view
+        comm = self.comm
+        x0 = view.x0.reshape(-1, 3)
+        u3 = view.u.reshape(-1, 3)
+        m3 = view.mass.reshape(-1, 3)
+        old_nodes, old_contact = self.nodes, self.contact
+        ratio = comm.allreduce(float(np.max(self._k_bound() / m3[old_nodes, 0])) if len(old_nodes) else 0.0,
+                               op=MPI.MAX)
+        tris, slaves, surf, gid, tri_c = self._surface_arrays(view)
+        piece = view.node_piece()
+        tri_body = piece[tris[:, 0]].astype(np.int64)
+        pairs = np.unique(np.column_stack([piece[surf], np.asarray(view.node_body)[surf]]), axis=0)
+        pairs = np.unique(np.concatenate(comm.allgather(pairs.reshape(-1, 2).astype(np.int64))), axis=0)
+        self._labels, self._label_body = pairs[:, 0].copy(), pairs[:, 1].copy()
+        carried = self._carry_history(old_contact, old_nodes, slaves)
+        self.nodes = slaves.astype(np.int32)
+        self._surf = surf
+        self._x0c = np.ascontiguousarray(x0[surf])
+        self.k_n = carry_penalty(old_nodes, self.k_n, self.nodes,
+                                 penalty_stiffness(*view.penalty_geometry(self.nodes), self.penalty_scale),
+                                 ratio * m3[self.nodes, 0] / (4.0 * max(1.0, self.tangential_scale)))
+        self.halo = SurfaceHalo(comm, gid, tri_c, tri_body, len(slaves))
+        self._tracker = SkinTracker(self._skin)
+        self._uc_prev = np.ascontiguousarray(u3[surf])
+        self._xc = np.ascontiguousarray(self._x0c + self._uc_prev)
+        self._duc = np.zeros_like(self._xc)
+        self._rebuild(self._xc[: len(surf)].copy(), first=True)
+        self.contact = None
+        if len(slaves):
+            self.contact = SurfaceContact(
+                self._xc, np.arange(len(slaves)), self._tri, piece[slaves], self._tri_body,
+                self.k_n, mu=self.mu, k_t=self.tangential_scale * self.k_n, pairs=self._label_pairs(),
+                search_radius=self._radius, skin=self._skin, body_ids=self._labels,
+                node_area=self._node_area(view, tris, slaves), tri_rank=self._tri_rank)
+            if carried is not None:
+                self._restore_hist(carried)
+        self.pressure = np.zeros(len(slaves))
+        self._pending_hist = None
+        self._force_rebuild = False
+
+    def _carry_history(self, old, old_nodes: npt.NDArray, slaves: npt.NDArray) -> dict | None:
+        """The friction history of ``old`` (the contact before a surface rebuild, ``self.halo``
+        still the old one) in the new slave and label numbering (master nodes as global ids, for :meth:`_restore_hist`); the
+        stick-spring energy of the contacts that cannot be carried is added to ``dissipated``."""
+        if old is None or old.hist_key.size == 0:
+            return None
+        nb = old.nbody
+        slave_old = old.hist_key // nb
+        m_label = old.body_ids[old.hist_key % nb]
+        lut = np.full(len(self._view.x0) // 3, -1, dtype=np.int64)
+        lut[slaves] = np.arange(len(slaves))
+        s_new = lut[old_nodes[slave_old]]
+        j = np.minimum(np.searchsorted(self._labels, m_label), len(self._labels) - 1)
+        piece = self._view.node_piece()
+        ok = (s_new >= 0) & (self._labels[j] == m_label)
+        ok &= np.where(s_new >= 0, piece[old_nodes[slave_old]] != m_label, False)
+        ft = old.hist_ft.reshape(-1, 3)
+        kt = old.k_t[slave_old]
+        self.dissipated += float(np.sum(0.5 * np.einsum("ij,ij->i", ft[~ok], ft[~ok]) / kt[~ok]))
+        if not ok.any():
+            return None
+        key = s_new[ok] * len(self._labels) + j[ok]
+        order = np.argsort(key, kind="stable")
+        sel = np.flatnonzero(ok)[order]
+        return {"hist_key": key[order], "hist_ft": ft[sel], "hist_f": old.hist_f.reshape(-1, 3)[sel],
+                "hist_slave": s_new[sel], "hist_m_gid": self.halo.ext_gid[old.hist_m[sel]],
+                "hist_w": old.hist_w.reshape(-1, 3)[sel]}
 
     @staticmethod
     def _node_area(model, tris: npt.NDArray, nodes: npt.NDArray) -> npt.NDArray:
@@ -354,10 +476,10 @@ class BodyContact(Interaction):
         self._n_active = st.n_active
         self.pressure = st.pressure
         if st.n_active:
-            body = self.contact.body_ids[self.contact._node_body]
+            body = self._to_body(self.contact.body_ids[self.contact._node_body])
             # force that the reported body receives from the others, along force_axis
             on_slave = body[st.slave] == self._report_body
-            on_master = st.master_body == self._report_body
+            on_master = self._to_body(st.master_body) == self._report_body
             fa = st.force @ self.force_axis
             self._force = float(fa[on_slave].sum() - fa[on_master].sum())
             self._min_gap = float(st.gap.min())
@@ -375,8 +497,10 @@ class BodyContact(Interaction):
         st = self.last
         if st is None or not st.n_active:
             return np.zeros((0, 2), np.int64)
-        body = self.contact.body_ids[self.contact._node_body]
-        a, b = body[st.slave].astype(np.int64), np.asarray(st.master_body, dtype=np.int64)
+        body = self._to_body(self.contact.body_ids[self.contact._node_body])
+        a, b = body[st.slave].astype(np.int64), self._to_body(st.master_body)
+        other = a != b  # pieces of one split grain touching each other are no contact between grains
+        a, b = a[other], b[other]
         return np.unique(np.column_stack([np.minimum(a, b), np.maximum(a, b)]), axis=0)
 
     def record(self, comm) -> dict[str, float]:

@@ -234,6 +234,7 @@ class ExplicitSolver:
         self._stiff = [p for p in self.interactions if "stiffness" in p.hooks]
         self._recorders = [p for p in self.interactions if "record" in p.hooks]
         self._eigenstressers = [p for p in self.interactions if "eigenstress" in p.hooks]
+        self._surface_users = [p for p in self.interactions if "surface" in p.hooks]
         self.free = self._free_dofs()
         self._own = slice(0, 3 * model.n_owned)
         self._n_contact = 0
@@ -247,6 +248,9 @@ class ExplicitSolver:
         self._inv_vol = 1.0 / model.vol
         self._good = None
         self._groups = self._material_groups()
+        # cells that can leave the model (erosion): their global count when the surface was last built
+        self._removable = any(g.material.inactive_cells(g) is not None for g in self._groups)
+        self._n_removed = 0
         self.stopped_early = False
         # the run() call in progress, kept when it stops early (max_steps, signal) and restored
         # from a checkpoint: {"start", "end", "record_every", "t_end"}, steps absolute
@@ -563,22 +567,45 @@ class ExplicitSolver:
 
     def _check(self, e_int: float, i: int, out_dir: str | Path | None) -> bool:
         """The check of a step: one fused allreduce of the energy ledger, the number of active
-        contacts and the stop flag, then the stability checks; returns the global stop flag."""
+        contacts, the number of removed (eroded) cells and the stop flag, then the stability
+        checks and, when cells have left the model since the last check, the surface rebuild
+        (:meth:`_rebuild_surfaces`); returns the global stop flag."""
         acts = self.interactions
         own = self._own
         en = self.energies
+        removed = self._removed_cells() if self._removable else None
         local = np.array([kinetic_energy(self.mass[own], self.v.array[own]), e_int, self._w_plastic_local,
                           self._w_damp, sum(p.stored for p in acts), sum(p.dissipated for p in acts),
                           sum(p.work for p in acts), sum(p.n_active() for p in acts),
-                          float(self._stop_signal is not None)])
+                          float(self._stop_signal is not None),
+                          0.0 if removed is None else float(np.count_nonzero(removed))])
         glob = np.empty_like(local)
         self.comm.Allreduce(local, glob, op=MPI.SUM)
-        en.kinetic, en.internal, en.plastic, wd, en.penalty, en.friction, en.external, n_act, stop = glob
+        en.kinetic, en.internal, en.plastic, wd, en.penalty, en.friction, en.external, n_act, stop, n_rem = glob
         en.damping += wd
         self._w_damp = 0.0
         self._n_contact = int(n_act)
         self._check_stability(i, out_dir)
+        if int(n_rem) != self._n_removed:
+            self._rebuild_surfaces(removed, int(n_rem))
         return bool(stop)
+
+    def _removed_cells(self) -> npt.NDArray[np.bool_]:
+        """(m,) True for the owned cells that left the model (their material's ``inactive_cells``)."""
+        out = np.zeros(len(self.model.cells), dtype=bool)
+        for g in self._groups:
+            mask = g.material.inactive_cells(g)
+            if mask is not None:
+                out[g.index[mask]] = True
+        return out
+
+    def _rebuild_surfaces(self, removed: npt.NDArray[np.bool_], n_removed: int) -> None:
+        """Cells left the model: rebuild the exterior surface from the remaining cells and let
+        every interaction with the ``"surface"`` hook re-select its nodes (collective)."""
+        self.model.remove_cells(removed)
+        self._n_removed = n_removed
+        for p in self._surface_users:
+            p.rebuild_surface()
 
     def _record(self, on_record: Callable[["ExplicitSolver", dict], None] | None) -> None:
         """A history record (after a check): the ledger and every interaction's columns (collective)."""
@@ -645,6 +672,7 @@ class ExplicitSolver:
             energies=asdict(self.energies),
             stable=None if self.stable is None else asdict(self.stable),
             contact_added_mass=self.contact_added_mass, contact_scaled_nodes=self.contact_scaled_nodes,
+            surface_removed=self._n_removed,
             mass_scaling=None if ms is None else {"dt_target": ms.dt_target, "n_scaled_cells": ms.n_scaled_cells,
                                                    "added_mass_fraction": ms.added_mass_fraction},
         )
@@ -656,6 +684,8 @@ class ExplicitSolver:
                 "interactions": {f"{k:03d}": dict(p.state(), __name__=p.name) for k, p in enumerate(self.interactions)}}
         if ms is not None:
             rank["cell_factor"] = ms.cell_factor
+        if self._n_removed:  # the cells the surfaces were last rebuilt without
+            rank["surface_removed"] = self.model.removed.astype(np.uint8)
         return write_checkpoint(path, self.comm, header, self.history.columns, rank)
 
     def load_checkpoint(self, path: str | Path, checkpoint_meta: Mapping[str, str | float | int] | None = None) -> None:
@@ -700,6 +730,11 @@ class ExplicitSolver:
             raise InputError(f"the checkpoint has {len(mine['materials'])} material groups with internal variables, "
                              f"this run {len(stateful)}")
         states = [g.material.state_from_dict(mine["materials"][f"{k:03d}"], g.n) for k, g in enumerate(stateful)]
+        n_removed = int(header.get("surface_removed", 0))
+        if n_removed:  # the surfaces as they were rebuilt in the run (the same on every rank)
+            removed = check_array("surface_removed", mine["surface_removed"],
+                                  np.empty(len(self.model.cells), np.uint8)).astype(bool)
+            self._rebuild_surfaces(removed, n_removed)
         for k, p in enumerate(self.interactions):
             d = dict(mine["interactions"][f"{k:03d}"])
             d.pop("__name__", None)
