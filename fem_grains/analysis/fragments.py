@@ -1,17 +1,139 @@
 """Fragments of broken grains: connected pieces of the cells that remain after erosion (App. C).
 
-A grain whose damaged cells are eroded (:mod:`fem_grains.solver.materials.damage`) may split;
-its fragments are the connected components of its remaining cells, two cells being connected
-when they share a face. The count is made on rank 0 from global node numbers, so that it does
-not depend on the number of ranks, and a model cut by symmetry planes counts each piece with
-its mirror images.
+A grain whose damaged cells are eroded (:mod:`fem_grains.solver.materials.damage`) may split.
+
+* :func:`count_fragments` (the ``breakage`` validation case): the connected components of the
+  remaining cells of a sphere, two cells being connected when they share a face, counted on
+  rank 0 from global node numbers, each piece with its mirror images across symmetry planes;
+* :func:`grain_fragments` (the grain workflow's per-grain table): the pieces the solver's
+  contact sees, i.e. the node-connected components of each grain's remaining cells (the
+  model's ``node_piece`` labels, :func:`fem_grains.solver.active_surface.piece_labels`: pieces
+  that share no node are free to separate), with their masses and the mass lost to eroded
+  cells;
+* :class:`FragmentRecord`: the same counts as history columns at every record (breakage against
+  strain).
+
+All are collective and independent of the number of ranks. Masses are rho V of the cells (kg).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["count_fragments"]
+from mpi4py import MPI
+
+from fem_grains.solver.interaction import Interaction
+
+__all__ = ["count_fragments", "grain_fragments", "FragmentRecord", "FRAGMENT_COLUMNS"]
+
+#: The per-grain columns :func:`grain_fragments` adds to the grain table.
+FRAGMENT_COLUMNS = ("n_fragments", "fragment_mass_largest_fraction", "n_eroded_cells", "mass_lost",
+                    "mass_lost_fraction")
+
+
+def _pieces(model, removed, piece) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """This rank's (body, piece label, mass) of the remaining cells summed per piece, and the
+    (body, eroded mass, eroded cells) of its removed cells summed per body."""
+    cells = model.cells
+    rho = np.array([m.rho for m in model.materials])[model.mat]
+    mass = rho * model.vol
+    keep = ~removed
+    key = np.column_stack([model.cell_body[keep].astype(np.int64), piece[cells[keep, 0]].astype(np.int64)])
+    uk, inv = np.unique(key.reshape(-1, 2), axis=0, return_inverse=True)
+    pm = np.bincount(inv.ravel(), mass[keep], minlength=len(uk))
+    ub, binv = np.unique(model.cell_body[removed].astype(np.int64), return_inverse=True)
+    return (uk, pm, np.column_stack([ub, np.bincount(binv.ravel(), mass[removed], minlength=len(ub))]),
+            np.bincount(binv.ravel(), minlength=len(ub)))
+
+
+def _model_removed(model) -> tuple[np.ndarray, np.ndarray]:
+    removed = model.removed if model.removed is not None else np.zeros(len(model.cells), bool)
+    piece = model.node_piece if model.node_piece is not None else np.asarray(model.node_body, np.int64)
+    return np.asarray(removed, bool), np.asarray(piece, np.int64)
+
+
+def grain_fragments(model) -> dict | None:
+    """Per grain (sorted by label): its fragments and the mass lost to eroded cells (collective).
+
+    The fragments are the pieces of :func:`fem_grains.solver.active_surface.piece_labels` (the
+    node-connected components of the grain's remaining cells, as of the solver's last surface
+    rebuild, which follows every erosion at the next check). Returns on rank 0 (None elsewhere)
+    the columns :data:`FRAGMENT_COLUMNS` and ``label``:
+
+    - ``n_fragments``: pieces left (1: intact or only chipped without splitting; 0: all eroded);
+    - ``fragment_mass_largest_fraction``: the largest piece's mass over the grain's initial mass;
+    - ``n_eroded_cells``, ``mass_lost`` (kg), ``mass_lost_fraction`` (of the initial mass): the
+      eroded cells; the pieces hold the rest, ``1 - mass_lost_fraction``;
+
+    and ``fragment_masses``: per grain, its pieces' masses (kg), largest first; ``mass_initial``:
+    per grain, the mass of all its cells (kg).
+    """
+    comm = model.comm
+    removed, piece = _model_removed(model)
+    uk, pm, lost, n_lost = _pieces(model, removed, piece)
+    parts = comm.gather((uk, pm, lost, n_lost), root=0)
+    if comm.rank != 0:
+        return None
+    labels = np.asarray(model.mbm.body_ids, dtype=np.int64)
+    ng = len(labels)
+    keys = np.concatenate([p[0].reshape(-1, 2) for p in parts])
+    masses = np.concatenate([p[1] for p in parts])
+    uk, inv = np.unique(keys, axis=0, return_inverse=True)
+    pm = np.bincount(inv.ravel(), masses, minlength=len(uk))
+    lo = np.concatenate([p[2].reshape(-1, 2) for p in parts])
+    nl = np.concatenate([p[3] for p in parts])
+    g_lost = np.searchsorted(labels, lo[:, 0].astype(np.int64))
+    m_lost = np.bincount(g_lost, lo[:, 1], minlength=ng)
+    c_lost = np.bincount(g_lost, nl, minlength=ng).astype(np.int64)
+    g_piece = np.searchsorted(labels, uk[:, 0])
+    m_kept = np.bincount(g_piece, pm, minlength=ng)
+    total = m_kept + m_lost
+    n_frag = np.bincount(g_piece, minlength=ng).astype(np.int64)
+    largest = np.zeros(ng)
+    np.maximum.at(largest, g_piece, pm)
+    sizes = [sorted(pm[g_piece == g].tolist(), reverse=True) for g in range(ng)]
+    return {"label": labels, "n_fragments": n_frag,
+            "fragment_mass_largest_fraction": np.divide(largest, total, out=np.zeros(ng), where=total > 0),
+            "n_eroded_cells": c_lost, "mass_lost": m_lost,
+            "mass_lost_fraction": np.divide(m_lost, total, out=np.zeros(ng), where=total > 0),
+            "fragment_masses": sizes, "mass_initial": total}
+
+
+class FragmentRecord(Interaction):
+    """History columns of the breakage in an assembly (record hook only; collective records).
+
+    ``breakage_broken_grains`` (grains in more than one piece), ``breakage_fragments`` (pieces of
+    the broken grains), ``breakage_eroded_cells`` and ``breakage_mass_lost_fraction`` (eroded
+    mass over the mass of all grains), from the view's removed cells and piece labels (the
+    surface the contact uses, rebuilt at the check after every erosion)."""
+
+    name = "breakage"
+    hooks = ("record",)
+
+    def __init__(self, cell_density: np.ndarray):
+        """``cell_density``: (m,) density of every owned cell, kg/m^3 (the model's materials)."""
+        super().__init__()
+        self._rho = np.asarray(cell_density, dtype=np.float64)
+
+    def attach(self, view) -> None:
+        self._view = view
+        self._total = float(view.comm.allreduce(float(np.dot(view.cell_volume, self._rho))))
+
+    def record(self, comm) -> dict[str, float]:
+        v = self._view
+        removed, piece = v.removed_cells(), v.node_piece()
+        keep = ~removed
+        cells = v.cells
+        key = np.unique(np.column_stack([np.asarray(v.node_body)[cells[keep, 0]].astype(np.int64),
+                                         piece[cells[keep, 0]]]).reshape(-1, 2), axis=0)
+        key = np.unique(np.concatenate(comm.allgather(key)).reshape(-1, 2), axis=0)
+        _, per_body = np.unique(key[:, 0], return_counts=True)
+        broken = per_body > 1
+        m_lost = float(np.sum(v.cell_volume[removed] * self._rho[removed])) if removed.any() else 0.0
+        m_lost, n_er = comm.allreduce(m_lost), comm.allreduce(int(removed.sum()))
+        return {"breakage_broken_grains": float(broken.sum()), "breakage_fragments": float(per_body[broken].sum()),
+                "breakage_eroded_cells": float(n_er),
+                "breakage_mass_lost_fraction": m_lost / self._total if self._total > 0 else 0.0}
 
 
 def count_fragments(model, eroded_owned: np.ndarray, planes: tuple[int, ...] = (), tol: float = 1e-9) -> dict:

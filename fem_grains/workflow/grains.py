@@ -554,6 +554,10 @@ def _run_one(s: GrainsScene, out: Path, comm, resume: bool, max_steps, progress:
         acts.append(platen)
     if any(s.loading.gravity):
         acts.append(BodyForce("gravity", s.loading.gravity))
+    if _erodible(model):  # grains that can break: broken grains, fragments, eroded mass at every record
+        from fem_grains.analysis.fragments import FragmentRecord
+
+        acts.append(FragmentRecord(np.array([m.rho for m in model.materials])[model.mat]))
 
     # ---- the solver
     num = s.numerics
@@ -698,6 +702,36 @@ def _active_nodes(acts) -> np.ndarray:
     return np.unique(np.concatenate(parts)).astype(np.int64)
 
 
+def _erodible(model) -> bool:
+    """Whether a material of the model can take cells out of it (erosion of ``damage`` grains)."""
+    from fem_grains.solver.materials.base import Material
+
+    return any(type(m).inactive_cells is not Material.inactive_cells for m in model.materials)
+
+
+def _breakage_summary(model, stats: dict | None) -> dict | None:
+    """The per-grain fragment columns added to ``stats`` (rank 0) and the summary's totals
+    (collective; None when no grain can break)."""
+    from fem_grains.analysis.fragments import FRAGMENT_COLUMNS, grain_fragments
+
+    if not _erodible(model):
+        return None
+    frag = grain_fragments(model)
+    if frag is None:
+        return None
+    if stats is not None:
+        for k in FRAGMENT_COLUMNS:
+            stats[k] = frag[k]
+    broken = frag["n_fragments"] > 1
+    lost = float(frag["mass_lost"].sum())
+    return {"broken_grains": int(broken.sum()), "fragments_of_broken_grains": int(frag["n_fragments"][broken].sum()),
+            "grains_with_eroded_cells": int(np.count_nonzero(frag["n_eroded_cells"])),
+            "eroded_cells": int(frag["n_eroded_cells"].sum()), "mass_lost_kg": lost,
+            "mass_lost_fraction": lost / float(frag["mass_initial"].sum()),
+            "fragment_masses_kg": {str(int(b)): m for b, m, k in zip(frag["label"], frag["fragment_masses"], broken)
+                                   if k}}
+
+
 def _finish(s: GrainsScene, out: Path, solver, acts, made: dict, run: dict) -> dict:
     """Per-grain table, histories, charts and ``summary.json`` (collective; rank 0 writes)."""
     from fem_grains.analysis.energy import energy_summary, max_kinetic_to_internal
@@ -708,6 +742,7 @@ def _finish(s: GrainsScene, out: Path, solver, acts, made: dict, run: dict) -> d
     model = solver.model
     active = _active_nodes(acts)
     stats = grain_statistics(solver, active, np.ones(len(active)))
+    breakage = _breakage_summary(model, stats)
     contact = next((p for p in acts if p.name == "contact"), None)
     n_contact_nodes = comm.allreduce(int(np.count_nonzero(contact.pressure > 0))) if contact is not None else 0
     cols = {k: list(v) for k, v in solver.history.columns.items()}
@@ -777,6 +812,7 @@ def _finish(s: GrainsScene, out: Path, solver, acts, made: dict, run: dict) -> d
         "transit_time_s": run["transit"],
         "damping_per_s": run["damping"],
         "energies": en,
+        "breakage": breakage,
         "solver": rep,
         "input": made["info"],
         "timings_s": {"grains_and_meshes": run["t_mesh"], "solve": run["t_solve"]},

@@ -219,8 +219,8 @@ class ContactFabric(Interaction):
         keys = np.zeros(0, np.int64)
         if st is not None and st.n_active:
             b_s = self._node_body[self.contact.nodes[st.slave]].astype(np.int64)
-            b_m = np.asarray(st.master_body, np.int64)
-            on = np.asarray(st.fn) > 0
+            b_m = self.contact.body_of(np.asarray(st.master_body, np.int64))  # a fragment's grain
+            on = (np.asarray(st.fn) > 0) & (b_s != b_m)
             keys = np.unique(np.minimum(b_s, b_m)[on] * self._nb + np.maximum(b_s, b_m)[on])
         return np.unique(np.concatenate(comm.allgather(keys)))
 

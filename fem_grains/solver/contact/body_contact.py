@@ -289,6 +289,11 @@ class BodyContact(Interaction):
         gid = view.global_node_ids(np.arange(n_local, dtype=np.int32))[surf]
         return tris, slaves, surf, gid, canonical_triangles(lut[tris], gid)
 
+    def body_of(self, labels: npt.NDArray) -> npt.NDArray[np.int64]:
+        """Body id of each contact label (``master_body`` of a step; a piece of a split body has a
+        label of its own, :meth:`rebuild_surface`)."""
+        return self._to_body(labels)
+
     def _to_body(self, labels: npt.NDArray) -> npt.NDArray[np.int64]:
         """Body id of each contact label (a piece of a split body has a label of its own)."""
         j = np.searchsorted(self._labels, np.asarray(labels, dtype=np.int64))
