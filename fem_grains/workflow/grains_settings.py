@@ -46,7 +46,7 @@ _POS = dict(lo=0.0, open_lo=True)
 
 #: Keys of one material table (``[materials.default]``, ``[materials.grain.N]``).
 MATERIAL_KEYS = {
-    "model": Key("str", choices=("elastic", "j2"), doc="constitutive model (default elastic)"),
+    "model": Key("str", choices=("elastic", "j2", "damage"), doc="constitutive model (default elastic)"),
     "E": Key("pressure", **_POS, doc="Young's modulus"),
     "nu": Key("float", lo=-1.0, hi=0.5, open_lo=True, open_hi=True, doc="Poisson's ratio"),
     "rho": Key("float", **_POS, doc="density, kg/m^3"),
@@ -56,7 +56,14 @@ MATERIAL_KEYS = {
     "eps_p_max": Key("float", **_POS, doc="end of the linear hardening (j2)"),
     "hardening": {"eps_p": Key("floats", REQUIRED, lo=0.0, doc="equivalent plastic strain points"),
                   "sigma_y": Key("pressures", REQUIRED, **_POS, doc="yield stress at those points")},
+    "sigma_c": Key("pressure", **_POS, doc="uniaxial compressive strength |sigma_c| (damage; App. C)"),
+    "chi": Key("float", **_POS, doc="Christensen's factor, sigma_t = |sigma_c| / (1 + chi) (damage; Eq. C-3)"),
+    "fracture_energy": Key("float", **_POS, doc="G_ft, J/m^2 (damage; default sigma_t^2 l_ch / E)"),
+    "crushing_energy": Key("float", **_POS, doc="G_fc, J/m^2 (damage; default sigma_c^2 l_ch / E)"),
+    "material_length": Key("length", **_POS, doc="Hillerborg length l_ch of the default energies (damage)"),
+    "erosion_limit": Key("float", lo=0.0, hi=1.0, open_lo=True, doc="damage at which a cell erodes (damage)"),
 }
+_DAMAGE_KEYS = ("sigma_c", "chi", "fracture_energy", "crushing_energy", "material_length", "erosion_limit")
 _PLASTIC_KEYS = ("yield_stress", "tangent_modulus", "plastic_modulus", "eps_p_max", "hardening")
 
 _IMAGE_SUFFIXES = (".tif", ".tiff", ".npy", ".h5", ".hdf5", ".raw", ".bin")
@@ -369,8 +376,11 @@ def _read_materials(raw: Any, problems: list[str]) -> Materials:
             continue
         own = check_table(spec, MATERIAL_KEYS, name, problems, fill=False)
         merged = dict(default)
-        if "hardening" in own or "yield_stress" in own or own.get("model") == "elastic":
+        if "hardening" in own or "yield_stress" in own or own.get("model") in ("elastic", "damage"):
             for k in _PLASTIC_KEYS:
+                merged.pop(k, None)
+        if own.get("model") in ("elastic", "j2"):
+            for k in _DAMAGE_KEYS:
                 merged.pop(k, None)
         merged.update(own)
         m = _material(merged, name, problems, given | set(spec if isinstance(spec, dict) else ()))
