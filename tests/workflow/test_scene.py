@@ -240,3 +240,24 @@ def test_every_key_of_the_schema_is_documented():
     syn = section("input").split("`[input.synthetic]`")[1]
     for f in dataclasses.fields(wg_settings.Synthetic):
         assert f"`{f.name}`" in syn, f"input.synthetic.{f.name} is not in docs/scenes.md"
+
+
+def test_oedometer_crushable_scene_has_damage_grains():
+    """The shipped crushable scene reads, its grains are ``damage`` (App. C) and a grain may
+    switch back to a model without the damage keys."""
+    from fem_grains.solver.materials import DamageMaterial
+
+    scene = sc.load_scene("oedometer_crushable")
+    s, problems = wg.read_scene(scene)
+    assert problems == []
+    m = s.materials.default
+    assert m["model"] == "damage" and m["sigma_c"] == 150e6 and m["chi"] == 9.0
+    mat = s.materials.for_bodies([1])[1]
+    assert isinstance(mat, DamageMaterial) and mat.sigma_t == pytest.approx(15e6, rel=1e-12)
+    scene = copy.deepcopy(scene)
+    scene["materials"]["grain"] = {"2": {"model": "elastic"}}
+    s, problems = wg.read_scene(scene)
+    assert problems == [] and "sigma_c" not in s.materials.grain["2"]
+    bad = copy.deepcopy(scene)
+    bad["materials"]["default"]["chi"] = -1.0
+    assert any("chi" in p for p in wg.read_scene(bad)[1])

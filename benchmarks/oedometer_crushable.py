@@ -1,0 +1,80 @@
+"""Evidence of the shipped scene ``oedometer_crushable`` (issue 17, item 4: breakage in an assembly).
+
+Reads two finished runs of the scene (``fem-grains run oedometer_crushable --out CRUSH`` and the
+unbreakable twin ``--set materials.default.sigma_c=90GPa --set materials.default.chi=1 --out
+UNB``: the same grains, meshes and loading, strengths never reached, i.e. linear elastic) and
+writes ``benchmarks/results/oedometer_crushable.json`` and ``.png``: the stress-strain curves of
+both, and the broken grains, the fragments of the broken grains and the eroded cells against
+the vertical strain and against the vertical stress (the ``breakage_*`` history columns), with
+the runs' summaries (per-grain fragments, wall times, energy balance).
+
+    PYTHONPATH=. python benchmarks/oedometer_crushable.py CRUSH UNB
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from fem_grains.plotting import pyplot, save_figure
+from fem_grains.workflow.plots import read_history
+
+OUT = Path(__file__).parent / "results" / "oedometer_crushable"
+
+
+def loading(h: dict) -> dict:
+    on = np.asarray(h["stage"]) > 0.5
+    return {k: np.asarray(v)[on] for k, v in h.items() if np.ndim(v) == 1 and len(v) == len(on)}
+
+
+def main(crush: Path, unb: Path) -> None:
+    hc, hu = loading(read_history(crush / "history.h5")), loading(read_history(unb / "history.h5"))
+    sc, su = (json.loads((p / "summary.json").read_text()) for p in (crush, unb))
+    plt = pyplot()
+    fig, ax = plt.subplots(1, 3, figsize=(15, 4.2))
+    for h, label in ((hc, "crushable (damage, sigma_t = 15 MPa)"), (hu, "unbreakable (strengths not reached)")):
+        ax[0].plot(h["vertical_strain"], h["vertical_stress"] / 1e6, label=label)
+    ax[0].set_xlabel("vertical strain")
+    ax[0].set_ylabel("vertical stress (MPa)")
+    ax[0].set_title("stress-strain at the top platen", fontsize=9)
+    ax[0].legend(fontsize=8)
+    for a, x, xl in ((ax[1], hc["vertical_strain"], "vertical strain"),
+                     (ax[2], hc["vertical_stress"] / 1e6, "vertical stress (MPa)")):
+        a.step(x, hc["breakage_broken_grains"], where="post", label="broken grains")
+        a.step(x, hc["breakage_fragments"], where="post", label="fragments of the broken grains")
+        a2 = a.twinx()
+        a2.plot(x, hc["breakage_eroded_cells"], color="0.5", ls="--", label="eroded cells (right)")
+        a2.set_ylabel("eroded cells")
+        a.set_xlabel(xl)
+        a.set_ylabel("count")
+        a.set_title(f"breakage against {xl.split(' (')[0]}", fontsize=9)
+        h1, l1 = a.get_legend_handles_labels()
+        h2, l2 = a2.get_legend_handles_labels()
+        a.legend(h1 + h2, l1 + l2, fontsize=8, loc="upper left")
+    fig.suptitle(f"oedometer_crushable: {sc['n_grains']} grains, {sc['n_cells']} cells", fontsize=10)
+    fig.tight_layout()
+    OUT.parent.mkdir(parents=True, exist_ok=True)
+    save_figure(fig, OUT.with_suffix(".png"))
+    keep = ("n_grains", "n_cells", "steps", "wall_s", "final_vertical_strain", "vertical_stress",
+            "max_vertical_stress", "energy_balance_residual", "max_kinetic_to_internal_loaded", "breakage",
+            "n_active_contacts", "mean_coordination_number_end", "timings_s")
+    rec = {"case": "oedometer_crushable", "crushable": {k: sc.get(k) for k in keep},
+           "unbreakable": {k: su.get(k) for k in keep},
+           "per_grain_crushable": {k: sc["per_grain"][k] for k in ("label", "n_fragments",
+                                                                   "fragment_mass_largest_fraction",
+                                                                   "n_eroded_cells", "mass_lost_fraction")},
+           "series": {"vertical_strain": hc["vertical_strain"].tolist(),
+                      "vertical_stress": hc["vertical_stress"].tolist(),
+                      "vertical_stress_unbreakable": np.interp(hc["vertical_strain"], hu["vertical_strain"],
+                                                               hu["vertical_stress"]).tolist(),
+                      **{k: hc[k].tolist() for k in ("breakage_broken_grains", "breakage_fragments",
+                                                      "breakage_eroded_cells", "breakage_mass_lost_fraction")}}}
+    OUT.with_suffix(".json").write_text(json.dumps(rec, indent=1))
+    print(json.dumps({k: rec[k] for k in ("crushable", "unbreakable")}, indent=1)[:3000])
+
+
+if __name__ == "__main__":
+    main(Path(sys.argv[1]), Path(sys.argv[2]))
