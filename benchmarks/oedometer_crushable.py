@@ -35,7 +35,7 @@ def main(crush: Path, unb: Path) -> None:
     sc, su = (json.loads((p / "summary.json").read_text()) for p in (crush, unb))
     plt = pyplot()
     fig, ax = plt.subplots(1, 3, figsize=(15, 4.2))
-    for h, label in ((hc, "crushable (damage, sigma_t = 15 MPa)"), (hu, "unbreakable (strengths not reached)")):
+    for h, label in ((hc, "crushable (damage, sigma_t = 10 MPa)"), (hu, "unbreakable (strengths not reached)")):
         ax[0].plot(h["vertical_strain"], h["vertical_stress"] / 1e6, label=label)
     ax[0].set_xlabel("vertical strain")
     ax[0].set_ylabel("vertical stress (MPa)")

@@ -251,9 +251,9 @@ def test_oedometer_crushable_scene_has_damage_grains():
     s, problems = wg.read_scene(scene)
     assert problems == []
     m = s.materials.default
-    assert m["model"] == "damage" and m["sigma_c"] == 150e6 and m["chi"] == 9.0
+    assert m["model"] == "damage" and m["sigma_c"] == 100e6 and m["chi"] == 9.0
     mat = s.materials.for_bodies([1])[1]
-    assert isinstance(mat, DamageMaterial) and mat.sigma_t == pytest.approx(15e6, rel=1e-12)
+    assert isinstance(mat, DamageMaterial) and mat.sigma_t == pytest.approx(10e6, rel=1e-12)
     scene = copy.deepcopy(scene)
     scene["materials"]["grain"] = {"2": {"model": "elastic"}}
     s, problems = wg.read_scene(scene)
