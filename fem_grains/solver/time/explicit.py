@@ -251,6 +251,7 @@ class ExplicitSolver:
         # cells that can leave the model (erosion): their global count when the surface was last built
         self._removable = any(g.material.inactive_cells(g) is not None for g in self._groups)
         self._n_removed = 0
+        self._removed_pending = None
         self.stopped_early = False
         # the run() call in progress, kept when it stops early (max_steps, signal) and restored
         # from a checkpoint: {"start", "end", "record_every", "t_end"}, steps absolute
@@ -539,6 +540,7 @@ class ExplicitSolver:
                     stop = self._check(e_int, i, out_dir)
                     if record:
                         self._record(on_record)
+                    self._update_surfaces()  # cells left the model since the last check: new surfaces
                 while pending and self.t >= pending[0] - 0.5 * dt:
                     fields.write(self.t, self.u.array, self.v.array, self.cell_stress())
                     pending.pop(0)
@@ -568,8 +570,8 @@ class ExplicitSolver:
     def _check(self, e_int: float, i: int, out_dir: str | Path | None) -> bool:
         """The check of a step: one fused allreduce of the energy ledger, the number of active
         contacts, the number of removed (eroded) cells and the stop flag, then the stability
-        checks and, when cells have left the model since the last check, the surface rebuild
-        (:meth:`_rebuild_surfaces`); returns the global stop flag."""
+        checks; when cells have left the model since the last rebuild, :meth:`_update_surfaces`
+        (after the record) rebuilds the surfaces; returns the global stop flag."""
         acts = self.interactions
         own = self._own
         en = self.energies
@@ -586,9 +588,16 @@ class ExplicitSolver:
         self._w_damp = 0.0
         self._n_contact = int(n_act)
         self._check_stability(i, out_dir)
-        if int(n_rem) != self._n_removed:
-            self._rebuild_surfaces(removed, int(n_rem))
+        self._removed_pending = (removed, int(n_rem)) if int(n_rem) != self._n_removed else None
         return bool(stop)
+
+    def _update_surfaces(self) -> None:
+        """After a check (and its record, which still sees the surfaces its step used): when
+        cells have left the model since the last rebuild, rebuild the surfaces (collective: the
+        count is global)."""
+        pending, self._removed_pending = self._removed_pending, None
+        if pending is not None:
+            self._rebuild_surfaces(*pending)
 
     def _removed_cells(self) -> npt.NDArray[np.bool_]:
         """(m,) True for the owned cells that left the model (their material's ``inactive_cells``)."""
