@@ -43,17 +43,18 @@ def main(crush: Path, unb: Path) -> None:
     ax[0].legend(fontsize=8)
     for a, x, xl in ((ax[1], hc["vertical_strain"], "vertical strain"),
                      (ax[2], hc["vertical_stress"] / 1e6, "vertical stress (MPa)")):
-        a.step(x, hc["breakage_broken_grains"], where="post", label="broken grains")
-        a.step(x, hc["breakage_fragments"], where="post", label="fragments of the broken grains")
+        a.plot(x, hc["breakage_broken_grains"], drawstyle="steps-post", label="broken grains")
+        a.plot(x, hc["breakage_fragments"], drawstyle="steps-post", ls=":", label="fragments of the broken grains")
         a2 = a.twinx()
         a2.plot(x, hc["breakage_eroded_cells"], color="0.5", ls="--", label="eroded cells (right)")
         a2.set_ylabel("eroded cells")
         a.set_xlabel(xl)
         a.set_ylabel("count")
-        a.set_title(f"breakage against {xl.split(' (')[0]}", fontsize=9)
+        a.set_title(f"breakage against {xl.split(' (')[0]}" + (" (a path: the stress falls once grains break)"
+                                                                if "stress" in xl else ""), fontsize=9)
         h1, l1 = a.get_legend_handles_labels()
         h2, l2 = a2.get_legend_handles_labels()
-        a.legend(h1 + h2, l1 + l2, fontsize=8, loc="upper left")
+        a.legend(h1 + h2, l1 + l2, fontsize=8, loc="center right")
     fig.suptitle(f"oedometer_crushable: {sc['n_grains']} grains, {sc['n_cells']} cells", fontsize=10)
     fig.tight_layout()
     OUT.parent.mkdir(parents=True, exist_ok=True)
