@@ -248,9 +248,11 @@ class RollingPairContact(BodyContact):
 
     step_collectives = BodyContact.step_collectives + (
         "allreduce (sum) of the force, moment and force moments on the held sphere (servo input)",)
-    # the halo's positions are the frame-mapped ones, known only in apply: no early exchange
+    # the halo's positions are the frame-mapped ones, known only in apply: no early exchange; and
+    # its two elastic spheres never lose cells: no surface rebuild (a rebuild would drop the frame)
     hooks = ("apply", "stiffness", "record")
     begin_exchange = Interaction.begin_exchange
+    rebuild_surface = Interaction.rebuild_surface
 
     def __init__(self, name: str, held: int, rolling: int, center_held: npt.ArrayLike,
                  center_rolling: npt.ArrayLike, radius: float, axis: npt.ArrayLike, roll: Callable[[float], float],
