@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # fem-grains launcher: creates the virtual environment on first use, then
 #   bash run.sh            runs the main job on the embedded default (fem-grains run default;
-#                          FEM_GRAINS_RANKS=N for N MPI ranks, see main_ranks)
+#                          on 2 MPI ranks where the machine has 2 cores; FEM_GRAINS_RANKS=N for N)
 #   bash run.sh test       runs the whole test suite (serial, then 2 MPI ranks)
 #   bash run.sh fem-grains ARGS...   runs the command line inside the environment
 VENV=.venv
@@ -66,22 +66,20 @@ mpirun_path() {
 }
 
 main_ranks() {
-  # MPI ranks of the main job: FEM_GRAINS_RANKS=N asks for N. Without it, one rank: measured on
-  # the default scene on 2 cores, 2 ranks took 483 s against 258 s on 1 (the per-step collectives
-  # of the contact cost more than the second core gives at ~27,000 cells), so more ranks are
-  # used only when asked for. Falls back to 1 rank, with a message, when mpirun is missing.
-  local want="${FEM_GRAINS_RANKS:-1}" cores
+  # MPI ranks of the main job: FEM_GRAINS_RANKS=N asks for N. Without it, as many as the machine
+  # has cores, at most 2: on the default scene (27,870 cells, whole grains per rank) 2 ranks step
+  # 1.11x faster than 1 (benchmarks/results/ranks.json, idle 2-core machine); more ranks are not
+  # measured there, so they are used only when asked for. Falls back to 1 rank, with a message,
+  # when mpirun is missing.
+  local cores want
   cores=$(nproc 2>/dev/null || echo 1)
+  want="${FEM_GRAINS_RANKS:-$(( cores < 2 ? cores : 2 ))}"
   if ! [[ "$want" =~ ^[0-9]+$ ]] || [ "$want" -lt 1 ]; then
     echo "run.sh: FEM_GRAINS_RANKS=$want is not a rank count; using 1" >&2; want=1
   fi
   if [ "$want" -gt 1 ] && [ -z "$(mpirun_path)" ]; then
-    echo "run.sh: FEM_GRAINS_RANKS=$want but no mpirun found (not in $VENV/bin nor on PATH): running on 1 rank" >&2
+    echo "run.sh: $want MPI ranks asked for but no mpirun found (not in $VENV/bin nor on PATH): running on 1 rank" >&2
     want=1
-  fi
-  if [ "$want" = 1 ] && [ -z "${FEM_GRAINS_RANKS:-}" ] && [ "$cores" -gt 1 ]; then
-    echo "run.sh: 1 MPI rank of $cores cores: on the default scene 2 ranks are slower than 1 (483 s against 258 s" >&2
-    echo "run.sh: measured on 2 cores); FEM_GRAINS_RANKS=$cores bash run.sh runs on $cores" >&2
   fi
   echo "$want"
 }

@@ -157,8 +157,9 @@ def assembly_arrays(n_grains: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return xa, ca, ids.astype(np.int32)
 
 
-def build_solver(comm, n_grains: int, loading_time: float):
-    """The oedometer of ``n_grains`` grains: model, walls, contact, solver (time step fixed)."""
+def build_solver(comm, n_grains: int, loading_time: float, partition: str = "grains"):
+    """The oedometer of ``n_grains`` grains: model, walls, contact, solver (time step fixed);
+    ``partition``: how the cells go to ranks (:func:`fem_grains.meshing.assembly.from_arrays`)."""
     from fem_grains.meshing.assembly import from_arrays
     from fem_grains.solver.materials import J2Plastic
     from fem_grains.solver import build_model
@@ -166,7 +167,7 @@ def build_solver(comm, n_grains: int, loading_time: float):
     arrays = assembly_arrays(n_grains) if comm.rank == 0 else (None, None, None)
     # probe points: centroids of 8 cells spread over the assembly
     probes = None if comm.rank else arrays[0][arrays[1][:: max(1, len(arrays[1]) // 8)][:8]].mean(axis=1)
-    mbm = from_arrays(comm, *arrays)
+    mbm = from_arrays(comm, *arrays, partition=partition)
     mat = J2Plastic(MATERIAL["E"], MATERIAL["nu"], MATERIAL["rho"], HARDENING, name="grain")
     model = build_model(mbm, {int(b): mat for b in mbm.body_ids})
     lo, hi = model.bounding_box()
@@ -234,13 +235,13 @@ def split_timers(timers: dict, total: float) -> dict[str, float]:
 
 
 # ============================================================================ worker
-def measure(comm, n_grains: int, steps: int, warmup: int, loading_time: float) -> dict:
+def measure(comm, n_grains: int, steps: int, warmup: int, loading_time: float, partition: str = "grains") -> dict:
     """Rate, part shares and I/O cost of one assembly on ``comm`` (collective)."""
     from fem_grains.analysis.grains import MaterialPointProbe, grain_statistics, write_grains_csv
     from fem_grains.solver.io import FieldWriter
 
     t0 = time.perf_counter()
-    solver, geo = build_solver(comm, n_grains, loading_time)
+    solver, geo = build_solver(comm, n_grains, loading_time, partition)
     setup_s = comm.allreduce(time.perf_counter() - t0, op=MPI.MAX)
     model = solver.model
     n_cells = model.n_global_cells()
@@ -487,7 +488,8 @@ def run_worker(args) -> int:
     for n in args.sizes:
         if comm.rank == 0:
             _log(f"oedometer: {n} grains on {comm.size} rank(s), {args.steps} steps ...")
-        rec = measure(comm, n, args.steps, args.warmup, args.loading_time)
+        rec = measure(comm, n, args.steps, args.warmup, args.loading_time, args.partition)
+        rec["partition"] = args.partition
         rec["measured"] = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
         rec["note"] = args.note
         if comm.rank == 0:
@@ -511,6 +513,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--warmup", type=int, default=20, help="steps before the measurement")
     ap.add_argument("--loading-time", type=float, default=5e-4, help="T_load of the projected run, s")
     ap.add_argument("--out", type=Path, default=RESULTS / "oedometer.json")
+    ap.add_argument("--partition", default="grains", choices=["grains", "graph"],
+                    help="cells to ranks: whole grains by step cost (the grains scenes' default) or dolfinx's graph")
     ap.add_argument("--timeout", type=float, default=1800.0, help="seconds per worker (launcher mode)")
     ap.add_argument("--note", default="shared machine: other jobs were running (see cpu_over_wall_per_rank)",
                     help="stored with each measured entry (e.g. 'idle machine')")
@@ -534,7 +538,7 @@ def main(argv: list[str] | None = None) -> int:
     for ranks in args.ranks:
         cmd = [sys.executable, str(Path(__file__).resolve()), "--ranks-run", "--sizes", *map(str, args.sizes),
                "--steps", str(args.steps), "--warmup", str(args.warmup), "--loading-time", str(args.loading_time),
-               "--out", str(args.out), "--note", args.note]
+               "--out", str(args.out), "--note", args.note, "--partition", args.partition]
         if ranks > 1:
             cmd = [str(Path(sys.executable).parent / "mpirun"), "-n", str(ranks)] + cmd
         _log(" ".join(cmd))

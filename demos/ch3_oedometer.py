@@ -48,9 +48,10 @@ out = Path(args.out)
 # image with partial-volume blur and noise, then segmented exactly as a scan would be
 # (two-Gaussian threshold, distance map, watershed with T = 0.04 and l = 0.2, ch. 3.2.1). The
 # voxel is 12.5 um and the grains 24 voxels across, so they are 300 um: the d50 of Reigate
-# sand. The meshes leave a small gap where two segmented grains touched (so that no two grains
-# start interpenetrating): the first ~2 % of strain close those gaps and rearrange the grains
-# before the assembly carries load, as a loose sample would.
+# sand. Meshing shrinks each grain's surface a little at its image contacts (so that no two
+# meshes overlap), and a strain-free initial adjustment then moves the surface nodes of each
+# image contact back onto the neighbouring grain (within half a voxel): the sample that is
+# loaded is the sample in the image, touching where the image says the grains touch.
 # The material is the thesis's (ch. 3.3.1): E = 100 GPa, nu = 0.15, yield at 10 MPa hardening
 # to 110 MPa at a plastic strain of 0.05; inter-particle friction 0.23.
 
@@ -69,10 +70,14 @@ print(f"loading: vertical strain {settings.loading.vertical_strain} in "
 # ## 2. Image -> grains -> meshes -> oedometer -> stresses
 #
 # `run_scene` does every stage and writes every output. The explicit solver's step is 0.9 of the
-# critical step 2/omega_max (Eq. 3-5) with the contact penalty springs closed; the top platen
-# follows a smoothstep ramp (zero speed at both ends), and a light mass-proportional damping
-# (4 / loading time) takes out the rigid-body rattling of grains that are not yet held by
-# their neighbours. Its work is booked in the energy ledger like everything else (Eq. 3-6).
+# critical step 2/omega_max (Eq. 3-5) with the contact penalty springs closed (contact nodes get
+# a little mass, below 1 % of the total, so that the springs cost less of the step). First the
+# seating, as in a laboratory: the top platen comes down under force control to 5 kPa and the
+# sample comes to rest; strains count from there. Then the loading: the platen moves as fast as
+# keeps the sample's kinetic energy at a small fraction of the work done on it (ramp
+# "kinetic_bound"), so the loading time comes out of the sample's own stiffness. A light
+# mass-proportional damping takes out the rattling of grains that no neighbour holds yet; its
+# work is booked in the energy ledger like everything else (Eq. 3-6).
 
 # %%
 if MPI.COMM_WORLD.rank == 0:
@@ -81,19 +86,26 @@ summary = run_scene(settings, out, MPI.COMM_WORLD, progress=True)
 h = read_history(out / "history.h5")
 print(f"{summary['n_grains']} grains, {summary['n_cells']} tetrahedra, {summary['steps']} steps, "
       f"{summary['wall_s']:.0f} s wall")
+adj, seat = summary["initial_adjustment"], summary["seating"]
+print(f"initial adjustment: {adj['nodes_moved']} nodes moved, at most {adj['max_move_voxels']:.2f} voxel, grain "
+      f"volumes changed by at most {100 * adj['max_grain_volume_change']:.2f} %; "
+      f"{100 * summary['image_contacts_active_fraction']:.0f} % of the image's contacts active after the seating")
+print(f"seating: {seat['steps']} steps to {seat['stress_Pa'] / 1e3:.1f} kPa; loading over "
+      f"{summary['loading_transit_times']:.0f} transit times of the sample")
 
 # %% [markdown]
 # ## 3. Was it quasi-static? (ch. 3.3.2, Fig. 3-7)
 #
-# The thesis's check: the kinetic energy stays near zero while the internal energy grows. Here it
-# does once the grains carry load; while the loose grains are pushed into contact the kinetic
-# energy is of the order of the (still tiny) internal energy, and the summary says so. The
-# energy balance E_K + E_U + dissipation = W_ext (Eq. 3-6) closes to the residual printed.
+# The thesis's check: the kinetic energy stays near zero while the internal energy grows. Here
+# it is measured over every record of the loading, from the seated state (the seating has its
+# own figure: the platen finds the sample there), and the energy balance
+# E_K + E_U + dissipation = W_ext (Eq. 3-6) closes to the residual printed.
 
 # %%
 en = summary["energies"]
-print(f"max E_K / E_U = {summary['max_kinetic_to_internal']:.3g} over the run (quasi-static: "
-      f"{summary['quasi_static']}), {summary['max_kinetic_to_internal_loaded']:.3g} once the platen carries half "
+print(f"max E_K / E_U = {summary['max_kinetic_to_internal']:.3g} over the loading (quasi-static: "
+      f"{summary['quasi_static']}; {summary['max_kinetic_to_internal_seating']:.3g} during the seating), "
+      f"{summary['max_kinetic_to_internal_loaded']:.3g} once the platen carries half "
       f"its peak stress; energy balance residual {summary['energy_balance_residual']:.2e} of the external work")
 print(f"external work {en['external_work']:.3e} J = internal {en['internal']:.3e} J (of which plastic "
       f"{en['plastic_dissipation']:.3e} J) + friction {en['friction_dissipation']:.3e} J + damping "
@@ -146,8 +158,10 @@ print(f"{quiet} of {summary['n_grains']} grains carry less than 1 % of the large
 # %% [markdown]
 # ## 7. Files
 #
-# `fields.xdmf` opens in ParaView (von Mises at t = 0, the middle and the end, Fig. 3-13);
-# `grains.csv` is the per-grain table; the PNGs are the thesis's charts.
+# `report.html` shows the pictures: `sections.png` (von Mises on a vertical and a horizontal
+# section through the stressed grains, Fig. 3-13), `chains.png` (the force chains and the most
+# stressed grains), `grains3d.png`, and the thesis's charts; `fields.xdmf` opens in ParaView;
+# `grains.csv` is the per-grain table.
 
 # %%
 print(json.dumps({"out": str(out), "files": summary["files"]}, indent=1))

@@ -354,6 +354,10 @@ class _Monitor:
         self.t0 = time.perf_counter()
         self.step0 = solver.step_count
         self.last = self.t0
+        #: False while the loading's end time is not known yet (the kinetic-bound ramp before its
+        #: plan): the line then gives the strain reached of ``strain_target``, without an ETA;
+        #: ``motion`` (with ``planned`` and ``t_end``, s from ``t0``) says when it becomes known
+        self.end_known, self.strain_target, self.motion = True, math.nan, None
 
     def __call__(self, sol, rec: dict) -> None:
         cols = sol.history.columns
@@ -372,12 +376,22 @@ class _Monitor:
         if now - self.last < self.every and rec["t"] < self.t_end * (1 - 1e-12):
             return
         self.last = now
+        if not self.end_known and self.motion is not None and self.motion.planned:
+            self.end_known, self.t_end = True, self.t_start + self.motion.t_end
         frac = (rec["t"] - self.t_start) / (self.t_end - self.t_start)
         done = sol.step_count - self.step0
         total = int(math.ceil(self.t_end / sol.dt))
-        eta = (now - self.t0) * (total - sol.step_count) / max(done, 1)
+        # (a kinetic-bound loading's last chunk may run a few records past its planned end, the
+        # platen held there: the line then says 100 % and ETA 0)
+        frac = min(frac, 1.0)
+        eta = max((now - self.t0) * (total - sol.step_count) / max(done, 1), 0.0)
         what = (f"vertical strain {strain:.5f}" if self.stage == "loading" else
                 f"platen travel {rec['top_platen_disp'] * 1e6:.3f} um  E_K/E_U {rec['kinetic'] / max(rec['internal'], 1e-300):.2e}")
+        if not self.end_known:  # the end is an outcome of the loading: no step total, no ETA yet
+            print(f"step {sol.step_count} {self.stage} (strain {strain:.5f} of {self.strain_target:.4g}, speed "
+                  f"still set by the work done)  platen force {rec['top_platen_force']:.4g} N  "
+                  f"wall {now - self.t0:.0f} s", file=sys.stderr, flush=True)
+            return
         print(f"step {sol.step_count}/{total} {self.stage} ({100 * frac:5.1f} %)  {what}  "
               f"platen force {rec['top_platen_force']:.4g} N  wall {now - self.t0:.0f} s  ETA {eta:.0f} s",
               file=sys.stderr, flush=True)
@@ -649,6 +663,8 @@ def _run_one(s: GrainsScene, out: Path, comm, resume: bool, max_steps, progress:
     monitor = _Monitor(solver, probe, names, height, t_end, s.output.progress_every, progress, "loading",
                        t0=t0_load, strain0=seated["platen_travel_m"] if seated else 0.0,
                        height0=seated["height_m"] if seated else height)
+    if kinetic:
+        monitor.end_known, monitor.strain_target, monitor.motion = False, ld.vertical_strain, motion
     try:
         if kinetic:
             t_end = _run_kinetic(runner, motion, monitor, fields, field_times, s.output.field_times, t0_load,
@@ -722,7 +738,7 @@ def _run_kinetic(runner, motion, monitor, fields, field_times, fractions, t0: fl
             if fields is not None and d_prev < f * motion.D <= d_now:
                 fields.write(sol.t, sol.u.array, sol.v.array, sol.cell_stress())
     t_end = t0 + motion.t_end
-    monitor.t_end = t_end
+    monitor.t_end, monitor.end_known = t_end, True
     if fields is not None and hasattr(fields, "t_end"):
         fields.t_end = t_end
     log(f"kinetic-bound ramp: top speed {motion.v_switch:.3g} m/s from {(motion.t_switch) / transit:.0f} transit times "

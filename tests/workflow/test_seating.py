@@ -166,3 +166,17 @@ def test_kinetic_bound_loading_interrupted_then_resumed_equals_one_run(sphere):
     for k in ("steps", "final_vertical_strain", "vertical_stress", "max_kinetic_to_internal", "loading_transit_times"):
         assert res[k] == full[k], k
     assert res["seating"]["loading_ramp"] == ramp
+
+
+def test_kinetic_bound_progress_line_gives_the_strain_until_the_end_is_known(sphere, capsys):
+    """Before the kinetic-bound ramp has planned its end, the loading's length is unknown: the
+    progress line gives the strain reached of the target, never a step total or an ETA computed
+    from a guessed end (which ran past 100 % with negative ETAs on the default scene)."""
+    d, full = sphere
+    capsys.readouterr()
+    assert main(["run", str(d / "sphere.toml"), "--out", str(d / "progress"), "--set", "output.progress_every=0"]) == 0
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if " loading " in ln and ln.startswith("step ")]
+    early = [ln for ln in lines if "speed still set by the work done" in ln]
+    assert early and all("of 0.002" in ln and "ETA" not in ln for ln in early)
+    later = [ln for ln in lines if "ETA" in ln]
+    assert later and all("ETA -" not in ln for ln in later)
