@@ -56,6 +56,16 @@ class CountingComm:
         self.phase_cpu: dict[str, float] = defaultdict(float)
         self.phase_counts: dict[str, int] = defaultdict(int)
 
+    def book(self, name: str, t0: float, c0: float) -> None:
+        """Count one call of ``name`` that started at wall time ``t0`` and thread CPU time ``c0``,
+        booked to the current phase."""
+        dt = time.perf_counter() - t0
+        self.counts[name] += 1
+        self.seconds[name] += dt
+        self.phase_seconds[self.phase] += dt
+        self.phase_cpu[self.phase] += time.thread_time() - c0
+        self.phase_counts[self.phase] += 1
+
     def __getattr__(self, name):
         attr = getattr(self._comm, name)
         if name not in COUNTED:
@@ -66,12 +76,7 @@ class CountingComm:
             try:
                 return attr(*args, **kwargs)
             finally:
-                dt = time.perf_counter() - t0
-                self.counts[name] += 1
-                self.seconds[name] += dt
-                self.phase_seconds[self.phase] += dt
-                self.phase_cpu[self.phase] += time.thread_time() - c0
-                self.phase_counts[self.phase] += 1
+                self.book(name, t0, c0)
 
         return call
 
@@ -127,12 +132,7 @@ class StepProfile:
             try:
                 return fn(*args, **kwargs)
             finally:
-                dt = time.perf_counter() - t0
-                comm.counts["Wait"] += 1
-                comm.seconds["Wait"] += dt
-                comm.phase_seconds[comm.phase] += dt
-                comm.phase_cpu[comm.phase] += time.thread_time() - c0
-                comm.phase_counts[comm.phase] += 1
+                comm.book("Wait", t0, c0)
 
         setattr(obj, meth, timed)
 
