@@ -164,7 +164,7 @@ def worker(cells: float, path: str, steps: int) -> dict:
         import oedometer as oed
         from fem_grains.meshing import assembly
         from fem_grains.solver import build_model
-        from fem_grains.solver.boundaries import RigidPlane, linear_ramp
+        from fem_grains.solver.boundaries import RigidPlane
         from fem_grains.solver.contact import BodyContact
         from fem_grains.solver.materials import J2Plastic
         from fem_grains.solver.time import ExplicitSolver, Settings
@@ -210,13 +210,7 @@ def worker(cells: float, path: str, steps: int) -> dict:
         mat = J2Plastic(oed.MATERIAL["E"], oed.MATERIAL["nu"], oed.MATERIAL["rho"], oed.HARDENING, name="grain")
         model = build_model(mbm, {int(b): mat for b in mbm.body_ids})
     with meter.phase("solver_init"):
-        lo, hi = model.bounding_box()
-        travel = oed.STRAIN * (hi[2] - lo[2])
-        reach = oed.WALL_REACH * float((hi - lo).min())
-        walls = [RigidPlane("bottom", lo, (0, 0, 1), reach=reach),
-                 RigidPlane("x_lo", lo, (1, 0, 0), reach=reach), RigidPlane("x_hi", hi, (-1, 0, 0), reach=reach),
-                 RigidPlane("y_lo", lo, (0, 1, 0), reach=reach), RigidPlane("y_hi", hi, (0, -1, 0), reach=reach),
-                 RigidPlane("top", hi, (0, 0, -1), motion=linear_ramp((0, 0, -1), travel, 1.66e-4))]
+        walls, travel, reach = oed.box_walls(model, 1.66e-4)
         # the power iteration's count does not change its memory: a few suffice here
         solver = ExplicitSolver(model, walls + [BodyContact("contact", mu=oed.MU)], travel=travel,
                                 settings=Settings(power_iterations=20))

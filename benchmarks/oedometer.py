@@ -157,6 +157,20 @@ def assembly_arrays(n_grains: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return xa, ca, ids.astype(np.int32)
 
 
+def box_walls(model, loading_time: float):
+    """The oedometer's rigid box around ``model``: five fixed walls and the top platen driven to
+    :data:`STRAIN` of the height in ``loading_time`` s (a linear ramp). Returns (walls, travel
+    (m), wall reach (m)); the memory and ranks benchmarks build the same box."""
+    lo, hi = model.bounding_box()
+    travel = STRAIN * (hi[2] - lo[2])
+    reach = WALL_REACH * float((hi - lo).min())
+    walls = [RigidPlane("bottom", lo, (0, 0, 1), reach=reach),
+             RigidPlane("x_lo", lo, (1, 0, 0), reach=reach), RigidPlane("x_hi", hi, (-1, 0, 0), reach=reach),
+             RigidPlane("y_lo", lo, (0, 1, 0), reach=reach), RigidPlane("y_hi", hi, (0, -1, 0), reach=reach),
+             RigidPlane("top", hi, (0, 0, -1), motion=linear_ramp((0, 0, -1), travel, loading_time))]
+    return walls, travel, reach
+
+
 def build_solver(comm, n_grains: int, loading_time: float, partition: str = "grains"):
     """The oedometer of ``n_grains`` grains: model, walls, contact, solver (time step fixed);
     ``partition``: how the cells go to ranks (:func:`fem_grains.meshing.assembly.from_arrays`)."""
@@ -172,12 +186,7 @@ def build_solver(comm, n_grains: int, loading_time: float, partition: str = "gra
     model = build_model(mbm, {int(b): mat for b in mbm.body_ids})
     lo, hi = model.bounding_box()
     height = hi[2] - lo[2]
-    travel = STRAIN * height
-    reach = WALL_REACH * float((hi - lo).min())
-    walls = [RigidPlane("bottom", lo, (0, 0, 1), reach=reach),
-             RigidPlane("x_lo", lo, (1, 0, 0), reach=reach), RigidPlane("x_hi", hi, (-1, 0, 0), reach=reach),
-             RigidPlane("y_lo", lo, (0, 1, 0), reach=reach), RigidPlane("y_hi", hi, (0, -1, 0), reach=reach),
-             RigidPlane("top", hi, (0, 0, -1), motion=linear_ramp((0, 0, -1), travel, loading_time))]
+    walls, travel, reach = box_walls(model, loading_time)
     contact = BodyContact("contact", mu=MU)
     solver = ProfiledSolver(model, walls + [contact], travel=travel)
     solver.prepare()

@@ -207,7 +207,6 @@ def assembly_solver(comm, n_grains: int, partition: str):
     import oedometer as oe
     from fem_grains.meshing.assembly import from_arrays
     from fem_grains.solver import build_model
-    from fem_grains.solver.boundaries import RigidPlane, linear_ramp
     from fem_grains.solver.contact import BodyContact
     from fem_grains.solver.materials import J2Plastic
     from fem_grains.solver.time import ExplicitSolver, Settings
@@ -220,13 +219,7 @@ def assembly_solver(comm, n_grains: int, partition: str):
     mat = J2Plastic(oe.MATERIAL["E"], oe.MATERIAL["nu"], oe.MATERIAL["rho"], oe.HARDENING, name="grain")
     model = build_model(mbm, {int(b): mat for b in mbm.body_ids})
     counter = _profiling().counted_model(model)
-    lo, hi = model.bounding_box()
-    travel = oe.STRAIN * (hi[2] - lo[2])
-    reach = oe.WALL_REACH * float((hi - lo).min())
-    walls = [RigidPlane("bottom", lo, (0, 0, 1), reach=reach),
-             RigidPlane("x_lo", lo, (1, 0, 0), reach=reach), RigidPlane("x_hi", hi, (-1, 0, 0), reach=reach),
-             RigidPlane("y_lo", lo, (0, 1, 0), reach=reach), RigidPlane("y_hi", hi, (0, -1, 0), reach=reach),
-             RigidPlane("top", hi, (0, 0, -1), motion=linear_ramp((0, 0, -1), travel, 0.000166))]
+    walls, travel, reach = oe.box_walls(model, 0.000166)
     solver = ExplicitSolver(model, [BodyContact("contact", mu=oe.MU)] + walls, travel=travel,
                             settings=Settings(contact_mass_ratio=None))
     solver.dt = 4.33e-10
