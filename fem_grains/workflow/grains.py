@@ -55,6 +55,7 @@ from typing import Any
 
 import numpy as np
 
+from fem_grains._mpi import idle_wait, on_rank0
 from fem_grains.errors import InputError
 from fem_grains.scene import prepare_output_dir, scene_hash, settings_dict
 from fem_grains.workflow.grains_settings import (
@@ -279,18 +280,6 @@ def _adjust(result, labels: np.ndarray, voxel: float, m, log) -> tuple[dict | No
     return rep, pairs
 
 
-def _rank0(comm, fn, *args):
-    """Run ``fn`` on rank 0 and broadcast its result; an InputError there is raised on every rank."""
-    res, err = None, None
-    if comm.rank == 0:
-        try:
-            res = fn(*args)
-        except InputError as e:
-            err = str(e)
-    err = comm.bcast(err, root=0)
-    if err:
-        raise InputError(err)
-    return comm.bcast(res, root=0)
 
 
 # --------------------------------------------------------------------------------------------
@@ -481,7 +470,7 @@ def _yield_label(sy: float) -> str:
 
 def _run_sweep(s: GrainsScene, out: Path, comm, resume: bool, max_steps, progress: bool) -> dict:
     log = _log(comm, progress)
-    _rank0(comm, lambda: prepare_output_dir(out, resume=resume))
+    on_rank0(comm, lambda: prepare_output_dir(out, resume=resume))
     runs = {}
     for sy in s.sweep.yield_stress:
         sub = out / _yield_label(sy)
@@ -520,7 +509,7 @@ def _run_one(s: GrainsScene, out: Path, comm, resume: bool, max_steps, progress:
         prepare_output_dir(out, resume=resume)
         return _resume_status(out, ckpt, h, resume)
 
-    status = _rank0(comm, status_of)
+    status = on_rank0(comm, status_of)
     if status[0] == "finished":
         log(f"{out}: the run had finished; nothing to resume (summary.json kept)")
         return status[1]
@@ -539,7 +528,7 @@ def _run_one(s: GrainsScene, out: Path, comm, resume: bool, max_steps, progress:
         return made
 
     t0 = time.perf_counter()
-    made = _rank0(comm, make)
+    made = on_rank0(comm, make)
     t_mesh = time.perf_counter() - t0
     if made["mesh_file"].endswith(".xdmf"):
         mbm = assembly.read_xdmf(made["mesh_file"], comm)
@@ -593,7 +582,7 @@ def _run_one(s: GrainsScene, out: Path, comm, resume: bool, max_steps, progress:
     start_damping = seat.damping if seat is not None else damping
     if status[0] == "resume" and seat is not None and start_damping != damping:
         # a checkpoint written after the seating has the loading's damping in its settings
-        if _rank0(comm, _checkpoint_damping, ckpt) == damping:
+        if on_rank0(comm, _checkpoint_damping, ckpt) == damping:
             start_damping = damping
     settings = Settings(dt_safety=num.dt_safety, mass_scaling_dt=num.mass_scaling_dt,
                         damping=start_damping,
@@ -967,6 +956,7 @@ def _finish(s: GrainsScene, out: Path, solver, acts, made: dict, run: dict) -> d
         from fem_grains.workflow.report import write_pictures
 
         summary = write_pictures(out, solver, acts, stats, summary)
+    idle_wait(comm)  # rank 0 writes and plots: the others wait without spinning
     return comm.bcast(summary, root=0)
 
 
