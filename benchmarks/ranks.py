@@ -247,11 +247,19 @@ def run_config(args, conf: str, ranks: int) -> dict:
         code = args.old_commit
     else:
         env["PYTHONPATH"] = str(TREE)
-    with tempfile.NamedTemporaryFile(suffix=".json", delete=False) as tf:
-        part = tf.name
-    cmd = [sys.executable, __file__, "--worker", "--partition", conf, "--code", code, "--part", part,
+    cmd = [sys.executable, __file__, "--worker", "--partition", conf, "--code", code,
            "--mesh-dir", str(args.mesh_dir), "--steps", str(args.steps), "--warmup", str(args.warmup),
            "--seating-steps", str(args.seating_steps), "--grains", str(args.grains)]
+    return launch_worker(cmd, env, ranks)
+
+
+def launch_worker(cmd: list[str], env: dict, ranks: int) -> dict:
+    """Run the worker command ``cmd`` (under ``mpirun -n ranks``, the launcher next to the Python
+    executable, for ranks > 1) with ``--part FILE`` appended; returns the JSON its rank 0 wrote
+    there, with the load average before and after and the wall time of the launch."""
+    with tempfile.NamedTemporaryFile(suffix=".json", delete=False) as tf:
+        part = tf.name
+    cmd = list(cmd) + ["--part", part]
     if ranks > 1:
         cmd = [str(Path(sys.executable).parent / "mpirun"), "-n", str(ranks)] + cmd
     load0 = os.getloadavg()

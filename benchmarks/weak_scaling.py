@@ -115,9 +115,7 @@ import json
 import math
 import os
 import platform
-import subprocess
 import sys
-import tempfile
 import time
 import tomllib
 from collections import defaultdict
@@ -296,18 +294,12 @@ def worker(args) -> None:
 
 
 def run_size(args, n_grains: int) -> dict:
+    import ranks as rk
+
     env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONPATH=str(TREE))
-    with tempfile.NamedTemporaryFile(suffix=".json", delete=False) as tf:
-        part = tf.name
-    cmd = [str(Path(sys.executable).parent / "mpirun"), "-n", str(args.ranks), sys.executable, __file__, "--worker",
-           "--grains", str(n_grains), "--steps", str(args.steps), "--warmup", str(args.warmup), "--part", part]
-    load0 = os.getloadavg()
-    w0 = time.perf_counter()
-    subprocess.run(cmd, check=True, env=env, cwd=str(TREE))
-    res = json.loads(Path(part).read_text())
-    os.unlink(part)
-    res.update(load_before=load0, load_after=os.getloadavg(), process_wall_s=time.perf_counter() - w0)
-    return res
+    cmd = [sys.executable, __file__, "--worker", "--grains", str(n_grains), "--steps", str(args.steps),
+           "--warmup", str(args.warmup)]
+    return rk.launch_worker(cmd, env, args.ranks)
 
 
 # ============================================================================ measured summary
