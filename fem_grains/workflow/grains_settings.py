@@ -62,8 +62,11 @@ MATERIAL_KEYS = {
     "crushing_energy": Key("float", **_POS, doc="G_fc, J/m^2 (damage; default sigma_c^2 l_ch / E)"),
     "material_length": Key("length", **_POS, doc="Hillerborg length l_ch of the default energies (damage)"),
     "erosion_limit": Key("float", lo=0.0, hi=1.0, open_lo=True, doc="damage at which a cell erodes (damage)"),
+    "split": Key("str", choices=("strain", "stress"), doc="energy split: strain (Miehe 2010, default) or stress "
+                 "(Lee-Fenves, no potential) (damage)"),
 }
-_DAMAGE_KEYS = ("sigma_c", "chi", "fracture_energy", "crushing_energy", "material_length", "erosion_limit")
+_DAMAGE_KEYS = ("sigma_c", "chi", "fracture_energy", "crushing_energy", "material_length", "erosion_limit",
+                "split")
 _PLASTIC_KEYS = ("yield_stress", "tangent_modulus", "plastic_modulus", "eps_p_max", "hardening")
 
 _IMAGE_SUFFIXES = (".tif", ".tiff", ".npy", ".h5", ".hdf5", ".raw", ".bin")

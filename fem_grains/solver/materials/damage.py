@@ -3,21 +3,48 @@
 The thesis (App. C.2.1) breaks its spheres with Abaqus's concrete damaged plasticity (Lubliner
 et al. 1989, Lee & Fenves 1998): scalar damage elasticity ``sigma = (1 - d) D0 : (eps - eps_pl)``
 (Eq. C-9) with tensile cracking and compressive crushing as two mechanisms. This module keeps
-the two mechanisms and the Lee-Fenves split of the stress into its tensile and compressive
-parts, but leaves the plastic strain out (a *damage-only* member of that family, as in Wu, Li &
-Faria 2006 with zero plastic strain):
+the two mechanisms, each with its own damage, and leaves the plastic strain out (a
+*damage-only* member of that family, eps_pl = 0 in Eq. C-9). The elastic energy is split into a
+tensile and a compressive part by the spectral strain split of Miehe, Hofacker & Welschinger
+(2010, CMAME 199: 2765-2778, Eq. 2.15), each part degraded by its own damage, and the stress is
+the derivative of that degraded energy:
 
-    sigma_bar = C0 : eps                                   (effective stress)
-    sigma_bar = sigma_bar+ + sigma_bar-                    (spectral split: positive / negative
-                                                            principal parts)
-    sigma = (1 - d_t) sigma_bar+ + (1 - d_c) sigma_bar-    (Eq. C-9 with eps_pl = 0 and one
-                                                            damage per mechanism)
+    psi0+-(eps) = lam/2 <tr eps>+-^2 + mu sum_i <e_i>+-^2   (e_i the principal strains;
+                                                            <x>+ = max(x, 0), <x>- = min(x, 0))
+    psi(eps, d_t, d_c) = (1 - d_t) psi0+(eps) + (1 - d_c) psi0-(eps)
+    sigma = d psi / d eps = (1 - d_t) sigma0+ + (1 - d_c) sigma0-,
+    sigma0+- = lam <tr eps>+- 1 + 2 mu sum_i <e_i>+- n_i (x) n_i     (Eq. C-9 with eps_pl = 0)
 
-Why damage-only: a grain breaks by tensile cracking (App. C.4), whose post-peak branch is the
-softening that the crack band regularises; the thesis does not give the plastic parameters
-(dilatancy, hardening in compression, the ratio of biaxial to uniaxial strength) and an
-elastic-damage model needs none of them. Why the split: a crack that opens under tension must
-still carry compression across it (unilateral effect), which a single scalar d cannot do.
+Why a split with a potential: the ledger's damage dissipation is the energy released by damage
+growth at fixed strain, ``-d psi / d d . dd = psi0+ dd_t + psi0- dd_c``, and it accounts for
+all of ``W = int sigma : d eps - psi`` only where ``sigma = d psi / d eps``. The Lee-Fenves split
+of the *effective stress* used before (``sigma = (1 - d_t) sigma_bar+ + (1 - d_c) sigma_bar-``,
+``sigma_bar+-`` the positive / negative principal parts of ``C0 : eps``, with Wu, Li & Faria
+2006's ``Y+- = 1/2 sigma_bar+- : eps``) has no potential: ``sigma - d psi / d eps`` is
+``(d_c - d_t) (sigma_bar+ - d psi0+ / d eps)``, zero on proportional paths only, and at one
+damaged point the ledger missed by +12 % (tension after compression) and -41 % (compression
+after tensile softening; energy created), which the crushed sphere showed as 2-5 % misses for
+chi >= 49 (``benchmarks/damage_energy_paths.py``, both splits side by side; it is kept as
+``split = "stress"`` for that comparison only). Why Miehe's split and not Amor, Marigo & Maurini
+(2009, JMPS 57: 1209-1229)'s volumetric-deviatoric one: Amor's degrades all the shear energy with
+the tensile damage and only the volumetric compression with the compressive damage, so a
+crushed point (d_c -> 1) would keep its full shear stiffness, and in the splitting zone of a
+crushed sphere (one tensile and one compressive principal strain, tr eps < 0 there) the crack's
+opening stiffness would sit in the undamaged bulk part. The spectral strain split is the strain
+counterpart of Lee-Fenves's spectral stress split: a crack opens along the positive principal
+strains and still carries compression across it (unilateral effect), a crushed point loses the
+stiffness of its negative principal strains.
+
+What changes against the stress split. The damage *drivers* below are unchanged (they act on
+the effective stress ``sigma_bar = C0 : eps``), so damage starts at the same loads. On the strain
+path of uniaxial stress, ``eps = [e, -nu e, -nu e]``, the axial stress is unchanged,
+``(1 - d) E e`` (the closed-form softening curve), but the lateral strains have the other sign and
+keep their part of the energy: the lateral stress is ``-d 2 mu nu e`` and the damage releases
+the share ``psi0+ / (E e^2 / 2) = (1 + 2 nu)(1 - nu)/(1 + nu)`` (0.86 for nu = 0.3) of the area
+``G_f / l`` under the axial curve. Why damage-only: a grain breaks by tensile cracking (App.
+C.4), whose post-peak branch is the softening that the crack band regularises; the thesis does
+not give the plastic parameters (dilatancy, hardening in compression, the ratio of biaxial to
+uniaxial strength) and an elastic-damage model needs none of them.
 
 Strengths from sigma_c and chi (Christensen 2000; Eqs. C-1 to C-4)
 ------------------------------------------------------------------
@@ -49,7 +76,8 @@ Each mechanism has a history threshold ``r = max(r0, max_t tau)`` and the expone
     d(r) = 1 - (r0 / r) exp(A (1 - r / r0)),   A = 1 / (G_f E / (l r0^2) - 1/2),
 
 so that the area under the uniaxial stress-strain curve is ``r0^2 / (2E) + r0^2 / (E A) = G_f / l``
-and a band of elements of width ``l`` dissipates ``G_f`` per unit crack area whatever the mesh.
+and a band of elements of width ``l`` takes the work ``G_f`` per unit crack area whatever the mesh
+(of which the split releases its share as damage, above; the rest stays in the lateral strains).
 ``l`` is the element's width across the crack (Oliver's projection,
 ``l = 2 / sum_a |grad N_a . n|`` with ``n`` the principal direction of the mechanism at onset:
 exact for a crack normal to an edge-aligned cube of Kuhn tetrahedra, never larger than the
@@ -77,8 +105,9 @@ State per quadrature point: ``d_t``, ``d_c``, their thresholds ``r_t``, ``r_c`` 
 band widths ``l_t``, ``l_c`` (m, 0 before onset), the driving forces of the last step ``y_t``,
 ``y_c`` (J/m^3, for the trapezoidal dissipation), the dissipated energy per unit volume
 ``w_damage`` (J/m^3) and ``eroded`` (0/1): 80 bytes. Dissipation:
-``dw = (Y_t^n + Y_t^n+1)/2 (d_t^n+1 - d_t^n) + (same for c)`` with ``Y_t = 1/2 sigma_bar+ : eps``,
-``Y_c = 1/2 sigma_bar- : eps`` (exact in uniaxial loading). It enters the energy ledger as the
+``dw = (Y_t^n + Y_t^n+1)/2 (d_t^n+1 - d_t^n) + (same for c)`` with ``Y_t = psi0+(eps)``,
+``Y_c = psi0-(eps)`` (the trapezoid of the exact release rate; with ``split = "stress"``,
+``Y = 1/2 sigma_bar+- : eps``, exact in proportional loading only). It enters the energy ledger as the
 material dissipation term (the ``plastic`` column of the solver's ledger, which holds every
 material's dissipation; :func:`damage_dissipation` reports it alone). SI units.
 """
@@ -107,6 +136,10 @@ __all__ = ["DamageMaterial", "damage_dissipation", "damage_law", "internal_force
 DEFAULT_MATERIAL_LENGTH = 0.25e-3
 #: Default damage at which a cell is eroded.
 DEFAULT_EROSION_LIMIT = 0.99
+#: The splits of the elastic energy into tensile and compressive parts (module docstring):
+#: ``"strain"`` (Miehe et al. 2010, with a potential: the default) and ``"stress"`` (Lee & Fenves
+#: 1998, no potential: its ledger misses on non-proportional paths; kept for that comparison).
+SPLITS = ("strain", "stress")
 
 
 # ----------------------------------------------------------------------------- compiled kernels
@@ -199,8 +232,11 @@ def _damage_point(c, eps, st, gvc, inv_vol_c, l_fixed, prm, a, w, v, sig, sp, sm
     """Update the state of point ``c`` for the strain ``eps`` (6, tensor components) and write its
     stress into ``sig`` (6). ``st`` = (d_t, d_c, r_t, r_c, l_t, l_c, y_t, y_c, w_damage, eroded).
     The crack band width at onset comes from the gradients ``gvc * inv_vol_c`` (4, 3) or, where
-    ``l_fixed > 0``, is ``l_fixed``. Returns the recoverable energy density (J/m^3)."""
+    ``l_fixed > 0``, is ``l_fixed``. ``prm[9]`` picks the split: 0 the spectral strain split with
+    its potential (Miehe et al. 2010, the default), 1 the Lee-Fenves spectral stress split (no
+    potential; kept to show its ledger error). Returns the recoverable energy density (J/m^3)."""
     lam, mu, E, f_t, f_c, chi, G_ft, G_fc, limit = prm[0], prm[1], prm[2], prm[3], prm[4], prm[5], prm[6], prm[7], prm[8]
+    stress_split = prm[9] != 0.0
     d_t, d_c, r_t, r_c, l_t, l_c, y_t, y_c, w_d, er = st
     if er[c] > 0.0:
         for k in range(6):
@@ -214,7 +250,7 @@ def _damage_point(c, eps, st, gvc, inv_vol_c, l_fixed, prm, a, w, v, sig, sp, sm
     a[0, 2] = a[2, 0] = 2.0 * mu * eps[4]
     a[0, 1] = a[1, 0] = 2.0 * mu * eps[5]
     _eigh3(a, w, v)
-    # principal values of eps: sigma_i = lam tr + 2 mu e_i
+    # principal values of sigma_bar = C0 : eps (the same axes as eps: sigma_i = lam tr + 2 mu e_i)
     imax = 0
     imin = 0
     for i in range(3):
@@ -222,24 +258,37 @@ def _damage_point(c, eps, st, gvc, inv_vol_c, l_fixed, prm, a, w, v, sig, sp, sm
             imax = i
         if w[i] < w[imin]:
             imin = i
-    # tensile (+) and compressive (-) parts, their energies Y = 1/2 sigma_bar+- : eps
+    # tensile (+) and compressive (-) parts of the stress and their energies Y_t, Y_c
     for k in range(6):
         sp[k] = 0.0
         sm[k] = 0.0
     yt_new = 0.0
     yc_new = 0.0
     i1m = 0.0
+    tr_p = tr if tr > 0.0 else 0.0
+    tr_m = tr - tr_p
+    if not stress_split:  # psi0+- = lam/2 <tr eps>+-^2 + mu sum <e_i>+-^2
+        yt_new = 0.5 * lam * tr_p * tr_p
+        yc_new = 0.5 * lam * tr_m * tr_m
     for i in range(3):
         e_i = (w[i] - lam * tr) / (2.0 * mu)
         wp = w[i] if w[i] > 0.0 else 0.0
         wm = w[i] - wp
-        yt_new += 0.5 * wp * e_i
-        yc_new += 0.5 * wm * e_i
         i1m += wm
         x, y, z = v[0, i], v[1, i], v[2, i]
-        _add_dyad(sp, wp, x, y, z)
-        _add_dyad(sm, wm, x, y, z)
-    # J2 of the compressive part from its principal values
+        if stress_split:  # sigma_bar+- (Lee & Fenves 1998), Y = 1/2 sigma_bar+- : eps (Wu et al. 2006)
+            yt_new += 0.5 * wp * e_i
+            yc_new += 0.5 * wm * e_i
+            _add_dyad(sp, wp, x, y, z)
+            _add_dyad(sm, wm, x, y, z)
+        else:  # d psi0+- / d eps = lam <tr>+- 1 + 2 mu sum <e_i>+- n_i n_i (Miehe et al. 2010)
+            ep = e_i if e_i > 0.0 else 0.0
+            em = e_i - ep
+            yt_new += mu * ep * ep
+            yc_new += mu * em * em
+            _add_dyad(sp, lam * tr_p + 2.0 * mu * ep, x, y, z)
+            _add_dyad(sm, lam * tr_m + 2.0 * mu * em, x, y, z)
+    # J2 of the compressive part of sigma_bar from its principal values (the crushing driver)
     w0 = w[0] if w[0] < 0.0 else 0.0
     w1 = w[1] if w[1] < 0.0 else 0.0
     w2 = w[2] if w[2] < 0.0 else 0.0
@@ -250,6 +299,7 @@ def _damage_point(c, eps, st, gvc, inv_vol_c, l_fixed, prm, a, w, v, sig, sp, sm
     dc_old = d_c[c]
     _grow(c, tau_t, r_t, l_t, d_t, f_t, E, G_ft, l_fixed, gvc, inv_vol_c, v, imax)
     _grow(c, tau_c, r_c, l_c, d_c, f_c, E, G_fc, l_fixed, gvc, inv_vol_c, v, imin)
+    # energy released at fixed strain: -d psi/d d = Y (exact for the strain split), trapezoid in d
     w_d[c] += 0.5 * (y_t[c] + yt_new) * (d_t[c] - dt_old) + 0.5 * (y_c[c] + yc_new) * (d_c[c] - dc_old)
     y_t[c] = yt_new
     y_c[c] = yc_new
@@ -366,6 +416,10 @@ class DamageMaterial(LinearElastic):
     erosion_limit
         Damage at which a cell is eroded, in (0, 1] (1: never, exponential softening only
         approaches 1).
+    split
+        ``"strain"`` (default): the spectral strain split of the energy (Miehe et al. 2010), the
+        stress its derivative; ``"stress"``: the Lee-Fenves spectral split of the effective
+        stress, which has no potential (kept to measure its ledger error, module docstring).
     name
         Name of the body, used in error messages.
     """
@@ -388,7 +442,7 @@ class DamageMaterial(LinearElastic):
     def __init__(self, E: float, nu: float, rho: float, sigma_c: float, chi: float, *,
                  fracture_energy: float | None = None, crushing_energy: float | None = None,
                  material_length: float = DEFAULT_MATERIAL_LENGTH, erosion_limit: float = DEFAULT_EROSION_LIMIT,
-                 name: str = "") -> None:
+                 split: str = "strain", name: str = "") -> None:
         super().__init__(E, nu, rho, name=name)
         where = material_label(self.name)
         try:
@@ -414,16 +468,20 @@ class DamageMaterial(LinearElastic):
         if not (0.0 < lim <= 1.0):
             raise InputError(f"{where}: erosion_limit must lie in (0, 1], got {erosion_limit!r}")
         self.erosion_limit = lim
+        if split not in SPLITS:
+            raise InputError(f"{where}: split must be one of {', '.join(map(repr, SPLITS))}, got {split!r}")
+        self.split = split
         self.last_n_damaged = 0
 
     @classmethod
     def from_mapping(cls, spec: dict[str, Any], name: str = "") -> "DamageMaterial":
         """From a scene table: ``E``, ``nu``, ``rho``, ``sigma_c``, ``chi`` and optionally
         ``fracture_energy``, ``crushing_energy`` (J/m^2), ``material_length`` (m or "0.25mm"),
-        ``erosion_limit``. Pressures may be strings with units ("2000 MPa")."""
+        ``erosion_limit``, ``split`` ("strain" or "stress"). Pressures may be strings with units
+        ("2000 MPa")."""
         check_spec_keys(spec, cls.model_name, name, required=("E", "nu", "rho", "sigma_c", "chi"),
-                        optional=("fracture_energy", "crushing_energy", "material_length", "erosion_limit"))
-        kw = {k: spec[k] for k in ("fracture_energy", "crushing_energy", "erosion_limit") if k in spec}
+                        optional=("fracture_energy", "crushing_energy", "material_length", "erosion_limit", "split"))
+        kw = {k: spec[k] for k in ("fracture_energy", "crushing_energy", "erosion_limit", "split") if k in spec}
         if "material_length" in spec:
             kw["material_length"] = to_si(spec["material_length"], "length", name=f"{name} material_length")
         return cls(to_si(spec["E"], "pressure", name=f"{name} E"), spec["nu"], spec["rho"],
@@ -432,9 +490,10 @@ class DamageMaterial(LinearElastic):
     # --- derived -----------------------------------------------------------------------------
     @property
     def kernel_args(self) -> npt.NDArray:
-        """(lam, mu, E, sigma_t, sigma_c, chi, G_ft, G_fc, erosion_limit) for the kernels."""
+        """(lam, mu, E, sigma_t, sigma_c, chi, G_ft, G_fc, erosion_limit, split: 0 strain, 1 stress)
+        for the kernels."""
         return np.array([self.lam, self.mu, self.E, self.sigma_t, self.sigma_c, self.chi, self.fracture_energy,
-                         self.crushing_energy, self.erosion_limit])
+                         self.crushing_energy, self.erosion_limit, float(SPLITS.index(self.split))])
 
     @property
     def max_element_size(self) -> float:
@@ -543,13 +602,13 @@ class DamageMaterial(LinearElastic):
         d = super().to_dict()
         d.update(sigma_c=self.sigma_c, chi=self.chi, fracture_energy=self.fracture_energy,
                  crushing_energy=self.crushing_energy, material_length=self.material_length,
-                 erosion_limit=self.erosion_limit)
+                 erosion_limit=self.erosion_limit, split=self.split)
         return d
 
     def __repr__(self) -> str:
         return (f"DamageMaterial(E={self._E!r}, nu={self._nu!r}, rho={self._rho!r}, sigma_c={self.sigma_c!r}, "
                 f"chi={self.chi!r}, fracture_energy={self.fracture_energy!r}, crushing_energy={self.crushing_energy!r}, "
-                f"erosion_limit={self.erosion_limit!r}, name={self.name!r})")
+                f"erosion_limit={self.erosion_limit!r}, split={self.split!r}, name={self.name!r})")
 
 
 register_material(DamageMaterial.model_name, DamageMaterial.from_mapping)

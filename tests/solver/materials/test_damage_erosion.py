@@ -59,7 +59,17 @@ def test_a_bar_pulled_apart_erodes_one_band_and_carries_nothing(tmp_path):
     # the ledger: the material dissipation term is the damage dissipation, and the balance closes
     w = s.comm.allreduce(float(np.dot(s.model.vol, st.w_damage)))
     assert w == pytest.approx(s.energies.plastic, rel=1e-12)
-    assert abs(s.energies.residual()) < 1e-2 * s.energies.external
+    # the residual the damage adds: from the record before the first damage to the mean over the
+    # ringing tail (the mean removes the kinetic/strain staggering of the ringing piece). The part
+    # before the damage is the prescribed motion's first-order step error (2.96 %, 1.47 %, 0.73 %
+    # of W_ext at dt_safety 0.9, 0.45, 0.225: not the material). The strain split adds -0.2 %; the
+    # Lee-Fenves stress split, which has no potential, added -3.5 % (and passed a check of the
+    # end value only because the two cancelled)
+    h = s.history
+    res = h.array("kinetic") + h.array("internal") + h.array("penalty") + h.array("damping") - h.array("external")
+    i0 = int(np.argmax(h.array("plastic") > 0.0))
+    tail = res[int(0.75 * len(res)):]
+    assert abs(tail.mean() - res[i0 - 1]) < 1e-2 * s.energies.external
     s2, _, _ = make_solver(12 * mat_strain())
     s2.load_checkpoint(ck)
     s2.run(t_load, progress=False)
