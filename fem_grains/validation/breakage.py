@@ -34,7 +34,10 @@ with elements of MR 2R / 4 at the pole. With ``fracture_energy = None`` (the mat
 length default) the weak grains become far more brittle (chi = 199: G_ft = 0.4 J/m^2) and break
 at a small fraction of Table C-2's force (docs/breakage.md).
 
-``--sweep`` runs the five chi of Table C-2 at the given sigma_c with that set and draws the peak forces against the table
+``--sweep`` runs the five chi of Table C-2 at the given sigma_c with that set, each on the mesh a
+single ``--chi`` run has (refined for its own contact: one mesh refined for chi = 9's contact
+over a disc 2.7 times wider raised chi = 199's peak from 59.7 N to 84.9 N at MR 0.06 and
+lowered it to 52.5 N at MR 0.09, docs/breakage.md), and draws the peak forces against the table
 and against Russell & Muir Wood. The record's ``max_rel_error`` is the largest relative
 difference from Table C-2 (None off the table's chi).
 """
@@ -172,13 +175,14 @@ class BreakageParams:
                    0.19 * self.R)
 
 
-def sphere_mesh(p: BreakageParams, comm: MPI.Comm):
-    """The octant, refined at the pole for the largest contact of the chi values run."""
+def sphere_mesh(p: BreakageParams, comm: MPI.Comm, chis: tuple[float, ...] | None = None):
+    """The octant, refined at the pole for the largest contact of ``chis`` (default: the chi
+    values run)."""
     from fem_grains import theory
     from fem_grains.meshing import assembly
     from fem_grains.meshing.primitives import Refinement, SphereSpec, mesh_spheres
 
-    f_big = 1.5 * max(p.splitting_estimate(chi) for chi in p.chis())
+    f_big = 1.5 * max(p.splitting_estimate(chi) for chi in (chis or p.chis()))
     radius = p.refine_radius if p.refine_radius is not None else \
         1.3 * float(theory.hertz_contact_radius(f_big, p.R, p.E, p.nu))
     refine = Refinement(((0.0, 0.0, p.R),), p.contact_size, min(radius, 0.9 * p.R))
@@ -291,9 +295,13 @@ def run_breakage(p: BreakageParams, comm: MPI.Comm = MPI.COMM_WORLD, out_dir: st
 
     p.validate()
     t0 = time.perf_counter()
-    mbm = sphere_mesh(p, comm)
-    setup = time.perf_counter() - t0
-    runs = [run_one(p, chi, mbm, comm, progress=progress, out_dir=out_dir) for chi in p.chis()]
+    runs = []
+    setup = 0.0
+    for chi in p.chis():  # each chi on the mesh a single --chi run has: refined for its own contact
+        t1 = time.perf_counter()
+        mbm = sphere_mesh(p, comm, (chi,))
+        setup += time.perf_counter() - t1
+        runs.append(run_one(p, chi, mbm, comm, progress=progress, out_dir=out_dir))
     series: dict[str, list] = {}
     for r in runs:
         key = f"chi{r['scalars']['chi']:g}"
