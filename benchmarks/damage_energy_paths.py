@@ -3,7 +3,7 @@
 Along any strain path the work ``W = int sigma : d eps`` should equal the recoverable energy
 ``psi`` plus the damage dissipation ``w_damage`` (the energy released by damage growth at fixed
 strain, ``sum Y dd``). The script integrates W finely (``N`` increments per leg: the step plays
-no part, the trapezoid's error is ~1e-8) on proportional paths and on paths that change
+no part, the trapezoid's error is ~1e-7) on proportional paths and on paths that change
 direction after damage has started, for the two splits of :mod:`fem_grains.solver.materials.damage`:
 
 * ``split = "stress"`` (the previous default): the Lee-Fenves split of the effective stress,
