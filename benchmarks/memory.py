@@ -69,6 +69,25 @@ def _status_kib(key: str) -> int:
     raise RuntimeError(f"{key} not in /proc/self/status")
 
 
+def _heap_in_use() -> int | None:
+    """Bytes the C heap holds for live allocations (glibc ``mallinfo2().uordblks`` + mmapped
+    blocks), None where glibc is absent: the live set of numpy, PETSc and dolfinx arrays, which
+    the resident set exceeds by what the allocator keeps after frees."""
+    import ctypes
+
+    class _Info(ctypes.Structure):
+        _fields_ = [(n, ctypes.c_size_t) for n in
+                    "arena ordblks smblks hblks hblkhd usmblks fsmblks uordblks fordblks keepcost".split()]
+
+    try:
+        fn = ctypes.CDLL("libc.so.6").mallinfo2
+    except (OSError, AttributeError):
+        return None
+    fn.restype = _Info
+    m = fn()
+    return int(m.uordblks + m.hblkhd)
+
+
 def _reset_peak() -> None:
     with open("/proc/self/clear_refs", "w") as f:
         f.write("5")
@@ -106,6 +125,7 @@ class PhaseMeter:
                 rec = meter.phases.setdefault(nm, {"peak_bytes": 0, "end_bytes": 0, "wall_s": 0.0})
                 rec["peak_bytes"] = max(rec["peak_bytes"], 1024 * peak)
                 rec["end_bytes"] = 1024 * _status_kib("VmRSS")
+                rec["end_heap_in_use_bytes"] = _heap_in_use()
                 rec["wall_s"] += time.perf_counter() - t0
                 if meter._stack:
                     meter._stack[-1][1] = max(meter._stack[-1][1], peak)
@@ -126,6 +146,75 @@ class PhaseMeter:
 
 
 # ============================================================================ worker
+def array_inventory(solver) -> dict[str, int]:
+    """Bytes of the numpy arrays reachable from ``solver`` (attributes, lists, dicts; each
+    buffer once), by structure: ``model`` (gradients, volumes, coordinates, mass, maps),
+    ``material_state`` (the cell groups: J2 state, indices), ``contact`` (BodyContact: surface
+    rows, triangles, halo, candidate lists), ``walls`` (the other interactions), ``solver`` (the
+    rest: vectors, inverse mass); a suffix ``(dolfinx)`` marks views of memory dolfinx holds
+    (vectors, the dofmap), and ``topology``/``geometry`` are dolfinx's own mesh arrays."""
+    import numpy as np
+
+    from fem_grains.solver.contact import BodyContact
+
+    seen: set[int] = set()
+    out: dict[str, int] = {}
+
+    def owner(a):
+        while isinstance(a.base, np.ndarray):
+            a = a.base
+        return a
+
+    def add(group, a):
+        o = owner(a)
+        if id(o) in seen:
+            return
+        seen.add(id(o))
+        key = group if o.base is None else f"{group} (dolfinx)"
+        out[key] = out.get(key, 0) + int(o.nbytes)
+
+    def walk(obj, group, depth):
+        if isinstance(obj, np.ndarray):
+            add(group, obj)
+            return
+        if depth > 6 or isinstance(obj, (str, bytes, int, float, bool, type(None), type)) or id(obj) in seen:
+            return
+        seen.add(id(obj))
+        if isinstance(obj, dict):
+            items = list(obj.values())
+        elif isinstance(obj, (list, tuple)):
+            items = list(obj)
+        else:
+            items = list(getattr(obj, "__dict__", {}).values())
+            if type(obj).__module__.startswith("dolfinx") and hasattr(obj, "array"):
+                try:
+                    items.append(obj.array)
+                except Exception:  # noqa: BLE001 - a dolfinx object without a usable array
+                    pass
+        for v in items:
+            walk(v, group, depth + 1)
+
+    model = solver.model
+    topo = model.mbm.mesh.topology
+    for d0 in range(4):  # dolfinx's connectivities that exist
+        for d1 in range(4):
+            try:
+                c = topo.connectivity(d0, d1)
+            except RuntimeError:
+                c = None
+            if c is not None:
+                out["topology"] = out.get("topology", 0) + int(c.array.nbytes + c.offsets.nbytes)
+    geo = model.mbm.mesh.geometry
+    out["geometry"] = int(geo.x.nbytes + geo.dofmaps[0].nbytes)
+    seen.update(id(owner(a)) for a in (geo.x,))
+    walk(model, "model", 0)
+    walk(solver._groups, "material_state", 0)
+    for p in solver.interactions:
+        walk(p, "contact" if isinstance(p, BodyContact) else "walls", 0)
+    walk(solver, "solver", 0)
+    return out
+
+
 def local_assembly_arrays(comm, n_grains: int):
     """This rank's share of the oedometer benchmark's assembly (``oedometer.assembly_arrays``):
     the copies of the 10-grain block in contiguous blocks of slots, body ids as there."""
@@ -238,6 +327,7 @@ def worker(cells: float, path: str, steps: int) -> dict:
     }
     del gid
     owned = len(model.cells)
+    inventory = array_inventory(solver)
     phases = meter.phases
     peak = max(p["peak_bytes"] for p in phases.values())
     base = phases["imports"]["end_bytes"]
@@ -249,6 +339,7 @@ def worker(cells: float, path: str, steps: int) -> dict:
         "dominant_phase": max((k for k in phases if k not in ("imports",)), key=lambda k: phases[k]["peak_bytes"]),
         "peak_bytes_per_owned_cell": peak / owned,
         "above_imports_bytes_per_owned_cell": (peak - base) / owned,
+        "array_bytes_per_owned_cell": {k: v / owned for k, v in sorted(inventory.items(), key=lambda kv: -kv[1])},
     }
     ranks = comm.gather(rank, root=0)
     wall = comm.allreduce(time.perf_counter() - t_start, op=MPI.MAX)
@@ -268,7 +359,7 @@ def main(argv=None) -> int:
     p.add_argument("--cells", type=float, nargs="+", default=[1e5, 3e5, 1e6])
     p.add_argument("--path", default="distributed")
     p.add_argument("--paths", nargs="+", default=["before", "root", "distributed"], choices=list(PATH_LABELS))
-    p.add_argument("--before-commit", default="de1670c", help="commit of the 'before' path (git archive)")
+    p.add_argument("--before-commit", default="6e680f0", help="commit of the 'before' path (git archive)")
     p.add_argument("--warmup", action=argparse.BooleanOptionalAction, default=True,
                    help="one small discarded run per source tree first (numba compilation)")
     p.add_argument("--ranks", type=int, default=2)
@@ -292,7 +383,7 @@ def main(argv=None) -> int:
     return drive(a)
 
 
-PATH_LABELS = {"before": "before (de1670c): root, whole surface on every rank",
+PATH_LABELS = {"before": "before ({commit}): its package, root arrays",
                "root": "root arrays, scattered before create_mesh",
                "distributed": "each rank builds its own grains"}
 
@@ -344,7 +435,7 @@ def drive(a) -> int:
                     "python": platform.python_version(), "cpu_count": os.cpu_count(),
                     "load_average_start": load0, "load_average_end": os.getloadavg()},
         "before_commit": a.before_commit if "before" in a.paths else None,
-        "paths": {p: PATH_LABELS[p] for p in a.paths},
+        "paths": {p: PATH_LABELS[p].format(commit=a.before_commit) for p in a.paths},
         "ranks": a.ranks,
         "steps": a.steps,
         "target_bytes_per_owned_cell": 1000.0,

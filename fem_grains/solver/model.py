@@ -197,7 +197,8 @@ def build_model(mbm: MultiBodyMesh, materials: dict[int, object]) -> DiscreteMod
     n_owned = imap.size_local
     n_local = n_owned + imap.num_ghosts
     n_cells = mesh.topology.index_map(3).size_local
-    cells = V.dofmap.list[:n_cells].astype(np.int32)
+    # the owned rows of dolfinx's dofmap itself (int32, read-only), not a copy (issue 19 item 4)
+    cells = V.dofmap.list[:n_cells].astype(np.int32, copy=False)
     x_nodes = V.tabulate_dof_coordinates()[:n_local]
     body_all = mbm.cell_body()
     cell_body = body_all[:n_cells]

@@ -261,8 +261,8 @@ def candidate_pairs_dense(points, point_body, x, tri, tri_body, nbody, radius, c
                           self_contact, point_ids, tri_nodes):
     """:func:`candidate_pairs` on validated arrays, for callers that validated them once.
 
-    ``points`` (n, 3) and ``x`` (N, 3) C-contiguous float64 [m], ``tri`` (m, 3) int64 corner
-    indices into ``x``, ``point_body`` and ``tri_body`` dense body indices 0..nbody-1 (int64),
+    ``points`` (n, 3) and ``x`` (N, 3) C-contiguous float64 [m], ``tri`` (m, 3) int32 or int64 corner
+    indices into ``x``, ``point_body`` and ``tri_body`` dense body indices 0..nbody-1 (int32 or int64),
     ``radius`` [m], ``cell_size`` [m] or None, ``point_ids`` and ``tri_nodes`` int64 arrays
     (empty unless self-contact excludes a point's own triangles).  Returns (pair_point,
     pair_tri) as :func:`candidate_pairs` (without pruning: see :func:`prune_pairs`).
@@ -477,9 +477,13 @@ class SkinTracker:
             return True
         return _max_move_sq(x, self._x_ref) > (0.5 * self.skin) ** 2
 
-    def mark_built(self, x: np.ndarray) -> None:
-        """Record ``x`` (n, 3) [m] as the positions of the latest build."""
-        if self._x_ref is None or self._x_ref.shape != x.shape:
+    def mark_built(self, x: np.ndarray | None) -> None:
+        """Record ``x`` (n, 3) [m] as the positions of the latest build; None counts the build
+        without keeping positions (a caller that applies the skin rule itself), and the next
+        :meth:`needs_rebuild` is then True."""
+        if x is None:
+            self._x_ref = None
+        elif self._x_ref is None or self._x_ref.shape != x.shape:
             self._x_ref = np.array(x, dtype=np.float64, copy=True)
         else:
             self._x_ref[...] = x

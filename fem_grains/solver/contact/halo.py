@@ -31,6 +31,7 @@ import numpy.typing as npt
 from mpi4py import MPI
 from numba import njit
 
+from fem_grains.solver.contact.node_to_surface import local_index_array
 from fem_grains.solver.contact.surface_bins import SurfaceGrid
 
 __all__ = ["SurfaceHalo", "canonical_triangles", "triangle_ranks"]
@@ -109,12 +110,11 @@ class SurfaceHalo:
         self.comm = comm
         self.gid = np.asarray(gid, dtype=np.int64)
         self.n_s = len(self.gid)
-        self.tri = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
+        self.tri = local_index_array(np.asarray(triangles).reshape(-1, 3), "surface triangles")
         self.tri_body = np.asarray(tri_body, dtype=np.int64)
         self.n_slaves = int(n_slaves)
         self._gsort = np.argsort(self.gid, kind="stable")
         self._gsorted = self.gid[self._gsort]
-        self._own_keys = _lexsorted(self.gid[self.tri])
         self.halo_gid = np.empty(0, dtype=np.int64)
         self._send_idx = np.empty(0, dtype=np.int64)
         self._send_counts = np.zeros(comm.size, dtype=np.int64)
@@ -181,7 +181,9 @@ class SurfaceHalo:
         j = np.minimum(np.searchsorted(new_gid[order], old_gid), len(new_gid) - 1)
         old_to_new = np.where(new_gid[order][j] == old_gid, order[j], -1) if len(new_gid) else np.full(len(old_gid), -1)
         self.n_rebuilds += 1
-        return triangles, tri_body, triangle_ranks(tri_gid), old_to_new
+        # rows, bodies and ranks as int32 (the contact keeps these arrays; issue 19 item 4)
+        return (local_index_array(triangles, "surface triangles"), local_index_array(tri_body, "tri_body"),
+                local_index_array(triangle_ranks(tri_gid), "tri_rank"), old_to_new)
 
     def _exchange_triangles(self, x_surf: npt.NDArray, reach: float) -> tuple[npt.NDArray, npt.NDArray]:
         comm, rank, size = self.comm, self.comm.rank, self.comm.size
@@ -227,7 +229,9 @@ class SurfaceHalo:
         else:
             remote_gid, remote_body, src = np.concatenate(gids), np.concatenate(bodies), np.concatenate(source)
         # drop triangles this rank holds itself, and repeated copies (first source wins)
-        keep = ~_rows_in(self._own_keys, remote_gid)
+        # (the sorted keys of the own triangles are made here, at the rare rebuilds, not kept:
+        # 48 bytes a triangle, issue 19 item 4)
+        keep = ~_rows_in(_lexsorted(self.gid[self.tri]), remote_gid)
         keys = np.sort(remote_gid, axis=1)
         _, first = np.unique(keys, axis=0, return_index=True) if len(keys) else (None, np.empty(0, np.int64))
         uniq = np.zeros(len(keys), dtype=bool)

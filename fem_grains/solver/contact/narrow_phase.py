@@ -78,7 +78,7 @@ def nearest_triangles_kernel(points, point_body, x, tri, tri_body, pair_point, p
     """Per slave point and master body, the candidate triangle of least distance, signed robustly.
 
     Compiled core of :func:`nearest_triangles` on validated arrays (``points``, ``x`` float64,
-    ``tri`` and the pairs int64, bodies as dense int64 indices); the outputs ``o_*`` are the
+    ``tri`` int32 or int64, the pairs int64, bodies as dense int32 or int64 indices); the outputs ``o_*`` are the
     arrays of :func:`nearest_buffers`, of which the first ``n`` rows are filled (``n``
     returned).  Candidates must be grouped by point.  Two passes per point: the first finds, per master
     body, the closest point ``q`` (ties -- a point nearest to an edge or vertex shared by several

@@ -39,7 +39,20 @@ from fem_grains.solver.contact.friction import per_contact
 from fem_grains.solver.contact.narrow_phase import nearest_buffers, nearest_triangles_kernel
 from fem_grains.solver.contact.penalty import contact_law_one, node_areas, penalty_energy_one
 
-__all__ = ["SurfaceContact", "ContactStep"]
+__all__ = ["SurfaceContact", "ContactStep", "local_index_array"]
+
+_INT32_MAX = np.iinfo(np.int32).max
+
+
+def local_index_array(a, what: str) -> np.ndarray:
+    """``a`` as a C-contiguous int32 array of rank-local indices (node rows, triangle ranks,
+    dense body indices): half the memory of int64 (issue 19 item 4). Raises InputError when a
+    value lies outside the int32 range, rather than wrapping around."""
+    a = np.asarray(a)
+    if a.size and a.dtype != np.int32 and (int(a.max()) > _INT32_MAX or int(a.min()) < -_INT32_MAX - 1):
+        raise InputError(f"{what}: local indices up to {int(a.max())} do not fit int32 "
+                         f"(at most {_INT32_MAX}); split the model over more ranks")
+    return np.ascontiguousarray(a, dtype=np.int32)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -286,8 +299,8 @@ class SurfaceContact:
                  tri_rank=None):
         x_ref = validate_points(x_ref, "x_ref")
         n_nodes = x_ref.shape[0]
-        sn = np.ascontiguousarray(surface_nodes, dtype=np.int64)
-        tri = np.ascontiguousarray(triangles, dtype=np.int64)
+        sn = np.asarray(surface_nodes)
+        tri = np.asarray(triangles)
         if sn.ndim != 1 or sn.size == 0:
             raise InputError("surface_nodes must be a non-empty 1-D array of node ids")
         if tri.ndim != 2 or tri.shape[1] != 3:
@@ -304,8 +317,9 @@ class SurfaceContact:
         if tb_.shape != (tri.shape[0],):
             raise InputError(f"tri_body must have shape ({tri.shape[0]},); got {tb_.shape}")
         self.n_nodes = n_nodes
-        self.surface_nodes = sn
-        self.triangles = tri
+        self.surface_nodes = sn = local_index_array(sn, "surface_nodes")
+        self.triangles = local_index_array(tri, "triangles")
+        tri = self.triangles
         self._tri_rank = self._check_rank(tri_rank, tri.shape[0])
         if body_ids is None:
             self.body_ids = np.unique(np.concatenate([nb_, tb_]).astype(np.int64))
@@ -358,7 +372,10 @@ class SurfaceContact:
         self.node_area = node_areas(x_ref, tri, sn) if node_area is None else per_contact(
             node_area, sn.size, "node_area", allow_zero=True)
         # state
-        self._xs = np.empty((sn.size, 3))
+        # slave rows: a view of the node array when the slaves are its first rows (BodyContact's
+        # compact surface array), else gathered into this buffer (issue 19 item 4: no copy)
+        self._prefix = bool(sn[0] == 0 and sn[-1] == sn.size - 1 and np.all(np.diff(sn) == 1))
+        self._xs = None if self._prefix else np.empty((sn.size, 3))
         self._set_tracking()
         self._pp = np.empty(0, dtype=np.int64)
         self._pt = np.empty(0, dtype=np.int64)
@@ -384,20 +401,40 @@ class SurfaceContact:
         idx = np.searchsorted(self.body_ids, b)
         if b.size and (idx.max() >= self.nbody or np.any(self.body_ids[np.minimum(idx, self.nbody - 1)] != b)):
             raise InputError(f"{name} holds body ids that are not in body_ids")
-        return np.ascontiguousarray(idx, dtype=np.int64)
+        return local_index_array(idx, name)
 
     def _set_tracking(self) -> None:
-        # the skin rule must watch every node that moves a slave or a master triangle
-        track = np.union1d(self.surface_nodes, self.triangles.ravel())
-        same = track.size == self.surface_nodes.size
-        self._track_idx = None if same else np.ascontiguousarray(track)
-        self._xt = None if same else np.empty((track.size, 3))
+        # the nodes the skin rule watches and their gather buffer, built when this object
+        # applies the rule itself (step's rebuild=None): a caller that decides keeps them unbuilt
+        self._track_idx = None
+        self._xt = None
+        self._tracking_set = False
+
+    def _slave_rows(self, x: np.ndarray) -> np.ndarray:
+        """(ns, 3) positions of the slave nodes in ``x``: a view when they are its first rows."""
+        if self._prefix:
+            return x[: self.surface_nodes.size]
+        _gather_rows(x, self.surface_nodes, self._xs)
+        return self._xs
+
+    def _tracked_rows(self, x: np.ndarray, xs: np.ndarray) -> np.ndarray:
+        """Positions of every node that moves a slave or a master triangle (the skin rule)."""
+        if not self._tracking_set:
+            track = np.union1d(self.surface_nodes, self.triangles.ravel())
+            if track.size != self.surface_nodes.size:
+                self._track_idx = np.ascontiguousarray(track)
+                self._xt = np.empty((track.size, 3))
+            self._tracking_set = True
+        if self._track_idx is None:
+            return xs
+        _gather_rows(x, self._track_idx, self._xt)
+        return self._xt
 
     @staticmethod
     def _check_rank(rank, nt: int) -> np.ndarray:
         if rank is None:
-            return np.arange(nt, dtype=np.int64)
-        r = np.ascontiguousarray(rank, dtype=np.int64)
+            return np.arange(nt, dtype=np.int32)
+        r = local_index_array(rank, "tri_rank")
         if r.shape != (nt,) or (nt and not np.array_equal(np.sort(r), np.arange(nt))):
             raise InputError(f"tri_rank must be a permutation of 0..{nt - 1}")
         return r
@@ -421,7 +458,7 @@ class SurfaceContact:
         tri_rank : (nt,) int array, optional
             As in the constructor.
         """
-        tri = np.ascontiguousarray(triangles, dtype=np.int64).reshape(-1, 3)
+        tri = local_index_array(np.asarray(triangles).reshape(-1, 3), "triangles")
         if tri.size and (tri.min() < 0 or tri.max() >= n_nodes):
             raise InputError(f"triangles hold node ids outside [0, {n_nodes})")
         if self.surface_nodes.max() >= n_nodes:
@@ -453,25 +490,21 @@ class SurfaceContact:
             raise InputError("forces must be C-contiguous (it is written in place)")
 
     def _broad_phase(self, x, rebuild):
-        _gather_rows(x, self.surface_nodes, self._xs)
+        xs = self._slave_rows(x)
         rebuilt = False
-        if rebuild is None or rebuild or self.tracker.n_builds == 0:
-            # the tracked nodes' positions are only needed when the skin rule is ours to apply
-            if self._track_idx is None:
-                xt = self._xs
-            else:
-                _gather_rows(x, self._track_idx, self._xt)
-                xt = self._xt
-            if rebuild is None:
-                rebuild = self.tracker.needs_rebuild(xt)
+        # the tracked nodes' positions are only needed when the skin rule is ours to apply
+        xt = None
+        if rebuild is None:
+            xt = self._tracked_rows(x, xs)
+            rebuild = self.tracker.needs_rebuild(xt)
         if rebuild or self.tracker.n_builds == 0:
             r = self.search_radius + self.tracker.skin
             self._pp, self._pt = candidate_pairs_dense(
-                self._xs, self._node_body, x, self.triangles, self._tri_body, self.nbody, r, None,
+                xs, self._node_body, x, self.triangles, self._tri_body, self.nbody, r, None,
                 False, np.empty(0, dtype=np.int64), np.empty((0, 3), dtype=np.int64))
             # exact distance filter: the list then holds only pairs that can come within
             # search_radius before the next rebuild (about half the box candidates)
-            self._pp, self._pt = prune_pairs(self._xs, x, self.triangles, self._pp, self._pt, r)
+            self._pp, self._pt = prune_pairs(xs, x, self.triangles, self._pp, self._pt, r)
             # canonical order (by point, then by the triangles' rank): the narrow phase breaks
             # ties by candidate order, so the result does not depend on when the list was
             # built, on the hash grid, or (with ranks from global ids) on the MPI partition
@@ -479,9 +512,9 @@ class SurfaceContact:
             order = np.argsort(self._pp * nt + self._tri_rank[self._pt], kind="stable")
             self._pp, self._pt = self._pp[order], self._pt[order]
             self._near = nearest_buffers(self._pp.shape[0])
-            self.tracker.mark_built(xt)
+            self.tracker.mark_built(xt)  # None: the caller applies the skin rule, no positions kept
             rebuilt = True
-        nc = nearest_triangles_kernel(self._xs, self._node_body, x, self.triangles, self._tri_body,
+        nc = nearest_triangles_kernel(xs, self._node_body, x, self.triangles, self._tri_body,
                              self._pp, self._pt, self.search_radius, *self._near)
         return nc, rebuilt
 
@@ -533,7 +566,7 @@ class SurfaceContact:
         self.hist_ft = np.ascontiguousarray(ft[order])
         self.hist_f = np.ascontiguousarray(f[order])
         self.hist_slave = np.ascontiguousarray(slave[order])
-        self.hist_m = np.ascontiguousarray(self.triangles[mtri[order]])
+        self.hist_m = np.ascontiguousarray(self.triangles[mtri[order]], dtype=np.int64)
         self.hist_w = np.ascontiguousarray(bary[order])
         self.n_steps += 1
         return ContactStep(
@@ -551,7 +584,7 @@ class SurfaceContact:
         x = np.ascontiguousarray(x, dtype=np.float64)
         if x.shape != (self.n_nodes, 3) or not np.all(np.isfinite(x)):
             raise InputError(f"x must be a finite array of shape ({self.n_nodes}, 3)")
-        xs = x[self.surface_nodes]
+        xs = self._slave_rows(x)
         r = self.search_radius
         pp, pt = candidate_pairs_dense(xs, self._node_body, x, self.triangles, self._tri_body,
                                        self.nbody, r, None, False, np.empty(0, dtype=np.int64),
@@ -559,7 +592,7 @@ class SurfaceContact:
         near = nearest_buffers(pp.shape[0])
         nc = nearest_triangles_kernel(xs, self._node_body, x, self.triangles, self._tri_body, pp, pt, r, *near)
         point, _, body, _, dist = near[0][:nc], near[1][:nc], near[2][:nc], near[3][:nc], near[4][:nc]
-        slave_body = self._node_body[point]
+        slave_body = self._node_body[point].astype(np.int64)
         if self._all_pairs:
             ok = slave_body != body
         else:
