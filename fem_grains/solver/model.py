@@ -197,8 +197,9 @@ def build_model(mbm: MultiBodyMesh, materials: dict[int, object]) -> DiscreteMod
     n_owned = imap.size_local
     n_local = n_owned + imap.num_ghosts
     n_cells = mesh.topology.index_map(3).size_local
-    # the owned rows of dolfinx's dofmap itself (int32, read-only), not a copy (issue 19 item 4)
-    cells = V.dofmap.list[:n_cells].astype(np.int32, copy=False)
+    # a writable copy of the dofmap's rows: a read-only view would save 16 B a cell, but numba's
+    # read-only specialisation of the J2 kernel measured 1-4 % slower (issue 19 item 4)
+    cells = V.dofmap.list[:n_cells].astype(np.int32)
     x_nodes = V.tabulate_dof_coordinates()[:n_local]
     body_all = mbm.cell_body()
     cell_body = body_all[:n_cells]
