@@ -23,6 +23,15 @@ Two paths build the same mesh (``--path``):
   (:func:`fem_grains.meshing.assembly.from_local_bodies`), so no rank ever holds the whole
   mesh.
 
+A third path, ``before``, runs the ``root`` worker on the package as it was at
+``--before-commit`` (exported with ``git archive``; default 6e680f0, main before the int32
+contact arrays and the removed copies), in the same run, for the side-by-side figures.
+
+Beside the resident set, each phase records the C heap's live bytes at its end
+(``end_heap_in_use_bytes``, glibc ``mallinfo2``), and each rank an inventory of the numpy
+arrays reachable from the solver by structure (``array_bytes_per_owned_cell``:
+:func:`array_inventory`), dolfinx's topology and geometry arrays among them.
+
 The quantity the issue targets is bytes per cell per rank: the peak RSS of a rank over all
 phases divided by the cells it owns (``peak_bytes_per_owned_cell``); beside it the same less
 the rank's fixed import cost (``above_imports_bytes_per_owned_cell``).
