@@ -504,7 +504,7 @@ def plot(doc: dict, path: Path) -> None:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    fig, (ax, bx) = plt.subplots(1, 2, figsize=(13, 5))
+    fig, (ax, bx, cx) = plt.subplots(1, 3, figsize=(19, 5), gridspec_kw={"width_ratios": [1.1, 1.1, 0.8]})
     colours = {"before": "tab:red", "root": "tab:blue", "distributed": "tab:green"}
     ranks = doc["ranks"]
     for p in doc["paths"]:
@@ -535,6 +535,31 @@ def plot(doc: dict, path: Path) -> None:
     bx.set_ylabel("peak RSS within the phase, largest rank (MB)")
     bx.set_title(f"phase by phase at {big:,} cells on {ranks} ranks")
     bx.legend(fontsize=8)
+    # the arrays that stay (array_inventory), by structure, largest rank, largest size
+    groups: list[str] = []
+    inv = {}
+    for p in doc["paths"]:
+        r = next((r for r in doc["runs"] if r["path"] == p and r["check"]["cells"] == big), None)
+        if r is None or "array_bytes_per_owned_cell" not in r["per_rank"][0]:
+            continue
+        q = max(r["per_rank"], key=lambda q: q["peak_bytes"])
+        inv[p] = q["array_bytes_per_owned_cell"]
+        groups += [g for g in inv[p] if g not in groups]
+    cmap = plt.get_cmap("tab20")
+    for k, p in enumerate(inv):
+        bottom = 0.0
+        for j, g in enumerate(groups):
+            h = inv[p].get(g, 0.0)
+            cx.bar(k, h, 0.6, bottom=bottom, color=cmap(j % 20), label=g if k == 0 else None)
+            bottom += h
+        cx.text(k, bottom, f"{bottom:.0f}", ha="center", va="bottom", fontsize=8)
+    cx.set_xticks(range(len(inv)))
+    cx.set_xticklabels(list(inv), fontsize=8)
+    cx.set_ylabel("live numpy + dolfinx mesh arrays per owned cell (bytes)")
+    cx.set_title("what stays: arrays by structure, largest rank")
+    if inv:
+        cx.set_ylim(0, 1.5 * max(sum(v.values()) for v in inv.values()))
+    cx.legend(fontsize=7, loc="upper center", ncol=3)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
