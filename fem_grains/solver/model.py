@@ -197,6 +197,8 @@ def build_model(mbm: MultiBodyMesh, materials: dict[int, object]) -> DiscreteMod
     n_owned = imap.size_local
     n_local = n_owned + imap.num_ghosts
     n_cells = mesh.topology.index_map(3).size_local
+    # a writable copy of the dofmap's rows: a read-only view would save 16 B a cell, but numba's
+    # read-only specialisation of the J2 kernel measured 1-4 % slower (issue 19 item 4)
     cells = V.dofmap.list[:n_cells].astype(np.int32)
     x_nodes = V.tabulate_dof_coordinates()[:n_local]
     body_all = mbm.cell_body()
