@@ -39,13 +39,57 @@ def _state(solver):
             c = forces.setdefault((int(min(s, m)), int(max(s, m))), [0, 0.0])
             c[0] += int(fn > 0)
             c[1] += float(fn)
-    return xc, np.asarray(bc._tri), np.asarray(bc._tri_body), nb[bc._surf], forces
+    from fem_grains.solver.boundaries import RigidPlane
+
+    walls = {}
+    for p in solver.interactions:
+        if not isinstance(p, RigidPlane):
+            continue
+        # nodes pressed on the wall (penalty force > 0) and their grains
+        on = np.asarray(p.pressure_area) > 0 if len(p.nodes) else np.zeros(0, bool)
+        walls[p.name] = {"point": np.asarray(p._p_last, dtype=float), "normal": np.asarray(p.normal, dtype=float),
+                         "force_bodies": np.unique(nb[np.asarray(p.nodes)[on]]) if on.any() else np.zeros(0, int)}
+    return xc, np.asarray(bc._tri), np.asarray(bc._tri_body), nb[bc._surf], forces, walls
+
+
+# the image face of each wall (mesh axis a = array axis a, as the walls' box is the image's shape)
+_FACES = {"x_min": (0, 0), "x_max": (0, -1), "y_min": (1, 0), "y_max": (1, -1), "bottom": (2, 0), "top_platen": (2, -1)}
+
+
+def _walls(state, labels: np.ndarray, v: float) -> dict:
+    """Per wall: the grains the image's border face holds (the ring contacts of the specimen) and
+    the meshed grains' smallest gap to the wall (voxels) and force on it."""
+    xc, _, _, body, _, walls = state
+    out = {}
+    for name, w in walls.items():
+        axis, side = _FACES[name]
+        face = np.take(labels, side, axis=axis)
+        labs, area = np.unique(face[face > 0], return_counts=True)
+        gap = (xc - w["point"]) @ w["normal"] / v
+        per = {}
+        for g in np.unique(body):
+            per[int(g)] = float(gap[body == g].min())
+        img = {int(g): int(a) for g, a in zip(labs, area)}
+        near = sorted(per, key=per.get)
+        out[name] = {
+            "image_grains": len(img), "image_face_voxels": int(area.sum()),
+            "gap_image_grains_vox": {g: per.get(g, np.inf) for g in img},
+            "min_gap_vox": float(min(per.values())),
+            "grains_within_1e-6_vox": int(sum(per[g] <= 1e-6 for g in per)),
+            "grains_within_0.5_vox": int(sum(per[g] <= 0.5 for g in per)),
+            "image_grains_within_1e-6_vox": int(sum(per.get(g, np.inf) <= 1e-6 for g in img)),
+            "image_grains_within_0.5_vox": int(sum(per.get(g, np.inf) <= 0.5 for g in img)),
+            "grains_with_force": len(w["force_bodies"]),
+            "image_grains_with_force": int(sum(g in set(w["force_bodies"].tolist()) for g in img)),
+            "nearest_grains": [(g, per[g]) for g in near[:5]],
+        }
+    return out
 
 
 def _gap(state, a: int, b: int, centre, radius: float) -> float:
     from fem_grains.meshing.overlap import closest_on_surface
 
-    xc, tris, tri_body, body, _ = state
+    xc, tris, tri_body, body = state[:4]
     out = np.inf
     for p, q in ((a, b), (b, a)):
         near = np.flatnonzero((body == p) & (np.linalg.norm(xc - centre, axis=1) < radius))
@@ -99,9 +143,16 @@ def main(argv=None) -> int:
         active = {(r["a"], r["b"]) for r in rows if r["n_force"] > 0}
         res = {"scene": a.scene, "overrides": a.overrides, "seated": seated, "n_pairs": len(pairs),
                "active_pairs": len(active), "image_contacts_active_fraction": len(active) / max(len(pairs), 1),
+               "walls_t0": _walls(before, np.asarray(vol.data), v), "walls_seated": _walls(after, np.asarray(vol.data), v),
                "rows": rows}
         Path(str(out) + "_contacts.json").write_text(json.dumps(res, indent=1, default=float))
         print(f"image pairs {len(pairs)}, active after seating {len(active)} ({len(active) / max(len(pairs), 1):.3f})")
+        for when in ("walls_t0", "walls_seated"):
+            for name, w in res[when].items():
+                print(f"{when} {name}: image grains {w['image_grains']}, min gap {w['min_gap_vox']:.3g} vox, "
+                      f"image grains within 1e-6 / 0.5 vox {w['image_grains_within_1e-6_vox']} / "
+                      f"{w['image_grains_within_0.5_vox']}, with force {w['image_grains_with_force']} "
+                      f"(all grains {w['grains_with_force']})")
         raise SystemExit(0)
 
     explicit.ExplicitSolver.__init__ = keep

@@ -43,7 +43,7 @@ from scipy.spatial import cKDTree
 from fem_grains.errors import InputError
 from fem_grains.meshing.overlap import closest_on_surface
 
-__all__ = ["seat_image_contacts", "MAX_TOLERANCE_VOXELS"]
+__all__ = ["seat_image_contacts", "MAX_TOLERANCE_VOXELS", "seat_on_walls", "adjustment_change"]
 
 #: Largest adjustment tolerance accepted, voxels (the image's resolution).
 MAX_TOLERANCE_VOXELS = 1.0
@@ -68,8 +68,39 @@ def _check_overlap(dist: npt.NDArray, a: int, b: int, v: float) -> None:
                          "(meshing.contact_shrink too small for this image?)")
 
 
+def _close_overlaps(by_label: dict, x_new: dict, moved: dict, surf: dict, trees: dict, seated: list,
+                    v: float) -> None:
+    """Up to ``_CLEAN_SWEEPS`` sweeps over ``seated`` ((a, b, centre, radius): the surface nodes
+    within the radius, ``trees`` of the meshed positions; centre None: the whole surfaces, the
+    nodes of one grain inside the other's bounding box, an overlap up to a voxel), both ways:
+    every node that overlaps the neighbour is put back onto its surface (in place)."""
+    for _ in range(_CLEAN_SWEEPS):
+        n_fixed = 0
+        for a, b, c, radius in seated:
+            for p, q in ((a, b), (b, a)):
+                if c is None:
+                    xs = x_new[p][surf[p]]
+                    lo, hi = x_new[q][surf[q]].min(axis=0), x_new[q][surf[q]].max(axis=0)
+                    near = surf[p][np.all((xs >= lo) & (xs <= hi), axis=1)]
+                else:
+                    near = surf[p][trees[p].query_ball_point(c, radius)]
+                if len(near) == 0:
+                    continue
+                cq, dq = closest_on_surface(x_new[p][near], x_new[q], by_label[q].tris)
+                if c is None:  # far from the contact a deeper "overlap" is no seat to close
+                    inside = (dq < 0.0) & (dq >= -MAX_TOLERANCE_VOXELS * v)
+                else:
+                    _check_overlap(dq, p, q, v)
+                    inside = dq < 0.0
+                x_new[p][near[inside]] = cq[inside]
+                moved[p][near[inside]] = True
+                n_fixed += int(inside.sum())
+        if n_fixed == 0:
+            break
+
+
 def seat_image_contacts(grains: list, contacts, voxel_size: float, tolerance_vox: float = 1.0,
-                        chord_tol_vox: float = 0.15) -> tuple[list, dict]:
+                        chord_tol_vox: float = 0.15, relative: bool = False) -> tuple[list, dict]:
     """Move the slave surface nodes of every image contact onto the neighbouring grain's surface.
 
     Parameters
@@ -86,6 +117,14 @@ def seat_image_contacts(grains: list, contacts, voxel_size: float, tolerance_vox
         Largest gap closed, voxels (0 < tolerance <= 1); overlaps are closed up to a voxel.
     chord_tol_vox
         The meshing's chord tolerance (voxels), for the volume tolerance.
+    relative
+        Measure the tolerance from each contact's own smallest gap ``d_min`` (its slave nodes
+        near the contact): the nodes with ``d <= max(d_min, 0) + tolerance`` move, but never by
+        more than :data:`MAX_TOLERANCE_VOXELS` (a contact with ``d_min`` above it stays open).
+        This closes the small image contacts (radius below the mesh's ``size_min``) whose
+        smoothed surfaces recede by more than the tolerance, moving only the few nodes nearest
+        the contact, while a contact already touching moves its nodes up to the tolerance as
+        without it.
 
     Returns
     -------
@@ -135,7 +174,10 @@ def seat_image_contacts(grains: list, contacts, voxel_size: float, tolerance_vox
             continue
         closest, dist = closest_on_surface(x_new[a][near], x_new[b], gb.tris)
         _check_overlap(dist, a, b, v)
-        ok = dist <= tol  # gaps up to the tolerance, and every overlap (up to a voxel)
+        limit = tol
+        if relative:  # from this contact's own smallest gap, a node moving a voxel at most
+            limit = min(max(float(dist.min()), 0.0) + tol, MAX_TOLERANCE_VOXELS * v)
+        ok = dist <= limit  # gaps up to the tolerance, and every overlap (up to a voxel)
         if not ok.any():
             continue
         sel = near[ok]
@@ -162,21 +204,13 @@ def seat_image_contacts(grains: list, contacts, voxel_size: float, tolerance_vox
     # node that now overlaps the neighbour back onto its surface (measured on the default scene
     # at a 0.9-voxel tolerance: overlaps of up to 0.11 voxel after the passes, 1e-8 voxel after
     # three sweeps; the contact refuses an initial overlap beyond 1e-3 of a mean edge)
-    for _ in range(_CLEAN_SWEEPS):
-        n_fixed = 0
-        for a, b, c, radius in seated:
-            for p, q in ((a, b), (b, a)):
-                near = surf[p][trees[p].query_ball_point(c, radius)]
-                if len(near) == 0:
-                    continue
-                cq, dq = closest_on_surface(x_new[p][near], x_new[q], by_label[q].tris)
-                _check_overlap(dq, p, q, v)
-                inside = dq < 0.0
-                x_new[p][near[inside]] = cq[inside]
-                moved[p][near[inside]] = True
-                n_fixed += int(inside.sum())
-        if n_fixed == 0:
-            break
+    _close_overlaps(by_label, x_new, moved, surf, trees, seated, v)
+    # the whole surfaces of every image pair: an overlap just outside a contact's radius (a
+    # patch cut by the image border, whose centroid is off the patch, or a master chord of the
+    # seated surface) is closed too (the shipped oedometer scene: one node of grain 8, 9.1
+    # voxels from the centre of its contact with grain 2 (radius 8.8), 0.057 voxel inside it)
+    pairs = sorted({(int(a), int(b)) for a, b in zip(contacts.a, contacts.b) if a in by_label and b in by_label})
+    _close_overlaps(by_label, x_new, moved, surf, trees, [(a, b, None, None) for a, b in pairs], v)
     for lab, g in by_label.items():  # the move of each node from its meshed position
         move[lab] = np.linalg.norm(x_new[lab] - g.x, axis=1)
     out, change, limit = [], {}, {}
@@ -203,5 +237,147 @@ def seat_image_contacts(grains: list, contacts, voxel_size: float, tolerance_vox
         "contacts_adjusted": int(n_adjusted),
         "contacts_unmeshed": int(n_unmeshed),
         "tolerance_voxels": float(tolerance_vox),
+        "relative": bool(relative),
     }
     return out, report
+
+
+#: Margin (voxels) around a grain's patch on the image border within which its nodes may be
+#: seated on the wall (as the ``+ 2`` voxels of the radius at a grain contact).
+_WALL_PATCH_MARGIN = 2.0
+
+
+def seat_on_walls(grains: list, labels: npt.ArrayLike, voxel_size: float, tolerance_vox: float = 0.5,
+                  chord_tol_vox: float = 0.15, relative: bool = False) -> tuple[list, dict]:
+    """Move the surface nodes of the grains the image border cuts onto the border's planes.
+
+    The walls of the sample box stand on the image's faces (``[0, shape * v]``, as
+    :func:`~fem_grains.meshing.from_labels.sample_walls` puts them), and a grain whose voxels
+    lie on a face touches that wall in the image: the grain-wall contacts of a cropped sample
+    are the specimen ring's contacts in the laboratory. Meshing pins the surface to the face
+    where a grain meets it over an area, but a grain that only grazes it (a patch of a few
+    voxels) is smoothed off the wall like a small grain contact. Here, in the reference
+    configuration (no strain), each such grain's surface nodes that lie within
+    ``tolerance_vox`` of the face and over its patch on the face (grown by
+    ``_WALL_PATCH_MARGIN`` voxels) are projected onto the face; a node already beyond the face
+    (it cannot be: meshing clamps them) is projected too. Nodes of grains that do not reach the
+    face, and gaps wider than the tolerance, stay; a node seated on one face is not moved to
+    another (a grain in a corner), so no node moves more than the tolerance (or a voxel).
+
+    Parameters
+    ----------
+    grains
+        :class:`~fem_grains.meshing.from_labels.GrainMesh` list (mesh frame: array axis k is
+        coordinate k, metres).
+    labels
+        The labelled volume the grains were meshed from (its border faces hold the patches).
+    voxel_size
+        Voxel edge (m).
+    tolerance_vox
+        Largest gap closed, voxels (0 < tolerance <= 1).
+    chord_tol_vox
+        The meshing's chord tolerance (voxels), for the volume tolerance.
+    relative
+        As in :func:`seat_image_contacts`: the tolerance counts from the grain's own smallest
+        gap to the face over its patch, a node moving a voxel at most.
+
+    Returns
+    -------
+    list, dict
+        The grains (new objects where nodes moved) and a report: ``nodes_moved``,
+        ``max_move_voxels``, ``max_grain_volume_change``, ``volume_tolerance``,
+        ``image_wall_contacts`` (grain-face pairs of the image, meshed grains),
+        ``wall_contacts_adjusted`` (of those, the ones with a node moved), ``per_wall``
+        ({face: [image grains, adjusted]}), ``tolerance_voxels``.
+
+    Raises
+    ------
+    InputError
+        A tolerance outside (0, 1] voxel, labels that are not a 3-D array, or a move that
+        would invert a tetrahedron.
+    """
+    from scipy import ndimage as ndi
+
+    v = float(voxel_size)
+    if not (math.isfinite(tolerance_vox) and 0.0 < tolerance_vox <= MAX_TOLERANCE_VOXELS):
+        raise InputError(f"wall adjustment: tolerance {tolerance_vox!r} voxel would move nodes by more than a "
+                         f"voxel or not at all; give 0 < tolerance <= {MAX_TOLERANCE_VOXELS:g} voxel")
+    lab = np.asarray(labels)
+    if lab.ndim != 3:
+        raise InputError(f"wall adjustment: labels must be a 3-D array, got shape {lab.shape}")
+    tol = tolerance_vox * v
+    hi = np.asarray(lab.shape, dtype=np.float64) * v
+    by_label = {int(g.label): g for g in grains}
+    x_new = {k: g.x.copy() for k, g in by_label.items()}
+    surf = {k: np.unique(g.tris) for k, g in by_label.items()}
+    names = ("x_min", "x_max", "y_min", "y_max", "z_min", "z_max")
+    per_wall, n_pairs, n_adjusted = {}, 0, 0
+    seated = {k: np.zeros(len(g.x), bool) for k, g in by_label.items()}  # one wall per node (a corner)
+    for a in range(3):
+        others = [k for k in range(3) if k != a]
+        for side in (0, 1):
+            face = np.take(lab, 0 if side == 0 else -1, axis=a)
+            plane = 0.0 if side == 0 else float(hi[a])
+            present = [int(g) for g in np.unique(face[face > 0]) if int(g) in by_label]
+            adjusted = 0
+            for g in present:
+                patch = ndi.distance_transform_edt(face != g) <= _WALL_PATCH_MARGIN
+                nodes = surf[g]
+                xs = x_new[g][nodes]
+                gap = xs[:, a] - plane if side == 0 else plane - xs[:, a]
+                ij = np.clip(np.floor(xs[:, others] / v).astype(np.int64), 0, np.asarray(face.shape) - 1)
+                over = patch[ij[:, 0], ij[:, 1]]
+                if not over.any():
+                    continue
+                limit = tol
+                if relative:
+                    limit = min(max(float(gap[over].min()), 0.0) + tol, MAX_TOLERANCE_VOXELS * v)
+                sel = nodes[(gap <= limit) & over & (gap != 0.0) & ~seated[g][nodes]]
+                if len(sel):
+                    x_new[g][sel, a] = plane
+                    seated[g][sel] = True
+                    adjusted += 1
+            per_wall[names[2 * a + side]] = [len(present), adjusted]
+            n_pairs += len(present)
+            n_adjusted += adjusted
+    out, change, limit, n_moved, max_move = [], {}, {}, 0, 0.0
+    for g in grains:
+        lab_g = int(g.label)
+        d = np.linalg.norm(x_new[lab_g] - g.x, axis=1)
+        vol0, vol1 = _volumes(g.x, g.cells), _volumes(x_new[lab_g], g.cells)
+        if np.any(vol1 <= 0.0):
+            raise InputError(f"wall adjustment: grain {lab_g}: moving its nodes onto the wall by up to "
+                             f"{d.max() / v:.2f} voxel would invert {int(np.count_nonzero(vol1 <= 0.0))} tetrahedra; "
+                             "lower meshing.adjust_tolerance or refine the mesh (meshing.size_min)")
+        V0 = float(vol0.sum())
+        change[lab_g] = abs(float(vol1.sum()) - V0) / V0
+        limit[lab_g] = chord_tol_vox * v * _surface_area(g.x, g.tris) / V0
+        n_moved += int(np.count_nonzero(d > 0.0))
+        max_move = max(max_move, float(d.max()) if len(d) else 0.0)
+        out.append(dataclasses.replace(g, x=x_new[lab_g]) if np.any(d > 0.0) else g)
+    report = {
+        "nodes_moved": n_moved,
+        "max_move_voxels": max_move / v,
+        "max_grain_volume_change": float(max(change.values(), default=0.0)),
+        "volume_tolerance": float(min(limit.values(), default=0.0)),
+        "image_wall_contacts": int(n_pairs),
+        "wall_contacts_adjusted": int(n_adjusted),
+        "per_wall": per_wall,
+        "tolerance_voxels": float(tolerance_vox),
+        "relative": bool(relative),
+    }
+    return out, report
+
+
+def adjustment_change(before: list, after: list, voxel_size: float) -> dict:
+    """What the adjustments together did to the meshes ``before`` -> ``after`` (same grains, same
+    order): ``nodes_moved``, ``max_move_voxels`` and ``max_grain_volume_change`` (relative)."""
+    v = float(voxel_size)
+    n, mv, dv = 0, 0.0, 0.0
+    for g0, g1 in zip(before, after):
+        d = np.linalg.norm(g1.x - g0.x, axis=1)
+        n += int(np.count_nonzero(d > 0.0))
+        mv = max(mv, float(d.max()) if len(d) else 0.0)
+        V0 = float(_volumes(g0.x, g0.cells).sum())
+        dv = max(dv, abs(float(_volumes(g1.x, g1.cells).sum()) - V0) / V0)
+    return {"nodes_moved": n, "max_move_voxels": mv / v, "max_grain_volume_change": dv}

@@ -258,7 +258,7 @@ def _adjust(result, labels: np.ndarray, voxel: float, m, log) -> tuple[dict | No
     the adjustment's report (None when ``meshing.adjust_tolerance`` is 0) and the meshed image
     contact pairs."""
     from fem_grains.imaging.contacts import find_contacts
-    from fem_grains.meshing.adjust import seat_image_contacts
+    from fem_grains.meshing.adjust import adjustment_change, seat_image_contacts, seat_on_walls
 
     meshed = np.array([g.label for g in result.grains], dtype=np.int64)
     con = find_contacts(labels, voxel, 26)
@@ -270,12 +270,24 @@ def _adjust(result, labels: np.ndarray, voxel: float, m, log) -> tuple[dict | No
     log(f"image contacts: {len(con)} between {len(pairs)} grain pairs (mean coordination {2 * len(pairs) / len(meshed):.2f})")
     if m.adjust_tolerance == 0:
         return None, pairs
-    grains, rep = seat_image_contacts(result.grains, con, voxel, m.adjust_tolerance, m.chord_tol)
+    meshed_grains = list(result.grains)
+    walls = None
+    if m.adjust_walls:  # the walls first: a grain contact's move then keeps its nodes inside the box
+        grains, walls = seat_on_walls(result.grains, labels, voxel, m.adjust_tolerance, m.chord_tol, m.adjust_relative)
+        result.grains[:] = grains
+        log(f"initial adjustment on the walls (strain-free, tolerance {m.adjust_tolerance:g} voxel): "
+            f"{walls['nodes_moved']} surface nodes of {walls['wall_contacts_adjusted']}/{walls['image_wall_contacts']} "
+            f"grain-wall contacts of the image moved onto the wall, largest move {walls['max_move_voxels']:.3f} voxel")
+    grains, rep = seat_image_contacts(result.grains, con, voxel, m.adjust_tolerance, m.chord_tol, m.adjust_relative)
     result.grains[:] = grains
     log(f"initial adjustment (strain-free, tolerance {m.adjust_tolerance:g} voxel): {rep['nodes_moved']} surface nodes "
         f"of {rep['contacts_adjusted']}/{rep['n_image_contacts']} image contacts moved onto the neighbouring grain, "
         f"largest move {rep['max_move_voxels']:.3f} voxel, largest grain volume change "
         f"{100 * rep['max_grain_volume_change']:.3f} % (meshing tolerance {100 * rep['volume_tolerance']:.2f} %)")
+    if walls is not None:  # the summary's figures are of both moves together, from the meshed position
+        rep = dict(rep, **adjustment_change(meshed_grains, result.grains, voxel), walls=walls)
+        log(f"initial adjustment, grain contacts and walls: {rep['nodes_moved']} nodes moved, largest move "
+            f"{rep['max_move_voxels']:.3f} voxel, largest grain volume change {100 * rep['max_grain_volume_change']:.3f} %")
     return rep, pairs
 
 

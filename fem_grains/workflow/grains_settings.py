@@ -151,6 +151,10 @@ class Meshing:
     jobs: int = setting("int", 2, 1, doc="meshing worker processes", hashed=False)
     adjust_tolerance: float = setting("float", 0.5, 0.0, doc="strain-free initial adjustment: close gaps up to this "
                                       "many voxels at the image's contacts (0: off; at most 1)")
+    adjust_walls: bool = setting("bool", False, doc="the adjustment also seats the grains the image border cuts on "
+                                 "the walls (the image box's faces): gaps up to adjust_tolerance over their patch")
+    adjust_relative: bool = setting("bool", False, doc="adjust_tolerance counts from each contact's own smallest gap "
+                                    "(a node moves a voxel at most): closes small contacts")
 
     def params(self, voxel: float):
         """The :class:`~fem_grains.meshing.from_labels.MeshParams` (sizes in voxels of ``voxel`` m)."""
@@ -507,6 +511,11 @@ def read_scene(scene: dict) -> tuple[GrainsScene, list[str]]:
     if s.meshing.adjust_tolerance > 1.0:
         problems.append(f"meshing.adjust_tolerance = {s.meshing.adjust_tolerance:g} voxel: the adjustment would move "
                         "nodes by more than a voxel, further than the image can place a surface; use 0..1")
+    if (s.meshing.adjust_walls or s.meshing.adjust_relative) and s.meshing.adjust_tolerance == 0:
+        problems.append("meshing.adjust_walls / adjust_relative need the adjustment: give meshing.adjust_tolerance > 0")
+    if s.meshing.adjust_walls and (s.input.source == "mesh" or s.walls.lo is not None or s.walls.box == "mesh"):
+        problems.append("meshing.adjust_walls seats grains on the image box's faces: it needs image, labels or "
+                        "synthetic input and the walls on the image's box (walls.box = \"auto\" or \"image\", no lo/hi)")
     if s.segmentation.connectivity not in (6, 26):
         problems.append(f"segmentation.connectivity = {s.segmentation.connectivity}: use 6 or 26")
     if s.numerics.damping is not None and s.numerics.damping_per_load_time is not None:

@@ -261,3 +261,21 @@ def test_oedometer_crushable_scene_has_damage_grains():
     bad = copy.deepcopy(scene)
     bad["materials"]["default"]["chi"] = -1.0
     assert any("chi" in p for p in wg.read_scene(bad)[1])
+
+
+def test_wall_and_relative_adjustment_keys_are_checked():
+    # both need the adjustment on; the wall seat needs the image's box (not a mesh's)
+    s = _base()
+    s["meshing"] = {"adjust_tolerance": 0.0, "adjust_walls": True, "adjust_relative": True}
+    _, problems = wg.read_scene(s)
+    assert any("adjust_walls / adjust_relative need the adjustment" in p for p in problems)
+    s = _base()
+    s["meshing"] = {"adjust_walls": True}
+    s["walls"] = {"box": "mesh"}
+    _, problems = wg.read_scene(s)
+    assert any("meshing.adjust_walls seats grains on the image box's faces" in p for p in problems)
+    s = _base()
+    s["meshing"] = {"adjust_walls": True, "adjust_relative": True}
+    settings, problems = wg.read_scene(s)
+    assert problems == [] and settings.meshing.adjust_walls and settings.meshing.adjust_relative
+    assert not wg.resolve(_base()).meshing.adjust_walls  # off unless a scene asks
