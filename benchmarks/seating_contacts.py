@@ -8,6 +8,11 @@ at t = 0 (after the strain-free adjustment) and at the seated state, and the nod
 the two grains that carry a normal force after the seating with their total force (N). The
 grain pair counts as active when any node pair between them carries force (``ContactFabric``).
 
+Per wall (``walls_t0``, ``walls_seated``): the grains the image's face under that wall holds (the
+ring contacts of a cropped sample; the walls stand on the image box), each meshed grain's
+smallest gap to the wall (voxels), how many are within 1e-6 and 0.5 voxel, and how many press
+on it (a node with contact pressure) after the seating.
+
 The run is the workflow's own (:func:`fem_grains.workflow.grains.run_scene`); the script only
 wraps :meth:`fem_grains.workflow.seating.Seating.run` to read the contact state before and after
 it and stops there. Serial (the per-contact gaps read one rank's surface arrays).

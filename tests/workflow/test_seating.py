@@ -180,3 +180,25 @@ def test_kinetic_bound_progress_line_gives_the_strain_until_the_end_is_known(sph
     assert early and all("of 0.002" in ln and "ETA" not in ln for ln in early)
     later = [ln for ln in lines if "ETA" in ln]
     assert later and all("ETA -" not in ln for ln in later)
+
+
+def test_wall_adjustment_runs_in_the_workflow_and_is_reported(tmp_path):
+    # sphere 1 grazes the bottom face of the image (a few voxels): meshing smooths it off the
+    # wall; meshing.adjust_walls seats it there, and made.json / summary.json report both moves
+    n = 16
+    k, j, i = np.mgrid[:n, :n, :32].astype(float)
+    lab = np.zeros((n, n, 32), np.int32)
+    lab[(k - 7.5) ** 2 + (j - 7.5) ** 2 + (i - 5.8) ** 2 <= 36] = 1
+    lab[(k - 7.5) ** 2 + (j - 7.5) ** 2 + (i - 17.0) ** 2 <= 36] = 2
+    assert int((lab[:, :, 0] == 1).sum()) > 0 and not (lab[0] > 0).any() and not (lab[:, :, -1] > 0).any()
+    np.save(tmp_path / "lab.npy", lab)
+    scene = tmp_path / "s.toml"
+    scene.write_text(SCENE.format(labels=tmp_path / "lab.npy", seat="5kPa"))
+    out = tmp_path / "o"
+    assert main(["run", str(scene), "--out", str(out), "--quiet", "--max-steps", "1",
+                 "--set", "meshing.adjust_walls=true"]) == 0
+    adj = json.loads((out / "mesh" / "made.json").read_text())["initial_adjustment"]
+    w = adj["walls"]
+    assert w["image_wall_contacts"] == 1 and w["per_wall"]["z_min"] == [1, 1] and w["nodes_moved"] > 0
+    assert adj["nodes_moved"] >= w["nodes_moved"] and adj["max_move_voxels"] <= 1.0
+    assert 0 < adj["max_grain_volume_change"] <= adj["volume_tolerance"]
