@@ -261,7 +261,8 @@ def seat_on_walls(grains: list, labels: npt.ArrayLike, voxel_size: float, tolera
     ``tolerance_vox`` of the face and over its patch on the face (grown by
     ``_WALL_PATCH_MARGIN`` voxels) are projected onto the face; a node already beyond the face
     (it cannot be: meshing clamps them) is projected too. Nodes of grains that do not reach the
-    face, and gaps wider than the tolerance, stay; a node seated on one face is not moved to
+    face, and gaps wider than the tolerance, stay (a sphere packing's platens and wall:
+    :mod:`fem_grains.meshing.seat_packing`); a node seated on one face is not moved to
     another (a grain in a corner), so no node moves more than the tolerance (or a voxel).
 
     Parameters
