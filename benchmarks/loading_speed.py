@@ -142,7 +142,13 @@ def analyse_partial(run: Path) -> dict:
     E, nu = float(scene["materials"]["default"]["E"]), float(scene["materials"]["default"]["nu"])
     c_d = np.sqrt(E * (1 - nu) / ((1 + nu) * (1 - 2 * nu)) / rho)
     made = json.loads((run / "mesh" / "made.json").read_text())
-    lo, hi = np.asarray(made["image_box"][0]), np.asarray(made["image_box"][1])
+    if made.get("image_box") is not None:
+        lo, hi = np.asarray(made["image_box"][0]), np.asarray(made["image_box"][1])
+    else:  # a mesh input: the walls stand on the mesh's bounding box
+        from fem_grains.meshing.assembly import msh_arrays
+
+        xm = msh_arrays(made["mesh_file"])[0]
+        lo, hi = xm.min(axis=0), xm.max(axis=0)
     H = float(hi[2] - lo[2])
     T_d = H / c_d
     r = ke / np.maximum(ie, 1e-300)
