@@ -18,9 +18,9 @@ volume) as much as the deposition of App. A's thermal tests:
    grains gave up (the work of gravity);
 5. :func:`measure_packing`: solid fraction phi, void ratio e = (1 - phi) / phi and the mean
    coordination number Z in a measurement cylinder away from the wall, the base and the top of
-   the sample (the solid volume in it by a fixed 32-point quadrature of every tetrahedron, so
-   that cells cut by its boundary count by the part inside; Z over the grains whose centres lie
-   in it, counting contacts with every other grain).
+   the sample (the solid volume in it exact: every tetrahedron clipped against the faces of the
+   64-gon prism inscribed in the cylinder, :mod:`fem_grains.analysis.measurement_volume`; Z
+   over the grains whose centres lie in it, counting contacts with every other grain).
 
 Tapping (vertical shaking of the container for a denser sample) is not built. SI units.
 """
@@ -34,6 +34,7 @@ import numpy as np
 import numpy.typing as npt
 from mpi4py import MPI
 
+from fem_grains.analysis.measurement_volume import clipped_volume, polygon_prism_planes, polygon_prism_volume
 from fem_grains.errors import InputError
 
 __all__ = ["PackingMeasure", "at_rest", "measure_packing", "place_spheres", "pouring_interactions",
@@ -143,14 +144,16 @@ class PackingMeasure:
         return dict(self.__dict__)
 
 
-_RNG_POINTS = np.random.default_rng(12345).dirichlet(np.ones(4), 32)  # uniform in a tetrahedron
-
-
 def measure_packing(comm, x: npt.NDArray, cells: npt.NDArray, cell_body: npt.NDArray, radius: float,
-                    z_lo: float, z_hi: float, pairs: npt.NDArray | None = None) -> PackingMeasure:
+                    z_lo: float, z_hi: float, pairs: npt.NDArray | None = None, n_sides: int = 64) -> PackingMeasure:
     """Solid fraction, void ratio and coordination in the cylinder r <= ``radius``,
     ``z_lo`` <= z <= ``z_hi`` (current coordinates ``x`` of this rank's nodes, its owned
     ``cells`` and their bodies; ``pairs``: this rank's contacting body pairs). Collective.
+
+    The solid volume is that of the meshed (faceted) grains inside the regular ``n_sides``-gon
+    prism inscribed in the cylinder, exact (the tetrahedra clipped against its faces,
+    :func:`~fem_grains.analysis.measurement_volume.clipped_volume`); phi is over the prism's
+    volume.
 
     Raises
     ------
@@ -162,10 +165,9 @@ def measure_packing(comm, x: npt.NDArray, cells: npt.NDArray, cell_body: npt.NDA
                          "the sample is too small for the margins from the wall, the base and the top")
     p = x[cells]  # (m, 4, 3)
     vol = np.abs(np.einsum("ij,ij->i", np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), p[:, 3] - p[:, 0])) / 6.0
-    q = np.einsum("kj,mjd->mkd", _RNG_POINTS, p)  # (m, 32, 3)
-    inside = (np.hypot(q[..., 0], q[..., 1]) <= radius) & (q[..., 2] >= z_lo) & (q[..., 2] <= z_hi)
-    v_solid = comm.allreduce(float((vol * inside.mean(axis=1)).sum()))
-    phi = v_solid / (math.pi * radius**2 * (z_hi - z_lo))
+    nrm, off = polygon_prism_planes(radius, z_lo, z_hi, n_sides)
+    v_solid = comm.allreduce(clipped_volume(p, nrm, off))
+    phi = v_solid / polygon_prism_volume(radius, z_lo, z_hi, n_sides)
     # centres (volume-weighted) of every body, across ranks
     nb = int(comm.allreduce(int(cell_body.max()) if len(cell_body) else 0, op=MPI.MAX))
     cent = np.zeros((nb + 1, 4))

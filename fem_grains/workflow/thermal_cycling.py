@@ -17,10 +17,15 @@ aluminium (23.5e-6), most in the first cycles (Tables A-2, A-4). The run:
    wall and the base expand by alpha_c dT (:class:`~fem_grains.solver.boundaries.CylinderWall`,
    :class:`~fem_grains.solver.boundaries.ExpandingBase`). After every cycle (back at the
    reference temperature, after the hold): piston height H, void ratio
-   e = pi R_0^2 H / V_s - 1 (V_s the grains' volume), relative density
-   D_r = (e_max - e) / (e_max - e_min) with Table A-1's e_min, e_max, solid fraction, and the
-   packing in a measurement cylinder half a d50 away from the wall, the base and the piston
-   (:func:`~fem_grains.workflow.pouring.measure_packing`).
+   e = pi R_0^2 H / V_s - 1, relative density D_r = (e_max - e) / (e_max - e_min) with Table
+   A-1's e_min, e_max, solid fraction, and the packing in a measurement volume
+   ``output.measure_margin`` d50 (1 by default) away from the wall, the base and the piston (the
+   64-gon prism inscribed in that cylinder, the solid in it exact by clipping the tetrahedra:
+   :func:`~fem_grains.workflow.pouring.measure_packing`; keys ``measured_*``). V_s is the volume
+   of the meshed grains (the faceted polyhedra the simulation has and whose facets touch), a
+   fraction ``faceting.mesh_over_sphere`` of the true spheres' (pi/6) sum d^3; the
+   ``*_spheres`` keys give e with the true spheres' volume instead (the same packing with each
+   facet grain replaced by its circumscribed sphere's volume).
 
 **Scaling (what it keeps and what it changes).** Kept: the grain size d50 (180 um, glass
 ballotini), the materials (glass E = 63 GPa, nu = 0.22, alpha_g = 9e-6; Table A-3's container
@@ -134,6 +139,8 @@ class Output:
     """``[output]``."""
 
     plots: bool = setting("bool", True, doc="write thermal_cycling.png", hashed=False)
+    measure_margin: float = setting("float", 1.0, 0.0, doc="measurement volume: distance from the wall, the base "
+                                    "and the piston, in d50", hashed=False)
     n_records: int = setting("int", 400, 10, doc="history records over the run")
 
 
@@ -157,6 +164,9 @@ def read_scene(scene: dict) -> tuple[ThermalCyclingScene, list[str]]:
     if c.diameter <= 1.0 + g.spread:
         problems.append(f"container.diameter = {c.diameter:g} d50 is not wider than the largest grain "
                         f"({1 + g.spread:g} d50): the container is smaller than the grains")
+    if s.output.measure_margin >= 0.5 * c.diameter:
+        problems.append(f"output.measure_margin = {s.output.measure_margin:g} d50 leaves no measurement volume in a "
+                        f"container {c.diameter:g} d50 across (needs < {0.5 * c.diameter:g})")
     if not g.e_max > g.e_min:
         problems.append(f"grains: e_max = {g.e_max:g} must be above e_min = {g.e_min:g}")
     if not math.isfinite(s.loading.delta_T) or s.loading.delta_T == 0:
@@ -191,6 +201,9 @@ class _Setup:
         self.cycle_ends = [self.t_seat + (k + 1) * self.period for k in range(ld.cycles)]
         self.alpha_c = c.alpha_c
         self.time_compression = 86400.0 / self.period
+        from fem_grains.solver.materials.thermal import cyclic_temperature
+
+        self.temperature = cyclic_temperature(ld.cycles, ld.delta_T, self.period)
 
 
 def _build(s: ThermalCyclingScene, st: _Setup, comm):
@@ -198,7 +211,7 @@ def _build(s: ThermalCyclingScene, st: _Setup, comm):
     from fem_grains.solver import build_model
     from fem_grains.solver.boundaries import DeadLoadPiston
     from fem_grains.solver.materials import LinearElastic
-    from fem_grains.solver.materials.thermal import ThermalStrain, cyclic_temperature
+    from fem_grains.solver.materials.thermal import ThermalStrain
     from fem_grains.solver.time import ExplicitSolver, Settings
     from fem_grains.workflow.pouring import place_spheres, pouring_interactions, sphere_grains
 
@@ -211,7 +224,7 @@ def _build(s: ThermalCyclingScene, st: _Setup, comm):
     mbm = assembly.from_arrays(comm, x, cells, body)
     mat = LinearElastic(g.E, g.nu, g.rho, name="glass", thermal_expansion=g.alpha)
     model = build_model(mbm, {int(b): mat for b in mbm.body_ids})
-    hist = cyclic_temperature(ld.cycles, ld.delta_T, st.period)
+    hist = st.temperature
     hist.check_quasi_static(st.alpha_c, st.Rc, mat.wave_speed, s.scaling.max_quasi_static_ratio)
 
     def delta_T(t: float) -> float:
@@ -232,7 +245,7 @@ def _build(s: ThermalCyclingScene, st: _Setup, comm):
 def _measure(comm, s, st, model, solver, acts, cycle: int) -> dict:
     from mpi4py import MPI
 
-    from fem_grains.workflow.pouring import measure_packing
+    from fem_grains.workflow.pouring import PackingMeasure, measure_packing
 
     piston = acts[4]
     z_top = float(piston.position(solver.t)[2])
@@ -240,14 +253,27 @@ def _measure(comm, s, st, model, solver, acts, cycle: int) -> dict:
     vs = comm.allreduce(float(np.abs(model.vol).sum()))
     e = math.pi * st.Rc**2 * z_top / vs - 1.0
     g = s.grains
-    half = 0.5 * g.d50
-    m = measure_packing(comm, x, model.cells, model.cell_body, st.Rc - half, half, z_top - half,
-                        acts[1].active_body_pairs())
+    gap = s.output.measure_margin * g.d50
+    if z_top - gap > gap:
+        m = measure_packing(comm, x, model.cells, model.cell_body, st.Rc - gap, gap, z_top - gap,
+                            acts[1].active_body_pairs())
+    else:  # the sample is lower than the two margins: no measurement volume (NaN, said in the log)
+        nan = float("nan")
+        m = PackingMeasure(solid_fraction=nan, void_ratio=nan, coordination=nan, n_grains=0, radius=st.Rc - gap,
+                           z_lo=gap, z_hi=z_top - gap)
+    e_voi = m.void_ratio
+    facet = vs / st.v_solid_sphere  # meshed (faceted) solid volume over the true spheres'
+    phi_sph = m.solid_fraction / facet
     ke = solver.energies.kinetic
     zmax = comm.allreduce(float(x[:, 2].max()) if len(x) else -np.inf, op=MPI.MAX)
     return {"cycle": cycle, "t": solver.t, "piston_height": z_top, "highest_node": zmax, "void_ratio": e,
             "relative_density": (g.e_max - e) / (g.e_max - g.e_min), "solid_fraction": 1.0 / (1.0 + e),
-            "measured": m.to_dict(), "kinetic": ke, "gravity_work": solver.history.array("gravity_work")[-1]
+            "measured": m.to_dict() | {
+                "relative_density": (g.e_max - e_voi) / (g.e_max - g.e_min),
+                "solid_fraction_spheres": phi_sph, "void_ratio_spheres": (1 - phi_sph) / phi_sph,
+                "relative_density_spheres": (g.e_max - (1 - phi_sph) / phi_sph) / (g.e_max - g.e_min)},
+            "solid_volume_mesh": vs, "solid_volume_spheres": st.v_solid_sphere,
+            "void_ratio_spheres": math.pi * st.Rc**2 * z_top / st.v_solid_sphere - 1.0, "kinetic": ke, "gravity_work": solver.history.array("gravity_work")[-1]
             if len(solver.history.array("gravity_work")) else 0.0, "balance_residual": solver.energies.residual(),
             "external_work": solver.energies.external}
 
@@ -324,17 +350,25 @@ def run_scene(settings: ThermalCyclingScene, out_dir: Path, comm=None, resume: b
                 f"D_r = {100 * c['relative_density']:.3f} %, E_K = {c['kinetic']:.3e} J")
             if comm.rank == 0:
                 (out / "cycles.json").write_text(json.dumps(cycles, indent=1))
+            if k >= 1 and solver.t < t_end - 0.5 * solver.dt:  # a partial summary after every cycle
+                _write_outputs(s, _summary(s, st, solver, cycles, out, h, time.perf_counter() - t0, wall) |
+                               {"complete": False}, solver, out, comm)
         solver.write_checkpoint(ckpt, meta)
         if steps_left is not None and steps_left < 1 and solver.t < t_end - 0.5 * solver.dt:
             log(f"stopped after stage {name} (--max-steps); continue with --resume")
             return {"stopped_early": True, "steps": solver.step_count, "t": solver.t, "checkpoint": str(ckpt)}
-    summary = _summary(s, st, solver, cycles, out, h, time.perf_counter() - t0, wall)
+    summary = _summary(s, st, solver, cycles, out, h, time.perf_counter() - t0, wall) | {"complete": True}
+    _write_outputs(s, summary, solver, out, comm)
+    return summary
+
+
+def _write_outputs(s, summary: dict, solver, out: Path, comm) -> None:
+    """summary.json, history.csv and the chart (rank 0); after every cycle and at the end."""
     if comm.rank == 0:
         _write_history(out / "history.csv", solver.history.columns)
         (out / "summary.json").write_text(json.dumps(summary, indent=1, default=float))
         if s.output.plots:
             plot(summary, solver.history.columns, out / "thermal_cycling.png")
-    return summary
 
 
 def _summary(s, st, solver, cycles, out, h, wall_s, wall) -> dict:
@@ -363,6 +397,20 @@ def _summary(s, st, solver, cycles, out, h, wall_s, wall) -> dict:
         "solid_fraction_per_cycle": [c["solid_fraction"] for c in cycles[1:]],
         "measured_solid_fraction_per_cycle": [c["measured"]["solid_fraction"] for c in cycles[1:]],
         "measured_coordination_per_cycle": [c["measured"]["coordination"] for c in cycles[1:]],
+        "measured_void_ratio_initial": cycles[0]["measured"]["void_ratio"] if cycles else None,
+        "measured_void_ratio_per_cycle": [c["measured"]["void_ratio"] for c in cycles[1:]],
+        "measured_relative_density_per_cycle": [c["measured"]["relative_density"] for c in cycles[1:]],
+        "measured_delta_Dr_per_cycle": [100.0 * (c["measured"]["relative_density"] - cycles[0]["measured"]
+                                                 ["relative_density"]) for c in cycles[1:]],
+        "measured_void_ratio_spheres_per_cycle": [c["measured"]["void_ratio_spheres"] for c in cycles[1:]],
+        "measured_volume": {k: cycles[0]["measured"][k] for k in ("radius", "z_lo", "z_hi")} | {
+            "margin_d50": s.output.measure_margin, "shape": "64-gon prism inscribed in the cylinder"}
+        if cycles else None,
+        "faceting": {"solid_volume_mesh": cycles[0]["solid_volume_mesh"] if cycles else None,
+                     "solid_volume_spheres": st.v_solid_sphere,
+                     "mesh_over_sphere": cycles[0]["solid_volume_mesh"] / st.v_solid_sphere if cycles else None,
+                     "void_ratio_uses": "the meshed (faceted) grains' volume; *_spheres keys use the true spheres'"},
+        "void_ratio_spheres_per_cycle": [c["void_ratio_spheres"] for c in cycles[1:]],
         "seated": cycles[0] if cycles else None, "pour": pour,
         "kinetic_over_cycle_work": ke_ratio,
         "energy_balance_residual": solver.energies.residual() / max(abs(solver.energies.external), 1e-300),

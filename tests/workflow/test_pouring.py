@@ -32,17 +32,18 @@ def test_bad_pouring_inputs_are_refused():
 
 
 def test_measure_packing_of_a_cubic_block_of_cells():
-    """A solid block filling the lower half of the measurement cylinder: phi = 0.5 to the
-    quadrature's resolution (the block's cells are cut by the cylinder wall: 32 points per
-    tetrahedron, error ~ h / R / sqrt(32)); no contacts: Z = 0 for its one grain."""
+    """A solid block filling the lower half of the measurement cylinder (its 64-gon prism):
+    phi = 0.5 to round-off (the cells cut by the prism's sides are clipped exactly; the block's
+    coordinates are O(1), 1e-12 is round-off of ~1e4 pieces); no contacts: Z = 0 for its one
+    grain."""
     from tests.conftest import box_arrays
 
     x, c = box_arrays(12, size=2.0)
     x = x - [1.0, 1.0, 0.0]  # the cube [-1, 1]^2 x [0, 2]
     body = np.ones(len(c), np.int32)
     m = measure_packing(MPI.COMM_SELF, x, c, body, radius=0.9, z_lo=0.0, z_hi=4.0)
-    assert m.solid_fraction == pytest.approx(0.5, rel=0.01)
-    assert m.void_ratio == pytest.approx(1.0, rel=0.04)
+    assert m.solid_fraction == pytest.approx(0.5, rel=1e-12)
+    assert m.void_ratio == pytest.approx(1.0, rel=1e-12)
     assert m.coordination == 0.0 and m.n_grains == 1
     with pytest.raises(InputError, match="measurement volume is empty"):
         measure_packing(MPI.COMM_SELF, x, c, body, radius=0.9, z_lo=1.0, z_hi=0.5)

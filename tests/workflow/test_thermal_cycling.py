@@ -69,6 +69,14 @@ def test_tiny_run_and_resume_across_a_cycle_boundary(tmp_path):
     d = json.loads((tmp_path / "full" / "summary.json").read_text())
     assert d["void_ratio_per_cycle"] == full["void_ratio_per_cycle"]
     assert abs(full["energy_balance_residual"]) < 0.01
+    # the measurement volume's e, D_r (exact clipped solid) and the faceting, one per cycle
+    for key in ("measured_void_ratio_per_cycle", "measured_delta_Dr_per_cycle", "void_ratio_spheres_per_cycle"):
+        assert len(full[key]) == 2, key
+    fac = full["faceting"]["mesh_over_sphere"]
+    assert 0.6 < fac < 1.0  # a polyhedron inscribed in its sphere (MR 0.5: ~0.8)
+    # e with the true spheres' volume: (1 + e_mesh) * V_mesh / V_sphere - 1
+    assert full["void_ratio_spheres_per_cycle"][0] == pytest.approx((1 + full["void_ratio_per_cycle"][0]) * fac - 1,
+                                                                    rel=1e-12)
     # steps up to the end of cycle 1, then stop; resume runs cycle 2
     cycles = json.loads((tmp_path / "full" / "cycles.json").read_text())
     n1 = round(cycles[1]["t"] / full["dt"])
