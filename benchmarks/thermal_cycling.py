@@ -21,11 +21,48 @@ KEYS = ("container", "alpha_container", "cycles_completed", "void_ratio_initial"
         "delta_Dr_per_cycle", "piston_height_per_cycle", "solid_fraction_per_cycle",
         "measured_solid_fraction_per_cycle", "measured_coordination_per_cycle", "kinetic_over_cycle_work",
         "energy_balance_residual", "steps", "dt", "n_cells", "ranks", "wall_s", "wall_s_per_stage", "pour", "scaling")
+#: keys added later (measurement volume, faceting, where E_K peaks); absent from older summaries
+OPTIONAL = ("measured_void_ratio_initial", "measured_void_ratio_per_cycle", "measured_relative_density_per_cycle",
+            "measured_delta_Dr_per_cycle", "measured_void_ratio_spheres_per_cycle", "measured_volume", "faceting",
+            "void_ratio_spheres_per_cycle", "kinetic_peak_phase", "kinetic_start_over_peak", "ramp_fraction",
+            "complete")
+
+
+def project(n: list[int], y: list[float], n_to: int) -> dict:
+    """Delta D_r(N) fitted by least squares with two forms and evaluated at ``n_to`` cycles:
+    logarithmic a + b ln N (compaction of a tapped or cycled granular packing grows with ln N
+    over decades, Knight et al. 1995) and saturating a (1 - exp(-N / N0)) (N0 scanned); the
+    spread of the two is the projection's uncertainty (with few cycles the forms part fast)."""
+    import numpy as np
+
+    n = np.asarray(n, float)
+    y = np.asarray(y, float)
+    out = {"n_fit": len(n), "n_to": n_to}
+    if len(n) < 3:
+        return out | {"note": "fewer than 3 cycles: no projection"}
+    A = np.column_stack([np.ones_like(n), np.log(n)])
+    (a, b), *_ = np.linalg.lstsq(A, y, rcond=None)
+    rms_log = float(np.sqrt(np.mean((A @ [a, b] - y) ** 2)))
+    best = None
+    for n0 in np.geomspace(0.2, 200.0, 400):
+        f = 1 - np.exp(-n / n0)
+        amp = float(f @ y / (f @ f))
+        r = float(np.sqrt(np.mean((amp * f - y) ** 2)))
+        if best is None or r < best[2]:
+            best = (amp, n0, r)
+    amp, n0, rms_sat = best
+    return out | {"log": {"a": float(a), "b": float(b), "rms": rms_log, "at_n_to": float(a + b * np.log(n_to)),
+                          "at_5": float(a + b * np.log(5))},
+                  "saturating": {"amplitude": amp, "n0": float(n0), "rms": rms_sat,
+                                 "at_n_to": float(amp * (1 - np.exp(-n_to / n0))),
+                                 "at_5": float(amp * (1 - np.exp(-5 / n0)))}}
 
 ap = argparse.ArgumentParser()
 ap.add_argument("runs", nargs="+")
 ap.add_argument("--labels", nargs="+", required=True)
 ap.add_argument("--out", default="benchmarks/results/thermal_cycling")
+ap.add_argument("--project", type=int, default=0, help="project Delta D_r to this many cycles (0: no)")
+ap.add_argument("--title", default="24 glass spheres, container 4 d50, Delta T = 60 K")
 args = ap.parse_args()
 if len(args.labels) != len(args.runs):
     raise SystemExit("give one label per run")
@@ -33,7 +70,13 @@ record = {"case": "thermal_cycling", "runs": {}}
 for label, run in zip(args.labels, args.runs):
     s = json.loads((Path(run) / "summary.json").read_text())
     scene = json.loads((Path(run) / "scene.json").read_text())
-    record["runs"][label] = {k: s[k] for k in KEYS} | {"scene": scene}
+    record["runs"][label] = {k: s[k] for k in KEYS} | {k: s[k] for k in OPTIONAL if k in s} | {"scene": scene}
+    if args.project:
+        r = record["runs"][label]
+        n = list(range(1, r["cycles_completed"] + 1))
+        r["projection"] = {"piston": project(n, r["delta_Dr_per_cycle"], args.project)}
+        if "measured_delta_Dr_per_cycle" in r:
+            r["projection"]["measured"] = project(n, r["measured_delta_Dr_per_cycle"], args.project)
 out = Path(args.out)
 out.with_suffix(".json").write_text(json.dumps(record, indent=1))
 
@@ -41,13 +84,25 @@ fig, ax = plt.subplots(1, 2, figsize=(11, 4))
 for label, r in record["runs"].items():
     n = list(range(r["cycles_completed"] + 1))
     ax[0].plot(n, [0.0] + [e - r["void_ratio_initial"] for e in r["void_ratio_per_cycle"]], "o-", label=label)
-    ax[1].plot(n, [0.0] + r["delta_Dr_per_cycle"], "s-", label=label)
+    line, = ax[1].plot(n, [0.0] + r["delta_Dr_per_cycle"], "s-", label=f"{label} (piston height)")
+    if "measured_delta_Dr_per_cycle" in r:
+        ax[1].plot(n, [0.0] + r["measured_delta_Dr_per_cycle"], "^--", color=line.get_color(), ms=4,
+                   label=f"{label} (measurement volume)")
+    pr = r.get("projection", {}).get("piston", {})
+    if "log" in pr:
+        import numpy as np
+
+        nn = np.arange(1, pr["n_to"] + 1)
+        ax[1].plot(nn, pr["log"]["a"] + pr["log"]["b"] * np.log(nn), ":", color=line.get_color(), lw=1)
+        ax[1].plot(nn, pr["saturating"]["amplitude"] * (1 - np.exp(-nn / pr["saturating"]["n0"])), "-.",
+                   color=line.get_color(), lw=0.8)
 ax[0].set_xlabel("cycle")
 ax[0].set_ylabel("e - e_seated (e from the piston height)")
 ax[1].set_xlabel("cycle")
-ax[1].set_ylabel("Delta D_r (%), symmetric log scale")
+ax[1].set_ylabel("Delta D_r (%), symmetric log scale" + ("; fits: a + b ln N dotted, saturating dash-dot"
+                                                         if args.project else ""))
 ax[1].set_yscale("symlog", linthresh=0.1)
-ax[1].set_title("24 glass spheres, container 4 d50, Delta T = 60 K")
+ax[1].set_title(args.title)
 ax[1].legend(fontsize=8)
 fig.tight_layout()
 fig.savefig(out.with_suffix(".png"), dpi=110)

@@ -12,7 +12,6 @@ piston; the rest) and the grain with the most. Writes ``OUT.json`` and ``OUT.png
 
 import argparse
 import json
-import math
 import time
 from pathlib import Path
 
@@ -97,8 +96,7 @@ def plot(rec: dict, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     r = rec["rows"]
-    tt = np.array([q["t"] for q in r]) / rec["period"]
-    tt -= math.floor(tt[0])
+    tt = np.array([q["cycle"] - 1 + q["phase"] for q in r])  # time since the first heating / period
     fig, ax = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
     for key, lab in (("kinetic", "grains, all"), ("kinetic_wall", "grains at the wall"),
                      ("kinetic_top", "top layer (under the piston)"), ("kinetic_rest", "inner grains"),
@@ -106,13 +104,13 @@ def plot(rec: dict, path: Path) -> None:
         ax[0].semilogy(tt, np.maximum([q[key] for q in r], 1e-30), label=lab)
     ax[0].set_ylabel("kinetic energy (J)")
     ax[0].legend(fontsize=8)
-    ax[0].set_title("; ".join(rec["sets"]) or "thermal_cycling defaults")
+    ax[0].set_title("thermal_cycling, " + "; ".join(rec["sets"]))
     ax[1].plot(tt, [q["dT"] for q in r], color="C3")
     ax[1].set_ylabel("dT (K)", color="C3")
     ax2 = ax[1].twinx()
     ax2.plot(tt, [q["wall_speed"] for q in r], color="C4", lw=0.8)
     ax2.set_ylabel("wall speed (m/s)", color="C4")
-    ax[1].set_xlabel("time / cycle period")
+    ax[1].set_xlabel("time since the first heating / cycle period")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
