@@ -117,9 +117,11 @@ class Loading:
     cycles: int = setting("int", 2, 1, doc="number of heat-cool cycles")
     delta_T: float = setting("float", 60.0, doc="temperature rise of a cycle, K (App. A: 25 to 85 C)")
     piston_pressure: float = setting("pressure", 700.0, **_POS, doc="dead load / area (App. A ~0.7 kPa), scaled")
-    cycle_fall_times: float = setting("float", 4.0, 1.0, doc="period of one cycle / t_f (ramps a quarter each)")
+    cycle_fall_times: float = setting("float", 4.0, 1.0, doc="period of one cycle / t_f")
+    ramp_fraction: float = setting("float", 0.4, 0.05, 0.5, doc="heating ramp (and cooling ramp) / period; "
+                                   "the rest is the holds at dT and at 0")
     pour_fall_times: float = setting("float", 10.0, 0.5, doc="pouring stage / t_f")
-    seat_fall_times: float = setting("float", 4.0, 0.5, doc="seating under the piston / t_f")
+    seat_fall_times: float = setting("float", 8.0, 0.5, doc="seating under the piston / t_f")
 
 
 @dataclass(frozen=True)
@@ -203,7 +205,7 @@ class _Setup:
         self.time_compression = 86400.0 / self.period
         from fem_grains.solver.materials.thermal import cyclic_temperature
 
-        self.temperature = cyclic_temperature(ld.cycles, ld.delta_T, self.period)
+        self.temperature = cyclic_temperature(ld.cycles, ld.delta_T, self.period, ramp_fraction=ld.ramp_fraction)
 
 
 def _build(s: ThermalCyclingScene, st: _Setup, comm):
@@ -379,11 +381,16 @@ def _summary(s, st, solver, cycles, out, h, wall_s, wall) -> dict:
     # kinetic energy against the work of one cycle (quasi-static check)
     ext = np.asarray(cols.get("external", []))
     ke = np.asarray(cols.get("kinetic", []))
-    ke_ratio = []
+    ke_ratio, ke_phase, ke_start = [], [], []
     for k in range(1, len(cycles)):
         sel = (t > cycles[k - 1]["t"]) & (t <= cycles[k]["t"])
         w_cycle = abs(ext[sel][-1] - ext[sel][0]) if sel.any() else float("nan")
         ke_ratio.append(float(ke[sel].max() / w_cycle) if sel.any() and w_cycle > 0 else float("nan"))
+        # where in the cycle the peak is (0: start of heating, ramp_fraction: end of heating, 0.5: start
+        # of cooling) and how much of it the cycle started with (the state it inherited)
+        ke_phase.append(float((t[sel][np.argmax(ke[sel])] - cycles[k - 1]["t"]) / st.period) if sel.any() else
+                        float("nan"))
+        ke_start.append(float(ke[sel][0] / ke[sel].max()) if sel.any() and ke[sel].max() > 0 else float("nan"))
     pour = json.loads((out / "pour.json").read_text()) if (out / "pour.json").exists() else {}
     return {
         "type": "thermal_cycling", "scene_hash": h, "container": s.container.material if s.container.alpha is None
@@ -412,7 +419,8 @@ def _summary(s, st, solver, cycles, out, h, wall_s, wall) -> dict:
                      "void_ratio_uses": "the meshed (faceted) grains' volume; *_spheres keys use the true spheres'"},
         "void_ratio_spheres_per_cycle": [c["void_ratio_spheres"] for c in cycles[1:]],
         "seated": cycles[0] if cycles else None, "pour": pour,
-        "kinetic_over_cycle_work": ke_ratio,
+        "kinetic_over_cycle_work": ke_ratio, "kinetic_peak_phase": ke_phase, "kinetic_start_over_peak": ke_start,
+        "ramp_fraction": s.loading.ramp_fraction,
         "energy_balance_residual": solver.energies.residual() / max(abs(solver.energies.external), 1e-300),
         "scaling": {"d50": s.grains.d50, "container_radius": st.Rc, "gravity": st.g, "fall_time": st.t_fall,
                     "cycle_period": st.period, "time_compression": st.time_compression,
