@@ -62,6 +62,9 @@ ap.add_argument("runs", nargs="+")
 ap.add_argument("--labels", nargs="+", required=True)
 ap.add_argument("--out", default="benchmarks/results/thermal_cycling")
 ap.add_argument("--project", type=int, default=0, help="project Delta D_r to this many cycles (0: no)")
+ap.add_argument("--fit-cycles", type=int, default=0,
+                help="fit the projection to the first K cycles only (0: all); checks it against the cycles run")
+ap.add_argument("--measured", action="store_true", help="also plot the measurement volume's Delta D_r")
 ap.add_argument("--title", default="24 glass spheres, container 4 d50, Delta T = 60 K")
 args = ap.parse_args()
 if len(args.labels) != len(args.runs):
@@ -73,10 +76,16 @@ for label, run in zip(args.labels, args.runs):
     record["runs"][label] = {k: s[k] for k in KEYS} | {k: s[k] for k in OPTIONAL if k in s} | {"scene": scene}
     if args.project:
         r = record["runs"][label]
-        n = list(range(1, r["cycles_completed"] + 1))
-        r["projection"] = {"piston": project(n, r["delta_Dr_per_cycle"], args.project)}
+        k = r["cycles_completed"] if args.fit_cycles <= 0 else min(args.fit_cycles, r["cycles_completed"])
+        n = list(range(1, k + 1))
+        r["projection"] = {"piston": project(n, r["delta_Dr_per_cycle"][:k], args.project)}
         if "measured_delta_Dr_per_cycle" in r:
-            r["projection"]["measured"] = project(n, r["measured_delta_Dr_per_cycle"], args.project)
+            r["projection"]["measured"] = project(n, r["measured_delta_Dr_per_cycle"][:k], args.project)
+        if k < r["cycles_completed"]:  # also the fit to every cycle run
+            r["projection"]["piston_all_cycles"] = project(list(range(1, r["cycles_completed"] + 1)),
+                                                           r["delta_Dr_per_cycle"], args.project)
+        if r["cycles_completed"] >= args.project and k < args.project:  # the projection against the run
+            r["projection"]["piston"]["run_at_n_to"] = r["delta_Dr_per_cycle"][args.project - 1]
 out = Path(args.out)
 out.with_suffix(".json").write_text(json.dumps(record, indent=1))
 
@@ -85,7 +94,7 @@ for label, r in record["runs"].items():
     n = list(range(r["cycles_completed"] + 1))
     ax[0].plot(n, [0.0] + [e - r["void_ratio_initial"] for e in r["void_ratio_per_cycle"]], "o-", label=label)
     line, = ax[1].plot(n, [0.0] + r["delta_Dr_per_cycle"], "s-", label=f"{label} (piston height)")
-    if "measured_delta_Dr_per_cycle" in r:
+    if args.measured and "measured_delta_Dr_per_cycle" in r:
         ax[1].plot(n, [0.0] + r["measured_delta_Dr_per_cycle"], "^--", color=line.get_color(), ms=4,
                    label=f"{label} (measurement volume)")
     pr = r.get("projection", {}).get("piston", {})
@@ -99,8 +108,10 @@ for label, r in record["runs"].items():
 ax[0].set_xlabel("cycle")
 ax[0].set_ylabel("e - e_seated (e from the piston height)")
 ax[1].set_xlabel("cycle")
-ax[1].set_ylabel("Delta D_r (%), symmetric log scale" + ("; fits: a + b ln N dotted, saturating dash-dot"
-                                                         if args.project else ""))
+ax[1].set_ylabel("Delta D_r (%), symmetric log scale")
+if args.project:
+    ax[1].text(0.02, 0.98, f"fits to {args.fit_cycles or 'all'} cycles: a + b ln N dotted, A (1 - exp(-N/N0)) dash-dot",
+               transform=ax[1].transAxes, fontsize=7, va="top")
 ax[1].set_yscale("symlog", linthresh=0.1)
 ax[1].set_title(args.title)
 ax[1].legend(fontsize=8)
