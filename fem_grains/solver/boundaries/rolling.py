@@ -150,7 +150,7 @@ class RollingPlane(ServoPlane):
         self.normal, self.tdir = n, tdir
         self._p_last, self._t_last = p, t
         self._roll_last, self._creep_last, self._dn_last = th, cr, self._dn
-        self._measure(n, self._dn)
+        self._measure(n, self._dn, t, dt)
 
     def record(self, comm) -> dict[str, float]:
         r, m_p = np.empty(3), np.empty(3)
@@ -391,7 +391,7 @@ class RollingPairContact(BodyContact):
         self._sums = glob[:10]
         self._last_force = float(-glob[0:3] @ n) * self.force_factor
         self._k_active = glob[10] * self.force_factor
-        self.servo.observe(self._last_force, self.delta)
+        self.servo.observe(self._last_force, self.delta, self._k_active)
 
     def contact_radius(self) -> float:
         """Contact radius (m) of the current contact, :func:`force_moment_radius`."""

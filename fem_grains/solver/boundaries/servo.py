@@ -54,6 +54,18 @@ fully plastic one (F proportional to the approach) equal to it, so 1.5 k_sec bou
 from above for both, and a yielding grain, far softer than the elastic estimate, does not slow
 the loop. ``tau`` must be a few wave transit times of the body (quasi-static loading).
 
+K_p is the stiffness of the springs the step can close, not only of those closed when the force
+was measured: the open springs with a gap below the step's largest advance
+(:meth:`ServoControl.reach`, from the speed and the lightest mass) count too. With the closed
+ones alone, a plate that had just lost its contact, or that starts touching the body at gap 0,
+moved with the light mass k_g tau^2 / 4 into springs with K_p dt^2 / m = 3.4 on the seating of
+a 60-cell sphere (K_p = 1.2e7 N/m, k_g = 6.9e4 N/m): it hit the node with 3.4 times the target
+force, the node bounced off, the contact opened again and the plate chattered until the energy
+balance broke within 28 steps. Whether it did hung on the last bit of the initial gap: the
+platen 1 ulp (1.4e-20 m) into the top node seated on one rank, at gap 0 the same scene failed on
+two ranks (and on one rank with the platen 1e-15 m higher). The first contact ``d_contact`` of
+the secant is placed where the closed springs closed, ``d - F / K_closed``, for the same reason.
+
 Energy: each boundary's ``work`` is the work of its reaction along its displacement (trapezoid
 rule), so the solver's balance (Eq. 3-6) closes with it. SI units.
 """
@@ -135,34 +147,57 @@ class ServoControl:
             return float(self.target(t))
         return float(self.target(t)) * float(self.area())
 
-    def observe(self, force: float, advance: float) -> None:
+    def observe(self, force: float, advance: float, k_closed: float = 0.0) -> None:
         """The force (N) measured at the boundary's advance (m), every step (also under
         displacement control): the advance at first contact and the secant stiffness
         F / (d - d_contact) of the loading envelope (updated when the force exceeds its peak
-        so far: a force relaxing at a held or advancing position does not lower it)."""
+        so far: a force relaxing at a held or advancing position does not lower it).
+
+        ``k_closed`` (N/m): the stiffness of the boundary's closed penalty springs, which carry
+        ``force``; the first contact is then placed where they closed, ``d - F / k_closed``,
+        not at the advance of the first step that sees a force (a boundary that starts touching
+        the body would otherwise place it 0 or one step's advance away, on the last bit of the
+        initial gap)."""
         if math.isnan(self.d_contact):
             if force > 0.0:
-                self.d_contact = advance
+                self.d_contact = advance - (force / k_closed if k_closed > 0.0 else 0.0)
             return
         travel = advance - self.d_contact
         if force > self.f_peak and travel > 0.0:
             self.f_peak = force
             self.k_secant = force / travel
 
+    def _gain(self, target: float) -> float:
+        """The gain stiffness k_g (N/m): the measured secant once the loading envelope carries a
+        tenth of the target (below, the first contact's secant says little about the contact
+        under load), else ``k_servo``."""
+        return min(self.k_servo, 1.5 * self.k_secant) if self.f_peak >= 0.1 * abs(target) else self.k_servo
+
+    def reach(self, t: float, dt: float) -> float:
+        """The largest advance toward the sample (m) of the step that starts at t, whatever force
+        is measured: the speed bound ``|v| + dt (F* + max(I, 0)) / m_0`` (a compressive force
+        F >= 0 only lowers the drive ``F* - F + I``; the damper only slows the plate) times dt,
+        with the lightest control mass ``m_0 = k_g tau^2 / 4``, at most ``max_speed dt``. The
+        penalty springs with a gap below it are the ones the step can close (``k_contact`` of
+        :meth:`step`)."""
+        target = self.target_force(t)
+        m0 = 0.25 * self._gain(target) * self.tau * self.tau
+        v = abs(self.speed) + dt * (abs(target) + max(self.integral, 0.0)) / m0
+        return min(v, self.max_speed) * dt
+
     def step(self, force: float, t: float, dt: float, k_contact: float = 0.0) -> tuple[float, float]:
         """Advance of the boundary (m, toward the sample) over [t, t + dt] and the target force.
 
         ``force`` is the compressive force measured at t (N); ``k_contact`` (N/m) the stiffness
-        of the boundary's active penalty springs (module docstring). Updates :attr:`speed` and
+        of the boundary's penalty springs that the step can close: the active ones and the open
+        ones with a gap below :meth:`reach` (module docstring). Updates :attr:`speed` and
         :attr:`integral`.
         """
         target = self.target_force(t)
         tau = self.tau
         if math.isnan(self.t_on):
             self.t_on = t
-        # the measured secant once the loading envelope carries a tenth of the target (below,
-        # the first contact's secant says little about the contact under load)
-        k = min(self.k_servo, 1.5 * self.k_secant) if self.f_peak >= 0.1 * abs(target) else self.k_servo
+        k = self._gain(target)
         # the platen's control mass: a loop of time constant tau / 2 on the contact's stiffness,
         # and within the explicit limit on its own penalty springs (K_p dt^2 / m <= 1 < 4)
         m = max(0.25 * k * tau * tau, k_contact * dt * dt)
@@ -196,16 +231,20 @@ class _ServoState:
             sv = self.servo
             sv.integral, sv.speed, sv.d_contact, sv.f_peak, sv.k_secant, sv.t_on = (float(x) for x in value)
 
-    def _measure(self, normal: npt.NDArray, advance: float) -> None:
-        """One reduction: the compressive force on the plane and the stiffness of its active
-        springs, full model (the servo's input at the next step)."""
-        k_act = float(self.k[self.gap < 0].sum()) if len(self.k) else 0.0
-        local = np.array([float(-self._reaction @ normal), k_act])
-        glob = np.empty(2)
+    def _measure(self, normal: npt.NDArray, advance: float, t: float, dt: float) -> None:
+        """One reduction: the compressive force on the plane at t, the stiffness of the springs
+        the next step can close (gap below the servo's :meth:`ServoControl.reach`, the closed ones
+        included: the servo's input at the next step) and that of the closed ones (where the
+        first contact closed, :meth:`ServoControl.observe`), full model."""
+        reach = 0.0 if self.servo is None else self.servo.reach(t, dt)
+        k_near = float(self.k[self.gap < reach].sum()) if len(self.k) else 0.0
+        k_closed = float(self.k[self.gap < 0.0].sum()) if len(self.k) else 0.0
+        local = np.array([float(-self._reaction @ normal), k_near, k_closed])
+        glob = np.empty(3)
         self._comm.Allreduce(local, glob)
-        self._last_force, self._k_active = glob * self.force_factor
+        self._last_force, self._k_active, k_closed = glob * self.force_factor
         if self.servo is not None:
-            self.servo.observe(self._last_force, advance)
+            self.servo.observe(self._last_force, advance, k_closed)
 
 
 class ServoPlane(_ServoState, RigidPlane):
@@ -242,7 +281,8 @@ class ServoPlane(_ServoState, RigidPlane):
     """
 
     hooks = ("apply", "stiffness", "record", "surface")
-    step_collectives = ("allreduce (sum) of the platen's compressive force and active penalty stiffness (servo input)",)
+    step_collectives = ("allreduce (sum) of the platen's compressive force and penalty stiffness, closing and closed "
+                        "(servo input)",)
     state_fields = RigidPlane.state_fields + ("_dn", "_last_force", "_k_active", "_servo_state")
 
     def __init__(self, name, point, normal, approach: float, t_approach: float,
@@ -284,7 +324,7 @@ class ServoPlane(_ServoState, RigidPlane):
         """Update the normal position (ramp or servo), then apply the platen contact."""
         self._advance(t, dt)
         super().apply(u, f, t, dt)
-        self._measure(self.normal, self._dn)
+        self._measure(self.normal, self._dn, t, dt)
 
 
 class ServoWall(_ServoState, RigidPlane):
@@ -309,8 +349,9 @@ class ServoWall(_ServoState, RigidPlane):
     """
 
     hooks = ("apply", "stiffness", "record", "surface")
-    step_collectives = ("allreduce (sum) of the wall's compressive force and active penalty stiffness (servo input; "
-                        "none once the wall is under displacement control, unless its motion reads the force)",)
+    step_collectives = ("allreduce (sum) of the wall's compressive force and penalty stiffness, closing and closed "
+                        "(servo input; none once the wall is under displacement control, unless its motion reads the "
+                        "force)",)
     state_fields = RigidPlane.state_fields + ("advance", "_switch_advance", "_target", "_last_force", "_k_active",
                                               "_servo_state")
 
@@ -361,7 +402,7 @@ class ServoWall(_ServoState, RigidPlane):
         self._advance(t, dt)
         super().apply(u, f, t, dt)
         if self._force_needed(t):
-            self._measure(self.normal, self.advance)
+            self._measure(self.normal, self.advance, t, dt)
 
     def area(self) -> float:
         return math.nan if self.servo is None or self.servo.area is None else float(self.servo.area())
