@@ -856,8 +856,8 @@ class ExplicitSolver:
     def _diagnose(self, finite: bool, en: Energies) -> str:
         st = self.stable
         what = "the solution became non-finite (NaN/inf)" if not finite else (
-            f"energy balance broken: stored energy {en.kinetic + en.internal + en.penalty:.3e} J "
-            f"exceeds the external work {en.external:.3e} J")
+            f"energy balance broken: stored energy {en.kinetic + en.internal + en.penalty:.3e} J plus dissipation "
+            f"{en.friction + en.damping:.3e} J exceeds the external work {en.external:.3e} J")
         where = f"at step {self.step_count}, t = {self.t:.4e} s"
         if st is None:
             return f"{what} {where}"
