@@ -1,7 +1,7 @@
 """The seating of one grain split across 2 ranks equals the serial seating (to round-off).
 
 One sphere of 60 cells (fewer grains than ranks: the graph partition cuts it in two) seated at
-5 kPa by the force-controlled top platen, then loaded briefly, run on 2 ranks and, by each rank, on
+5 kPa by the force-controlled top platen, then loaded, run on 2 ranks and, by each rank, on
 COMM_SELF. The top platen touches the highest node at t = 0; where it stands is
 ``(hi - lo) + lo`` of the mesh box, whose last bit depends on the reader (dolfinx's on one rank,
 gmsh's arrays on two): one rank put the platen 1 ulp (1.4e-20 m) into the node, two ranks at gap
@@ -26,7 +26,7 @@ from tests.workflow.test_seating import SCENE
 
 #: Relative tolerance of 1 vs 2 ranks. The runs differ only in the order of the sums over the
 #: nodes (owned then reduced), 1e-16 relative, which the servo's feedback and the explicit steps
-#: amplify over the ~250 steps (measured: at most 3e-10 of a column's scale over the whole history);
+#: amplify over the ~360 steps (measured: at most 3e-10 of a column's scale over the whole history);
 #: 1e-7 leaves room for another CPU's round-off and is far below the fault's O(1) departure (the
 #: platen's first step 3.4 times longer, the energy balance broken within 28 steps).
 RTOL = 1e-7
@@ -35,7 +35,6 @@ RTOL = 1e-7
 def _scene(folder: str) -> str:
     text = SCENE.format(labels="", seat="5kPa").replace('labels = ""\nvoxel_size = "20um"',
                                                         f'mesh = "{folder}/sphere.msh"')
-    text = text.replace("transit_times = 20", "transit_times = 5")  # a short loading after the seating
     path = f"{folder}/sphere.toml"
     if MPI.COMM_WORLD.rank == 0:
         Path(path).write_text(text)
