@@ -98,8 +98,11 @@ print(f"a membrane around such a sample: {len(surf.x)} nodes in {surf.n_rings} r
 # The platens are servo-controlled to the confining pressure while the membrane's pressure
 # rises (a smoothstep over `iso_periods` transit times of the sample), both are held, then the
 # top platen moves down at a constant axial strain rate with the membrane pressure kept. The
-# axial stress is the platen force over the sample's mean section V / H (V enclosed by the
-# membrane and the platens, by the divergence theorem): the area correction of a lab test.
+# axial stress is the lab's sigma_3 + (F - sigma_3 A_end) / (V / H): the cell pressure on the
+# area inside the membrane's rims plus the deviator load over the sample's mean section V / H
+# (V enclosed by the membrane and the platens, by the divergence theorem), which is exactly the
+# Love form of the pressure on the membrane and the platens' force (`triaxial.axial_stress`);
+# in the isotropic stage the servo holds F = sigma_3 A_end.
 
 # %%
 if rank0:

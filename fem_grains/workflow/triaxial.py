@@ -11,8 +11,9 @@ Pipeline of :func:`run_scene`:
    triangulated cylinder just outside the packing (the facets' inscribed radius touches the
    cylinder the spheres fill), its own element size (smaller than the grains' elements, as the
    thesis's), thickness and material from ``[membrane]``, follower confining pressure on its
-   outer side, rims fixed to the platens' rims, contact with the grains both ways with the
-   grains' friction.
+   outer side, rims tied to the platens' rims (``membrane.ends``: ``fixed`` in every component,
+   or ``sliding``: axially only, free to slide radially on the frictionless platens), contact with
+   the grains both ways with the grains' friction.
 3. **platens**: two frictionless rigid platens (:class:`~fem_grains.solver.boundaries.ServoWall`,
    the one servo law :class:`~fem_grains.solver.boundaries.ServoControl`) servo-controlled to the
    confining pressure during the isotropic stage (the pressure rises by a smoothstep over
@@ -25,9 +26,11 @@ Pipeline of :func:`run_scene`:
    the axial strain; the volumetric strain from the volume enclosed by the membrane and the
    platens (divergence theorem); the barrelling profile (membrane radius against height) at the
    ``output.strains``; the volume-averaged grain stress (1/V) sum_grains int sigma dV (V the
-   enclosed volume) against the boundary stress (-sigma_r, -sigma_r, -F_platen / (V / H), 0, 0, 0;
-   V / H the sample's mean cross-section, the area correction of a lab test, also the servo's area;
-   tension positive as the solver's stress; Voigt [xx, yy, zz, yz, xz, xy]) at the end of the
+   enclosed volume) against the boundary stress (-sigma_r, -sigma_r, -sigma_a, 0, 0, 0; sigma_a =
+   sigma_r + (F_platen - sigma_r A_end) / (V / H), :func:`axial_stress`: the Love form of the
+   applied loads, the lab's cell pressure on the cap plus the deviator load over the corrected
+   area; A_end the area inside the membrane's rims, also the servo's area, so that the isotropic
+   stage has sigma_a = sigma_r; tension positive as the solver's stress; Voigt [xx, yy, zz, yz, xz, xy]) at the end of the
    isotropic stage and at every record; the contact normals (directions of the nodal contact
    forces of the active grain-grain contact nodes) as rose diagrams in the XY, XZ and YZ planes
    with their fabric tensor at the ``output.strains``.
@@ -64,7 +67,7 @@ from mpi4py import MPI
 from fem_grains.errors import InputError, InstabilityError
 from fem_grains.scene import SceneSettings, open_run_folder, read_scene_tables, setting, table
 
-__all__ = ["TriaxialScene", "read_scene", "run_scene", "OUTPUTS", "fabric_tensor"]
+__all__ = ["TriaxialScene", "read_scene", "run_scene", "OUTPUTS", "fabric_tensor", "axial_stress"]
 
 OUTPUTS = ("summary.json", "triaxial.csv", "triaxial.png", "roses.png", "scene.json", "last_good_state.h5",
            "checkpoint.h5.tmp", "records.json", "snapshots.json")
@@ -117,6 +120,9 @@ class MembraneSettings:
     penalty_scale: float = setting("float", 10.0, **_POS, doc="penalty scale of grain-membrane contact")
     damping_ratio: float = setting("float", 0.5, lo=0.0, doc="membrane damping / critical of its breathing mode")
     wrinkling: bool = setting("bool", False, doc="carries no compression (tension-only energy; solver.boundaries.membrane)")
+    ends: str = setting("str", "fixed", choices=("fixed", "sliding"),
+                        doc="rims tied to the platens' rims in every component (fixed) or axially only, free "
+                        "to slide radially on the frictionless platens (sliding)")
 
 
 @dataclass(frozen=True)
@@ -193,6 +199,29 @@ def _mean_section(membrane, h0: float, walls) -> float:
     return membrane.volume / (h0 - bottom.advance - top.advance)
 
 
+def _end_area(membrane) -> float:
+    """The mean of the areas enclosed by the membrane's two rims (m^2): the discs that close its
+    surface on the platens (the lab's cap area A_end)."""
+    return 0.5 * sum(membrane.end_areas())
+
+
+def axial_stress(force: float, sigma_r: float, end_area: float, mean_section: float) -> float:
+    """Axial stress of a sample in a membrane (Pa, compression +) from the platen force F on the
+    grains (N), the confining pressure sigma_r on the membrane, the area inside the rims A_end and
+    the mean cross-section A_c = V / H (m^2): sigma_a = sigma_r + (F - sigma_r A_end) / A_c.
+
+    This is the Love form of the applied loads, exactly: the pressure acts on the membrane's
+    current surface S, which the two platen discs (areas A_end at z_b, z_t) close, so
+    int_S n (x) x dA = V I - (z_t A_t - z_b A_b) e_z (x) e_z and the zz moment of the pressure
+    plus the platens is -p V - H (F - p A_end); over V it is -sigma_a above. It is also the lab's
+    reduction sigma_a = sigma_3 + q, q = (deviator load on the cap) / (corrected area), the cell
+    pressure acting on the cap area. F / A_c alone (the area correction without the cap term)
+    equals it only for a right cylinder (A_end = A_c); a membrane pressed into the boundary voids
+    of a few-grain sample has A_c < A_end (measured: A_end H / V = 1.34 at 100 kPa) and there
+    F / A_c over-states the axial load by sigma_r (A_end / A_c - 1)."""
+    return sigma_r + (force - sigma_r * end_area) / mean_section
+
+
 def _cylinder_radius(s: TriaxialScene) -> float:
     v = s.sample.n_grains * 4.0 / 3.0 * math.pi * s.sample.grain_radius ** 3 / s.sample.solid_fraction
     return (v / (2.0 * math.pi * s.sample.aspect)) ** (1.0 / 3.0)
@@ -262,11 +291,13 @@ class _Recorder:
         m = self.mem.membrane
         eps_a = (top.advance + bottom.advance) / self.h0
         f_top = rec[f"{top.name}_force"]
-        # axial stress on the sample's mean cross-section V / H (the area correction of a lab
-        # triaxial test): the membrane wraps into the boundary voids of a few-grain sample, so
-        # V / H falls well below the platen's area (measured: 17 % at 100 kPa)
-        sig_a = f_top / _mean_section(m, self.h0, walls=self.walls)
+        # axial stress: the lab's sigma_3 + (F - sigma_3 A_end) / (V / H) (axial_stress: the Love
+        # form of the pressure on the membrane and the platens' force); the membrane wraps into
+        # the boundary voids of a few-grain sample, so V / H falls well below A_end
         sig_r = m.pressure
+        a_c = _mean_section(m, self.h0, walls=self.walls)
+        a_end = _end_area(m)
+        sig_a = axial_stress(f_top, sig_r, a_end, a_c)
         vol = m.volume
         sigma = sol.cell_stress()
         avg = (sigma * sol.model.vol[:, None]).sum(axis=0) / vol
@@ -286,6 +317,7 @@ class _Recorder:
         row = {"t": sol.t, "step": sol.step_count, "axial_strain": eps_a,
                "volumetric_strain": (self.v0 - vol) / self.v0, "sigma_a": sig_a, "sigma_r": sig_r, "q": q,
                "p": p, "q_over_p": q / p if p > 0 else math.nan, "volume": vol,
+               "sigma_a_mean_section": f_top / a_c, "end_area": a_end, "mean_section": a_c,
                "kinetic": rec["kinetic"], "internal": rec["internal"], "balance_residual": rec["balance_residual"],
                "n_contact": rec["n_contact"]}
         row.update({f"average_grain_stress_{c}": float(v) for c, v in zip(("xx", "yy", "zz", "yz", "xz", "xy"), avg)})
@@ -303,6 +335,8 @@ class _Recorder:
                         "rel_error_diagonal_vs_tractions": _voigt_diag_error(avg, bnd_c),
                         "difference": (avg - bnd).tolist(), "rel_error_diagonal": _voigt_diag_error(avg, bnd),
                         "kinetic_to_internal": rec["kinetic"] / max(rec["internal"], 1e-300),
+                        "end_area": a_end, "mean_section": a_c, "sigma_a_mean_section": f_top / a_c,
+                        "membrane_profile": dict(zip(("z", "r"), (a.tolist() for a in m.radius_profile()))),
                         "membrane_share": {f"{k}_stress": split[k].tolist() for k in ("pressure", "internal", "rim")}}
         n_snap = len(self.snapshots)
         while self.pending and eps_a >= self.pending[0]:
@@ -403,7 +437,7 @@ def _build(s: TriaxialScene, comm, log):
     rm = rc / math.cos(math.pi / n_theta) * (1.0 + 1e-4)
     surf = cylinder_surface(rm, hc, h_m)
     omega_b = math.sqrt(ms.E / (ms.rho * (1 - ms.nu ** 2))) / rm
-    membrane = Membrane(surf, ms.thickness, ms.E, ms.nu, ms.rho, ends="fixed",
+    membrane = Membrane(surf, ms.thickness, ms.E, ms.nu, ms.rho, ends=ms.ends,
                         damping=2.0 * ms.damping_ratio * omega_b, wrinkling=ms.wrinkling)
     sigma3 = ld.confining_pressure
 
@@ -428,8 +462,10 @@ def _build(s: TriaxialScene, comm, log):
     v_max = 20.0 * rate * hc + hc * 1e-3 / T
     walls = []
 
-    def section() -> float:  # the servo's area: V / H once the walls exist (the area correction)
-        return _mean_section(membrane, hc, walls) if len(walls) == 2 else a_platen
+    def section() -> float:
+        # the servo's area: the area inside the rims, so that sigma_a = sigma_3 + (F - sigma_3
+        # A_end) / A_c (axial_stress) is sigma_3 in the isotropic stage: F = sigma_3 A_end
+        return _end_area(membrane)
 
     for name, z, normal, disp in (("bottom", 0.0, (0, 0, 1.0), lambda t: 0.0), ("top", hc, (0, 0, -1.0), axial)):
         ctl = ServoControl(stress, section, k_servo, tau, max_speed=v_max, switch_time=t_shear0,

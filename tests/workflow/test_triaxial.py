@@ -116,3 +116,29 @@ def test_a_membrane_stop_writes_the_last_good_state(tmp_path, monkeypatch):
     with pytest.raises(InstabilityError, match="membrane element 7 inverted") as err:
         triaxial.run_scene(s, tmp_path, max_steps=80, progress=False)
     assert err.value.last_good is not None and (tmp_path / "last_good_state.h5").exists()
+
+
+def test_axial_stress_is_the_love_form_of_the_applied_loads():
+    """triaxial.axial_stress: with the confining pressure on a membrane pressed into the sample
+    (its volume well below A_end H) and the platens' force F on the grains, the zz moment of the
+    applied loads over V is -sigma_a = -(sigma_r + (F - sigma_r A_end) / (V / H)); F / (V / H)
+    alone misses the pressure's own zz moment."""
+    from fem_grains.meshing.membrane import cylinder_surface
+    from fem_grains.solver.boundaries.membrane import Membrane, MembraneInteraction
+
+    surf = cylinder_surface(1e-3, 3e-3, 0.2e-3)
+    mem = Membrane(surf, 0.3e-3, 17e6, 0.49, ends="fixed")
+    z = mem.x0[:, 2]
+    # the wall pressed in between the rims (held at the platens' radius), as into boundary voids
+    mem.u[:, :2] = -0.25 * (np.sin(np.pi * z / 3e-3) ** 2)[:, None] * mem.x0[:, :2]
+    p, F = 1e5, 0.4
+    mem.compute_forces(p)
+    mi = MembraneInteraction(mem, lambda t: p, contact=False)
+    mi.grain_nodes = np.zeros(0, np.int64)
+    mi._fc = np.zeros((mem.n, 3))
+    h, v = 3e-3, mem.volume
+    a_end = 0.5 * sum(mem.end_areas())
+    assert a_end * h / v > 1.2  # a strongly non-cylindrical sample: the two areas differ
+    zz = (mi.force_moments()["pressure"][2, 2] - F * h) / v  # top platen at z = h pushes -F
+    assert -zz == pytest.approx(triaxial.axial_stress(F, p, a_end, v / h), rel=1e-9)
+    assert abs(-zz - F / (v / h)) > 0.1 * p

@@ -411,6 +411,17 @@ class Membrane:
         c = p.mean(axis=1)
         return float(0.5 * np.sum(c[:, 0] * n[:, 0] + c[:, 1] * n[:, 1]))
 
+    def end_areas(self, x: npt.NDArray | None = None) -> tuple[float, float]:
+        """Areas (m^2) enclosed by the bottom and the top rim (their current polygons, shoelace
+        formula): the platen discs that close the membrane's surface, on which a fluid at the
+        confining pressure would act (the lab's cap area)."""
+        x = self.x if x is None else x
+        out = []
+        for ring in (self.bottom, self.top):
+            px, py = x[ring, 0], x[ring, 1]
+            out.append(0.5 * abs(float(np.dot(px, np.roll(py, -1)) - np.dot(py, np.roll(px, -1)))))
+        return out[0], out[1]
+
     def radius_profile(self) -> tuple[npt.NDArray, npt.NDArray]:
         """Mean radius (m) of every ring against its mean height (m): the barrelling profile."""
         s = self.surface
@@ -649,10 +660,13 @@ class MembraneInteraction(Interaction):
         self._duc = np.zeros_like(xc0)
         self._fc = np.zeros_like(xc0)
         area = np.concatenate([a_g, mem.node_area])
-        # slaves: the grain nodes and the membrane's nodes off the rims (a rim sits on the
-        # platen's edge, where the platen holds the grains; it would push on their corners)
+        # slaves: the grain nodes and the membrane's nodes off the rims (a fixed rim sits on
+        # the platen's edge, where the platen holds the grains; it would push on their
+        # corners); a sliding rim is one too: free in radius, it must meet the grains it slides
+        # onto (off contact, the pressure would draw it in under them)
         rim = np.zeros(mem.n, bool)
-        rim[mem.bottom] = rim[mem.top] = True
+        if mem.ends == "fixed":
+            rim[mem.bottom] = rim[mem.top] = True
         slaves = np.concatenate([np.arange(n_g), n_g + np.flatnonzero(~rim)])
         self._slaves = slaves
         if grains:

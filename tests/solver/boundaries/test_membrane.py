@@ -176,3 +176,30 @@ def test_force_moments_split_the_pressure():
     scale = np.abs(m["internal"]).max()
     assert scale > 0 and np.abs(m["rim"]).max() > 1e-3 * scale
     assert np.allclose(total, expected, atol=1e-9 * scale)
+
+
+def test_end_areas_close_the_pressure_moment():
+    """Membrane.end_areas: the polygons inside the rims are the platen discs that close the
+    membrane's surface, so the follower pressure's zz moment is -p (V - z_t A_t + z_b A_b)
+    (divergence theorem; the rims moved radially and axially, the wall distorted)."""
+    from fem_grains.solver.boundaries.membrane import MembraneInteraction
+
+    mem = _membrane(ends="sliding")
+    rng = np.random.default_rng(5)
+    mem.u[:] = 2e-5 * rng.standard_normal(mem.u.shape)
+    x0 = mem.x0
+    for ring, dz, shrink in ((mem.bottom, 1e-5, 0.03), (mem.top, -4e-5, 0.08)):
+        mem.u[ring, :2] = -shrink * x0[ring, :2] + 1e-6 * rng.standard_normal((len(ring), 2))
+        mem.u[ring, 2] = dz
+    a_b, a_t = mem.end_areas()
+    r_t = np.hypot(*(x0[mem.top, :2] + mem.u[mem.top, :2]).T)
+    # a polygon inside the ring of its vertices: smaller than the circle through the largest
+    assert 0 < a_t < math.pi * r_t.max() ** 2 and a_t < a_b
+    p = 1e5
+    mem.compute_forces(p)
+    mi = MembraneInteraction(mem, lambda t: p, contact=False)
+    mi.grain_nodes = np.zeros(0, np.int64)
+    mi._fc = np.zeros((mem.n, 3))
+    z_b, z_t = mem.x[mem.bottom[0], 2], mem.x[mem.top[0], 2]
+    expected = -p * (mem.volume - z_t * a_t + z_b * a_b)
+    assert mi.force_moments()["pressure"][2, 2] == pytest.approx(expected, rel=1e-9)

@@ -32,7 +32,7 @@ def _cylinder_grain(n=6, nz=3):
     return x, c
 
 
-def _solver(pressure, contact=True, E_m=1e6, t_m=0.1e-3, grain_scale=1.0):
+def _solver(pressure, contact=True, E_m=1e6, t_m=0.1e-3, grain_scale=1.0, ends="fixed"):
     if MPI.COMM_WORLD.size > 1:
         pytest.skip("membrane contact runs on one rank")
     x, c = _cylinder_grain()
@@ -42,7 +42,7 @@ def _solver(pressure, contact=True, E_m=1e6, t_m=0.1e-3, grain_scale=1.0):
     h = 0.25e-3
     n = math.ceil(2 * math.pi * RG / h)
     surf = cylinder_surface(RG / math.cos(math.pi / n) * 1.0002, H, h)
-    mem = Membrane(surf, t_m, E_m, 0.49, 930.0, ends="fixed")
+    mem = Membrane(surf, t_m, E_m, 0.49, 930.0, ends=ends)
     omega = math.sqrt(E_m / (930.0 * (1 - 0.49 ** 2))) / RG
     mem.damping = 2 * omega
     inter = MembraneInteraction(mem, pressure, mu=0.0, contact=contact)
@@ -105,3 +105,29 @@ def test_a_grain_through_the_membrane_is_named():
     inter._xc[k, :2] *= 1.0 + 1e-3 / RG
     with pytest.raises(InstabilityError, match=r"grain 1 passed through the membrane"):
         inter._check(solver.t)
+
+
+def test_sliding_rims_hand_the_grain_the_whole_pressure():
+    """ends="sliding": the rims are free in radius (and contact slaves), so they take no radial
+    load and the grain gets the whole lateral pressure (the fixed rims of the test above keep
+    the pressure of half a row of triangles at each end, 1 / (n_rings - 1) = 11 % here: this
+    test fails if the rims kept it)."""
+    t_load = 2e-4
+    solver, inter, mem = _solver(lambda t: 1e5 * smoothstep(t / t_load), ends="sliding")
+    solver.run(1.6 * t_load, n_records=10, progress=False)
+    s = solver.cell_stress()
+    vol = solver.model.vol
+    avg = (s * vol[:, None]).sum(axis=0) / vol.sum()
+    assert 1.0 / (mem.surface.n_rings - 1) > 0.1
+    # left to the membrane: its hoop share and the facets' gap closed (below 1 %, as above)
+    assert avg[0] == pytest.approx(-1e5, rel=0.02) and avg[1] == pytest.approx(-1e5, rel=0.02)
+    x = mem.x
+    for ring in (mem.bottom, mem.top):
+        # they slid in from the facets' radius on average (a plain membrane's rim, in hoop
+        # compression with no bending stiffness, zig-zags in its plane) and stayed on their
+        # platens' planes
+        assert np.hypot(x[ring, 0], x[ring, 1]).mean() < mem.surface.radius - 1e-6
+        assert np.ptp(x[ring, 2]) < 1e-12
+    # (a rim on the plane of a grain face that lies on the same platen can slide under that
+    # face, contact there being edge-on, and press its edge axially: measured -3.9 kPa here;
+    # docs/triaxial.md)
