@@ -8,7 +8,7 @@ platens' reactions on its rims (``rim``), and the grains' volume-averaged stress
 equilibrium is their sum; plus the same for zz. Writes ``benchmarks/results/triaxial_membrane_share.png``
 and prints the shares at the last record of each run.
 
-Usage: ``python benchmarks/triaxial_membrane_share.py [--T=LABEL:SECONDS ...] [--t-iso=400] [--at=T_OVER_T]
+Usage: ``python benchmarks/triaxial_membrane_share.py [--T=LABEL:SECONDS ...] [--t-iso=400] [--at=T_OVER_T] [--png=NAME]
 LABEL=RUN_DIR_OR_CSV [...]``
 (``--T``: the run's transit time, ``transit_time`` of its summary, for the t / T axis)
 """
@@ -60,7 +60,7 @@ def main(argv: list[str]) -> None:
         ax[0].plot(t, rad["internal"], "--", color=colr, label=f"{label}: membrane tension")
         ax[0].plot(t, rad["rim"], "-.", color=colr, label=f"{label}: rim reactions")
         ax[1].plot(t, col["average_grain_stress_zz"] / 1e3, "-", color=colr, lw=2, label=f"{label}: grains zz")
-        ax[1].plot(t, -col["sigma_a"] / 1e3, ":", color=colr, label=f"{label}: platen F / (V/H)")
+        ax[1].plot(t, -col["sigma_a"] / 1e3, ":", color=colr, label=f"{label}: applied -sigma_a")
         ax[1].plot(t, col["membrane_internal_stress_zz"] / 1e3, "--", color=colr, label=f"{label}: membrane tension zz")
         ax[1].plot(t, col["membrane_rim_stress_zz"] / 1e3, "-.", color=colr, label=f"{label}: rim reactions zz")
         # the last record of the isotropic stage (t <= t_iso, default 150 + 250 T), and the record
@@ -84,12 +84,13 @@ def main(argv: list[str]) -> None:
         a.legend(fontsize=6)
     fig.suptitle("where the confining pressure goes: grains receive pressure + membrane tension + rim reactions")
     fig.tight_layout()
-    print(save_figure(fig, OUT / "triaxial_membrane_share.png"))
+    print(save_figure(fig, OUT / out_name))
 
 
 sys_T: dict[str, float] = {}
 t_iso = 400.0
 at = 0.0
+out_name = "triaxial_membrane_share.png"
 
 if __name__ == "__main__":
     args = []
@@ -101,6 +102,8 @@ if __name__ == "__main__":
             t_iso = float(a[8:])
         elif a.startswith("--at="):  # a t / T to compare the runs at
             at = float(a[5:])
+        elif a.startswith("--png="):  # the picture's name in benchmarks/results
+            out_name = a[6:]
         else:
             args.append(a)
     main(args)

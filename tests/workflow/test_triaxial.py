@@ -21,6 +21,8 @@ def test_shipped_scenes_are_valid_and_take_the_issue_keys():
     s, problems = _read("loading.confining_pressure=200kPa", "loading.axial_strain=0.01")
     assert not problems
     assert s.loading.confining_pressure == 200e3 and s.loading.axial_strain == 0.01
+    s, problems = _read("membrane.ends=sliding")
+    assert not problems and s.membrane.ends == "sliding"
     s, problems = triaxial.read_scene(load_scene("triaxial_3158"))
     assert not problems and s.sample.n_grains == 3158
 
@@ -30,7 +32,8 @@ def test_shipped_scenes_are_valid_and_take_the_issue_keys():
                                        ("membrane.nu=0.5", "membrane.nu"),
                                        ("loading.confining_pressure=0", "confining_pressure"),
                                        ("loading.confining_pressure=-5kPa", "confining_pressure"),
-                                       ("loading.axial_strain=0.3", "axial_strain")])
+                                       ("loading.axial_strain=0.3", "axial_strain"),
+                                       ("membrane.ends=clamped", "membrane.ends")])
 def test_bad_input_is_listed_before_stepping(key, word):
     _, problems = _read(key)
     assert any(word in p for p in problems), problems
