@@ -408,6 +408,7 @@ class _Measure:
         x, m = _owned(solver.model)
         self.x0, self.m = x, m
         self.snap = None
+        self._snapped = False
         self.t_end, self.progress = t_end, progress and solver.comm.rank == 0
         self.t0 = self.last = time.perf_counter()
 
@@ -420,7 +421,8 @@ class _Measure:
             a = float(area[pl.gap < 0].sum()) if len(pl.gap) else 0.0
             cols.setdefault(f"{pl.name}_contact_area", []).append(sol.comm.allreduce(a))
         f = 0.5 * (rec["top_force"] + rec["bottom_force"])
-        if self.snap is None and f > self.threshold:
+        if not self._snapped and f > self.threshold:  # a collective: the same record on every rank
+            self._snapped = True  # (not ``snap is None``: it stays None off rank 0)
             self.snap = _section_data(sol, self.basis, self.c0)
             if self.snap is not None:
                 self.snap["label"] = f"F = {f:.2f} N, approach {1e6 * (rec['top_disp'] + rec['bottom_disp']):.1f} um"
