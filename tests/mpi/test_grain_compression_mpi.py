@@ -30,6 +30,11 @@ def test_grain_compression_two_ranks_match_serial(tmp_path_factory):
     scene = {"type": "grain_compression", "input": {"mesh": msh}, "loading": {"travel": "6um", "load_periods": 10},
              "numerics": {"n_records": 20}, "output": {"field_times": [1.0]}}
     par = gc.run_scene(resolve_scene(scene), f"{folder}/par", comm=world, progress=False)
+    # every rank made the same collectives: a gather now receives this gather's messages, not a
+    # stale one of the run (rank 1 once kept gathering the section snapshot on every record)
+    sentinel = world.gather(("sentinel", world.rank), root=0)
+    if world.rank == 0:
+        assert sentinel == [("sentinel", 0), ("sentinel", 1)], sentinel[1][:1] if sentinel else sentinel
     ser = gc.run_scene(resolve_scene(scene), f"{folder}/ser{world.rank}", comm=MPI.COMM_SELF, progress=False)
     assert par["n_cells"] == ser["n_cells"] and par["steps"] == ser["steps"]
     assert np.allclose(par["loading_axis"], ser["loading_axis"], atol=1e-12)
