@@ -50,6 +50,17 @@ MAX_TOLERANCE_VOXELS = 1.0
 _CLEAN_SWEEPS = 3
 
 
+def _volume_change(g, x_new: np.ndarray, v: float, chord_tol_vox: float, what: str, hint: str) -> tuple[float, float]:
+    """Relative volume change of grain ``g`` moved to ``x_new`` and its meshing tolerance (the chord
+    tolerance times the surface over the volume); an InputError, naming ``what`` and ``hint``, when
+    the move inverts a tetrahedron."""
+    vol0, vol1 = _volumes(g.x, g.cells), _volumes(x_new, g.cells)
+    if np.any(vol1 <= 0.0):
+        raise InputError(f"{what} would invert {int(np.count_nonzero(vol1 <= 0.0))} tetrahedra; {hint}")
+    V0 = float(vol0.sum())
+    return abs(float(vol1.sum()) - V0) / V0, chord_tol_vox * v * _surface_area(g.x, g.tris) / V0
+
+
 def _volumes(x: npt.NDArray, cells: npt.NDArray) -> npt.NDArray[np.float64]:
     """Signed volumes of tetrahedra (positive for the positively oriented cells of the meshes)."""
     a, b, c, d = (x[cells[:, k]] for k in range(4))
@@ -216,15 +227,10 @@ def seat_image_contacts(grains: list, contacts, voxel_size: float, tolerance_vox
     out, change, limit = [], {}, {}
     for g in grains:
         lab = int(g.label)
-        vol0, vol1 = _volumes(g.x, g.cells), _volumes(x_new[lab], g.cells)
-        if np.any(vol1 <= 0.0):
-            bad = int(np.count_nonzero(vol1 <= 0.0))
-            raise InputError(f"initial adjustment: grain {lab}: moving its contact nodes by up to "
-                             f"{move[lab].max() / v:.2f} voxel would invert {bad} tetrahedra; lower the tolerance "
-                             "or refine the mesh near the contacts (meshing.size_min)")
-        V0 = float(vol0.sum())
-        change[lab] = abs(float(vol1.sum()) - V0) / V0
-        limit[lab] = chord_tol_vox * v * _surface_area(g.x, g.tris) / V0
+        change[lab], limit[lab] = _volume_change(
+            g, x_new[lab], v, chord_tol_vox,
+            f"initial adjustment: grain {lab}: moving its contact nodes by up to {move[lab].max() / v:.2f} voxel",
+            "lower the tolerance or refine the mesh near the contacts (meshing.size_min)")
         out.append(dataclasses.replace(g, x=x_new[lab]) if moved[lab].any() else g)
     n_moved = int(sum(int(m.sum()) for m in moved.values()))
     report = {
@@ -345,14 +351,10 @@ def seat_on_walls(grains: list, labels: npt.ArrayLike, voxel_size: float, tolera
     for g in grains:
         lab_g = int(g.label)
         d = np.linalg.norm(x_new[lab_g] - g.x, axis=1)
-        vol0, vol1 = _volumes(g.x, g.cells), _volumes(x_new[lab_g], g.cells)
-        if np.any(vol1 <= 0.0):
-            raise InputError(f"wall adjustment: grain {lab_g}: moving its nodes onto the wall by up to "
-                             f"{d.max() / v:.2f} voxel would invert {int(np.count_nonzero(vol1 <= 0.0))} tetrahedra; "
-                             "lower meshing.adjust_tolerance or refine the mesh (meshing.size_min)")
-        V0 = float(vol0.sum())
-        change[lab_g] = abs(float(vol1.sum()) - V0) / V0
-        limit[lab_g] = chord_tol_vox * v * _surface_area(g.x, g.tris) / V0
+        change[lab_g], limit[lab_g] = _volume_change(
+            g, x_new[lab_g], v, chord_tol_vox,
+            f"wall adjustment: grain {lab_g}: moving its nodes onto the wall by up to {d.max() / v:.2f} voxel",
+            "lower meshing.adjust_tolerance or refine the mesh (meshing.size_min)")
         n_moved += int(np.count_nonzero(d > 0.0))
         max_move = max(max_move, float(d.max()) if len(d) else 0.0)
         out.append(dataclasses.replace(g, x=x_new[lab_g]) if np.any(d > 0.0) else g)
