@@ -47,6 +47,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from fem_grains._mpi import on_rank0
 from fem_grains.errors import InputError
 from fem_grains.units import to_si
 
@@ -578,20 +579,15 @@ def open_run_folder(settings: Any, out_dir: str | Path, comm, resume: bool = Fal
     out = Path(out_dir)
     h = scene_hash(settings)
     ckpt = out / "checkpoint.h5"
-    err = None
-    if comm.rank == 0:
-        try:
-            prepare_output_dir(out, resume=resume)
-            if resume and not ckpt.exists():
-                raise InputError(f"--resume: {out} holds no checkpoint.h5 to continue from")
-            if not resume:
-                (out / "scene.json").write_text(json.dumps(dict(settings_dict(settings), scene_hash=h), indent=1,
-                                                           default=str))
-        except InputError as e:
-            err = str(e)
-    err = comm.bcast(err, root=0)
-    if err:
-        raise InputError(err)
+    def prepare() -> None:
+        prepare_output_dir(out, resume=resume)
+        if resume and not ckpt.exists():
+            raise InputError(f"--resume: {out} holds no checkpoint.h5 to continue from")
+        if not resume:
+            (out / "scene.json").write_text(json.dumps(dict(settings_dict(settings), scene_hash=h), indent=1,
+                                                       default=str))
+
+    on_rank0(comm, prepare)
     return out, h, ckpt
 
 

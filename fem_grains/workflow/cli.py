@@ -62,6 +62,7 @@ def _list(args: argparse.Namespace) -> int:
 
 def run_command(args: argparse.Namespace) -> int:
     """Run ``fem-grains run``."""
+    from fem_grains._mpi import on_rank0
     from fem_grains.errors import InputError
     from fem_grains.scene import apply_overrides, load_scene, prepare_output_dir, resolve_scene, scene_module
 
@@ -76,16 +77,8 @@ def run_command(args: argparse.Namespace) -> int:
     from mpi4py import MPI
 
     comm = MPI.COMM_WORLD
-    err = None
-    if comm.rank == 0:
-        try:
-            prepare_output_dir(args.out, resume=args.resume, overwrite=args.overwrite,
-                               outputs=getattr(module, "OUTPUTS", ()))
-        except InputError as e:
-            err = str(e)
-    err = comm.bcast(err, root=0)
-    if err:
-        raise InputError(err)
+    on_rank0(comm, lambda: prepare_output_dir(args.out, resume=args.resume, overwrite=args.overwrite,
+                                              outputs=getattr(module, "OUTPUTS", ())))
     summary = module.run_scene(settings, Path(args.out), comm, resume=args.resume, max_steps=args.max_steps,
                                progress=not args.quiet)
     if comm.rank == 0:
