@@ -21,6 +21,17 @@ eps_1 = 10 %, and the hoop-tension radial stress E t eps_theta / R per 1 % hoop 
 Usage: ``python benchmarks/triaxial_isotropic.py [--load=LABEL:TEXT ...] [--note=LABEL:TEXT ...] [--png=NAME]
 LABEL=RUN_DIR [...]`` (a run without ``summary.json``, stopped by a membrane fold, is listed under
 ``stopped_runs`` with its last record and the ``--note``)
+
+**Where the grains' kinetic energy is** (``--split NAME [--set KEY=VALUE ...] [--stop T_OVER_T]
+[--nrec N]``): builds the scene (the shipped ``triaxial`` with the overrides), runs its isotropic
+stage with the solver alone (the servo is not switched; the damping is the scene's, from its
+planned schedule) to ``--stop`` transit times (default: the planned end of the hold) and at each
+of ``N`` records splits the grains' kinetic energy into each grain's rigid translation and
+rotation and its deformation, and gives the whole sample's rigid translation and spin about z,
+the membrane's kinetic energy and each platen's servo speed, integral and force; writes
+``benchmarks/results/triaxial_isotropic_split_NAME.json``. This is how the 5.5 % of the full
+runs was traced to a rigid drift of the whole sample between two servo-controlled platens
+(docs/triaxial.md, "End of the isotropic stage").
 """
 
 from __future__ import annotations
@@ -28,6 +39,7 @@ from __future__ import annotations
 import csv
 import json
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -80,7 +92,77 @@ def run_record(label: str, where: Path, load: str | None) -> tuple[dict, dict[st
     return rec, col
 
 
+def kinetic_split(name: str, sets: list[str], stop: float | None, n_records: int) -> Path:
+    """The ``--split`` mode (module docstring): the isotropic stage with the grains' kinetic
+    energy split at every record; returns the JSON written."""
+    from mpi4py import MPI
+
+    from fem_grains.scene import apply_overrides, load_scene, resolve_scene
+    from fem_grains.workflow import triaxial as tx
+
+    s = resolve_scene(apply_overrides(load_scene("triaxial"), sets))
+    b = tx._build(s, MPI.COMM_WORLD, print)
+    solver, mem, T = b["solver"], b["membrane"], b["T"]
+    solver.prepare()
+    rec0 = tx._Recorder(s, solver, b["walls"], mem, b["contact"], b["hc"],
+                        mem.membrane.enclosed_volume(mem.membrane.x0), b["a_platen"], b["stage"])
+    model = solver.model
+    n_own = model.n_owned
+    body, x0 = model.node_body[:n_own], model.x0.reshape(-1, 3)[:n_own]
+    m = solver.mass.reshape(-1, 3)[:n_own, 0]
+    grains = [body == g for g in np.unique(body)]
+    rows: list[dict] = []
+    path = OUT / f"triaxial_isotropic_split_{name}.json"
+
+    def split(sol, rec):
+        rec0(sol, rec)
+        v = sol.v.array.reshape(-1, 3)[:n_own]
+        x = x0 + sol.u.array.reshape(-1, 3)[:n_own]
+        ke = 0.5 * float(np.sum(m[:, None] * v * v))
+        trans = rot = 0.0
+        for k in grains:
+            mk, vk = m[k], v[k]
+            M = mk.sum()
+            P = mk @ vk
+            r = x[k] - mk @ x[k] / M
+            L = (mk[:, None] * np.cross(r, vk)).sum(0)
+            inertia = np.einsum("n,nij->ij", mk, np.einsum("ni,ni->n", r, r)[:, None, None] * np.eye(3)
+                                - r[:, :, None] * r[:, None, :])
+            trans += P @ P / (2 * M)
+            rot += 0.5 * np.linalg.solve(inertia, L) @ L
+        M, P = m.sum(), m @ v
+        r = x - m @ x / M
+        lz = float(m @ (r[:, 0] * v[:, 1] - r[:, 1] * v[:, 0]))
+        izz = float(m @ (r[:, 0] ** 2 + r[:, 1] ** 2))
+        row = {"t_over_T": sol.t / T, "step": sol.step_count, "kinetic": ke, "internal": rec["internal"],
+               "grain_translation": trans, "grain_rotation": rot, "grain_deformation": ke - trans - rot,
+               "sample_translation": float(P @ P / (2 * M)), "sample_translation_velocity": (P / M).tolist(),
+               "sample_spin_z": 0.5 * lz * lz / izz, "membrane_kinetic": rec.get("membrane_kinetic"),
+               "sigma_a": rec0.rows[-1]["sigma_a"], "sigma_r": rec0.rows[-1]["sigma_r"],
+               "walls": {w.name: {"force": rec.get(f"{w.name}_force"), "advance": w.advance,
+                                  **({"speed": w.servo.speed, "integral": w.servo.integral} if w.servo else {})}
+                         for w in b["walls"]}}
+        rows.append(row)
+        print(f"t/T {row['t_over_T']:.1f} E_K/E_U {ke / rec['internal']:.4f}: sample translation "
+              f"{row['sample_translation'] / ke:.3f}, grains' translation {trans / ke:.3f}, rotation {rot / ke:.3f}",
+              flush=True)
+
+    t_stop = b["t_shear0"] if stop is None else stop * T
+    t0 = time.perf_counter()
+    solver.run(t_stop, n_records=n_records, on_record=split, progress=False)
+    OUT.mkdir(exist_ok=True)
+    path.write_text(json.dumps({"sets": sets, "transit_time": T, "damping_per_s": solver.settings.damping,
+                                "dt": solver.dt, "wall_s": time.perf_counter() - t0, "rows": rows}, default=float))
+    return path
+
+
 def main(argv: list[str]) -> None:
+    if "--split" in argv:
+        opt = {a: argv[i + 1] for i, a in enumerate(argv) if a in ("--split", "--stop", "--nrec")}
+        sets = [argv[i + 1] for i, a in enumerate(argv) if a == "--set"]
+        print(kinetic_split(opt["--split"], sets, float(opt["--stop"]) if "--stop" in opt else None,
+                            int(opt.get("--nrec", 60))))
+        return
     loads = dict(a[len("--load="):].split(":", 1) for a in argv if a.startswith("--load="))
     png = next((a.split("=", 1)[1] for a in argv if a.startswith("--png=")), "triaxial_isotropic.png")
     runs = [a.split("=", 1) for a in argv if not a.startswith("--")]

@@ -17,9 +17,11 @@ Pipeline of :func:`run_scene`:
    (``membrane.reference = "cylinder"``) or on the sample at the end of the isotropic ramp
    (``"fitted"``, :mod:`~fem_grains.solver.boundaries.membrane_fit`; measured worse, docs/triaxial.md).
 3. **platens**: two frictionless rigid platens (:class:`~fem_grains.solver.boundaries.ServoWall`,
-   the one servo law :class:`~fem_grains.solver.boundaries.ServoControl`) servo-controlled to the
-   confining pressure during the isotropic stage (the pressure rises by a smoothstep over
-   ``iso_periods`` transit times T = H / c of the sample, then is held ``hold_periods``); then the
+   the one servo law :class:`~fem_grains.solver.boundaries.ServoControl`); during the isotropic
+   stage the top one is servo-controlled to the confining pressure, the bottom one fixed (the
+   lab's pedestal; ``loading.servo_platens = "both"``: both servo-controlled, the former
+   default), while the pressure rises by a smoothstep over ``iso_periods`` transit times
+   T = H / c of the sample and is then held (below, "End of the isotropic stage"); then the
    top platen moves down at a constant axial strain rate (smooth start) to
    ``loading.axial_strain`` over ``shear_periods``, the bottom one held, the membrane pressure
    kept.
@@ -36,6 +38,26 @@ Pipeline of :func:`run_scene`:
    isotropic stage and at every record; the contact normals (directions of the nodal contact
    forces of the active grain-grain contact nodes) as rose diagrams in the XY, XZ and YZ planes
    with their fabric tensor at the ``output.strains``.
+
+End of the isotropic stage
+--------------------------
+``loading.hold_end = "rest"`` (the default): after the ramp and ``hold_periods`` the hold goes
+on in chunks of ``hold_chunk_periods`` until, at every record of a whole chunk, the grains'
+kinetic energy is at most ``rest_ratio`` (1e-2) of their strain energy and the applied axial
+stress is within ``hold_band`` (2 %) of sigma_3 (:func:`isotropic_rest`, the seating's test of
+``workflow.seating`` with the triaxial's bounds), or until the hold reaches ``hold_max_periods``
+(the cap: the axial stage starts then, and ``summary.json`` ``isotropic_stage_end`` says the
+criterion was not met); ``"fixed"``: exactly ``hold_periods`` (the same test reported). The
+damping keeps the planned schedule's alpha = ``damping_per_load_time`` / (ramp + hold_periods +
+shear_periods).
+
+Why the bottom platen is fixed (measured, docs/triaxial.md): with both platens servo-controlled
+the whole sample has a free rigid drift along z (each servo holds its own force, nothing holds
+the sample's position). Their integral terms wind up in opposite senses while the sample
+settles, and then carry the drift as a steady speed: in the shipped 17 MPa run 99.6 % of the
+grains' kinetic energy at 440 T was the sample moving up at 5.9 mm/s with both platens, decaying
+by about 1 % per 9 T (the mass damping is balanced through the integrals), so the isotropic
+stage ended at E_K / E_U = 5.5 % whatever its length. A fixed pedestal removes the mode.
 
 Checkpoints: ``checkpoint.h5`` every ``output.checkpoint_every`` steps, at ``--max-steps`` and on
 SIGTERM; the records and snapshots are kept beside it (``records.json``, ``snapshots.json``), so
@@ -72,12 +94,14 @@ from mpi4py import MPI
 from fem_grains.errors import InputError, InstabilityError
 from fem_grains.scene import SceneSettings, open_run_folder, read_scene_tables, setting, table
 
-__all__ = ["TriaxialScene", "read_scene", "run_scene", "OUTPUTS", "fabric_tensor", "axial_stress"]
+__all__ = ["TriaxialScene", "read_scene", "run_scene", "OUTPUTS", "fabric_tensor", "axial_stress", "isotropic_rest"]
 
 OUTPUTS = ("summary.json", "triaxial.csv", "triaxial.png", "roses.png", "scene.json", "last_good_state.h5",
            "checkpoint.h5.tmp", "records.json", "snapshots.json")
 
 _POS = dict(lo=0.0, open_lo=True)
+#: Records of a hold chunk (``hold_end = "rest"``) at least: the rest test looks at each of them.
+RECORDS_PER_CHUNK = 5
 
 
 @dataclass(frozen=True)
@@ -153,6 +177,19 @@ class Loading:
     hold_periods: float = setting("float", 50.0, lo=0.0, doc="hold at the confining pressure / T")
     shear_periods: float = setting("float", 600.0, **_POS, doc="axial stage / T")
     servo_tau_periods: float = setting("float", 20.0, **_POS, doc="servo time constant / T")
+    servo_platens: str = setting("str", "top", choices=("top", "both"),
+                                 doc="servo-controlled in the isotropic stage: the top platen, the bottom one fixed "
+                                 "(top: the lab's pedestal), or both (both: the sample has a free rigid drift "
+                                 "between them, module docstring 'End of the isotropic stage')")
+    hold_end: str = setting("str", "rest", choices=("rest", "fixed"),
+                            doc="end of the hold: at rest (rest: after hold_periods, chunks until the criterion "
+                            "holds over a whole chunk, at most hold_max_periods) or after hold_periods (fixed)")
+    hold_max_periods: float = setting("float", 1000.0, lo=0.0, doc="hold_end = rest: longest hold / T (the cap)")
+    hold_chunk_periods: float = setting("float", 25.0, **_POS, doc="hold_end = rest: length of a checked chunk / T")
+    rest_ratio: float = setting("float", 1e-2, **_POS, doc="at rest: E_K <= rest_ratio E_U at every record of a chunk")
+    hold_band: float = setting("float", 0.02, **_POS,
+                               doc="at rest: the applied axial stress within this fraction of sigma_3 at every "
+                               "record of a chunk (the servo's band)")
 
 
 @dataclass(frozen=True)
@@ -196,6 +233,9 @@ def read_scene(scene: dict) -> tuple[TriaxialScene, list[str]]:
     # the platens must be able to reach the target: the top one travels eps_a H, which must
     # leave the sample more than a grain's diameter
     h = 2.0 * s.sample.aspect * _cylinder_radius(s)
+    if s.loading.hold_end == "rest" and s.loading.hold_max_periods < s.loading.hold_periods:
+        problems.append(f"loading.hold_max_periods = {s.loading.hold_max_periods:g} is below loading.hold_periods = "
+                        f"{s.loading.hold_periods:g}: the cap of the hold must be at least its minimum")
     if s.loading.axial_strain * h >= h - 2.0 * s.sample.grain_radius:
         problems.append(f"loading.axial_strain = {s.loading.axial_strain}: the platens cannot travel "
                         f"{s.loading.axial_strain * h:.3g} m in a sample {h:.3g} m high")
@@ -232,6 +272,43 @@ def axial_stress(force: float, sigma_r: float, end_area: float, mean_section: fl
     return sigma_r + (force - sigma_r * end_area) / mean_section
 
 
+def isotropic_rest(rows: list[dict], rest_ratio: float, band: float) -> dict:
+    """The end-of-hold test of the isotropic stage over one chunk's records (module docstring,
+    "End of the isotropic stage"): at rest when at every record E_K <= ``rest_ratio`` E_U (the
+    grains' kinetic and strain energy, the solver's ledger) and the applied axial stress is within
+    ``band`` of the confining pressure, |sigma_a / sigma_r - 1| <= band (the servo in its band).
+
+    Returns ``met`` (False without a record or a confining pressure), ``records`` and the chunk's
+    worst ``max_kinetic_to_internal`` and ``max_axial_stress_deviation``."""
+    ratio = [r["kinetic"] / r["internal"] if r["internal"] > 0 else math.inf for r in rows]
+    dev = [abs(r["sigma_a"] / r["sigma_r"] - 1.0) if r["sigma_r"] > 0 else math.inf for r in rows]
+    worst_ratio, worst_dev = max(ratio, default=math.nan), max(dev, default=math.nan)
+    met = bool(rows) and bool(worst_ratio <= rest_ratio) and bool(worst_dev <= band)
+    return {"met": met, "records": len(rows), "max_kinetic_to_internal": worst_ratio,
+            "max_axial_stress_deviation": worst_dev}
+
+
+@dataclass
+class _Stage:
+    """When the axial stage starts (s): planned (``hold_end = "fixed"``) or set when the sample
+    is at rest (``"rest"``, :meth:`switch`); read by the top platen's axial motion. ``walls``: the
+    servo-controlled ones, switched to displacement control together."""
+
+    t_shear0: float
+    walls: list
+    switched: bool = False
+    step: int | None = None
+    criterion: dict | None = None
+
+    def switch(self, t: float, step: int, criterion: dict | None) -> None:
+        self.t_shear0, self.switched, self.step, self.criterion = float(t), True, int(step), criterion
+        for w in self.walls:
+            w.servo.switch_time = float(t)
+
+    def state(self) -> dict:
+        return {"t_shear0": self.t_shear0, "switched": self.switched, "step": self.step, "criterion": self.criterion}
+
+
 def _cylinder_radius(s: TriaxialScene) -> float:
     v = s.sample.n_grains * 4.0 / 3.0 * math.pi * s.sample.grain_radius ** 3 / s.sample.solid_fraction
     return (v / (2.0 * math.pi * s.sample.aspect)) ** (1.0 / 3.0)
@@ -258,9 +335,9 @@ class _Recorder:
     """History of the test and the snapshots at the chosen strains (on_record of the solver)."""
 
     def __init__(self, s: TriaxialScene, solver, walls, membrane, contact, h0: float, v0: float, a_platen: float,
-                 t_iso_end: float):
+                 stage: _Stage):
         self.s, self.solver, self.walls, self.mem, self.contact = s, solver, walls, membrane, contact
-        self.h0, self.v0, self.a_platen, self.t_iso_end = h0, v0, a_platen, t_iso_end
+        self.h0, self.v0, self.a_platen, self.stage = h0, v0, a_platen, stage
         self.rows: list[dict] = []
         self.snapshots: list[dict] = []
         self.pending = sorted(s.output.strains)
@@ -273,8 +350,8 @@ class _Recorder:
         its checkpoint."""
         if self.out is None or self.solver.model.comm.rank != 0:
             return
-        (self.out / "records.json").write_text(json.dumps({"rows": self.rows, "isotropic_stage": self.iso},
-                                                          default=float))
+        (self.out / "records.json").write_text(json.dumps({"rows": self.rows, "isotropic_stage": self.iso,
+                                                           "stage": self.stage.state()}, default=float))
         if snapshots:
             (self.out / "snapshots.json").write_text(json.dumps(self.snapshots, default=float))
 
@@ -292,6 +369,10 @@ class _Recorder:
         self.rows = [r for r in rec.get("rows", []) if r["step"] <= step]
         iso = rec.get("isotropic_stage")
         self.iso = iso if iso is not None and iso.get("step", math.inf) <= step else None
+        st = rec.get("stage")
+        if st and st.get("switched") and st.get("step") is not None and st["step"] <= step:
+            # the isotropic stage had ended at rest before the checkpoint: the axial stage from there
+            self.stage.switch(st["t_shear0"], st["step"], st.get("criterion"))
         self.snapshots = [sn for sn in snaps if sn.get("step", math.inf) <= step]
         done = {sn["target_strain"] for sn in self.snapshots}
         self.pending = [e for e in sorted(self.s.output.strains) if e not in done]
@@ -329,7 +410,8 @@ class _Recorder:
                "p": p, "q_over_p": q / p if p > 0 else math.nan, "volume": vol,
                "sigma_a_mean_section": f_top / a_c, "end_area": a_end, "mean_section": a_c,
                "kinetic": rec["kinetic"], "internal": rec["internal"], "balance_residual": rec["balance_residual"],
-               "n_contact": rec["n_contact"]}
+               "n_contact": rec["n_contact"], "membrane_kinetic": rec.get(f"{self.mem.name}_kinetic", math.nan),
+               "membrane_strain_energy": rec.get(f"{self.mem.name}_strain_energy", math.nan)}
         row.update({f"average_grain_stress_{c}": float(v) for c, v in zip(("xx", "yy", "zz", "yz", "xz", "xy"), avg)})
         row.update({f"boundary_stress_{c}": float(v) for c, v in zip(("xx", "yy", "zz", "yz", "xz", "xy"), bnd)})
         row.update({f"boundary_traction_stress_{c}": float(v)
@@ -337,7 +419,7 @@ class _Recorder:
         for k in ("pressure", "internal", "rim"):
             row.update({f"membrane_{k}_stress_{c}": float(v) for c, v in zip(("xx", "yy", "zz"), split[k][:3])})
         self.rows.append(row)
-        if sol.t <= self.t_iso_end + 0.5 * sol.dt:
+        if not self.stage.switched or sol.t <= self.stage.t_shear0 + 0.5 * sol.dt:
             # the last record of the isotropic stage (before the axial loading starts)
             self.iso = {"t": sol.t, "step": sol.step_count, "average_grain_stress": avg.tolist(),
                         "boundary_stress": bnd.tolist(),
@@ -441,8 +523,9 @@ def _build(s: TriaxialScene, comm, log):
     c = mat.wave_speed
     T = hc / c
     t_iso = ld.iso_periods * T
-    t_shear0 = t_iso + ld.hold_periods * T
+    t_shear0 = t_iso + ld.hold_periods * T  # the planned start of the axial stage (hold_end = "rest": the earliest)
     t_end = t_shear0 + ld.shear_periods * T
+    rest = ld.hold_end == "rest"
     ms = s.membrane
     h_grain = 2.0 * R * s.mesh.mr
     h_m = s.mesh.membrane_element_size or 0.7 * h_grain
@@ -461,9 +544,11 @@ def _build(s: TriaxialScene, comm, log):
     rate = ld.axial_strain / (ld.shear_periods * T)
     t_acc = 0.1 * ld.shear_periods * T
 
+    stage = _Stage(t_shear0, [], switched=not rest)
+
     def axial(t: float) -> float:
         # constant strain rate reached smoothly over t_acc (zero at the switch)
-        u = max(t - t_shear0, 0.0)
+        u = max(t - stage.t_shear0, 0.0)
         return rate * hc * ((u ** 2 / (2 * t_acc)) if u < t_acc else (u - 0.5 * t_acc))
 
     # servo gain: the sample's axial stiffness, bounded by a secant modulus of 2000 sigma_3 (a
@@ -481,11 +566,15 @@ def _build(s: TriaxialScene, comm, log):
         return _end_area(membrane)
 
     for name, z, normal, disp in (("bottom", 0.0, (0, 0, 1.0), lambda t: 0.0), ("top", hc, (0, 0, -1.0), axial)):
-        ctl = ServoControl(stress, section, k_servo, tau, max_speed=v_max, switch_time=t_shear0,
-                           t_check=t_iso)
+        ctl = None
+        if name == "top" or ld.servo_platens == "both":
+            # hold_end = "rest": the servo until the stage switches it (_Stage.switch)
+            ctl = ServoControl(stress, section, k_servo, tau, max_speed=v_max, switch_time=None if rest else t_shear0,
+                               t_check=t_iso)
         walls.append(ServoWall(name, (0.0, 0.0, z), normal, servo=ctl, displacement=disp,
                                penalty_scale=s.contact.penalty_scale))
     bottom, top = walls
+    stage.walls = [w for w in walls if w.servo is not None]
 
     def rims(t: float):
         return bottom.position(t) - bottom.point, top.position(t) - top.point
@@ -505,7 +594,7 @@ def _build(s: TriaxialScene, comm, log):
         acts.insert(3, fit)
     solver = ExplicitSolver(model, acts, settings=settings, travel=ld.axial_strain * hc)
     return dict(solver=solver, walls=walls, membrane=mem, contact=contact, hc=hc, rc=rc, rm=rm, a_platen=a_platen,
-                t_iso=t_iso, t_shear0=t_shear0, t_end=t_end, T=T, n_cells=model.n_global_cells(), n_grains=n_made,
+                t_iso=t_iso, t_shear0=t_shear0, t_end=t_end, T=T, stage=stage, n_cells=model.n_global_cells(), n_grains=n_made,
                 fit=fit)
 
 
@@ -541,7 +630,7 @@ def run_scene(settings: TriaxialScene, out_dir: Path, comm=None, resume: bool = 
     solver, mem = b["solver"], b["membrane"]
     meta = {"scene_hash": h}
     v0 = mem.membrane.enclosed_volume(mem.membrane.x0)
-    recorder = _Recorder(s, solver, b["walls"], mem, b["contact"], b["hc"], v0, b["a_platen"], b["t_shear0"])
+    recorder = _Recorder(s, solver, b["walls"], mem, b["contact"], b["hc"], v0, b["a_platen"], b["stage"])
     recorder.out = out
     if resume:
         solver.load_checkpoint(ckpt, meta)
@@ -554,12 +643,11 @@ def run_scene(settings: TriaxialScene, out_dir: Path, comm=None, resume: bool = 
         f"dt {solver.dt:.3g} s")
     t_setup = time.perf_counter() - t0
     n_steps_total = int(math.ceil(b["t_end"] / solver.dt))
-    records = max(10, s.numerics.n_records)
     t1 = time.perf_counter()
     try:
-        solver.run(b["t_end"], n_records=records, on_record=recorder, out_dir=out, progress=progress,
-                   label="triaxial", max_steps=max_steps, checkpoint=ckpt, checkpoint_meta=meta,
-                   checkpoint_every=s.output.checkpoint_every or None)
+        _run_stages(s, b, recorder, max_steps, dict(out_dir=out, progress=progress, label="triaxial", checkpoint=ckpt,
+                                                    checkpoint_meta=meta,
+                                                    checkpoint_every=s.output.checkpoint_every or None))
     except InstabilityError as e:
         if e.last_good is not None:
             raise
@@ -582,7 +670,7 @@ def run_scene(settings: TriaxialScene, out_dir: Path, comm=None, resume: bool = 
         "t": solver.t, "stopped_early": bool(solver.stopped_early), "wall_s": wall, "setup_s": t_setup,
         "n_grains": b["n_grains"], "n_cells": b["n_cells"], "membrane_nodes": mem.membrane.n,
         "sample_radius": b["rc"], "sample_height": b["hc"], "membrane_radius": b["rm"],
-        "transit_time": b["T"], "t_isotropic_end": b["t_shear0"], "solver": solver.report(),
+        "transit_time": b["T"], "t_isotropic_end": b["stage"].t_shear0, "solver": solver.report(),
         "membrane_time_s": mem.time_s, "membrane_time_fraction": mem.time_s / max(wall, 1e-300),
     }
     if b["fit"] is not None:  # membrane.reference = "fitted"
@@ -597,9 +685,10 @@ def run_scene(settings: TriaxialScene, out_dir: Path, comm=None, resume: bool = 
             boundary_stress=[last[f"boundary_stress_{c}"] for c in ("xx", "yy", "zz", "yz", "xz", "xy")],
             boundary_traction_stress=[last[f"boundary_traction_stress_{c}"] for c in ("xx", "yy", "zz", "yz", "xz", "xy")],
             max_kinetic_to_internal_after_isotropic=max(
-                (r["kinetic"] / max(r["internal"], 1e-300) for r in rows if r["t"] >= b["t_shear0"]), default=None),
+                (r["kinetic"] / max(r["internal"], 1e-300) for r in rows if r["t"] >= b["stage"].t_shear0), default=None),
         )
     summary["isotropic_stage"] = recorder.iso
+    summary["isotropic_stage_end"] = _stage_end_summary(s, b)
     summary["snapshots"] = [{k: v for k, v in snap.items() if k != "normals"} for snap in recorder.snapshots]
     summary["force_chains_vs_stress_chains"] = [
         {"target_strain": snap["target_strain"], "axial_strain": snap["axial_strain"], **(snap["chains"] or {})}
@@ -615,6 +704,76 @@ def run_scene(settings: TriaxialScene, out_dir: Path, comm=None, resume: bool = 
             _roses(recorder.snapshots, out / "roses.png")
         (out / "summary.json").write_text(json.dumps(summary, indent=1, default=str))
     return summary
+
+
+def _run_stages(s: TriaxialScene, b: dict, recorder: _Recorder, max_steps: int | None, run_kw: dict) -> None:
+    """The isotropic ramp and hold, then the axial stage (collective; module docstring, "End of
+    the isotropic stage"), in consecutive calls of the solver's ``run`` that share one
+    ``max_steps`` budget and the record interval of the planned schedule. ``hold_end = "rest"``:
+    after the ramp and ``hold_periods``, chunks of ``hold_chunk_periods`` on a fixed grid (so that
+    a resumed run checks at the same times) until :func:`isotropic_rest` holds over the chunk
+    just run, or the hold reaches ``hold_max_periods``; then the stage switches (:class:`_Stage`)."""
+    solver, stage, ld, T = b["solver"], b["stage"], s.loading, b["T"]
+    every = b["t_end"] / max(10, s.numerics.n_records)
+    left = [max_steps]
+
+    def advance(t_to: float, n_min: int = 1) -> bool:
+        if left[0] is not None and left[0] <= 0:  # spent at the end of the previous call
+            solver.write_checkpoint(run_kw["checkpoint"], run_kw["checkpoint_meta"])
+            solver.stopped_early = True
+            return False
+        s0 = solver.step_count
+        extra = {} if left[0] is None else {"max_steps": left[0]}
+        solver.run(t_to, n_records=max(n_min, round((t_to - solver.t) / every)), on_record=recorder, **run_kw, **extra)
+        if left[0] is not None:
+            left[0] -= solver.step_count - s0
+        return not solver.stopped_early
+
+    def window(chunk: float) -> dict:
+        dt = solver.dt
+        return isotropic_rest([r for r in recorder.rows if solver.t - chunk + 0.5 * dt < r["t"] <= solver.t + 0.5 * dt],
+                              ld.rest_ratio, ld.hold_band)
+
+    t_min, chunk = b["t_shear0"], ld.hold_chunk_periods * T
+    if not stage.switched:  # hold_end = "rest"
+        t_cap = b["t_iso"] + ld.hold_max_periods * T
+        if solver.t < t_min - 0.5 * solver.dt and not advance(t_min):
+            return
+        while not stage.switched:
+            k = math.floor((solver.t - t_min) / chunk + 1e-6)
+            capped = solver.t >= t_cap - 0.5 * solver.dt
+            if capped or solver.t - (t_min + k * chunk) < solver.dt:  # on the chunks' grid: check
+                crit = window(chunk)
+                if crit["met"] or capped:
+                    stage.switch(solver.t, solver.step_count, crit)
+                    recorder.save()  # a checkpoint after this step resumes in the axial stage
+                    break
+            if not advance(min(t_min + (k + 1) * chunk, t_cap), n_min=RECORDS_PER_CHUNK):
+                return
+    elif stage.step is None:  # hold_end = "fixed": the same test reported, not acted on
+        if solver.t < t_min - 0.5 * solver.dt and not advance(t_min):
+            return
+        stage.step, stage.criterion = solver.step_count, window(chunk)
+    advance(stage.t_shear0 + ld.shear_periods * T)
+
+
+def _stage_end_summary(s: TriaxialScene, b: dict) -> dict:
+    """``summary.json``'s ``isotropic_stage_end``: how the isotropic stage ended (the criterion,
+    whether it was met, at which step and time, the hold's length)."""
+    ld, st, T = s.loading, b["stage"], b["T"]
+    crit = st.criterion or {}
+    ended = st.step is not None
+    return {"hold_end": ld.hold_end, "criterion": f"E_K <= {ld.rest_ratio:g} E_U (grains' kinetic and strain energy) "
+            f"and |sigma_a / sigma_r - 1| <= {ld.hold_band:g} at every record of the last "
+            f"{ld.hold_chunk_periods:g} T", "ended": ended, "met": crit.get("met") if ended else None,
+            "step": st.step, "t": st.t_shear0 if ended else None,
+            "hold_transit_times": (st.t_shear0 - b["t_iso"]) / T if ended else None,
+            "min_hold_transit_times": ld.hold_periods,
+            "max_hold_transit_times": ld.hold_max_periods if ld.hold_end == "rest" else ld.hold_periods,
+            "capped": bool(ended and ld.hold_end == "rest" and not crit.get("met")),
+            "rest_ratio": ld.rest_ratio, "band": ld.hold_band, "chunk_transit_times": ld.hold_chunk_periods,
+            "records_in_chunk": crit.get("records"), "max_kinetic_to_internal": crit.get("max_kinetic_to_internal"),
+            "max_axial_stress_deviation": crit.get("max_axial_stress_deviation"), "servo_platens": ld.servo_platens}
 
 
 def _plot(rows: list[dict], snaps: list[dict], path: Path, r0: float) -> Path:

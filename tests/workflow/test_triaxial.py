@@ -178,3 +178,88 @@ def test_membrane_keys_reach_the_solver_and_a_fitted_membrane_fits_once(tmp_path
     assert fit["released_energy"] > -1e-20 and summary["steps"] == 80  # J; not yet strained here: round-off
     s, _ = _read(*sets)
     assert s.membrane.mu is None and s.membrane.reference == "cylinder"
+
+
+def _rows(ratios, sigma_a, sigma_r=1e5):
+    return [{"kinetic": r, "internal": 1.0, "sigma_a": a, "sigma_r": sigma_r} for r, a in zip(ratios, sigma_a)]
+
+
+def test_isotropic_rest_needs_every_record_of_the_chunk():
+    """The end-of-hold test: E_K <= rest_ratio E_U and |sigma_a / sigma_r - 1| <= band at every
+    record; one record out (either bound) or no record at all is not at rest."""
+    ok = triaxial.isotropic_rest(_rows([0.004, 0.009, 0.01], [1.01e5, 0.981e5, 1.019e5]), 1e-2, 0.02)
+    assert ok["met"] is True and ok["records"] == 3 and ok["max_kinetic_to_internal"] == 0.01
+    assert ok["max_axial_stress_deviation"] == pytest.approx(0.019, rel=1e-12)
+    assert not triaxial.isotropic_rest(_rows([0.004, 0.0101, 0.001], [1e5] * 3), 1e-2, 0.02)["met"]
+    assert not triaxial.isotropic_rest(_rows([0.001] * 3, [1e5, 1.021e5, 1e5]), 1e-2, 0.02)["met"]
+    assert not triaxial.isotropic_rest(_rows([0.001], [1e5], sigma_r=0.0), 1e-2, 0.02)["met"]  # no pressure yet
+    assert not triaxial.isotropic_rest([], 1e-2, 0.02)["met"]
+
+
+def _tiny(*sets):
+    return _read("sample.packing=random", "sample.n_grains=6", "sample.solid_fraction=0.25", "mesh.mr=0.5",
+                 "numerics.n_records=10", "output.strains=[0.5]", "loading.iso_periods=1", "loading.hold_periods=1",
+                 "loading.hold_chunk_periods=1", "loading.hold_max_periods=3", "loading.shear_periods=1",
+                 "loading.axial_strain=0.001", *sets)
+
+
+def test_the_isotropic_stage_ends_when_at_rest(tmp_path, monkeypatch):
+    """hold_end = "rest": at rest at the first check, the axial stage starts after hold_periods
+    (the servo switched then, the axial motion counted from there); the top platen alone is
+    servo-controlled, the bottom one does not move; with servo_platens = "both" both are."""
+    if MPI.COMM_WORLD.size > 1:
+        pytest.skip("a serial scene test")
+    built, checks = {}, []
+    build, rest = triaxial._build, triaxial.isotropic_rest
+
+    def spy(*args, **kw):
+        built.update(build(*args, **kw))
+        return built
+
+    def at_rest(rows, rest_ratio, band):  # the test itself: test_isotropic_rest_needs_every_record_of_the_chunk
+        checks.append(rows)
+        return dict(rest(rows, rest_ratio, band), met=True)
+
+    monkeypatch.setattr(triaxial, "_build", spy)
+    monkeypatch.setattr(triaxial, "isotropic_rest", at_rest)
+    s, problems = _tiny()
+    assert not problems and s.loading.hold_end == "rest" and s.loading.servo_platens == "top"
+    met = triaxial.run_scene(s, tmp_path / "met", progress=False)
+    end, T, dt = met["isotropic_stage_end"], built["T"], met["t"] / met["steps"]
+    assert end["met"] is True and not end["capped"] and len(checks) == 1 and end["records_in_chunk"] >= 2
+    assert all(end["t"] - T < r["t"] <= end["t"] for r in checks[0])  # the chunk before the check
+    assert end["hold_transit_times"] == pytest.approx(1.0, abs=1.5 * dt / T)
+    assert met["t_isotropic_end"] == end["t"] and met["isotropic_stage"]["step"] == end["step"]
+    bottom, top = built["walls"]
+    assert bottom.servo is None and bottom.advance == 0.0 and top.servo.switch_time == end["t"]
+    assert met["t"] == pytest.approx(end["t"] + T, abs=1.5 * dt) and met["axial_strain"] > 0.0
+    s, _ = _tiny("loading.servo_platens=both", "loading.hold_end=fixed")
+    both = triaxial.run_scene(s, tmp_path / "both", max_steps=30, progress=False)
+    assert all(w.servo is not None for w in built["walls"]) and both["isotropic_stage_end"]["ended"] is False
+
+
+def test_the_isotropic_stage_ends_at_its_cap_and_resumes_across_it(tmp_path):
+    """Never at rest (this loose sample carries no strain energy), the hold lasts
+    hold_max_periods and the summary says the criterion was not met; a run stopped after that
+    switch and resumed ends as the uninterrupted one (the switch time comes back from
+    records.json, the axial stage goes on from it)."""
+    if MPI.COMM_WORLD.size > 1:
+        pytest.skip("a serial scene test")
+    s, _ = _tiny()
+    full = triaxial.run_scene(s, tmp_path / "straight", progress=False)
+    end, dt = full["isotropic_stage_end"], full["t"] / full["steps"]
+    assert end["met"] is False and end["capped"] and end["max_kinetic_to_internal"] == np.inf
+    assert end["hold_transit_times"] == pytest.approx(3.0, rel=0.05)
+    assert full["t"] - end["t"] == pytest.approx(full["transit_time"], abs=1.5 * dt)
+    first = triaxial.run_scene(s, tmp_path / "split", max_steps=end["step"] + 5, progress=False)
+    assert first["stopped_early"] and first["isotropic_stage_end"]["step"] == end["step"]
+    second = triaxial.run_scene(s, tmp_path / "split", resume=True, progress=False)
+    assert second["steps"] == full["steps"] and second["isotropic_stage_end"] == end
+    rows_a = json.loads((tmp_path / "straight" / "records.json").read_text())["rows"]
+    rows_b = json.loads((tmp_path / "split" / "records.json").read_text())["rows"]
+    assert [r["step"] for r in rows_a] == [r["step"] for r in rows_b] and rows_a[-1] == rows_b[-1]
+
+
+def test_hold_cap_below_its_minimum_is_refused():
+    _, problems = _read("loading.hold_periods=100", "loading.hold_max_periods=50")
+    assert any("hold_max_periods" in p for p in problems), problems
