@@ -125,6 +125,8 @@ class MembraneSettings:
     penalty_scale: float = setting("float", 10.0, **_POS, doc="penalty scale of grain-membrane contact")
     damping_ratio: float = setting("float", 0.5, lo=0.0, doc="membrane damping / critical of its breathing mode")
     wrinkling: bool = setting("bool", False, doc="carries no compression (tension-only energy; solver.boundaries.membrane)")
+    bending: bool = setting("bool", True, doc="a thin shell: hinge bending stiffness D = E t^3 / (12 (1 - nu^2)) "
+                            "(solver.boundaries.membrane_bending); false: a membrane alone, which folds")
     ends: str = setting("str", "fixed", choices=("fixed", "sliding"),
                         doc="rims tied to the platens' rims in every component (fixed) or axially only, free "
                         "to slide radially on the frictionless platens (sliding)")
@@ -451,7 +453,7 @@ def _build(s: TriaxialScene, comm, log):
     surf = cylinder_surface(rm, hc, h_m)
     omega_b = math.sqrt(ms.E / (ms.rho * (1 - ms.nu ** 2))) / rm
     membrane = Membrane(surf, ms.thickness, ms.E, ms.nu, ms.rho, ends=ms.ends,
-                        damping=2.0 * ms.damping_ratio * omega_b, wrinkling=ms.wrinkling)
+                        damping=2.0 * ms.damping_ratio * omega_b, wrinkling=ms.wrinkling, bending=ms.bending)
     sigma3 = ld.confining_pressure
 
     def stress(t: float) -> float:

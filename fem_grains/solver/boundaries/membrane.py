@@ -11,11 +11,14 @@ Method
   strain energy A_0 t S : E / 2. Green strain was chosen over a co-rotational CST because it
   needs no polar decomposition and its energy is exact (the work check of the ``membrane``
   validation case closes to round-off); under uniform strain it reproduces the thin-cylinder
-  closed form to O(strain) (the difference is reported by that case). Bending is left out:
-  under the confining pressure the membrane is held against the grains, and a pure membrane
-  loaded by an external pressure is stable wherever it rests on them; where it would wrinkle
-  (compressive hoop stress with no support) the triangles fold without a bending stiffness,
-  which the inversion check below stops (not seen in the shipped scenes).
+  closed form to O(strain) (the difference is reported by that case). Bending
+  (``bending=True``, the ``triaxial`` scene's ``membrane.bending``): a thin shell, the
+  rotation-free hinge energy of :mod:`~fem_grains.solver.boundaries.membrane_bending`
+  (Discrete Shells, D = E t^3 / (12 (1 - nu^2)), rest angles those of the reference), added to
+  the forces and to the strain energy, and to the power iteration of the critical step. Without
+  it the triangles fold where the membrane spans a void between grains or where it would
+  wrinkle, which the inversion check below stops (measured: 17 MPa at 8.4 % axial strain,
+  latex at 2.6 %, docs/triaxial.md).
 * **Wrinkling** (``wrinkling=True``, the ``triaxial`` scene's ``membrane.wrinkling``). A
   membrane without bending stiffness cannot carry compression: a real one wrinkles at a
   vanishing compressive stress (tension-field theory, Wagner; Roddeman et al. 1987). Without
@@ -72,7 +75,8 @@ Method
   evaluates the membrane's own forces on its block of triangles only; they ride on the same
   allreduce (with the pressure forces, strain energy and enclosed volume).
 
-Energy (Eq. 3-6): ``stored`` = membrane strain + kinetic energy + contact springs,
+Energy (Eq. 3-6): ``stored`` = membrane strain (with the bending energy of a shell) + kinetic
+energy + contact springs,
 ``dissipated`` = membrane damping + friction, ``work`` = pressure work + work of the rims.
 
 Checks: thickness, E, rho > 0 and -1 < nu < 0.5 before anything (InputError); grains that
@@ -96,6 +100,7 @@ from numba import njit
 
 from fem_grains.errors import InputError, InstabilityError, check_positive
 from fem_grains.meshing.membrane import CylinderSurface
+from fem_grains.solver.boundaries.membrane_bending import HingeBending, bending_rigidity
 from fem_grains.solver.contact.broad_phase import _max_move_sq, prune_pairs
 from fem_grains.solver.contact.node_to_surface import SurfaceContact
 from fem_grains.solver.interaction import Interaction
@@ -407,6 +412,12 @@ class Membrane:
         component only).
     damping
         Mass-proportional damping of the membrane nodes, 1/s (>= 0).
+    wrinkling
+        Tension-only membrane energy (module docstring).
+    bending
+        A thin shell: the hinge bending energy of
+        :class:`~fem_grains.solver.boundaries.membrane_bending.HingeBending` with
+        D = E t^3 / (12 (1 - nu^2)) on top of the membrane (``bending``: that object, or None).
 
     Attributes
     ----------
@@ -421,8 +432,10 @@ class Membrane:
     """
 
     def __init__(self, surface: CylinderSurface, thickness: float, E: float, nu: float, rho: float = 930.0,
-                 ends: str = "fixed", damping: float = 0.0, wrinkling: bool = False):
+                 ends: str = "fixed", damping: float = 0.0, wrinkling: bool = False, bending: bool = False):
         where = "membrane"
+        if not isinstance(bending, (bool, np.bool_)):
+            raise InputError(f"membrane: bending must be true or false, got {bending!r}")
         self.wrinkling = bool(wrinkling)
         self.thickness = check_positive(thickness, "thickness (m)", where)
         self.E = check_positive(E, "Young's modulus E (Pa)", where)
@@ -480,6 +493,9 @@ class Membrane:
         self.volume = self.enclosed_volume()
         self.worst_turn, self.worst_element = 1.0, -1
         self.pressure = 0.0
+        #: the thin shell's hinge bending (None: a membrane alone); rest angles from x0
+        self.bending = HingeBending(self.x0, self.tri, bending_rigidity(self.E, self.thickness, self.nu)) \
+            if bending else None
 
     # ------------------------------------------------------------------ geometry
     @property
@@ -532,6 +548,10 @@ class Membrane:
         f[:] = 0.0
         after = _membrane_forces(x, self.tri, self.grad, self.a0t, self.k_plane, self.nu, 0.0, self.n_ref,
                                  self.a0, f, fp, self.wrinkling)[0]
+        if self.bending is not None:  # the rest angles (and hinge stiffnesses) too
+            before += self.bending.energy(x)
+            self.bending.set_reference(x)
+            after += self.bending.energy(x)
         return float(before - after)
 
     # ------------------------------------------------------------------ stepping
@@ -548,6 +568,8 @@ class Membrane:
                                              self.pressure, self.n_ref[r], self.a0[r], self.f, self.fp,
                                              self.wrinkling)
         lo = 0 if triangles is None else (triangles.start or 0)
+        if self.bending is not None:  # the hinges in proportion to this block of triangles
+            e += self.bending.add_forces(self._x, self.f, self.bending.block(triangles, len(self.tri)))
         self.strain_energy, self.volume, self.worst_turn = float(e), float(vol), float(worst)
         self.worst_element = int(we) + lo if we >= 0 else -1
 
@@ -587,11 +609,17 @@ class Membrane:
         fp = np.zeros((n, 3))
         xs = np.sin(np.arange(3 * n) * 12.9898 + 0.3) * free
         theta, theta_old, res = 0.0, 0.0, np.inf
+        f_bend0 = np.zeros((n, 3))
+        if self.bending is not None:  # linearised at x0: the difference from the force there
+            self.bending.add_forces(self.x0, f_bend0)
         for it in range(1, iterations + 1):
             xs /= math.sqrt(float(np.dot(xs * xs, self.mass)))
             f[:] = 0.0
             _membrane_forces(self.x0 + scale * xs.reshape(-1, 3), self.tri, self.grad, self.a0t, self.k_plane,
                              self.nu, 0.0, self.n_ref, self.a0, f, fp)
+            if self.bending is not None:
+                self.bending.add_forces(self.x0 + scale * xs.reshape(-1, 3), f)
+                f -= f_bend0
             kx = (-f.reshape(-1) / scale + k3 * xs) * free
             theta = float(np.dot(xs, kx))
             ax = kx / self.mass
@@ -1009,6 +1037,7 @@ class MembraneInteraction(Interaction):
         return {f"{self.name}_volume": mem.volume, f"{self.name}_pressure": mem.pressure,
                 f"{self.name}_mean_radius": float(r.mean()), f"{self.name}_max_radius": float(r.max()),
                 f"{self.name}_strain_energy": mem.strain_energy, f"{self.name}_kinetic": mem.kinetic,
+                **({f"{self.name}_bending_energy": mem.bending.energy(mem.x)} if mem.bending is not None else {}),
                 f"{self.name}_n_active": float(comm.allreduce(self.n_active()) if comm.size > 1 else self.n_active())}
 
     # ------------------------------------------------------------------ checkpoint
