@@ -48,6 +48,8 @@ from fem_grains.plotting import pyplot, save_figure
 
 OUT = Path(__file__).parent / "results"
 COMP = ("xx", "yy", "zz")
+#: The shipped sample's rim radius (m), for runs stopped before their summary.json (which gives it).
+RIM_RADIUS = 0.7517e-3
 
 
 def stiffness_table(sigma3: float = 100e3, t: float = 0.3e-3, eps1: float = 0.10) -> list[dict]:
@@ -88,7 +90,14 @@ def run_record(label: str, where: Path, load: str | None) -> tuple[dict, dict[st
         "membrane_mean_radius": r_m, "meridional_tension_N_per_m": -share["internal"][2] * r_m / 2.0,
         "end_area_over_mean_section": iso["end_area"] / iso["mean_section"],
         "fit": {k: col[k][-1] for k in col if k.startswith("membrane_fit_")} or None,
+        "isotropic_stage_end": s.get("isotropic_stage_end"),
+        "servo_platens": scene.get("loading", {}).get("servo_platens", "both (before the key)"),
+        "bending": scene.get("membrane", {}).get("bending", False),
     }
+    mb, ld = scene.get("membrane", {}), scene.get("loading", {})
+    if "E" in mb and "thickness" in mb:
+        # the membrane's dimensionless stiffness E t / (sigma_3 R), R its radius (the rims')
+        rec["E_t_over_sigma3_R"] = mb["E"] * mb["thickness"] / (ld.get("confining_pressure", 1e5) * s["membrane_radius"])
     return rec, col
 
 
@@ -169,11 +178,27 @@ def main(argv: list[str]) -> None:
     notes = dict(a[len("--note="):].split(":", 1) for a in argv if a.startswith("--note="))
     recs, cols, stopped = [], [], []
     for label, where in runs:
-        if not (Path(where) / "summary.json").exists():  # a run stopped by the membrane (a fold)
+        if not (Path(where) / "summary.json").exists():  # a run stopped (a membrane fold, or by hand)
             rows = json.loads((Path(where) / "records.json").read_text())["rows"]
-            stopped.append({"label": label, "run_dir": where, "load": loads.get(label), "stopped": notes.get(label),
-                            "last_record_t": rows[-1]["t"], "last_record_step": rows[-1]["step"],
-                            "last_record_average_grain_stress": [rows[-1][f"average_grain_stress_{c}"] for c in COMP]})
+            last = rows[-1]
+            st = {"label": label, "run_dir": where, "load": loads.get(label), "stopped": notes.get(label),
+                  "last_record_t": last["t"], "last_record_step": last["step"],
+                  "last_record_average_grain_stress": [last[f"average_grain_stress_{c}"] for c in COMP]}
+            scene_file = Path(where) / "scene.json"
+            if scene_file.exists() and "membrane_internal_stress_xx" in last:
+                # the check at its last record (not at rest: reported as such)
+                sc = json.loads(scene_file.read_text())
+                avg = st["last_record_average_grain_stress"]
+                bnd = [last[f"boundary_stress_{c}"] for c in COMP]
+                keeps = [last[f"membrane_internal_stress_{c}"] + last[f"membrane_rim_stress_{c}"] for c in COMP]
+                st.update(membrane=sc["membrane"], boundary_stress=bnd, rel_error_diagonal=[a / b - 1 for a, b in zip(avg, bnd)],
+                          membrane_keeps=keeps, kinetic_to_internal=last["kinetic"] / last["internal"],
+                          membrane_kinetic=last.get("membrane_kinetic"),
+                          max_membrane_kinetic=max(r.get("membrane_kinetic", 0.0) for r in rows),
+                          E_t_over_sigma3_R=sc["membrane"]["E"] * sc["membrane"]["thickness"]
+                          / (sc["loading"]["confining_pressure"] * RIM_RADIUS),
+                          bending=sc["membrane"].get("bending", False), isotropic_stage_end=None)
+            stopped.append(st)
             print(f"{label}: stopped ({notes.get(label)})")
             continue
         r, c = run_record(label, Path(where), loads.get(label))
@@ -184,12 +209,22 @@ def main(argv: list[str]) -> None:
               f"{[round(100 * e, 2) for e in r['rel_error_diagonal']]} %, vs tractions "
               f"{[round(100 * e, 2) for e in r['rel_error_diagonal_vs_tractions']]} %, KE/IE "
               f"{r['kinetic_to_internal']:.4f}, N_z {r['meridional_tension_N_per_m']:.1f} N/m")
-    out = {"target_rel_error": 0.03, "runs": recs, "stopped_runs": stopped, "membrane_stiffness": stiffness_table()}
+    # the isotropic check against the membrane's dimensionless stiffness (runs that give it)
+    by_stiffness = sorted(({"label": r["label"], "E_t_over_sigma3_R": r["E_t_over_sigma3_R"], "bending": r["bending"],
+                            "rel_error_diagonal": r["rel_error_diagonal"],
+                            "membrane_keeps_over_sigma3": [k / r["boundary_stress"][0] for k in r["membrane_keeps"]],
+                            "kinetic_to_internal": r["kinetic_to_internal"],
+                            "criterion_met": (r["isotropic_stage_end"] or {}).get("met")}
+                           for r in recs + stopped if "E_t_over_sigma3_R" in r), key=lambda e: e["E_t_over_sigma3_R"])
+    for e in by_stiffness:
+        e["at_rest_record"] = e["label"] not in {st["label"] for st in stopped}
+    out = {"target_rel_error": 0.03, "runs": recs, "stopped_runs": stopped, "membrane_stiffness": stiffness_table(),
+           "check_against_membrane_stiffness": by_stiffness}
     OUT.mkdir(exist_ok=True)
     (OUT / png.replace(".png", ".json")).write_text(json.dumps(out, indent=1, default=float))
 
     plt = pyplot()
-    fig, ax = plt.subplots(1, 3, figsize=(15, 4.4))
+    fig, ax = plt.subplots(1, 4, figsize=(20, 4.6))
     w = 0.8 / max(len(recs), 1)
     for i, r in enumerate(recs):
         ax[0].bar(np.arange(3) + (i - 0.5 * (len(recs) - 1)) * w, [100 * e for e in r["rel_error_diagonal"]], w,
@@ -210,10 +245,26 @@ def main(argv: list[str]) -> None:
     ax[1].plot(tt, -1e-3 * c["boundary_stress_xx"][keep], "k:", label="applied (cell pressure)")
     ax[1].set_ylabel("radial compression, grains' average (kPa)")
     ax[2].set_ylabel("axial compression (kPa): grains (solid), applied (dotted)")
-    for a in ax[1:]:
+    for a in ax[1:3]:
         a.set_xlabel("t / T (transit times)")
         a.set_ylim(0, None)
         a.legend(fontsize=7)
+    if by_stiffness:
+        by_stiffness = [e for e in by_stiffness if e["bending"]] or by_stiffness  # one family on the chart
+        x = [e["E_t_over_sigma3_R"] for e in by_stiffness]
+        for i, (c, mk) in enumerate(zip(COMP, ("o", "s", "^"))):
+            ax[3].semilogx(x, [100 * e["rel_error_diagonal"][i] for e in by_stiffness], mk + "-", label=f"sigma_{c} vs applied")
+        ax[3].semilogx(x, [100 * e["membrane_keeps_over_sigma3"][2] for e in by_stiffness], "k:",
+                       label="membrane keeps, zz (% of sigma_3)")
+        for e in by_stiffness:
+            ax[3].annotate(e["label"] + ("" if e["at_rest_record"] else " (not at rest)"),
+                           (e["E_t_over_sigma3_R"], 100 * max(e["rel_error_diagonal"])), fontsize=6,
+                           textcoords="offset points", xytext=(2, 4))
+        ax[3].axhspan(-3, 3, color="0.85", zorder=0)
+        ax[3].axvspan(0.2, 0.8, color="y", alpha=0.2, zorder=0, label="lab latex (38 / 11 mm specimens)")
+        ax[3].set_xlabel("membrane stiffness E t / (sigma_3 R) (membranes with bending)")
+        ax[3].set_ylabel("error vs applied (%)")
+        ax[3].legend(fontsize=7)
     fig.suptitle("triaxial scene (41 grains unless labelled): isotropic stage, issue 14's 3 % check")
     fig.tight_layout()
     save_figure(fig, OUT / png)

@@ -543,8 +543,10 @@ def _build(s: TriaxialScene, comm, log):
         return sigma3 * smoothstep(t / t_iso)
 
     a_platen = 0.5 * surf.n_theta * rm ** 2 * math.sin(2 * math.pi / surf.n_theta)
-    rate = ld.axial_strain / (ld.shear_periods * T)
     t_acc = 0.1 * ld.shear_periods * T
+    # the top platen travels axial_strain x H over shear_periods: the smooth start costs t_acc / 2
+    # of the constant rate (measured before: a 10 % run ended at 9.5 %)
+    rate = ld.axial_strain / (ld.shear_periods * T - 0.5 * t_acc)
 
     stage = _Stage(t_shear0, [], switched=not rest)
 

@@ -263,3 +263,26 @@ def test_the_isotropic_stage_ends_at_its_cap_and_resumes_across_it(tmp_path):
 def test_hold_cap_below_its_minimum_is_refused():
     _, problems = _read("loading.hold_periods=100", "loading.hold_max_periods=50")
     assert any("hold_max_periods" in p for p in problems), problems
+
+
+def test_the_axial_stage_reaches_its_target_strain(tmp_path, monkeypatch):
+    """The top platen travels loading.axial_strain x H over shear_periods (its smooth start
+    included) from where the isotropic stage left it."""
+    if MPI.COMM_WORLD.size > 1:
+        pytest.skip("a serial scene test")
+    built = {}
+    build = triaxial._build
+
+    def spy(*args, **kw):
+        built.update(build(*args, **kw))
+        return built
+
+    monkeypatch.setattr(triaxial, "_build", spy)
+    s, _ = _tiny("loading.hold_end=fixed", "loading.shear_periods=10")
+    summary = triaxial.run_scene(s, tmp_path, progress=False)
+    top = built["walls"][1]
+    dt = summary["t"] / summary["steps"]
+    # the end is within a step of the planned one: at most 1.5 steps of the constant speed (the old
+    # rate, which did not count the smooth start, fell 5 % = 5e-5 H short, 6 x this)
+    rate = 0.001 * built["hc"] / (0.95 * 10 * built["T"])
+    assert top.advance - top._switch_advance == pytest.approx(0.001 * built["hc"], abs=1.5 * rate * dt)
