@@ -82,7 +82,8 @@ if args.full:
     sets = []
 elif args.quick:
     sets = ["loading.iso_periods=40", "loading.hold_periods=40", "loading.axial_strain=0.01",
-            "loading.shear_periods=60", "output.strains=[0.005, 0.01]"]
+            "loading.shear_periods=60", "output.strains=[0.005, 0.01]",
+            "loading.hold_end=fixed"]  # a short look, not at rest: no measured end of the hold
 settings, problems = triaxial.read_scene(apply_overrides(scene, sets))
 if problems:  # every problem of the scene before any work
     raise SystemExit("; ".join(problems))

@@ -54,9 +54,9 @@ shear_periods).
 Why the bottom platen is fixed (measured, docs/triaxial.md): with both platens servo-controlled
 the whole sample has a free rigid drift along z (each servo holds its own force, nothing holds
 the sample's position). Their integral terms wind up in opposite senses while the sample
-settles, and then carry the drift as a steady speed: in the shipped 17 MPa run 99.6 % of the
-grains' kinetic energy at 440 T was the sample moving up at 5.9 mm/s with both platens, decaying
-by about 1 % per 9 T (the mass damping is balanced through the integrals), so the isotropic
+settles, and then carry the drift as a steady speed: in the shipped 17 MPa run 99.7 % of the
+grains' kinetic energy at 455 T was the sample moving up at 5.93 mm/s with both platens, decaying
+by about 2 % per 9 T (the mass damping is balanced through the integrals), so the isotropic
 stage ended at E_K / E_U = 5.5 % whatever its length. A fixed pedestal removes the mode.
 
 Checkpoints: ``checkpoint.h5`` every ``output.checkpoint_every`` steps, at ``--max-steps`` and on
@@ -543,10 +543,8 @@ def _build(s: TriaxialScene, comm, log):
         return sigma3 * smoothstep(t / t_iso)
 
     a_platen = 0.5 * surf.n_theta * rm ** 2 * math.sin(2 * math.pi / surf.n_theta)
+    rate = ld.axial_strain / (0.95 * ld.shear_periods * T)  # the smooth start (t_acc) costs half of t_acc
     t_acc = 0.1 * ld.shear_periods * T
-    # the top platen travels axial_strain x H over shear_periods: the smooth start costs t_acc / 2
-    # of the constant rate (measured before: a 10 % run ended at 9.5 %)
-    rate = ld.axial_strain / (ld.shear_periods * T - 0.5 * t_acc)
 
     stage = _Stage(t_shear0, [], switched=not rest)
 
@@ -674,7 +672,7 @@ def run_scene(settings: TriaxialScene, out_dir: Path, comm=None, resume: bool = 
         "t": solver.t, "stopped_early": bool(solver.stopped_early), "wall_s": wall, "setup_s": t_setup,
         "n_grains": b["n_grains"], "n_cells": b["n_cells"], "membrane_nodes": mem.membrane.n,
         "sample_radius": b["rc"], "sample_height": b["hc"], "membrane_radius": b["rm"],
-        "transit_time": b["T"], "t_isotropic_end": b["stage"].t_shear0, "solver": solver.report(),
+        "transit_time": b["T"], "t_isotropic_end": b["t_shear0"], "solver": solver.report(),
         "membrane_time_s": mem.time_s, "membrane_time_fraction": mem.time_s / max(wall, 1e-300),
     }
     if b["fit"] is not None:  # membrane.reference = "fitted"
@@ -689,7 +687,7 @@ def run_scene(settings: TriaxialScene, out_dir: Path, comm=None, resume: bool = 
             boundary_stress=[last[f"boundary_stress_{c}"] for c in ("xx", "yy", "zz", "yz", "xz", "xy")],
             boundary_traction_stress=[last[f"boundary_traction_stress_{c}"] for c in ("xx", "yy", "zz", "yz", "xz", "xy")],
             max_kinetic_to_internal_after_isotropic=max(
-                (r["kinetic"] / max(r["internal"], 1e-300) for r in rows if r["t"] >= b["stage"].t_shear0), default=None),
+                (r["kinetic"] / max(r["internal"], 1e-300) for r in rows if r["t"] >= b["t_shear0"]), default=None),
         )
     summary["isotropic_stage"] = recorder.iso
     summary["isotropic_stage_end"] = _stage_end_summary(s, b)
@@ -758,6 +756,8 @@ def _run_stages(s: TriaxialScene, b: dict, recorder: _Recorder, max_steps: int |
         if solver.t < t_min - 0.5 * solver.dt and not advance(t_min):
             return
         stage.step, stage.criterion = solver.step_count, window(chunk)
+        recorder.save()
+    b["t_shear0"] = stage.t_shear0  # from here on the actual start of the axial stage (the summary's)
     advance(stage.t_shear0 + ld.shear_periods * T)
 
 

@@ -10,6 +10,19 @@ from fem_grains.scene import apply_overrides, load_scene
 from fem_grains.workflow import triaxial
 
 
+def _spy_build(monkeypatch) -> dict:
+    """What the scene's ``_build`` returns, kept for the test (filled when the run builds)."""
+    built = {}
+    build = triaxial._build
+
+    def spy(*args, **kw):
+        built.update(build(*args, **kw))
+        return built
+
+    monkeypatch.setattr(triaxial, "_build", spy)
+    return built
+
+
 def _read(*sets):
     scene = load_scene("triaxial")
     if sets:
@@ -156,14 +169,7 @@ def test_membrane_keys_reach_the_solver_and_a_fitted_membrane_fits_once(tmp_path
     from fem_grains.solver.boundaries.membrane import MembraneInteraction
     from fem_grains.solver.boundaries.membrane_fit import MembraneFit
 
-    built = {}
-    build = triaxial._build
-
-    def spy(*args, **kw):
-        built.update(build(*args, **kw))
-        return built
-
-    monkeypatch.setattr(triaxial, "_build", spy)
+    built = _spy_build(monkeypatch)
     sets = ("sample.packing=random", "sample.n_grains=6", "sample.solid_fraction=0.25", "mesh.mr=0.5",
             "loading.iso_periods=1", "numerics.n_records=10", "output.strains=[0.0]")
     s, problems = _read(*sets, "membrane.mu=0.1", "membrane.reference=fitted")
@@ -209,18 +215,12 @@ def test_the_isotropic_stage_ends_when_at_rest(tmp_path, monkeypatch):
     servo-controlled, the bottom one does not move; with servo_platens = "both" both are."""
     if MPI.COMM_WORLD.size > 1:
         pytest.skip("a serial scene test")
-    built, checks = {}, []
-    build, rest = triaxial._build, triaxial.isotropic_rest
-
-    def spy(*args, **kw):
-        built.update(build(*args, **kw))
-        return built
+    built, checks, rest = _spy_build(monkeypatch), [], triaxial.isotropic_rest
 
     def at_rest(rows, rest_ratio, band):  # the test itself: test_isotropic_rest_needs_every_record_of_the_chunk
         checks.append(rows)
         return dict(rest(rows, rest_ratio, band), met=True)
 
-    monkeypatch.setattr(triaxial, "_build", spy)
     monkeypatch.setattr(triaxial, "isotropic_rest", at_rest)
     s, problems = _tiny()
     assert not problems and s.loading.hold_end == "rest" and s.loading.servo_platens == "top"
@@ -270,14 +270,7 @@ def test_the_axial_stage_reaches_its_target_strain(tmp_path, monkeypatch):
     included) from where the isotropic stage left it."""
     if MPI.COMM_WORLD.size > 1:
         pytest.skip("a serial scene test")
-    built = {}
-    build = triaxial._build
-
-    def spy(*args, **kw):
-        built.update(build(*args, **kw))
-        return built
-
-    monkeypatch.setattr(triaxial, "_build", spy)
+    built = _spy_build(monkeypatch)
     s, _ = _tiny("loading.hold_end=fixed", "loading.shear_periods=10")
     summary = triaxial.run_scene(s, tmp_path, progress=False)
     top = built["walls"][1]
