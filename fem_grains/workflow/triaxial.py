@@ -15,7 +15,9 @@ Pipeline of :func:`run_scene`:
    or ``sliding``: axially only, free to slide radially on the frictionless platens), contact with
    the grains both ways with the grains' friction (or ``membrane.mu``); stress-free as made
    (``membrane.reference = "cylinder"``) or on the sample at the end of the isotropic ramp
-   (``"fitted"``, :mod:`~fem_grains.solver.boundaries.membrane_fit`; measured worse, docs/triaxial.md).
+   (``"fitted"``, :mod:`~fem_grains.solver.boundaries.membrane_fit`; measured worse, docs/triaxial.md);
+   a thin shell with the hinge bending stiffness of
+   :mod:`~fem_grains.solver.boundaries.membrane_bending` (``membrane.bending``, default true).
 3. **platens**: two frictionless rigid platens (:class:`~fem_grains.solver.boundaries.ServoWall`,
    the one servo law :class:`~fem_grains.solver.boundaries.ServoControl`) servo-controlled to the
    confining pressure during the isotropic stage (the pressure rises by a smoothstep over
@@ -460,7 +462,7 @@ def _build(s: TriaxialScene, comm, log):
         return sigma3 * smoothstep(t / t_iso)
 
     a_platen = 0.5 * surf.n_theta * rm ** 2 * math.sin(2 * math.pi / surf.n_theta)
-    rate = ld.axial_strain / (ld.shear_periods * T)
+    rate = ld.axial_strain / (0.95 * ld.shear_periods * T)  # the smooth start (t_acc) costs half of t_acc
     t_acc = 0.1 * ld.shear_periods * T
 
     def axial(t: float) -> float:
@@ -587,6 +589,9 @@ def run_scene(settings: TriaxialScene, out_dir: Path, comm=None, resume: bool = 
         "transit_time": b["T"], "t_isotropic_end": b["t_shear0"], "solver": solver.report(),
         "membrane_time_s": mem.time_s, "membrane_time_fraction": mem.time_s / max(wall, 1e-300),
     }
+    if mem.membrane.bending is not None:  # membrane.bending: the shell's hinge energy at the end, J
+        summary["membrane_bending_energy"] = mem.membrane.bending.energy(mem.membrane.x)
+        summary["membrane_strain_energy"] = mem.membrane.strain_energy
     if b["fit"] is not None:  # membrane.reference = "fitted"
         summary["membrane_fit"] = {"fitted_at": b["fit"].fitted_at, "fit_time": b["fit"].fit_time,
                                    "released_energy": b["fit"].released}

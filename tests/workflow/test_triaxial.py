@@ -23,6 +23,8 @@ def test_shipped_scenes_are_valid_and_take_the_issue_keys():
     assert s.loading.confining_pressure == 200e3 and s.loading.axial_strain == 0.01
     s, problems = _read("membrane.ends=sliding")
     assert not problems and s.membrane.ends == "sliding"
+    s, problems = _read("membrane.bending=false")
+    assert not problems and s.membrane.bending is False and _read()[0].membrane.bending is True
     s, problems = triaxial.read_scene(load_scene("triaxial_3158"))
     assert not problems and s.sample.n_grains == 3158
 
@@ -33,7 +35,9 @@ def test_shipped_scenes_are_valid_and_take_the_issue_keys():
                                        ("loading.confining_pressure=0", "confining_pressure"),
                                        ("loading.confining_pressure=-5kPa", "confining_pressure"),
                                        ("loading.axial_strain=0.3", "axial_strain"),
-                                       ("membrane.ends=clamped", "membrane.ends")])
+                                       ("membrane.ends=clamped", "membrane.ends"),
+                                       ("membrane.bending=maybe", "membrane.bending"),
+                                       ("membrane.bending=1", "membrane.bending")])
 def test_bad_input_is_listed_before_stepping(key, word):
     _, problems = _read(key)
     assert any(word in p for p in problems), problems
@@ -172,6 +176,7 @@ def test_membrane_keys_reach_the_solver_and_a_fitted_membrane_fits_once(tmp_path
     kinds = [type(p) for p in built["solver"].interactions]
     assert kinds.index(MembraneFit) == kinds.index(MembraneInteraction) - 1
     assert built["membrane"].mu == 0.1 and built["fit"].fit_time == pytest.approx(built["t_iso"])
+    assert built["membrane"].membrane.bending is not None  # membrane.bending: a shell by default
     fit = summary["membrane_fit"]
     # fitted at the first step at or after the end of the ramp (one transit time: ~20 steps)
     assert built["t_iso"] <= fit["fitted_at"] < built["t_iso"] + 2 * summary["t"] / summary["steps"]
