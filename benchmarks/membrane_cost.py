@@ -75,7 +75,9 @@ def child(args) -> None:
     mem = mi.membrane
     timers = {"membrane_apply": _Timer(mi, "apply"), "membrane_forces": _Timer(mem, "compute_forces"),
               "membrane_advance": _Timer(mem, "advance"), "membrane_close": _Timer(mem, "close_step"),
-              "membrane_contact": _Timer(mi.contact, "step"), "membrane_end_areas": _Timer(mem, "end_areas"),
+              # the contact's entry point: the lean step where the code has it (its full step inside)
+              "membrane_contact": _Timer(mi.contact, "step_lean" if hasattr(mi.contact, "step_lean") else "step"),
+              "membrane_end_areas": _Timer(mem, "end_areas"),
               "grain_contact": _Timer(bc, "apply")}
     for w in b["walls"]:
         timers[f"platen_{w.name}"] = _Timer(w, "apply")

@@ -97,7 +97,8 @@ from numba import njit
 from fem_grains.errors import InputError, InstabilityError, check_positive
 from fem_grains.meshing.membrane import CylinderSurface
 from fem_grains.solver.contact.broad_phase import _max_move_sq, prune_pairs
-from fem_grains.solver.contact.node_to_surface import SurfaceContact
+from fem_grains.solver.contact.narrow_phase import nearest_triangles_kernel
+from fem_grains.solver.contact.node_to_surface import ContactStep, SurfaceContact, _deformable_kernel
 from fem_grains.solver.interaction import Interaction
 
 __all__ = ["Membrane", "MembraneInteraction", "MEMBRANE_BODY_OFFSET"]
@@ -110,39 +111,86 @@ _CONTACT_HISTORY = {"hist_key": np.int64, "hist_ft": np.float64, "hist_f": np.fl
                     "hist_m": np.int64, "hist_w": np.float64}
 
 
-@njit(cache=True, fastmath=True, nogil=True)
+#: Columns of the packed per-triangle constants (``Membrane.tri_consts``, (m, 9) float64): the
+#: reference gradients g_1 and g_2 (2 components each; g_0 = -(g_1 + g_2), as
+#: :func:`reference_gradients` forms it, is recomputed bitwise in the kernel), A_0 t, the
+#: reference unit normal and A_0: one 72-byte row per triangle instead of five arrays.
+_TC_WIDTH = 9
+
+
+def _pack_triangle_constants(grad: npt.NDArray, a0t: npt.NDArray, n_ref: npt.NDArray, a0: npt.NDArray
+                             ) -> npt.NDArray[np.float64]:
+    """The force kernel's per-triangle constants as one C-contiguous (m, 9) array
+    (:data:`_TC_WIDTH`): g_1, g_2 of ``grad`` (m, 3, 2), ``a0t``, ``n_ref`` (m, 3), ``a0``. A
+    ``grad`` whose g_0 is not -(g_1 + g_2) is refused (the kernel recomputes it)."""
+    grad = np.asarray(grad, dtype=np.float64)
+    if not np.array_equal(grad[:, 0], -(grad[:, 1] + grad[:, 2])):
+        raise InputError("membrane: reference gradients whose g_0 is not -(g_1 + g_2)")
+    m = len(a0)
+    tc = np.empty((m, _TC_WIDTH))
+    tc[:, 0:4] = grad[:, 1:].reshape(m, 4)
+    tc[:, 4] = a0t
+    tc[:, 5:8] = n_ref
+    tc[:, 8] = a0
+    return tc
+
+
 def _membrane_forces(x, tri, grad, a0t, k_plane, nu, pressure, n_ref, a0, f, fp,
-                     tension_only=False):  # pragma: no cover - compiled
+                     tension_only=False):
     """Internal (Green strain, plane-stress St Venant-Kirchhoff) and follower-pressure forces of
     every triangle, added to ``f``; the pressure forces alone written to ``fp`` (zeroed here).
     ``tension_only``: the wrinkling membrane's energy, the compressive principal strains and
-    trace dropped (module docstring).
+    trace dropped (module docstring). The compiled work is :func:`_membrane_forces_kernel`.
 
     Returns (strain energy, enclosed volume, smallest N . n_ref / A_0, its triangle).
     """
-    n = x.shape[0]
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    tc = _pack_triangle_constants(grad, a0t, n_ref, a0)
+    return _membrane_forces_kernel(x, np.zeros_like(x), np.empty_like(x), np.ascontiguousarray(tri, dtype=np.int32),
+                                   tc, 0, len(tc), k_plane, nu, pressure, f, fp, bool(tension_only), False)
+
+
+@njit(cache=True, fastmath=True, nogil=True)
+def _membrane_forces_kernel(x0, u, x, tri, tc, lo, hi, k_plane, nu, pressure, f, fp, tension_only,
+                            zero_f):  # pragma: no cover - compiled
+    """The membrane's forces at x = x0 + u (written to ``x``) from the triangles ``lo:hi``:
+    internal (Green strain, plane-stress St Venant-Kirchhoff; ``tension_only``: the wrinkling
+    energy) added to ``f`` (zeroed first when ``zero_f``), the follower pressure written to
+    ``fp`` and added to ``f``. ``tc``: :func:`_pack_triangle_constants`.
+
+    Returns (strain energy, enclosed volume, smallest N . n_ref / A_0, its triangle, -1 when
+    the range is empty)."""
+    n = x0.shape[0]
     for i in range(n):
-        fp[i, 0] = 0.0
-        fp[i, 1] = 0.0
-        fp[i, 2] = 0.0
+        for c in range(3):
+            x[i, c] = x0[i, c] + u[i, c]
+            fp[i, c] = 0.0
+            if zero_f:
+                f[i, c] = 0.0
     energy = 0.0
     vol = 0.0
     worst = np.inf
     worst_e = -1
     c_shear = k_plane * (1.0 - nu)
-    for e in range(tri.shape[0]):
+    for e in range(lo, hi):
         a, b, c = tri[e, 0], tri[e, 1], tri[e, 2]
+        g10, g11 = tc[e, 0], tc[e, 1]
+        g20, g21 = tc[e, 2], tc[e, 3]
+        g00, g01 = -(g10 + g20), -(g11 + g21)
+        xa0, xa1, xa2 = x[a, 0], x[a, 1], x[a, 2]
+        xb0, xb1, xb2 = x[b, 0], x[b, 1], x[b, 2]
+        xc0, xc1, xc2 = x[c, 0], x[c, 1], x[c, 2]
         # F = sum_a x_a grad_a^T (3 x 2)
-        f00 = x[a, 0] * grad[e, 0, 0] + x[b, 0] * grad[e, 1, 0] + x[c, 0] * grad[e, 2, 0]
-        f10 = x[a, 1] * grad[e, 0, 0] + x[b, 1] * grad[e, 1, 0] + x[c, 1] * grad[e, 2, 0]
-        f20 = x[a, 2] * grad[e, 0, 0] + x[b, 2] * grad[e, 1, 0] + x[c, 2] * grad[e, 2, 0]
-        f01 = x[a, 0] * grad[e, 0, 1] + x[b, 0] * grad[e, 1, 1] + x[c, 0] * grad[e, 2, 1]
-        f11 = x[a, 1] * grad[e, 0, 1] + x[b, 1] * grad[e, 1, 1] + x[c, 1] * grad[e, 2, 1]
-        f21 = x[a, 2] * grad[e, 0, 1] + x[b, 2] * grad[e, 1, 1] + x[c, 2] * grad[e, 2, 1]
+        f00 = xa0 * g00 + xb0 * g10 + xc0 * g20
+        f10 = xa1 * g00 + xb1 * g10 + xc1 * g20
+        f20 = xa2 * g00 + xb2 * g10 + xc2 * g20
+        f01 = xa0 * g01 + xb0 * g11 + xc0 * g21
+        f11 = xa1 * g01 + xb1 * g11 + xc1 * g21
+        f21 = xa2 * g01 + xb2 * g11 + xc2 * g21
         e11 = 0.5 * (f00 * f00 + f10 * f10 + f20 * f20 - 1.0)
         e22 = 0.5 * (f01 * f01 + f11 * f11 + f21 * f21 - 1.0)
         e12 = 0.5 * (f00 * f01 + f10 * f11 + f20 * f21)
-        w = a0t[e]
+        w = tc[e, 4]
         if tension_only:
             # W+ = k/2 [(1 - nu)(<e1>+^2 + <e2>+^2) + nu <tr E>+^2], S = dW+/dE
             em = 0.5 * (e11 + e22)
@@ -173,29 +221,35 @@ def _membrane_forces(x, tri, grad, a0t, k_plane, nu, pressure, n_ref, a0, f, fp,
         p01 = f00 * s12 + f01 * s22
         p11 = f10 * s12 + f11 * s22
         p21 = f20 * s12 + f21 * s22
-        for q in range(3):
-            node = tri[e, q]
-            g0 = grad[e, q, 0]
-            g1 = grad[e, q, 1]
-            f[node, 0] -= w * (p00 * g0 + p01 * g1)
-            f[node, 1] -= w * (p10 * g0 + p11 * g1)
-            f[node, 2] -= w * (p20 * g0 + p21 * g1)
+        f[a, 0] -= w * (p00 * g00 + p01 * g01)
+        f[a, 1] -= w * (p10 * g00 + p11 * g01)
+        f[a, 2] -= w * (p20 * g00 + p21 * g01)
+        f[b, 0] -= w * (p00 * g10 + p01 * g11)
+        f[b, 1] -= w * (p10 * g10 + p11 * g11)
+        f[b, 2] -= w * (p20 * g10 + p21 * g11)
+        f[c, 0] -= w * (p00 * g20 + p01 * g21)
+        f[c, 1] -= w * (p10 * g20 + p11 * g21)
+        f[c, 2] -= w * (p20 * g20 + p21 * g21)
         # follower pressure on the outer side, area vector of the deformed triangle
-        ux, uy, uz = x[b, 0] - x[a, 0], x[b, 1] - x[a, 1], x[b, 2] - x[a, 2]
-        vx, vy, vz = x[c, 0] - x[a, 0], x[c, 1] - x[a, 1], x[c, 2] - x[a, 2]
+        ux, uy, uz = xb0 - xa0, xb1 - xa1, xb2 - xa2
+        vx, vy, vz = xc0 - xa0, xc1 - xa1, xc2 - xa2
         nx = 0.5 * (uy * vz - uz * vy)
         ny = 0.5 * (uz * vx - ux * vz)
         nz = 0.5 * (ux * vy - uy * vx)
-        cx = (x[a, 0] + x[b, 0] + x[c, 0]) / 3.0
-        cy = (x[a, 1] + x[b, 1] + x[c, 1]) / 3.0
+        cx = (xa0 + xb0 + xc0) / 3.0
+        cy = (xa1 + xb1 + xc1) / 3.0
         vol += 0.5 * (cx * nx + cy * ny)
         px, py, pz = -pressure * nx / 3.0, -pressure * ny / 3.0, -pressure * nz / 3.0
-        for q in range(3):
-            node = tri[e, q]
-            fp[node, 0] += px
-            fp[node, 1] += py
-            fp[node, 2] += pz
-        turn = (nx * n_ref[e, 0] + ny * n_ref[e, 1] + nz * n_ref[e, 2]) / a0[e]
+        fp[a, 0] += px
+        fp[a, 1] += py
+        fp[a, 2] += pz
+        fp[b, 0] += px
+        fp[b, 1] += py
+        fp[b, 2] += pz
+        fp[c, 0] += px
+        fp[c, 1] += py
+        fp[c, 2] += pz
+        turn = (nx * tc[e, 5] + ny * tc[e, 6] + nz * tc[e, 7]) / tc[e, 8]
         if turn < worst:
             worst = turn
             worst_e = e
@@ -278,18 +332,50 @@ def _place_rows(rows_in, rows, out):  # pragma: no cover - compiled
 def _gather_contact(x0c, ug, mx, xc, xc_prev, duc, fc):  # pragma: no cover - compiled
     """The contact node array: grain rows (reference ``x0c`` + their displacement ``ug``) then
     the membrane's current positions ``mx``; its increment since the last call; the contact
-    force buffer zeroed."""
+    force buffer zeroed. Returns the largest squared increment of a row, m^2 (the live
+    contact's drift bound, :meth:`_LiveListContact.step_lean`)."""
+    big = 0.0
     n_g = ug.shape[0]
     for k in range(xc.shape[0]):
+        mv = 0.0
         for c in range(3):
             if k < n_g:
                 xk = x0c[k, c] + ug[k, c]
             else:
                 xk = mx[k - n_g, c]
             xc[k, c] = xk
-            duc[k, c] = xk - xc_prev[k, c]
+            d = xk - xc_prev[k, c]
+            duc[k, c] = d
+            mv += d * d
             xc_prev[k, c] = xk
             fc[k, c] = 0.0
+        if mv > big:
+            big = mv
+    return big
+
+
+@njit(cache=True, nogil=True)
+def _gather_contact_u(x0c, u, grain_nodes, mx, xc, xc_prev, duc, fc):  # pragma: no cover - compiled
+    """:func:`_gather_contact` with the grain rows read straight from the flat displacement
+    ``u`` at the local nodes ``grain_nodes`` (one rank: the rows are those nodes, in order)."""
+    big = 0.0
+    n_g = grain_nodes.shape[0]
+    for k in range(xc.shape[0]):
+        mv = 0.0
+        for c in range(3):
+            if k < n_g:
+                xk = x0c[k, c] + u[3 * grain_nodes[k] + c]
+            else:
+                xk = mx[k - n_g, c]
+            xc[k, c] = xk
+            d = xk - xc_prev[k, c]
+            duc[k, c] = d
+            mv += d * d
+            xc_prev[k, c] = xk
+            fc[k, c] = 0.0
+        if mv > big:
+            big = mv
+    return big
 
 
 @njit(cache=True, nogil=True)
@@ -320,6 +406,12 @@ def _ring_area(x0, u, ring):  # pragma: no cover - compiled
         s1 += xa * yb
         s2 += ya * xb
     return 0.5 * abs(s1 - s2)
+
+
+@njit(cache=True, nogil=True)
+def _ring_areas(x0, u, bottom, top):  # pragma: no cover - compiled
+    """(:func:`_ring_area` of ``bottom``, of ``top``) in one call."""
+    return _ring_area(x0, u, bottom), _ring_area(x0, u, top)
 
 
 @njit(cache=True, fastmath=True, nogil=True)
@@ -361,6 +453,65 @@ def reference_gradients(x: npt.NDArray, tri: npt.NDArray) -> tuple[npt.NDArray, 
     return np.ascontiguousarray(grad), 0.5 * nn, np.ascontiguousarray(n_hat)
 
 
+@njit(cache=True, nogil=True)
+def _live_contact_kernel(x, du, forces, slaves, xs, live_points, check, track, skin_ref, skin_lim2, live_ref,
+                         live_lim2, node_body, tri, tri_body, pp, pt, radius, n_point, n_tri, n_body, n_bary, n_dist,
+                         n_region, n_normal, k_n, k_t, nbody, all_pairs, mu_all, pkeys, pmus, h_key, h_ft, h_f,
+                         h_slave, h_m, h_w, node_area, o_slave, o_tri, o_body, o_gap, o_fn, o_ft, o_f, o_normal,
+                         o_bary, o_slip, o_key, pressure, g_key, g_ft, g_f, g_slave, g_m, g_w
+                         ):  # pragma: no cover - compiled
+    """One step of :class:`_LiveListContact` in one compiled call, when neither list is stale.
+
+    With ``check``, the skin rule (some tracked row ``track[i]`` moved more than sqrt(skin_lim2)
+    from ``skin_ref[i]``) and the live list's rule (sqrt(live_lim2) from ``live_ref[i]``) are
+    evaluated exactly; without it the caller's bound says neither can hold. Then the rows of
+    the live pairs' slaves (``live_points``, the only ones the narrow phase reads) are gathered
+    into ``xs``, the same narrow phase
+    (:func:`~fem_grains.solver.contact.narrow_phase.nearest_triangles_kernel`) runs on the live
+    pairs ``pp, pt`` and the same law
+    (:func:`~fem_grains.solver.contact.node_to_surface._deformable_kernel`) as
+    :meth:`SurfaceContact.step`, and the friction history of the new active contacts is sorted
+    by key (stably, as there) into the ``g_*`` buffers.
+
+    Returns (stale, n_active, dissipation, stored energy, work, largest squared move since the
+    skin's list, since the live list; -1 without ``check``); ``stale``: nothing was done (the
+    caller takes the full path, which rebuilds or refreshes)."""
+    mv_skin = -1.0
+    mv_live = -1.0
+    if check:
+        mv_skin = 0.0
+        mv_live = 0.0
+        for i in range(track.shape[0]):
+            j = track[i]
+            d = (x[j, 0] - skin_ref[i, 0]) ** 2 + (x[j, 1] - skin_ref[i, 1]) ** 2 + (x[j, 2] - skin_ref[i, 2]) ** 2
+            mv_skin = max(mv_skin, d)
+            d = (x[j, 0] - live_ref[i, 0]) ** 2 + (x[j, 1] - live_ref[i, 1]) ** 2 + (x[j, 2] - live_ref[i, 2]) ** 2
+            mv_live = max(mv_live, d)
+        if mv_skin > skin_lim2 or mv_live > live_lim2:
+            return True, 0, 0.0, 0.0, 0.0, mv_skin, mv_live
+    for k in range(live_points.shape[0]):
+        i = live_points[k]
+        j = slaves[i]
+        xs[i, 0], xs[i, 1], xs[i, 2] = x[j, 0], x[j, 1], x[j, 2]
+    nc = nearest_triangles_kernel(xs, node_body, x, tri, tri_body, pp, pt, radius, n_point, n_tri, n_body, n_bary,
+                                  n_dist, n_region, n_normal)
+    na, diss, stored, work = _deformable_kernel(
+        nc, n_point, n_tri, n_body, n_bary, n_dist, n_normal, slaves, node_body, tri, du, k_n, k_t, nbody,
+        all_pairs, mu_all, pkeys, pmus, h_key, h_ft, h_f, h_slave, h_m, h_w, forces, node_area,
+        o_slave, o_tri, o_body, o_gap, o_fn, o_ft, o_f, o_normal, o_bary, o_slip, o_key, pressure)
+    order = np.argsort(o_key[:na], kind="mergesort")
+    for q in range(na):
+        r = order[q]
+        g_key[q] = o_key[r]
+        g_slave[q] = o_slave[r]
+        for c in range(3):
+            g_ft[q, c] = o_ft[r, c]
+            g_f[q, c] = o_f[r, c]
+            g_m[q, c] = tri[o_tri[r], c]
+            g_w[q, c] = o_bary[r, c]
+    return False, na, diss, stored, work, mv_skin, mv_live
+
+
 class _LiveListContact(SurfaceContact):
     """:class:`~fem_grains.solver.contact.node_to_surface.SurfaceContact` whose narrow phase meets
     only the *live* candidates: a second Verlet level inside the skin's list. At a refresh (a new
@@ -376,6 +527,15 @@ class _LiveListContact(SurfaceContact):
         self._x_live = None
         self._live = (self._pp, self._pt)
         self.n_refresh = 0
+        self._lean_bufs = None
+        self._lean_flip = 0
+        self._lean_last = None
+        self._lean_scalars = None
+        self._xs_lean = None
+        self._lean_args = None
+        self._drift = [math.inf, math.inf]
+        self.n_exact_checks = 0
+        self.n_full_steps = 0
 
     def _narrow_candidates(self, x, xs, xt, rebuilt):
         if xt is None:  # the caller decided the rebuild: nothing watched, the whole list
@@ -386,6 +546,122 @@ class _LiveListContact(SurfaceContact):
             self._x_live = np.array(xt, dtype=np.float64, copy=True)
             self.n_refresh += 1
         return self._live
+
+    # ------------------------------------------------------------------ lean step
+    def step_lean(self, x: npt.NDArray, du: npt.NDArray, forces: npt.NDArray,
+                  max_move_sq: float | None = None) -> tuple[float, float]:
+        """:meth:`step` (the skin rule deciding) without building its :class:`ContactStep`: the
+        same contacts, forces, energies and friction history, bitwise. While neither the skin's
+        list nor the live list is stale (nearly every step) it is one compiled call
+        (:func:`_live_contact_kernel`), with the history written into reused buffers; otherwise
+        the full :meth:`step`. The step's record, when someone asks, is :meth:`last_step`.
+
+        ``max_move_sq``: the largest squared increment ``|du|^2`` of a row of ``x`` since the
+        last call (the caller's gather computes it for free). Summed as a bound on how far any
+        row has moved since each list was made, it spares the exact check of both rules until
+        the bound comes within 1e-6 of one of them (then the check is :meth:`step`'s, so the
+        lists are rebuilt and refreshed at the same steps). None: checked every call.
+
+        Returns (stored penalty energy, frictional dissipation of the step), J."""
+        self._lean_last = None
+        drift = self._drift
+        if max_move_sq is None:
+            drift[0] = drift[1] = math.inf
+        else:
+            step_move = math.sqrt(max_move_sq)
+            drift[0] += step_move
+            drift[1] += step_move
+        args = self._lean_args
+        if args is None or args[0] is not self._live or args[1] is not self.tracker._x_ref or \
+                args[2] is not self._x_live or args[3] is not self._out or args[4] is not self._near:
+            args = self._lean_prepare(x, du, forces)
+        if args is not None:
+            # the history is read from the current arrays and written into the other buffer
+            self._lean_flip ^= 1
+            g = self._lean_bufs[self._lean_flip]
+            check = drift[0] > args[5] or drift[1] > args[6]
+            stale, na, diss, stored, work, mv_skin, mv_live = _live_contact_kernel(
+                x, du, forces, *args[7], check, *args[8], self.hist_key, self.hist_ft, self.hist_f, self.hist_slave,
+                self.hist_m, self.hist_w, *args[9], *g)
+            if check:  # the exact moves: the bounds start again from them
+                self.n_exact_checks += 1
+                drift[0], drift[1] = math.sqrt(mv_skin) * (1.0 + 1e-12), math.sqrt(mv_live) * (1.0 + 1e-12)
+            if not stale:
+                self.hist_key, self.hist_ft, self.hist_f, self.hist_slave, self.hist_m, self.hist_w = (
+                    a[:na] for a in g)
+                self.n_steps += 1
+                self._lean_scalars = (na, diss, stored, work)
+                return stored, diss
+        builds, refreshes = self.tracker.n_builds, self.n_refresh
+        self.n_full_steps += 1
+        st = self.step(x, du, forces)
+        if self.tracker.n_builds != builds:
+            drift[0] = 0.0
+        if self.n_refresh != refreshes:
+            drift[1] = 0.0
+        self._lean_last = st
+        self._lean_scalars = (st.n_active, st.dissipation, st.stored_energy, st.work)
+        return st.stored_energy, st.dissipation
+
+    def _lean_prepare(self, x, du, forces):
+        """The lean kernel's arguments for the current lists (None while :meth:`step` has not made
+        both yet): the work buffers grown to one contact per live pair, the live pairs' slaves,
+        the two reused history buffers."""
+        self._lean_args = None
+        if self.tracker._x_ref is None or self._x_live is None or not self._tracking_set or self._out is None \
+                or self._x_live.shape != self.tracker._x_ref.shape:
+            self._drift[0] = self._drift[1] = math.inf
+            return None
+        self._check_arrays(x, du, forces)
+        k = self._live[0].shape[0]  # at most one contact per live pair
+        if self._out[0].shape[0] < k:  # step's work buffers, grown as step grows them
+            cap = max(16, int(1.5 * k))
+            self._out = (np.empty(cap, dtype=np.int64), np.empty(cap, dtype=np.int64),
+                         np.empty(cap, dtype=np.int64), np.empty(cap), np.empty(cap),
+                         np.empty((cap, 3)), np.empty((cap, 3)), np.empty((cap, 3)),
+                         np.empty((cap, 3)), np.empty(cap, dtype=np.bool_), np.empty(cap, dtype=np.int64))
+        cap = self._out[0].shape[0]
+        if self._lean_bufs is None or self._lean_bufs[0][0].shape[0] < cap:
+            self._lean_bufs = [(np.empty(cap, np.int64), np.empty((cap, 3)), np.empty((cap, 3)),
+                                np.empty(cap, np.int64), np.empty((cap, 3), np.int64), np.empty((cap, 3)))
+                               for _ in range(2)]
+        if self._xs_lean is None:
+            self._xs_lean = np.zeros((self.surface_nodes.size, 3))
+        track = self._track_idx if self._track_idx is not None else self.surface_nodes
+        half_skin, half_margin = 0.5 * self.tracker.skin, 0.5 * self.margin
+        pp, pt = self._live
+        # a bound within 1e-6 of a limit: the exact check (round-off of the summed bound)
+        self._lean_args = (
+            self._live, self.tracker._x_ref, self._x_live, self._out, self._near,
+            (1.0 - 1e-6) * half_skin, (1.0 - 1e-6) * half_margin,
+            (self.surface_nodes, self._xs_lean, np.unique(pp)),
+            (track, self.tracker._x_ref, half_skin ** 2, self._x_live, half_margin ** 2, self._node_body,
+             self.triangles, self._tri_body, pp, pt, self.search_radius, *self._near, self.k_n, self.k_t,
+             self.nbody, self._all_pairs, self._mu_all, self._pkeys, self._pmus),
+            (self.node_area, *self._out, self._pressure))
+        return self._lean_args
+
+    def reset_drift(self) -> None:
+        """Forget the drift bounds of :meth:`step_lean` (after the positions were replaced, e.g.
+        a checkpoint loaded): the next call checks both rules exactly."""
+        self._drift = [math.inf, math.inf]
+
+    def last_step(self) -> ContactStep | None:
+        """The :class:`ContactStep` of the last :meth:`step_lean` (built from its buffers, copied:
+        as :meth:`step` returns it), None before the first."""
+        if self._lean_last is None and self._lean_scalars is not None:
+            na, diss, stored, work = self._lean_scalars
+            slave, mtri, mbody, gap, fn, ft, f, normal, bary, slip, _ = (a[:na].copy() for a in self._out)
+            self._lean_last = ContactStep(
+                n_active=na, slave=slave, master_tri=mtri, master_body=self.body_ids[mbody], gap=gap, fn=fn, ft=ft,
+                force=f, normal=normal, bary=bary, slipping=slip, pressure=self._pressure, dissipation=diss,
+                stored_energy=stored, work=work, rebuilt=False, n_candidates=int(self._pp.shape[0]))
+        return self._lean_last
+
+    @property
+    def n_active_last(self) -> int:
+        """Active contacts at the last :meth:`step_lean`."""
+        return 0 if self._lean_scalars is None else self._lean_scalars[0]
 
 
 class Membrane:
@@ -441,6 +717,7 @@ class Membrane:
         self.tri = np.ascontiguousarray(surface.triangles, dtype=np.int64)
         self.grad, self.a0, self.n_ref = reference_gradients(self.x0, self.tri)
         self.a0t = self.a0 * self.thickness
+        self._tc_of = None  # what tri_consts was packed from (see tri_consts)
         self.k_plane = self.E / (1.0 - self.nu ** 2)
         n = len(self.x0)
         self.n = n
@@ -483,6 +760,18 @@ class Membrane:
 
     # ------------------------------------------------------------------ geometry
     @property
+    def tri_consts(self) -> npt.NDArray[np.float64]:
+        """(m, 9) per-triangle constants of the force kernel (:func:`_pack_triangle_constants` of
+        ``grad``, ``a0t``, ``n_ref``, ``a0``), repacked whenever one of those arrays is replaced
+        (e.g. by :meth:`set_reference`)."""
+        src = (self.grad, self.a0t, self.n_ref, self.a0, self.tri)
+        if self._tc_of is None or any(a is not b for a, b in zip(src, self._tc_of)):
+            self._tc = _pack_triangle_constants(*src[:4])
+            self._tri32 = np.ascontiguousarray(self.tri, dtype=np.int32)
+            self._tc_of = src
+        return self._tc
+
+    @property
     def x(self) -> npt.NDArray[np.float64]:
         """(n, 3) current positions, m."""
         return self.x0 + self.u
@@ -500,8 +789,8 @@ class Membrane:
         """Areas (m^2) enclosed by the bottom and the top rim (their current polygons, shoelace
         formula): the platen discs that close the membrane's surface, on which a fluid at the
         confining pressure would act (the lab's cap area)."""
-        if x is None:  # the current state, without forming x (the servo asks twice a step)
-            return (_ring_area(self.x0, self.u, self._bottom_ring), _ring_area(self.x0, self.u, self._top_ring))
+        if x is None:  # the current state, without forming x (each servo asks every step): one call
+            return _ring_areas(self.x0, self.u, self._bottom_ring, self._top_ring)
         zero = np.zeros_like(x)
         return (_ring_area(x, zero, self._bottom_ring), _ring_area(x, zero, self._top_ring))
 
@@ -540,16 +829,15 @@ class Membrane:
         pressure part in ``fp``; energy, volume and the inversion measure updated.
         ``triangles``: only these (a contiguous range; the share of one MPI rank, whose
         forces, energy and volume the caller sums over the ranks)."""
-        self.f[:] = 0.0
         self.pressure = float(pressure)
-        np.add(self.x0, self.u, out=self._x)
-        r = slice(None) if triangles is None else triangles
-        e, vol, worst, we = _membrane_forces(self._x, self.tri[r], self.grad[r], self.a0t[r], self.k_plane, self.nu,
-                                             self.pressure, self.n_ref[r], self.a0[r], self.f, self.fp,
-                                             self.wrinkling)
-        lo = 0 if triangles is None else (triangles.start or 0)
+        lo, hi = (0, len(self.tri)) if triangles is None else triangles.indices(len(self.tri))[:2]
+        # one compiled pass: x = x0 + u, f zeroed, the triangles' forces (packed constants)
+        tc = self.tri_consts
+        e, vol, worst, we = _membrane_forces_kernel(self.x0, self.u, self._x, self._tri32, tc, lo, hi,
+                                                    self.k_plane, self.nu, self.pressure, self.f, self.fp,
+                                                    self.wrinkling, True)
         self.strain_energy, self.volume, self.worst_turn = float(e), float(vol), float(worst)
-        self.worst_element = int(we) + lo if we >= 0 else -1
+        self.worst_element = int(we)
 
     def advance(self, dt: float, rim_bottom: npt.NDArray, rim_top: npt.NDArray) -> None:
         """Central-difference update t -> t + dt from the force ``f`` at t (Eqs. 3-2 to 3-4);
@@ -692,7 +980,8 @@ class MembraneInteraction(Interaction):
         self._contact_on = False
         self._comm = None
         self._tri_share = None
-        self.last = None
+        self._last = None
+        self._last_lean = False
         self._t_last = None
         self._calls = 0
         self._friction = 0.0
@@ -893,18 +1182,20 @@ class MembraneInteraction(Interaction):
         if self._contact_on:
             fc = self._fc
             comm = self._comm
-            if comm.size == 1:
-                _pack_rows(u, self.grain_nodes, self._ug)  # the rows are the owned nodes, in order
+            if comm.size == 1:  # the rows are the owned nodes, in order: straight from u
+                mv = _gather_contact_u(self._x0c, u, self.grain_nodes, mem._x, self._xc, self._xc_prev, self._duc,
+                                       fc)
             else:
                 _pack_rows(u, self.grain_nodes, self._u_send)
                 comm.Allgatherv(self._u_send, [self._u_recv, self._recv_counts, self._recv_displs, MPI.DOUBLE])
                 _place_rows(self._u_recv, self._recv_rows, self._ug)
-            _gather_contact(self._x0c, self._ug, mem._x, self._xc, self._xc_prev, self._duc, fc)
+                mv = _gather_contact(self._x0c, self._ug, mem._x, self._xc, self._xc_prev, self._duc, fc)
             if self.contact is not None:
-                st = self.contact.step(self._xc, self._duc, fc)
-                self._penalty = st.stored_energy
-                self._friction += st.dissipation
-                self.last = st
+                # the lean step: the same contacts, its ContactStep built only when asked (last)
+                self._penalty, diss = self.contact.step_lean(self._xc, self._duc, fc, mv)
+                self._friction += diss
+                self._last = None
+                self._last_lean = True
             if comm.size > 1:
                 # one allreduce: the contact forces, and the membrane's own forces, pressure
                 # forces, strain energy and volume of this rank's triangles
@@ -1000,7 +1291,23 @@ class MembraneInteraction(Interaction):
         return {"pressure": np.einsum("ki,kj->ij", mem.fp, x), "internal": np.einsum("ki,kj->ij", f_int, x),
                 "rim": np.einsum("ki,kj->ij", f_rim, x), "contact": np.einsum("ki,kj->ij", f_c, x)}
 
+    @property
+    def last(self):
+        """The :class:`~fem_grains.solver.contact.node_to_surface.ContactStep` of the membrane's
+        contact at the last step (None before it): built on demand from the lean step's buffers
+        (:meth:`_LiveListContact.last_step`)."""
+        if self._last is None and self._last_lean and self.contact is not None:
+            self._last = self.contact.last_step()
+        return self._last
+
+    @last.setter
+    def last(self, st) -> None:
+        self._last = st
+        self._last_lean = False
+
     def n_active(self) -> int:
+        if self._last is None and self._last_lean and self.contact is not None:
+            return int(self.contact.n_active_last)
         return 0 if self.last is None else int(self.last.n_active)
 
     def record(self, comm) -> dict[str, float]:
@@ -1041,6 +1348,7 @@ class MembraneInteraction(Interaction):
             self._xc[:] = xc_prev
             self._penalty = float(d.get("penalty", 0.0))
             c = self.contact
+            c.reset_drift()
             for k, dtype in _CONTACT_HISTORY.items():
                 if f"c_{k}" in d:
                     val = np.ascontiguousarray(np.asarray(d[f"c_{k}"]), dtype=dtype)
