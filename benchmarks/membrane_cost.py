@@ -15,6 +15,9 @@ platen forces, energies) are compared: the change must give the same results to 
 
 Writes ``benchmarks/results/membrane_cost.json`` and ``.png``.
 
+``speedup_membrane_vs_rest`` is the robust figure on a shared machine: the membrane's CPU time over
+that of the rest of the same step (unchanged code) in each child, before over after.
+
 Usage: ``python benchmarks/membrane_cost.py [--before COMMIT] [--warm 4000] [--steps 300] [--repeats 2]``
 """
 
@@ -152,14 +155,16 @@ def _plot(rec: dict, path: Path) -> None:
     ax[1].legend(fontsize=8)
     ax[1].set_title(f"load average {rec['load_average_start'][0]:.1f}-{rec['load_average_end'][0]:.1f} "
                     "(2 cores, shared)", fontsize=9)
-    fig.suptitle("membrane cost: apply hook + its end areas (servo), before / after")
+    fig.suptitle(f"membrane cost: apply hook + its end areas (servo), {rec['before_commit']} / "
+                 f"{rec['after_commit']}; against the rest of its step {rec['speedup_membrane_vs_rest']:.2f}x "
+                 "cheaper", fontsize=10)
     fig.tight_layout()
     save_figure(fig, path)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--before", default="0c41992")
+    ap.add_argument("--before", default="78d9d2a")
     ap.add_argument("--warm", type=int, default=4000)
     ap.add_argument("--steps", type=int, default=300)
     ap.add_argument("--repeats", type=int, default=2)
@@ -191,6 +196,10 @@ def main() -> None:
     for side, rs in runs.items():
         med = {k: float(np.median([r[k] for r in rs])) for k in ("step_cpu_us", "step_wall_us", "membrane_cpu_us")}
         med["membrane_fraction"] = med["membrane_cpu_us"] / med["step_cpu_us"]
+        # the membrane against the rest of the same step, in the same child: robust to the
+        # machine giving one child more or less of a core than another (a shared machine)
+        med["membrane_to_rest"] = float(np.median([r["membrane_cpu_us"] / (r["step_cpu_us"] - r["membrane_cpu_us"])
+                                                   for r in rs]))
         med["parts_cpu_us"] = {k: float(np.median([r["parts_cpu_us"][k] for r in rs])) for k in rs[0]["parts_cpu_us"]}
         med["membrane_fraction_each"] = [r["membrane_fraction"] for r in rs]
         med["load_average_each"] = [r["load_average"] for r in rs]
@@ -207,13 +216,18 @@ def main() -> None:
                         "repeat_after_max_rel_u_grains": _rel(b["u_grains"], runs["after"][-1]["state"]["u_grains"])}
     rec["speedup_membrane"] = rec["before"]["membrane_cpu_us"] / rec["after"]["membrane_cpu_us"]
     rec["speedup_step"] = rec["before"]["step_cpu_us"] / rec["after"]["step_cpu_us"]
+    # the membrane's speed-up measured against the unchanged rest of the step of each child
+    rec["speedup_membrane_vs_rest"] = rec["before"]["membrane_to_rest"] / rec["after"]["membrane_to_rest"]
     rec["note"] = ("CPU time of each child process (time.process_time), medians of the repeats; the machine was "
                    "shared (load_average), so caches and memory bandwidth were too: read the ratios and the "
-                   "shares, not the absolute times")
+                   "shares, not the absolute times (speedup_membrane_vs_rest: membrane / rest of the step within "
+                   "each child, before over after; speedup_membrane and speedup_step compare CPU times of "
+                   "different children, which a shared core can slow by tens of per cent)")
     out = Path(args.out)
     out.write_text(json.dumps(rec, indent=1))
     _plot(rec, out.with_suffix(".png"))
-    print(json.dumps({k: rec[k] for k in ("speedup_membrane", "speedup_step", "agreement")}, indent=1))
+    print(json.dumps({k: rec[k] for k in ("speedup_membrane", "speedup_membrane_vs_rest", "speedup_step",
+                                          "agreement")}, indent=1))
     for side in ("before", "after"):
         r = rec[side]
         print(f"{side}: step {r['step_cpu_us']:.0f} us, membrane {r['membrane_cpu_us']:.0f} us "
