@@ -337,35 +337,13 @@ def _place_rows(rows_in, rows, out):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def _gather_contact(x0c, ug, mx, xc, xc_prev, duc, fc):  # pragma: no cover - compiled
-    """The contact node array: grain rows (reference ``x0c`` + their displacement ``ug``) then
-    the membrane's current positions ``mx``; its increment since the last call; the contact
-    force buffer zeroed. Returns the largest squared increment of a row, m^2 (the live
-    contact's drift bound, :meth:`_LiveListContact.step_lean`)."""
-    big = 0.0
-    n_g = ug.shape[0]
-    for k in range(xc.shape[0]):
-        mv = 0.0
-        for c in range(3):
-            if k < n_g:
-                xk = x0c[k, c] + ug[k, c]
-            else:
-                xk = mx[k - n_g, c]
-            xc[k, c] = xk
-            d = xk - xc_prev[k, c]
-            duc[k, c] = d
-            mv += d * d
-            xc_prev[k, c] = xk
-            fc[k, c] = 0.0
-        if mv > big:
-            big = mv
-    return big
-
-
-@njit(cache=True, nogil=True)
 def _gather_contact_u(x0c, u, grain_nodes, mx, xc, xc_prev, duc, fc):  # pragma: no cover - compiled
-    """:func:`_gather_contact` with the grain rows read straight from the flat displacement
-    ``u`` at the local nodes ``grain_nodes`` (one rank: the rows are those nodes, in order)."""
+    """The contact node array: grain row k at its reference ``x0c[k]`` plus the displacement of
+    node ``grain_nodes[k]`` of the flat ``u`` (one rank: the model's own u and the rows' nodes;
+    under MPI the gathered rows, flat, and 0, 1, 2, ...), then the membrane's current positions
+    ``mx``; its increment since the last call; the contact force buffer zeroed. Returns the
+    largest squared increment of a row, m^2 (the live contact's drift bound,
+    :meth:`_LiveListContact.step_lean`)."""
     big = 0.0
     n_g = grain_nodes.shape[0]
     for k in range(xc.shape[0]):
@@ -1102,6 +1080,7 @@ class MembraneInteraction(Interaction):
         self._recv_counts = np.array([3 * len(p[0]) for p in parts], dtype=np.int64)
         self._recv_displs = np.concatenate([[0], np.cumsum(self._recv_counts)[:-1]]).astype(np.int64)
         self._ug = np.zeros((n_g, 3))
+        self._ug_rows = np.arange(n_g, dtype=np.int64)
         self._u_send = np.zeros((len(own), 3))
         self._u_recv = np.zeros((n_g, 3))
         self.grain_keys = g_key
@@ -1225,7 +1204,8 @@ class MembraneInteraction(Interaction):
                 _pack_rows(u, self.grain_nodes, self._u_send)
                 comm.Allgatherv(self._u_send, [self._u_recv, self._recv_counts, self._recv_displs, MPI.DOUBLE])
                 _place_rows(self._u_recv, self._recv_rows, self._ug)
-                mv = _gather_contact(self._x0c, self._ug, mem._x, self._xc, self._xc_prev, self._duc, fc)
+                mv = _gather_contact_u(self._x0c, self._ug.reshape(-1), self._ug_rows, mem._x, self._xc,
+                                       self._xc_prev, self._duc, fc)
             if self.contact is not None:
                 # the lean step: the same contacts, its ContactStep built only when asked (last)
                 self._penalty, diss = self.contact.step_lean(self._xc, self._duc, fc, mv)
