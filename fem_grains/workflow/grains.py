@@ -953,6 +953,17 @@ def _breakage_summary(model, stats: dict | None) -> dict | None:
                                    if k}}
 
 
+def _rebuild_spring_energy(acts, comm) -> dict:
+    """What the surface rebuilds after erosion booked in the ledger (J, all interactions with a
+    ``"surface"`` hook, summed over ranks): the spring energy of contacts whose faces or nodes
+    left the model (released: dissipated) and that of new faces that started inside a
+    neighbour or behind a platen (created: negative dissipation)."""
+    rel = sum(getattr(p, "rebuild_released", 0.0) for p in acts)
+    cre = sum(getattr(p, "rebuild_created", 0.0) for p in acts)
+    return {"rebuild_spring_energy_released_J": float(comm.allreduce(rel)),
+            "rebuild_spring_energy_created_J": float(comm.allreduce(cre))}
+
+
 def _seated_lateral_stress(cols: dict, acts, i: int, seated: dict, per_wall: bool = False):
     """The mean compressive stress on the four side walls at record ``i`` (Pa): the servo's measured
     stress of a lateral seating, else each fixed wall's force over its area (its width times the
@@ -989,6 +1000,8 @@ def _finish(s: GrainsScene, out: Path, solver, acts, made: dict, run: dict) -> d
     active = _active_nodes(acts)
     stats = grain_statistics(solver, active, np.ones(len(active)))
     breakage = _breakage_summary(model, stats)
+    if breakage is not None:
+        breakage.update(_rebuild_spring_energy(acts, comm))
     contact = next((p for p in acts if p.name == "contact"), None)
     n_contact_nodes = comm.allreduce(int(np.count_nonzero(contact.pressure > 0))) if contact is not None else 0
     cols = {k: list(v) for k, v in solver.history.columns.items()}

@@ -169,6 +169,9 @@ class RigidPlane(Interaction):
         self.history_ft = np.zeros((len(self.nodes), 3))
         self._x_last = x0[self.nodes].copy()
         self._kt = self.tangential_scale * self.k
+        #: spring energy released / created by surface rebuilds (erosion), J, this rank (:meth:`rebuild_surface`)
+        self.rebuild_released = 0.0
+        self.rebuild_created = 0.0
 
     def rebuild_surface(self) -> None:
         """Cells left the model (erosion): the candidate nodes are re-selected from the exterior
@@ -177,7 +180,9 @@ class RigidPlane(Interaction):
         Nodes that remain keep their penalty and friction state; new ones start free, their
         penalty from the one law capped at the largest k / m before
         (:func:`~fem_grains.solver.contact.body_contact.carry_penalty`); the spring energy of a
-        node that leaves while in contact is counted as dissipated."""
+        node that leaves while in contact is counted as dissipated (:attr:`rebuild_released`),
+        and that of a new node that starts behind the plane (a spring nobody's work loaded) as
+        negative dissipation (:attr:`rebuild_created`), so that the balance does not jump."""
         from fem_grains.solver.contact.body_contact import carry_penalty
 
         view = self._view
@@ -196,9 +201,8 @@ class RigidPlane(Interaction):
         gone = np.setdiff1d(np.arange(len(old)), j[was])
         closed = gone[self.gap[gone] < 0.0]
         kt_old = self._kt[closed]
-        self.dissipated += float(np.sum(0.5 * self.k[closed] * self.gap[closed] ** 2)
-                                 + np.sum(0.5 * np.einsum("ij,ij->i", self.history_ft[closed],
-                                                          self.history_ft[closed]) / kt_old))
+        released = float(np.sum(0.5 * self.k[closed] * self.gap[closed] ** 2)
+                         + np.sum(0.5 * np.einsum("ij,ij->i", self.history_ft[closed], self.history_ft[closed]) / kt_old))
         k_law = penalty_stiffness(*view.penalty_geometry(new), self.penalty_scale)
         self.k = carry_penalty(old, self.k, new, k_law, ratio * m3[new, 0] / max(1.0, self.tangential_scale))
         self._kt = self.tangential_scale * self.k
@@ -209,6 +213,21 @@ class RigidPlane(Interaction):
         hist[was], x_last[was] = self.history_ft[j[was]], self._x_last[j[was]]
         gap[was], area[was] = self.gap[j[was]], self.pressure_area[j[was]]
         self.nodes, self.history_ft, self._x_last, self.gap, self.pressure_area = new, hist, x_last, gap, area
+        behind = ~was & (gap < 0.0)  # new nodes already behind the plane: their next step's spring energy
+        created = float(np.sum(0.5 * self.k[behind] * gap[behind] ** 2))
+        self.dissipated += released - created
+        self.rebuild_released += released
+        self.rebuild_created += created
+
+    def state(self) -> dict[str, npt.NDArray | float]:
+        """:meth:`Interaction.state` and the rebuild counters."""
+        return dict(super().state(), rebuild_released=self.rebuild_released, rebuild_created=self.rebuild_created)
+
+    def load_state(self, d) -> None:
+        """:meth:`Interaction.load_state` and the rebuild counters (0 in a checkpoint without them)."""
+        super().load_state(d)
+        self.rebuild_released = float(d.get("rebuild_released", 0.0))
+        self.rebuild_created = float(d.get("rebuild_created", 0.0))
 
     def stiffness_action(self, x: npt.NDArray, y: npt.NDArray) -> None:
         """y -= K_c x for the penalty springs of all candidate nodes (as if all were closed);

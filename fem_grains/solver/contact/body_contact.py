@@ -25,6 +25,8 @@ does not grow with the interior of the grains.
 
 from __future__ import annotations
 
+import copy
+
 import dolfinx.la
 import numpy as np
 import numpy.typing as npt
@@ -226,6 +228,9 @@ class BodyContact(Interaction):
         self.force_factor = float(force_factor)
         self.contact = None
         self.last = None
+        #: spring energy released / created by surface rebuilds (erosion), J, this rank (:meth:`rebuild_surface`)
+        self.rebuild_released = 0.0
+        self.rebuild_created = 0.0
 
     # ------------------------------------------------------------------ set-up
     def attach(self, view) -> None:
@@ -356,10 +361,21 @@ class BodyContact(Interaction):
         the new faces follow the one law, capped so that no node's k / m exceeds the largest
         before the rebuild (the stable step stays valid, :func:`carry_penalty`); the surface positions,
         the halo and the candidate lists are rebuilt at the current displacement; the friction
-        history is carried over for the contacts whose slave node and master piece remain (the
-        energy held in the stick springs of the others is counted as dissipated). Search radius
+        history is carried over for the contacts whose slave node and master piece remain. Search radius
         and skin stay those of the set-up.
+
+        The energy ledger across the rebuild (:meth:`_book_rebuild`): the springs' energy is
+        evaluated at the same positions before (the last step's) and after (a probe step of the
+        new contact on a copy, no slip increment); the springs that lose their master face or
+        their slave node (an eroded cell's faces, a node of no remaining cell) release their
+        energy, springs of new faces that start inside a neighbour hold energy that nobody's work
+        put there. The difference is booked in ``dissipated`` (the energy the erosion of the
+        contact takes out; negative where new faces start inside a neighbour), released and
+        created parts also in :attr:`rebuild_released` and :attr:`rebuild_created` (J, this rank),
+        so that the residual of the balance does not jump at a rebuild.
         """
+        before, booked, last = self.stored, self.dissipated, self.last
+        old_surf, old_kt = self._surf, None if self.contact is None else self.contact.k_t
         view = self._view
         comm = self.comm
         x0 = view.x0.reshape(-1, 3)
@@ -399,6 +415,46 @@ class BodyContact(Interaction):
         self.pressure = np.zeros(len(slaves))
         self._pending_hist = None
         self._force_rebuild = False
+        self._book_rebuild(before, booked, last, old_surf, old_kt)
+
+    def _spring_energy_by_node(self, st, surf: npt.NDArray, kt: npt.NDArray) -> tuple[npt.NDArray, npt.NDArray]:
+        """(model node ids, spring energy k_n g^2 / 2 + |f_t|^2 / (2 k_t) of each, J) of the slave
+        nodes in contact in the contact step ``st`` (surface rows ``surf``, stick stiffness ``kt``)."""
+        if st is None or st.n_active == 0:
+            return np.zeros(0, np.int64), np.zeros(0)
+        e = 0.5 * st.fn * (-st.gap) + np.einsum("ij,ij->i", st.ft, st.ft) / (2.0 * kt[st.slave])
+        node, inv = np.unique(np.asarray(surf)[st.slave], return_inverse=True)
+        return node, np.bincount(inv.ravel(), weights=e, minlength=len(node))
+
+    def _book_rebuild(self, before: float, booked: float, last, old_surf: npt.NDArray,
+                      old_kt: npt.NDArray | None) -> None:
+        """Book the jump of the springs' energy across a surface rebuild (:meth:`rebuild_surface`).
+
+        ``before``: the stored energy at the last step (the current positions, old surface);
+        ``booked``: ``dissipated`` before the rebuild (the friction history's carry-over may have
+        added the stick springs it dropped: replaced here by the whole difference). After: a
+        probe step of the new contact on a copy at the current positions with no slip increment,
+        its stored energy plus what its return to the friction cone dissipates (the carried
+        stick force of a contact whose normal force fell; the next real step dissipates it).
+        """
+        after, new_st = 0.0, None
+        if self.contact is not None:
+            probe = copy.deepcopy(self.contact)
+            zero = np.zeros_like(self._xc)
+            new_st = probe.step(self._xc, zero, np.zeros_like(self._xc), rebuild=True)
+            after = new_st.stored_energy + new_st.dissipation
+        # per node, released and created energy (the same positions: every change is the rebuild's)
+        none = (np.zeros(0, np.int64), np.zeros(0))
+        n0, e0 = none if old_kt is None else self._spring_energy_by_node(last, old_surf, old_kt)
+        n1, e1 = none if new_st is None else self._spring_energy_by_node(new_st, self._surf, self.contact.k_t)
+        nodes = np.union1d(n0, n1)
+        d = np.zeros(len(nodes))
+        d[np.searchsorted(nodes, n1)] += e1
+        d[np.searchsorted(nodes, n0)] -= e0
+        self.rebuild_created += float(d[d > 0].sum())
+        self.rebuild_released += float(before - after + d[d > 0].sum())
+        self.dissipated = booked + (before - after)
+        self.stored = after - (0.0 if new_st is None else new_st.dissipation)
 
     def _carry_history(self, old, old_nodes: npt.NDArray, slaves: npt.NDArray) -> dict | None:
         """The friction history of ``old`` (the contact before a surface rebuild, ``self.halo``
@@ -567,6 +623,7 @@ class BodyContact(Interaction):
         last call, and the friction history (its master nodes as global node ids)."""
         out: dict[str, npt.NDArray | float] = {
             "stored": self.stored, "dissipated": self.dissipated, "work": self.work,
+            "rebuild_released": self.rebuild_released, "rebuild_created": self.rebuild_created,
             "u_prev": self._uc_prev.copy()}
         if self.contact is not None:
             c = self.contact
@@ -579,6 +636,8 @@ class BodyContact(Interaction):
         """Restore :meth:`state` (same mesh and rank count); the halo is rebuilt at the next
         step and the history's master nodes are mapped back to it."""
         self.stored, self.dissipated, self.work = float(d["stored"]), float(d["dissipated"]), float(d["work"])
+        self.rebuild_released = float(d.get("rebuild_released", 0.0))
+        self.rebuild_created = float(d.get("rebuild_created", 0.0))
         u_prev = np.asarray(d["u_prev"], dtype=np.float64)
         if u_prev.shape != self._uc_prev.shape:
             raise InputError(f"contact {self.name!r}: checkpoint holds {u_prev.shape[0]} surface nodes on this "
