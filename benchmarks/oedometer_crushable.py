@@ -7,14 +7,22 @@ is exactly zero there (the `damage` material's eroded cells carry none), the pie
 node-connected components of a grain's remaining cells, as the solver's contact sees them.
 
 Reads two finished runs of the scene (``fem-grains run oedometer_crushable --out CRUSH`` and the
-unbreakable twin ``--set materials.default.sigma_c=90GPa --set materials.default.chi=1 --out
-UNB``: the same grains, meshes and loading, strengths never reached, i.e. linear elastic) and
-writes ``benchmarks/results/oedometer_crushable.json`` and ``.png``: the stress-strain curves of
+unbreakable twin: the same grains, meshes and loading with linear elastic grains, which the
+``damage`` grains are until a strength is reached) and writes
+``benchmarks/results/oedometer_crushable.json`` and ``.png``: the stress-strain curves of
 both, and the broken grains, the fragments of the broken grains and the eroded cells against
-the vertical strain and against the vertical stress (the ``breakage_*`` history columns), with
-the runs' summaries (per-grain fragments, wall times, energy balance).
+the vertical strain and against the vertical stress (the ``breakage_*`` history columns), the
+energy balance residual against strain (the surface rebuilds' spring energy booked, see
+docs/breakage.md), with the runs' summaries (per-grain fragments, wall times, energy balance).
 
+    PYTHONPATH=. python benchmarks/oedometer_crushable.py --twin UNB [--set KEY=VALUE ...]   # runs the twin
     PYTHONPATH=. python benchmarks/oedometer_crushable.py CRUSH UNB
+
+``--twin`` runs the scene (with the same ``--set`` edits as the crushable run) with
+``[materials.default]`` replaced by ``model = "elastic"`` and the same E, nu, rho: the damage
+kernel's cost (25 elastic ones) is not paid for strengths never reached. (The twin of
+``--set materials.default.sigma_c=90GPa --set materials.default.chi=1`` is the same run, at
+the damage kernel's cost.)
 """
 
 from __future__ import annotations
@@ -152,13 +160,25 @@ def _label(s: dict) -> str:
             if m else "crushable (damage)")
 
 
+def run_twin(out: Path, sets: list[str]) -> dict:
+    """Run the unbreakable twin of ``oedometer_crushable`` (module docstring) into ``out``."""
+    from fem_grains.scene import apply_overrides, load_scene, resolve_scene
+    from fem_grains.workflow.grains import run_scene
+
+    scene = apply_overrides(load_scene("oedometer_crushable"), sets)
+    m = scene["materials"]["default"]
+    scene["materials"]["default"] = {"model": "elastic", "E": m["E"], "nu": m["nu"], "rho": m["rho"]}
+    scene["title"] = scene.get("title", "") + " (unbreakable twin: elastic grains)"
+    return run_scene(resolve_scene(scene), out)
+
+
 def main(crush: Path, unb: Path) -> None:
     hc, hu = loading(read_history(crush / "history.h5")), loading(read_history(unb / "history.h5"))
     sc, su = (json.loads((p / "summary.json").read_text()) for p in (crush, unb))
     scene = json.loads((crush / "scene.json").read_text())
     sc["material"] = scene["materials"]["default"]
     plt = pyplot()
-    fig, axs = plt.subplots(2, 2, figsize=(13, 8.4))
+    fig, axs = plt.subplots(2, 3, figsize=(19, 8.4))
     ax = axs.ravel()
     spans = _held_spans(hc)
     for a in ax[:3]:
@@ -193,6 +213,15 @@ def main(crush: Path, unb: Path) -> None:
     ax[2].set_ylabel("E_K / strain energy held")
     ax[2].set_title("kinetic against strain energy at every record (shaded: the platen holds)", fontsize=9)
     ax[2].legend(fontsize=8)
+    for h, label in ((hc, "crushable"), (hu, "unbreakable")):
+        w = np.asarray(h["external"])
+        r = np.divide(h["balance_residual"], w, out=np.full(len(w), np.nan), where=np.abs(w) > 0)
+        ax[4].plot(h["vertical_strain"], 100 * r, label=label)
+    ax[4].set_xlabel("vertical strain")
+    ax[4].set_ylabel("energy balance residual (% of the external work)")
+    ax[4].set_title("energy balance (the springs that surface rebuilds drop are booked)", fontsize=9)
+    ax[4].legend(fontsize=8)
+    ax[5].axis("off")
     fig.suptitle(f"oedometer_crushable: {sc['n_grains']} grains, {sc['n_cells']} cells", fontsize=10)
     fig.tight_layout()
     OUT.parent.mkdir(parents=True, exist_ok=True)
@@ -212,7 +241,8 @@ def main(crush: Path, unb: Path) -> None:
                                                                hu["vertical_stress"]).tolist(),
                       **{k: hc[k].tolist() for k in ("breakage_broken_grains", "breakage_fragments",
                                                       "breakage_eroded_cells", "breakage_mass_lost_fraction",
-                                                      "loading_hold_held", "kinetic", "recoverable") if k in hc}}}
+                                                      "loading_hold_held", "kinetic", "recoverable",
+                                                      "balance_residual", "external") if k in hc}}}
     rec["fragments_picture"] = fragments_picture(crush, OUT.parent / (OUT.name + "_fragments.png"))
     # the first field after the first breakage (the scene writes one at 0.2 of the base travel)
     hall = read_history(crush / "history.h5")
@@ -232,4 +262,16 @@ def main(crush: Path, unb: Path) -> None:
 
 
 if __name__ == "__main__":
-    main(Path(sys.argv[1]), Path(sys.argv[2]))
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("runs", nargs="*", type=Path, help="CRUSH UNB: the two finished runs")
+    ap.add_argument("--twin", type=Path, help="run the unbreakable twin into this folder")
+    ap.add_argument("--set", action="append", default=[], help="scene edit, as fem-grains run --set (repeatable)")
+    a = ap.parse_args()
+    if a.twin is not None:
+        run_twin(a.twin, a.set)
+    elif len(a.runs) == 2:
+        main(*a.runs)
+    else:
+        ap.error("give CRUSH UNB, or --twin OUT")
