@@ -172,6 +172,101 @@ def run_twin(out: Path, sets: list[str]) -> dict:
     return run_scene(resolve_scene(scene), out)
 
 
+def from_checkpoint(run: Path, name: str) -> dict:
+    """Evidence of a crushable run stopped before its end (``--max-steps`` or SIGTERM: only
+    ``RUN/checkpoint.h5``): its history up to there (strain from the seated record, stress over
+    the box's area, E_K / E_U with the holds, breakage, balance residual) and its hold events,
+    into ``benchmarks/results/NAME.json`` and ``.png``."""
+    from mpi4py import MPI
+
+    from fem_grains.solver.boundaries.quasi_static_hold import HOLD_EVENT_FIELDS
+    from fem_grains.solver.io.checkpoint import read_checkpoint
+
+    header, hist, mine = read_checkpoint(run / "checkpoint.h5", MPI.COMM_SELF)
+    h = {k: np.asarray(v) for k, v in hist.items()}
+    scene = json.loads((run / "scene.json").read_text())
+    seat = int(np.argmax(h["loading_hold_clock"] > 0)) - 1  # the seated record: the clock starts after it
+    on = np.arange(len(h["t"])) >= seat
+    h = {k: v[on] for k, v in h.items()}
+    box = scene["input"]["synthetic"]
+    with __import__("h5py").File(run / "fields.h5", "r") as f:
+        xyz = f["Mesh/grains/geometry"][:]
+    lo, hi = xyz.min(axis=0), xyz.max(axis=0)
+    area, height = float((hi[0] - lo[0]) * (hi[1] - lo[1])), float(hi[2] - lo[2])
+    h["vertical_strain"] = (h["top_platen_disp"] - h["top_platen_disp"][0]) / height
+    h["vertical_stress"] = h["top_platen_force"] / area
+    held = h["loading_hold_held"] > 0.5
+    ratio = h["kinetic"] / np.maximum(h["recoverable"], 1e-300)
+    ev = next(d for d in mine["interactions"].values() if str(d["__name__"]) == "loading_hold")
+    rows = [dict(zip(HOLD_EVENT_FIELDS, map(float, r))) for r in np.asarray(ev["events"]) if np.isfinite(r[0])]
+    booked = {str(d["__name__"]): [float(d.get("rebuild_released", 0.0)), float(d.get("rebuild_created", 0.0))]
+              for d in mine["interactions"].values() if "rebuild_released" in d}
+    en = header["energies"]
+    res = en["kinetic"] + en["internal"] + en["penalty"] + en["friction"] + en["damping"] - en["external"]
+    first = int(np.argmax(h["breakage_eroded_cells"] > 0)) if (h["breakage_eroded_cells"] > 0).any() else len(ratio)
+    moving = ~held
+    rec = {"case": name, "stopped_at_step": int(header["step"]), "synthetic": box,
+           "loading": scene["loading"], "material": scene["materials"]["default"],
+           "n_cells": int(header["n_cells"]), "sample_height_m": height, "sample_area_m2": area,
+           "final_vertical_strain": float(h["vertical_strain"][-1]),
+           "max_vertical_stress_Pa": float(h["vertical_stress"].max()), "final_vertical_stress_Pa": float(h["vertical_stress"][-1]),
+           "records": int(len(ratio)), "records_held": int(held.sum()),
+           "max_kinetic_to_strain_energy_platen_moving": float(ratio[moving].max()),
+           "max_kinetic_to_strain_energy_moving_after_first_erosion": float(ratio[moving & (np.arange(len(ratio)) >= first)].max())
+           if (moving & (np.arange(len(ratio)) >= first)).any() else None,
+           "moving_records_above_0.01": int((ratio[moving] > 0.01).sum()),
+           "max_kinetic_to_strain_energy_all_records": float(ratio.max()),
+           "holds": [{"step_start": int(r["step_start"]), "step_end": int(r["step_end"]), "travel_m": r["travel_m"],
+                      "ratio_at_start": r["ratio_start"], "ratio_max": r["ratio_max"], "rested": bool(r["rested"]),
+                      "relaxation_s": r["s_end"] - r["s_start"], "released_J": r["released_J"], "to_damage_J": r["damage_J"],
+                      "to_relaxation_damping_J": r["relaxation_J"]} for r in rows],
+           "broken_grains": int(h["breakage_broken_grains"][-1]), "fragments_of_broken_grains": int(h["breakage_fragments"][-1]),
+           "eroded_cells": int(h["breakage_eroded_cells"][-1]), "mass_lost_fraction": float(h["breakage_mass_lost_fraction"][-1]),
+           "energy_balance_residual": res / en["external"], "rebuild_spring_energy_J": booked,
+           "series": {k: h[k].tolist() for k in ("vertical_strain", "vertical_stress", "kinetic", "recoverable",
+                                                  "loading_hold_held", "breakage_broken_grains", "breakage_fragments",
+                                                  "breakage_eroded_cells", "breakage_mass_lost_fraction",
+                                                  "balance_residual", "external", "fabric_coordination")}}
+    plt = pyplot()
+    fig, axs = plt.subplots(2, 2, figsize=(13, 8.4))
+    ax = axs.ravel()
+    for a in ax:
+        for k, (e0, e1) in enumerate(_held_spans(h)):
+            a.axvspan(e0, max(e1, e0 + 2e-5), color="orange", alpha=0.25, lw=0, label="platen holding" if k == 0 else None)
+    e = h["vertical_strain"]
+    ax[0].plot(e, h["vertical_stress"] / 1e6, label="crushable")
+    ax[0].set_ylabel("vertical stress (MPa)")
+    ax[0].set_title("stress-strain at the top platen", fontsize=9)
+    ax[1].plot(e, h["breakage_broken_grains"], drawstyle="steps-post", label="broken grains")
+    ax[1].plot(e, h["breakage_fragments"], drawstyle="steps-post", ls=":", label="fragments of the broken grains")
+    a2 = ax[1].twinx()
+    a2.plot(e, 100 * h["breakage_mass_lost_fraction"], color="0.5", ls="--", label="mass eroded, % (right)")
+    a2.set_ylabel("mass eroded (%)")
+    ax[1].set_ylabel("count")
+    ax[1].set_title("breakage against strain", fontsize=9)
+    h1, l1 = ax[1].get_legend_handles_labels()
+    h2, l2 = a2.get_legend_handles_labels()
+    ax[1].legend(h1 + h2, l1 + l2, fontsize=8, loc="upper left")
+    ax[2].semilogy(e, ratio, label="E_K / strain energy held")
+    ax[2].axhline(0.01, color="k", ls=":", lw=0.8, label="quasi-static bound 0.01")
+    ax[2].set_title("kinetic against strain energy at every record (shaded: the platen holds)", fontsize=9)
+    ax[3].plot(e, 100 * h["balance_residual"] / np.maximum(np.abs(h["external"]), 1e-300), label="residual")
+    ax[3].set_ylabel("energy balance residual (% of W_ext)")
+    ax[3].set_title("energy balance (rebuild springs booked)", fontsize=9)
+    for a in ax:
+        a.set_xlabel("vertical strain")
+        if a is not ax[1]:
+            a.legend(fontsize=8)
+    fig.suptitle(f"{name}: {box.get('n_grains')} grains, {header['n_cells']} cells, stopped at strain "
+                 f"{e[-1]:.4f} (step {header['step']})", fontsize=10)
+    fig.tight_layout()
+    out = OUT.parent / name
+    save_figure(fig, out.with_suffix(".png"))
+    out.with_suffix(".json").write_text(json.dumps(rec, indent=1))
+    print(json.dumps({k: v for k, v in rec.items() if k != "series"}, indent=1)[:4000])
+    return rec
+
+
 def main(crush: Path, unb: Path) -> None:
     hc, hu = loading(read_history(crush / "history.h5")), loading(read_history(unb / "history.h5"))
     sc, su = (json.loads((p / "summary.json").read_text()) for p in (crush, unb))
@@ -268,8 +363,12 @@ if __name__ == "__main__":
     ap.add_argument("runs", nargs="*", type=Path, help="CRUSH UNB: the two finished runs")
     ap.add_argument("--twin", type=Path, help="run the unbreakable twin into this folder")
     ap.add_argument("--set", action="append", default=[], help="scene edit, as fem-grains run --set (repeatable)")
+    ap.add_argument("--from-checkpoint", type=Path, help="a run stopped before its end: evidence from its checkpoint")
+    ap.add_argument("--name", default="oedometer_crushable_partial", help="results name with --from-checkpoint")
     a = ap.parse_args()
-    if a.twin is not None:
+    if a.from_checkpoint is not None:
+        from_checkpoint(a.from_checkpoint, a.name)
+    elif a.twin is not None:
         run_twin(a.twin, a.set)
     elif len(a.runs) == 2:
         main(*a.runs)
