@@ -314,7 +314,9 @@ def main(crush: Path, unb: Path) -> None:
         ax[4].plot(h["vertical_strain"], 100 * r, label=label)
     ax[4].set_xlabel("vertical strain")
     ax[4].set_ylabel("energy balance residual (% of the external work)")
-    ax[4].set_title("energy balance (the springs that surface rebuilds drop are booked)", fontsize=9)
+    booked = "rebuild_spring_energy_released_J" in (sc.get("breakage") or {})
+    ax[4].set_title("energy balance" + (" (the springs that surface rebuilds drop are booked)" if booked else
+                                        " (a run made before the surface rebuilds' springs were booked)"), fontsize=9)
     ax[4].legend(fontsize=8)
     ax[5].axis("off")
     fig.suptitle(f"oedometer_crushable: {sc['n_grains']} grains, {sc['n_cells']} cells", fontsize=10)
