@@ -118,20 +118,22 @@ def hinges_of(tri: npt.NDArray) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.i
 @njit(cache=True, fastmath=True, nogil=True)
 def _angles(x, hinges, out):  # pragma: no cover - compiled
     for h in range(hinges.shape[0]):
-        out[h] = _angle(x, hinges[h, 0], hinges[h, 1], hinges[h, 2], hinges[h, 3])
+        out[h] = _hinge_frame(x, hinges[h, 0], hinges[h, 1], hinges[h, 2], hinges[h, 3])[16]
 
 
 @njit(cache=True, fastmath=True, nogil=True, inline="always")
-def _angle(x, i0, i1, i2, i3):  # pragma: no cover - compiled
+def _hinge_frame(x, i0, i1, i2, i3):  # pragma: no cover - compiled
+    """Edge e = x1 - x0, a = x2 - x0, b = x3 - x0, the normals n1 = e x a (triangle v0 v1 v2) and
+    n2 = b x e (triangle v1 v0 v3), |e|^2 and the signed bending angle."""
     ex, ey, ez = x[i1, 0] - x[i0, 0], x[i1, 1] - x[i0, 1], x[i1, 2] - x[i0, 2]
     ax, ay, az = x[i2, 0] - x[i0, 0], x[i2, 1] - x[i0, 1], x[i2, 2] - x[i0, 2]
     bx, by, bz = x[i3, 0] - x[i0, 0], x[i3, 1] - x[i0, 1], x[i3, 2] - x[i0, 2]
-    # n1 = e x a (triangle v0 v1 v2), n2 = b x e (triangle v1 v0 v3)
     n1x, n1y, n1z = ey * az - ez * ay, ez * ax - ex * az, ex * ay - ey * ax
     n2x, n2y, n2z = by * ez - bz * ey, bz * ex - bx * ez, bx * ey - by * ex
     cx, cy, cz = n1y * n2z - n1z * n2y, n1z * n2x - n1x * n2z, n1x * n2y - n1y * n2x
-    le = math.sqrt(ex * ex + ey * ey + ez * ez)
-    return math.atan2((cx * ex + cy * ey + cz * ez) / le, n1x * n2x + n1y * n2y + n1z * n2z)
+    le2 = ex * ex + ey * ey + ez * ez
+    theta = math.atan2((cx * ex + cy * ey + cz * ez) / math.sqrt(le2), n1x * n2x + n1y * n2y + n1z * n2z)
+    return ex, ey, ez, ax, ay, az, bx, by, bz, n1x, n1y, n1z, n2x, n2y, n2z, le2, theta
 
 
 @njit(cache=True, fastmath=True, nogil=True)
@@ -139,16 +141,9 @@ def _hinge_forces(x, hinges, k, theta0, lo, hi, f):  # pragma: no cover - compil
     """Hinge energy of the hinges lo..hi-1 (returned, J) and its forces added to ``f`` (n, 3)."""
     energy = 0.0
     for h in range(lo, hi):
-        i0, i1, i2, i3 = hinges[h, 0], hinges[h, 1], hinges[h, 2], hinges[h, 3]
-        ex, ey, ez = x[i1, 0] - x[i0, 0], x[i1, 1] - x[i0, 1], x[i1, 2] - x[i0, 2]
-        ax, ay, az = x[i2, 0] - x[i0, 0], x[i2, 1] - x[i0, 1], x[i2, 2] - x[i0, 2]
-        bx, by, bz = x[i3, 0] - x[i0, 0], x[i3, 1] - x[i0, 1], x[i3, 2] - x[i0, 2]
-        n1x, n1y, n1z = ey * az - ez * ay, ez * ax - ex * az, ex * ay - ey * ax
-        n2x, n2y, n2z = by * ez - bz * ey, bz * ex - bx * ez, bx * ey - by * ex
-        cx, cy, cz = n1y * n2z - n1z * n2y, n1z * n2x - n1x * n2z, n1x * n2y - n1y * n2x
-        le2 = ex * ex + ey * ey + ez * ez
+        (ex, ey, ez, ax, ay, az, bx, by, bz, n1x, n1y, n1z, n2x, n2y, n2z, le2,
+         theta) = _hinge_frame(x, hinges[h, 0], hinges[h, 1], hinges[h, 2], hinges[h, 3])
         le = math.sqrt(le2)
-        theta = math.atan2((cx * ex + cy * ey + cz * ez) / le, n1x * n2x + n1y * n2y + n1z * n2z)
         d = theta - theta0[h]
         if d > math.pi:
             d -= 2.0 * math.pi
@@ -164,6 +159,7 @@ def _hinge_forces(x, hinges, k, theta0, lo, hi, f):  # pragma: no cover - compil
         s2 = (ax * ex + ay * ey + az * ez) / le2
         s3 = (bx * ex + by * ey + bz * ez) / le2
         c = 2.0 * k[h] * d  # f = -2 k d grad(theta)
+        i0, i1, i2, i3 = hinges[h, 0], hinges[h, 1], hinges[h, 2], hinges[h, 3]
         f[i2, 0] += c * g2x
         f[i2, 1] += c * g2y
         f[i2, 2] += c * g2z
