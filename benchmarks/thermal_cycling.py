@@ -6,6 +6,12 @@ thermal_cycling`` (its ``summary.json``): writes ``OUT.json`` (per run: void rat
 per cycle, the measured packing, wall times, energy balance; the run's scaling) and ``OUT.png``
 (e and Delta D_r against the cycle for every run). It runs nothing itself: the runs are
 ``fem-grains run thermal_cycling --set ...`` (docs/thermal_cycling.md lists the commands).
+
+A RUN may also be ``RECORD.json#LABEL``: the run ``LABEL`` of a record this script wrote before
+(the same keys and the run's resolved scene with its hash), so that a committed run enters a new
+comparison without being run again. ``--compare A B`` (repeatable) adds the per-cycle difference
+of Delta D_r between runs A and B (piston height and measurement volume) over the cycles both
+completed, and its largest magnitude: two seeds give the seed spread, two rates the rate effect.
 """
 
 import argparse
@@ -57,6 +63,31 @@ def project(n: list[int], y: list[float], n_to: int) -> dict:
                                  "at_n_to": float(amp * (1 - np.exp(-n_to / n0))),
                                  "at_5": float(amp * (1 - np.exp(-5 / n0)))}}
 
+def load_run(arg: str) -> tuple[dict, dict]:
+    """(summary, resolved scene) of a run folder, or of run LABEL in ``RECORD.json#LABEL``."""
+    path, _, label = arg.partition("#")
+    if label and path.endswith(".json") and Path(path).is_file():
+        runs = json.loads(Path(path).read_text())["runs"]
+        if label not in runs:
+            raise SystemExit(f"{path} has no run {label!r} (it has {sorted(runs)})")
+        r = dict(runs[label])
+        r.pop("projection", None)
+        return r, r.pop("scene")
+    return json.loads((Path(arg) / "summary.json").read_text()), json.loads((Path(arg) / "scene.json").read_text())
+
+
+def compare(a: dict, b: dict) -> dict:
+    """Delta D_r of run b minus run a, cycle by cycle over the cycles both completed (per cent)."""
+    n = min(a["cycles_completed"], b["cycles_completed"])
+    out = {"cycles": n, "scene_hashes": [a["scene_hash"], b["scene_hash"]]}
+    for key in ("delta_Dr_per_cycle", "measured_delta_Dr_per_cycle"):
+        if key in a and key in b:
+            d = [y - x for x, y in zip(a[key][:n], b[key][:n])]
+            out[key.replace("_per_cycle", "_difference_per_cycle")] = d
+            out[key.replace("_per_cycle", "_max_abs_difference")] = max(abs(v) for v in d) if d else None
+    return out
+
+
 ap = argparse.ArgumentParser()
 ap.add_argument("runs", nargs="+")
 ap.add_argument("--labels", nargs="+", required=True)
@@ -65,15 +96,17 @@ ap.add_argument("--project", type=int, default=0, help="project Delta D_r to thi
 ap.add_argument("--fit-cycles", type=int, default=0,
                 help="fit the projection to the first K cycles only (0: all); checks it against the cycles run")
 ap.add_argument("--measured", action="store_true", help="also plot the measurement volume's Delta D_r")
-ap.add_argument("--title", default="24 glass spheres, container 4 d50, Delta T = 60 K")
+ap.add_argument("--title", default="200 glass spheres, container 8 d50, Delta T = 60 K")
+ap.add_argument("--compare", nargs=2, action="append", default=[], metavar=("A", "B"),
+                help="record Delta D_r of run B minus run A per cycle (labels)")
 args = ap.parse_args()
 if len(args.labels) != len(args.runs):
     raise SystemExit("give one label per run")
 record = {"case": "thermal_cycling", "runs": {}}
 for label, run in zip(args.labels, args.runs):
-    s = json.loads((Path(run) / "summary.json").read_text())
-    scene = json.loads((Path(run) / "scene.json").read_text())
-    record["runs"][label] = {k: s[k] for k in KEYS} | {k: s[k] for k in OPTIONAL if k in s} | {"scene": scene}
+    s, scene = load_run(run)
+    record["runs"][label] = ({k: s[k] for k in KEYS} | {k: s[k] for k in OPTIONAL if k in s} |
+                             {"scene_hash": scene["scene_hash"], "source": run, "scene": scene})
     if args.project:
         r = record["runs"][label]
         k = r["cycles_completed"] if args.fit_cycles <= 0 else min(args.fit_cycles, r["cycles_completed"])
@@ -86,14 +119,19 @@ for label, run in zip(args.labels, args.runs):
                                                            r["delta_Dr_per_cycle"], args.project)
         if r["cycles_completed"] >= args.project and k < args.project:  # the projection against the run
             r["projection"]["piston"]["run_at_n_to"] = r["delta_Dr_per_cycle"][args.project - 1]
+for a, b in args.compare:
+    if a not in record["runs"] or b not in record["runs"]:
+        raise SystemExit(f"--compare {a!r} {b!r}: give labels of the runs ({sorted(record['runs'])})")
+    record.setdefault("comparisons", {})[f"{b} - {a}"] = compare(record["runs"][a], record["runs"][b])
 out = Path(args.out)
 out.with_suffix(".json").write_text(json.dumps(record, indent=1))
 
-fig, ax = plt.subplots(1, 2, figsize=(11, 4))
+fig, ax = plt.subplots(1, 3, figsize=(16, 4.3))
 for label, r in record["runs"].items():
     n = list(range(r["cycles_completed"] + 1))
     ax[0].plot(n, [0.0] + [e - r["void_ratio_initial"] for e in r["void_ratio_per_cycle"]], "o-", label=label)
     line, = ax[1].plot(n, [0.0] + r["delta_Dr_per_cycle"], "s-", label=f"{label} (piston height)")
+    ax[2].semilogy(n[1:], r["kinetic_over_cycle_work"], "o-", color=line.get_color(), label=label)
     if args.measured and "measured_delta_Dr_per_cycle" in r:
         ax[1].plot(n, [0.0] + r["measured_delta_Dr_per_cycle"], "^--", color=line.get_color(), ms=4,
                    label=f"{label} (measurement volume)")
@@ -113,6 +151,10 @@ if args.project:
     ax[1].text(0.02, 0.98, f"fits to {args.fit_cycles or 'all'} cycles: a + b ln N dotted, A (1 - exp(-N/N0)) dash-dot",
                transform=ax[1].transAxes, fontsize=7, va="top")
 ax[1].set_yscale("symlog", linthresh=0.1)
+ax[2].set_xlabel("cycle")
+ax[2].set_ylabel("max E_K in the cycle / the cycle's external work")
+ax[2].set_title("quasi-static check (issue 18, item 5)")
+ax[2].legend(fontsize=7)
 ax[1].set_title(args.title)
 ax[1].legend(fontsize=8)
 fig.tight_layout()

@@ -1,7 +1,9 @@
 """Where the kinetic energy of a ``thermal_cycling`` cycle comes from (issue 18, item 5).
 
 Usage: ``python benchmarks/thermal_cycling_kinetic.py --out benchmarks/results/thermal_cycling_kinetic_pmma
-[--cycles 2] [--chunks 160] [--set KEY=VALUE ...]``. It builds the scene exactly as
+[--cycles 2] [--chunks 160] [--scene thermal_cycling_24] [--set KEY=VALUE ...]``. It builds the scene
+(by default ``thermal_cycling_24``, the 24-grain set-up its committed results were made with; it
+releases the piston at the end of the pour, so a scene with taps is refused) exactly as
 ``fem-grains run thermal_cycling`` does (:func:`fem_grains.workflow.thermal_cycling._build`),
 pours and seats it, then runs the cycles in ``chunks`` pieces per cycle and after every piece
 records: the time within the cycle, dT, the wall's radial speed alpha_c dT'(t) R_c, the total
@@ -28,10 +30,14 @@ def main() -> None:
     ap.add_argument("--cycles", type=int, default=2)
     ap.add_argument("--chunks", type=int, default=160)
     ap.add_argument("--set", action="append", default=[])
+    ap.add_argument("--scene", default="thermal_cycling_24")
     args = ap.parse_args()
     comm = MPI.COMM_WORLD
     sets = list(args.set) + [f"loading.cycles={args.cycles}"]
-    s = resolve_scene(apply_overrides(load_scene("thermal_cycling"), sets))
+    s = resolve_scene(apply_overrides(load_scene(args.scene), sets))
+    if s.pouring.taps:
+        raise SystemExit(f"{args.scene}: pouring.taps = {s.pouring.taps}; this diagnosis seats the piston right "
+                         "after the pour (add --set pouring.taps=0)")
     st = tc._Setup(s)
     model, solver, acts = tc._build(s, st, comm)
     piston = acts[4]

@@ -38,19 +38,21 @@ aluminium (23.5e-6), most in the first cycles (Tables A-2, A-4). The run:
 
 **Scaling (what it keeps and what it changes).** Kept: the grain size d50 (180 um, glass
 ballotini), the materials (glass E = 63 GPa, nu = 0.22, alpha_g = 9e-6; Table A-3's container
-alphas), friction, Delta T = 60 K (so every thermal strain), H/D of order 1, and the ratio of the
-piston pressure to the self-weight stress at the base (0.7 kPa against rho_b g H of the 38 mm
-thesis sample, 1.2). Changed: the container is ``container.diameter`` d50 across instead of
-178 d50 (PMMA): a few tens of grains instead of millions, so the wall's radial growth per cycle
-is alpha_c dT R_c, about 0.01 d50 here against 0.4 d50 in the thesis (the densification per
-cycle cannot match the thesis's in size, only in trend); gravity is raised to g* so that the
-self-weight strain rho g* H / E is ``scaling.weight_strain`` (1e-4 by default: grains still
-nearly rigid, contacts deform by ~1e-4 d50) and the piston pressure by the same factor (the
-stresses keep their ratios; the contact compliance against the thermal displacements is larger
-than in the laboratory); time is compressed: a day-long cycle lasts ``loading.cycle_fall_times``
-free-fall times t_f = sqrt(2 H / g*) of the sample (a few 1e-4 s, a compression of ~1e8; the
-summary gives the factor). The rate check is two runs at different ``loading.cycle_fall_times``
-(docs/thermal_cycling.md).
+alphas), friction, Delta T = 60 K (so every thermal strain), and the ratio of the piston
+pressure to the self-weight stress at the base (0.7 kPa against rho_b g H of the 38 mm thesis
+sample, 1.2). Changed: the container is ``container.diameter`` d50 across instead of 178 d50
+(PMMA): a few hundred grains instead of millions (the shipped scene: 200 grains, 8 d50), so the
+wall's radial growth per heating is alpha_c dT R_c, 0.018 d50 (PMMA, 8 d50) against 0.4 d50 in
+the thesis (the densification per cycle cannot match the thesis's in size, only in trend), and
+the seated sample is lower than the thesis's (shipped scene H/D = 0.47 against 1.2); gravity is
+raised to g* so that the self-weight strain rho g* H / E is ``scaling.weight_strain`` (shipped
+4e-4: grains still nearly rigid, contacts deform by ~4e-4 d50) and the piston pressure by the
+same factor (the stresses keep their ratios; the contact compliance against the thermal
+displacements is larger than in the laboratory); time is compressed: a day-long cycle lasts
+``loading.cycle_fall_times`` free-fall times t_f = sqrt(2 H / g*) of the sample (shipped: 4 t_f =
+3.5e-5 s, a compression of 2.4e9; the summary gives the factor). The rate check is two runs at
+different ``loading.cycle_fall_times`` against the spread of two seeds (docs/thermal_cycling.md,
+"Rate check").
 
 Outputs: ``summary.json`` (``void_ratio_per_cycle``, ``delta_Dr_per_cycle`` in per cent, one per
 completed cycle, piston heights, solid fractions, energies, timings), ``cycles.json``,

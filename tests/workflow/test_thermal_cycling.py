@@ -16,8 +16,11 @@ from fem_grains.workflow.thermal_cycling import CONTAINER_ALPHA, run_scene
 # the smallest run that pours, seats and cycles: 4 grains, short stages (cycles of one fall time
 # make the wall move at 2e-4 of the wave speed: the quasi-static guard is relaxed to 1e-3 here,
 # this test checks the bookkeeping, not the physics)
+# the shipped scene's physics keys otherwise (no contact mass scaling, penalties 0.3, g* from a
+# self-weight strain of 4e-4); no taps (the tap test below has one)
 TINY = {"grains": {"n": 4, "mr": 0.5}, "container": {"diameter": 2.6},
         "loading": {"cycles": 2, "pour_fall_times": 1.0, "seat_fall_times": 0.5, "cycle_fall_times": 1.0},
+        "pouring": {"taps": 0},
         "scaling": {"max_quasi_static_ratio": 1e-3}, "output": {"n_records": 20, "plots": False}}
 
 
@@ -117,20 +120,25 @@ def test_tiny_run_with_a_tap_reports_the_pour_and_the_tapped_packing(tmp_path):
     assert lift[-1] == 0.0 and [float(r["wall_lift"]) for r in rows] == lift
 
 
-def test_the_200_grain_scene_resolves_without_contact_mass_scaling():
-    """thermal_cycling_200: 200 grains, 8 d50, no contact mass scaling (it slowed the pour's
-    fall to g/6: docs/thermal_cycling.md), taps of Gamma = 2 pi^2 A f^2 / g* ~ 3; the
-    24-grain scene keeps its old keys (no taps, beta = 0.25, penalties 1)."""
+def test_the_shipped_scene_is_the_200_grain_set_up_without_contact_mass_scaling():
+    """thermal_cycling (= thermal_cycling_200, the same scene hash): 200 grains, 8 d50, no
+    contact mass scaling (it slowed the pour's fall to g/6: docs/thermal_cycling.md), taps of
+    Gamma = 2 pi^2 A f^2 / g* ~ 3; thermal_cycling_24 keeps the earlier default's keys (no
+    taps, beta = 0.25, penalties 1), so that its committed results stay reproducible."""
+    from fem_grains.scene import scene_hash
     from fem_grains.workflow.thermal_cycling import _Setup
 
-    s = resolve_scene(load_scene("thermal_cycling_200"))
+    s = resolve_scene(load_scene("thermal_cycling"))
+    assert scene_hash(s) == scene_hash(resolve_scene(load_scene("thermal_cycling_200")))
     assert (s.grains.n, s.container.diameter, s.scaling.contact_mass_ratio, s.pouring.taps) == (200, 8.0, 0.0, 3)
+    assert s.loading.cycles == 5
     st = _Setup(s)
     assert 2.0 < st.tap_gamma < 5.0
     tap = 1.0 / st.tap_frequency + s.pouring.tap_rest_fall_times * st.t_fall
     assert st.t_taps == pytest.approx(st.t_pour + 3 * tap, rel=1e-12)
     assert st.t_seat == pytest.approx(st.t_taps + s.loading.seat_fall_times * st.t_fall, rel=1e-12)
-    small = resolve_scene(load_scene("thermal_cycling"))
-    assert (small.pouring.taps, small.scaling.contact_mass_ratio, small.scaling.penalty_scale) == (0, 0.25, 1.0)
+    small = resolve_scene(load_scene("thermal_cycling_24"))
+    assert (small.grains.n, small.pouring.taps, small.scaling.contact_mass_ratio,
+            small.scaling.penalty_scale) == (24, 0, 0.25, 1.0)
     with pytest.raises(InputError, match="pouring.taps = -1 is outside"):
         resolve_scene(_scene(pouring={"taps": -1}))
