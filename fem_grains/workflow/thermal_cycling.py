@@ -305,14 +305,15 @@ def _measure(comm, s, st, model, solver, acts, cycle: int) -> dict:
     e_voi = m.void_ratio
     facet = vs / st.v_solid_sphere  # meshed (faceted) solid volume over the true spheres'
     phi_sph = m.solid_fraction / facet
+    e_sph = (1 - phi_sph) / phi_sph if phi_sph > 0 else float("inf")  # no grain in the volume (measure_packing's)
     ke = solver.energies.kinetic
     zmax = comm.allreduce(float(x[:, 2].max()) if len(x) else -np.inf, op=MPI.MAX)
     return {"cycle": cycle, "t": solver.t, "piston_height": z_top, "highest_node": zmax, "void_ratio": e,
             "relative_density": (g.e_max - e) / (g.e_max - g.e_min), "solid_fraction": 1.0 / (1.0 + e),
             "measured": m.to_dict() | {
                 "relative_density": (g.e_max - e_voi) / (g.e_max - g.e_min),
-                "solid_fraction_spheres": phi_sph, "void_ratio_spheres": (1 - phi_sph) / phi_sph,
-                "relative_density_spheres": (g.e_max - (1 - phi_sph) / phi_sph) / (g.e_max - g.e_min)},
+                "solid_fraction_spheres": phi_sph, "void_ratio_spheres": e_sph,
+                "relative_density_spheres": (g.e_max - e_sph) / (g.e_max - g.e_min)},
             "solid_volume_mesh": vs, "solid_volume_spheres": st.v_solid_sphere,
             "void_ratio_spheres": math.pi * st.Rc**2 * z_top / st.v_solid_sphere - 1.0, "kinetic": ke, "gravity_work": solver.history.array("gravity_work")[-1]
             if len(solver.history.array("gravity_work")) else 0.0, "balance_residual": solver.energies.residual(),
