@@ -105,6 +105,13 @@ for label, (_, _, rec_label) in RUNS.items():
           f"Delta D_r (%) {[round(d, 3) for d in r['delta_Dr_per_cycle']]}; max E_K / cycle work "
           f"{max(r['kinetic_over_cycle_work']):.2e}; wall {r['wall_s']:.0f} s")
 
+for label in SEED2.values():
+    r = runs.get(label) if not args.run else None
+    if r is not None:
+        print(f"  {label}: e seated {r['void_ratio_initial']:.5f}; Delta D_r (%) "
+              f"{[round(d, 3) for d in r['delta_Dr_per_cycle']]}; max E_K / cycle work "
+              f"{max(r['kinetic_over_cycle_work']):.2e}; wall {r['wall_s']:.0f} s")
+
 # %% the story in numbers
 pm, al = runs.get("pmma"), runs.get("aluminium")
 if pm and al:
@@ -116,12 +123,17 @@ if pm and al:
         d = r["delta_Dr_per_cycle"]
         print(f"{label}: the first cycle gives {100 * d[0] / d[-1]:.0f} % of the {len(d)}-cycle change "
               f"(Table A-2: most of it early)")
+pm2, al2 = runs.get(SEED2["pmma"]), runs.get(SEED2["aluminium"])
+if pm2 and al2:
+    print(f"seed 2: PMMA {pm2['delta_Dr_per_cycle'][-1]:.3f} % against aluminium {al2['delta_Dr_per_cycle'][-1]:.3f} % "
+          f"after {pm2['cycles_completed']} cycles (first cycle {100 * pm2['delta_Dr_per_cycle'][0] / pm2['delta_Dr_per_cycle'][-1]:.0f} "
+          "% of PMMA's change); read aluminium's change against the seated "
+          "reference's resolution, +-0.24 % (docs/thermal_cycling.md)")
 ctl = runs.get("control (alpha_c = alpha_g)")
 if ctl and pm:
     print(f"control (no differential expansion): Delta D_r {ctl['delta_Dr_per_cycle'][0]:.3f} % after cycle 1 against "
           f"PMMA's {pm['delta_Dr_per_cycle'][0]:.3f} %: the rest is the container's expansion")
 slow = runs.get("pmma, cycles 2x slower")
-pm2 = runs.get(SEED2["pmma"])
 if slow and pm:
     k = min(slow["cycles_completed"], pm["cycles_completed"])
     rate = max(abs(a - b) for a, b in zip(slow["delta_Dr_per_cycle"][:k], pm["delta_Dr_per_cycle"][:k]))
