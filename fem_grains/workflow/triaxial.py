@@ -333,6 +333,16 @@ def _voigt_diag_error(avg: np.ndarray, bnd: np.ndarray) -> list[float]:
     return [float(avg[i] / bnd[i] - 1.0) if bnd[i] != 0 else math.nan for i in range(3)]
 
 
+def _platen_velocity(wall, t: float, dt: float) -> float:
+    """A platen's axial velocity (m/s, positive up) in the step that ended at t: the servo's
+    speed while it drives the platen, else the prescribed displacement's last step."""
+    if wall.servo is not None and (wall.servo.switch_time is None or t - dt < wall.servo.switch_time):
+        rate = wall.servo.speed
+    else:
+        rate = (float(wall.displacement(t)) - float(wall.displacement(t - dt))) / dt
+    return rate * float(wall.normal[2])
+
+
 class _Recorder:
     """History of the test and the snapshots at the chosen strains (on_record of the solver)."""
 
@@ -420,6 +430,7 @@ class _Recorder:
                     for c, v in zip(("xx", "yy", "zz", "yz", "xz", "xy"), bnd_c)})
         for k in ("pressure", "internal", "rim"):
             row.update({f"membrane_{k}_stress_{c}": float(v) for c, v in zip(("xx", "yy", "zz"), split[k][:3])})
+        row.update(self.affine_motion(sol, row["p"]))
         self.rows.append(row)
         if not self.stage.switched or sol.t <= self.stage.t_shear0 + 0.5 * sol.dt:
             # the last record of the isotropic stage (before the axial loading starts)
@@ -436,6 +447,22 @@ class _Recorder:
         while self.pending and eps_a >= self.pending[0]:
             self.snapshots.append(self.snapshot(self.pending.pop(0), eps_a))
         self.save(snapshots=len(self.snapshots) > n_snap)
+
+    def affine_motion(self, sol, p: float) -> dict:
+        """The grains' kinetic energy relative to the platens' affine field (summed over the
+        ranks' owned nodes), the axial strain rate and the inertial number at this record
+        (:mod:`fem_grains.analysis.affine_motion`)."""
+        from fem_grains.analysis.affine_motion import fluctuating_kinetic_energy, inertial_number
+
+        bottom, top = self.walls
+        z = [w.position(sol.t)[2] for w in (bottom, top)]
+        vz = [_platen_velocity(w, sol.t, sol.dt) for w in (bottom, top)]
+        own = slice(0, 3 * sol.model.n_owned)
+        e = fluctuating_kinetic_energy(sol.mass[own], sol.v.array[own], sol.model.x0[own] + sol.u.array[own],
+                                       z[0], z[1], vz[0], vz[1])
+        rate = (vz[0] - vz[1]) / (z[1] - z[0])  # compressive positive (1/s)
+        return {"fluctuating_kinetic": sol.model.comm.allreduce(e), "axial_strain_rate": rate,
+                "inertial_number": inertial_number(rate, 2.0 * self.s.sample.grain_radius, self.s.material.rho, p)}
 
     def snapshot(self, target: float, eps_a: float) -> dict:
         z, r = self.mem.membrane.radius_profile()
@@ -691,6 +718,12 @@ def run_scene(settings: TriaxialScene, out_dir: Path, comm=None, resume: bool = 
             max_kinetic_to_internal_after_isotropic=max(
                 (r["kinetic"] / max(r["internal"], 1e-300) for r in rows if r["t"] >= b["stage"].t_shear0), default=None),
         )
+        after = [r for r in rows if r["t"] >= b["stage"].t_shear0]
+        summary.update(  # the axial stage's motion relative to the platens' affine field (affine_motion)
+            max_fluctuating_kinetic_to_internal_after_isotropic=max(
+                (r["fluctuating_kinetic"] / max(r["internal"], 1e-300) for r in after), default=None),
+            inertial_number=last["inertial_number"], axial_strain_rate=last["axial_strain_rate"],
+            max_inertial_number_after_isotropic=max((r["inertial_number"] for r in after), default=None))
     summary["isotropic_stage"] = recorder.iso
     summary["isotropic_stage_end"] = _stage_end_summary(s, b)
     summary["snapshots"] = [{k: v for k, v in snap.items() if k != "normals"} for snap in recorder.snapshots]
