@@ -14,14 +14,8 @@ from fem_grains.workflow import triaxial
 def test_the_records_carry_the_fluctuating_energy_and_the_inertial_number(tmp_path, monkeypatch):
     if MPI.COMM_WORLD.size > 1:
         pytest.skip("a serial scene test")
-    built = {}
-    build = triaxial._build
-
-    def spy(*args, **kw):
-        built.update(build(*args, **kw))
-        return built
-
-    monkeypatch.setattr(triaxial, "_build", spy)
+    built, build = {}, triaxial._build
+    monkeypatch.setattr(triaxial, "_build", lambda *a, **kw: built.update(build(*a, **kw)) or built)  # keep its parts
     sets = ["sample.packing=random", "sample.n_grains=6", "sample.solid_fraction=0.25", "mesh.mr=0.5",
             "numerics.n_records=20", "output.strains=[0.5]", "loading.iso_periods=1", "loading.hold_periods=1",
             "loading.hold_end=fixed", "loading.shear_periods=4", "loading.axial_strain=0.001"]
