@@ -216,7 +216,7 @@ def from_checkpoint(run: Path, name: str) -> dict:
            if (moving & (np.arange(len(ratio)) >= first)).any() else None,
            "moving_records_above_0.01": int((ratio[moving] > 0.01).sum()),
            "max_kinetic_to_strain_energy_all_records": float(ratio.max()),
-           "holds": [{"step_start": int(r["step_start"]), "step_end": int(r["step_end"]), "travel_m": r["travel_m"],
+           "holds": [{"step_start": int(r["step_start"]), "step_end": int(r["step_end"]) if np.isfinite(r["step_end"]) else None,  # a hold still open at the end "travel_m": r["travel_m"],
                       "ratio_at_start": r["ratio_start"], "ratio_max": r["ratio_max"], "rested": bool(r["rested"]),
                       "relaxation_s": r["s_end"] - r["s_start"], "released_J": r["released_J"], "to_damage_J": r["damage_J"],
                       "to_relaxation_damping_J": r["relaxation_J"]} for r in rows],
