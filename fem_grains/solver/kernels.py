@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["cell_strain", "central_difference_update", "kinetic_energy", "min_jacobian", "subtract_divergence",
+__all__ = ["add_to_row", "cell_strain", "central_difference_update", "kinetic_energy", "min_jacobian", "subtract_divergence",
            "node_position_increment", "volume_gradient", "volume_strain"]
 
 
@@ -39,6 +39,14 @@ def node_position_increment(x0, u, x_last, i, j):  # pragma: no cover - compiled
     x_last[i, 1] = x_1
     x_last[i, 2] = x_2
     return x_0, x_1, x_2, du0, du1, du2
+
+
+@njit(cache=True, nogil=True, inline="always")
+def add_to_row(f, i, x, y, z):  # pragma: no cover - compiled
+    """f[i] += (x, y, z): a node's force (or any 3-vector) scattered into an (n, 3) array."""
+    f[i, 0] += x
+    f[i, 1] += y
+    f[i, 2] += z
 
 
 @njit(cache=True, fastmath=True, nogil=True, inline="always")

@@ -105,6 +105,7 @@ from fem_grains.solver.contact.broad_phase import _max_move_sq, prune_pairs
 from fem_grains.solver.contact.narrow_phase import nearest_triangles_kernel
 from fem_grains.solver.contact.node_to_surface import ContactStep, SurfaceContact, _deformable_kernel
 from fem_grains.solver.interaction import Interaction
+from fem_grains.solver.kernels import add_to_row
 
 __all__ = ["Membrane", "MembraneInteraction", "MEMBRANE_BODY_OFFSET"]
 
@@ -248,15 +249,9 @@ def _membrane_forces_kernel(x0, u, x, tri, tc, lo, hi, k_plane, nu, pressure, f,
         cy = (xa1 + xb1 + xc1) / 3.0
         vol += 0.5 * (cx * nx + cy * ny)
         px, py, pz = -pressure * nx / 3.0, -pressure * ny / 3.0, -pressure * nz / 3.0
-        fp[a, 0] += px
-        fp[a, 1] += py
-        fp[a, 2] += pz
-        fp[b, 0] += px
-        fp[b, 1] += py
-        fp[b, 2] += pz
-        fp[c, 0] += px
-        fp[c, 1] += py
-        fp[c, 2] += pz
+        add_to_row(fp, a, px, py, pz)
+        add_to_row(fp, b, px, py, pz)
+        add_to_row(fp, c, px, py, pz)
         turn = (nx * tc[e, 5] + ny * tc[e, 6] + nz * tc[e, 7]) / tc[e, 8]
         if turn < worst:
             worst = turn

@@ -66,6 +66,7 @@ import numpy.typing as npt
 from numba import njit
 
 from fem_grains.errors import InputError, check_positive
+from fem_grains.solver.kernels import add_to_row
 
 __all__ = ["HingeBending", "bending_rigidity", "dihedral_angles", "hinges_of"]
 
@@ -160,18 +161,11 @@ def _hinge_forces(x, hinges, k, theta0, lo, hi, f):  # pragma: no cover - compil
         s3 = (bx * ex + by * ey + bz * ez) / le2
         c = 2.0 * k[h] * d  # f = -2 k d grad(theta)
         i0, i1, i2, i3 = hinges[h, 0], hinges[h, 1], hinges[h, 2], hinges[h, 3]
-        f[i2, 0] += c * g2x
-        f[i2, 1] += c * g2y
-        f[i2, 2] += c * g2z
-        f[i3, 0] += c * g3x
-        f[i3, 1] += c * g3y
-        f[i3, 2] += c * g3z
-        f[i0, 0] -= c * ((1.0 - s2) * g2x + (1.0 - s3) * g3x)
-        f[i0, 1] -= c * ((1.0 - s2) * g2y + (1.0 - s3) * g3y)
-        f[i0, 2] -= c * ((1.0 - s2) * g2z + (1.0 - s3) * g3z)
-        f[i1, 0] -= c * (s2 * g2x + s3 * g3x)
-        f[i1, 1] -= c * (s2 * g2y + s3 * g3y)
-        f[i1, 2] -= c * (s2 * g2z + s3 * g3z)
+        add_to_row(f, i2, c * g2x, c * g2y, c * g2z)
+        add_to_row(f, i3, c * g3x, c * g3y, c * g3z)
+        add_to_row(f, i0, -(c * ((1.0 - s2) * g2x + (1.0 - s3) * g3x)), -(c * ((1.0 - s2) * g2y + (1.0 - s3) * g3y)),
+                   -(c * ((1.0 - s2) * g2z + (1.0 - s3) * g3z)))
+        add_to_row(f, i1, -(c * (s2 * g2x + s3 * g3x)), -(c * (s2 * g2y + s3 * g3y)), -(c * (s2 * g2z + s3 * g3z)))
     return energy
 
 
