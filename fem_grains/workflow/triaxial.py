@@ -179,7 +179,11 @@ class Loading:
     axial_strain: float = setting("float", 0.10, 0.0, 0.25, open_lo=True, doc="target axial strain")
     iso_periods: float = setting("float", 150.0, **_POS, doc="isotropic ramp / T (T = H / c)")
     hold_periods: float = setting("float", 50.0, lo=0.0, doc="hold at the confining pressure / T")
-    shear_periods: float = setting("float", 600.0, **_POS, doc="axial stage / T")
+    shear_periods: float = setting("float", 600.0, **_POS, doc="axial stage / T (when inertial_number is not set)")
+    inertial_number: float | None = setting(
+        "float", None, **_POS, doc="axial stage at this inertial number I = eps_dot d sqrt(rho / sigma_3) (GDR MiDi "
+        "2004): its length from the rate, independent of the grains' stiffness and the sample's size; "
+        "None: shear_periods")
     servo_tau_periods: float = setting("float", 20.0, **_POS, doc="servo time constant / T")
     servo_platens: str = setting("str", "top", choices=("top", "both"),
                                  doc="servo-controlled in the isotropic stage: the top platen, the bottom one fixed "
@@ -513,6 +517,20 @@ class _Recorder:
                              extra_measures={"major_principal_stress": glob[:, 2] / vol})
 
 
+def axial_stage_periods(loading: Loading, diameter: float, density: float, transit_time: float) -> float:
+    """Length of the axial stage in transit times T = H / c: ``loading.shear_periods``, or, when
+    ``loading.inertial_number`` I is set, the length at which the constant axial strain rate
+    (after the smooth start, which costs 5 % of the stage) is eps_dot = I / (d sqrt(rho /
+    sigma_3)) (GDR MiDi 2004, :func:`fem_grains.analysis.affine_motion.inertial_number` with p' =
+    sigma_3): axial_strain / (0.95 eps_dot T). The inertial number fixes the rate in physical
+    time, so that it does not change with the grains' stiffness (T ~ sqrt(rho / E)) or with the
+    sample's height, as a length in T does."""
+    if loading.inertial_number is None:
+        return float(loading.shear_periods)
+    rate = loading.inertial_number / (diameter * math.sqrt(density / loading.confining_pressure))
+    return loading.axial_strain / (0.95 * rate * transit_time)
+
+
 def _build(s: TriaxialScene, comm, log):
     from fem_grains.meshing import assembly
     from fem_grains.meshing.membrane import cylinder_surface
@@ -555,7 +573,8 @@ def _build(s: TriaxialScene, comm, log):
     T = hc / c
     t_iso = ld.iso_periods * T
     t_shear0 = t_iso + ld.hold_periods * T  # the planned start of the axial stage (hold_end = "rest": the earliest)
-    t_end = t_shear0 + ld.shear_periods * T
+    shear_periods = axial_stage_periods(ld, 2.0 * R, s.material.rho, T)
+    t_end = t_shear0 + shear_periods * T
     rest = ld.hold_end == "rest"
     ms = s.membrane
     h_grain = 2.0 * R * s.mesh.mr
@@ -572,8 +591,8 @@ def _build(s: TriaxialScene, comm, log):
         return sigma3 * smoothstep(t / t_iso)
 
     a_platen = 0.5 * surf.n_theta * rm ** 2 * math.sin(2 * math.pi / surf.n_theta)
-    rate = ld.axial_strain / (0.95 * ld.shear_periods * T)  # the smooth start (t_acc) costs half of t_acc
-    t_acc = 0.1 * ld.shear_periods * T
+    rate = ld.axial_strain / (0.95 * shear_periods * T)  # the smooth start (t_acc) costs half of t_acc
+    t_acc = 0.1 * shear_periods * T
 
     stage = _Stage(t_shear0, [], switched=not rest)
 
@@ -625,7 +644,7 @@ def _build(s: TriaxialScene, comm, log):
         acts.insert(3, fit)
     solver = ExplicitSolver(model, acts, settings=settings, travel=ld.axial_strain * hc)
     return dict(solver=solver, walls=walls, membrane=mem, contact=contact, hc=hc, rc=rc, rm=rm, a_platen=a_platen,
-                t_iso=t_iso, t_shear0=t_shear0, t_end=t_end, T=T, stage=stage, n_cells=model.n_global_cells(), n_grains=n_made,
+                t_iso=t_iso, t_shear0=t_shear0, t_end=t_end, T=T, shear_periods=shear_periods, stage=stage, n_cells=model.n_global_cells(), n_grains=n_made,
                 fit=fit)
 
 
@@ -701,7 +720,8 @@ def run_scene(settings: TriaxialScene, out_dir: Path, comm=None, resume: bool = 
         "t": solver.t, "stopped_early": bool(solver.stopped_early), "wall_s": wall, "setup_s": t_setup,
         "n_grains": b["n_grains"], "n_cells": b["n_cells"], "membrane_nodes": mem.membrane.n,
         "sample_radius": b["rc"], "sample_height": b["hc"], "membrane_radius": b["rm"],
-        "transit_time": b["T"], "t_isotropic_end": b["t_shear0"], "solver": solver.report(),
+        "transit_time": b["T"], "t_isotropic_end": b["t_shear0"], "axial_stage_transit_times": b["shear_periods"],
+        "solver": solver.report(),
         "membrane_time_s": mem.time_s, "membrane_time_fraction": mem.time_s / max(wall, 1e-300),
     }
     if mem.membrane.bending is not None:  # membrane.bending: the shell's hinge energy at the end, J
@@ -796,7 +816,7 @@ def _run_stages(s: TriaxialScene, b: dict, recorder: _Recorder, max_steps: int |
         stage.step, stage.criterion = solver.step_count, window(chunk)
         recorder.save()
     b["t_shear0"] = stage.t_shear0  # from here on the actual start of the axial stage (the summary's)
-    advance(stage.t_shear0 + ld.shear_periods * T)
+    advance(stage.t_shear0 + b["shear_periods"] * T)
 
 
 def _stage_end_summary(s: TriaxialScene, b: dict) -> dict:

@@ -51,3 +51,30 @@ def summary_rows(out):
 
     with open(out / "triaxial.csv") as fh:
         return [{k: float(v) for k, v in r.items()} for r in csv.DictReader(fh)]
+
+
+def test_the_axial_stage_runs_at_the_inertial_number_asked_for(tmp_path, monkeypatch):
+    """loading.inertial_number: the constant axial strain rate is I / (d sqrt(rho / sigma_3))
+    whatever the transit time T (it replaces shear_periods), and the summary says the stage's
+    length in T. Softer grains (T 10 x longer) keep the same rate."""
+    if MPI.COMM_WORLD.size > 1:
+        pytest.skip("a serial scene test")
+    built, build = {}, triaxial._build
+    monkeypatch.setattr(triaxial, "_build", lambda *a, **kw: built.update(build(*a, **kw)) or built)
+    sets = ["sample.packing=random", "sample.n_grains=6", "sample.solid_fraction=0.25", "mesh.mr=0.5",
+            "numerics.n_records=20", "output.strains=[0.5]", "loading.iso_periods=1", "loading.hold_periods=1",
+            "loading.hold_end=fixed", "loading.shear_periods=4", "loading.axial_strain=0.001",
+            "loading.inertial_number=4e-3", "material.E=700MPa"]
+    s, problems = triaxial.read_scene(apply_overrides(load_scene("triaxial"), sets))
+    assert not problems
+    summary = triaxial.run_scene(s, tmp_path, progress=False)
+    rate = 4e-3 / (2 * s.sample.grain_radius * math.sqrt(s.material.rho / s.loading.confining_pressure))
+    periods = 0.001 / (0.95 * rate * built["T"])
+    assert summary["axial_stage_transit_times"] == pytest.approx(periods, rel=1e-12)
+    assert periods != pytest.approx(4.0, rel=0.1)  # shear_periods is not what set it
+    rows = [r for r in summary_rows(tmp_path) if r["t"] > built["stage"].t_shear0 + 0.1 * periods * built["T"]]
+    assert rows, "no record after the smooth start"
+    for r in rows:  # the rate per current height (the bottom platen fixed); round-off of the step's difference
+        assert r["axial_strain_rate"] * (1.0 - r["axial_strain"]) == pytest.approx(rate, rel=1e-9)
+    _, problems = triaxial.read_scene(apply_overrides(load_scene("triaxial"), ["loading.inertial_number=0"]))
+    assert any("inertial_number" in p for p in problems), problems
