@@ -39,7 +39,12 @@ Pipeline of :func:`run_scene`:
    stage has sigma_a = sigma_r; tension positive as the solver's stress; Voigt [xx, yy, zz, yz, xz, xy]) at the end of the
    isotropic stage and at every record; the contact normals (directions of the nodal contact
    forces of the active grain-grain contact nodes) as rose diagrams in the XY, XZ and YZ planes
-   with their fabric tensor at the ``output.strains``.
+   with their fabric tensor at the ``output.strains``; the force balance between consecutive
+   ``output.strains`` (ch. 7.3.4, Fig. 7-7; ``force_balance.png``, ``summary.json``
+   ``force_balance``): for the grain-grain contact nodes active at both levels, Delta F_n,
+   Delta F_t against Delta U (:mod:`fem_grains.analysis.force_balance`), the nodes of every
+   snapshot (input node index, F_n, tangential force, displacement; gathered to rank 0) kept in
+   ``force_balance_nodes.npz``.
 
 End of the isotropic stage
 --------------------------
@@ -62,7 +67,8 @@ by about 2 % per 9 T (the mass damping is balanced through the integrals), so th
 stage ended at E_K / E_U = 5.5 % whatever its length. A fixed pedestal removes the mode.
 
 Checkpoints: ``checkpoint.h5`` every ``output.checkpoint_every`` steps, at ``--max-steps`` and on
-SIGTERM; the records and snapshots are kept beside it (``records.json``, ``snapshots.json``), so
+SIGTERM; the records and snapshots are kept beside it (``records.json``, ``snapshots.json``, the
+snapshots' contact nodes in ``force_balance_nodes.npz``), so
 ``--resume`` continues the run bitwise with every record before the checkpoint (the membrane's
 state and the friction history of its contacts are in the checkpoint).
 
@@ -76,8 +82,7 @@ MPI: the membrane is replicated on every rank, its contact with the grains split
 (:class:`~fem_grains.solver.boundaries.membrane.MembraneInteraction`, "Ranks"); the records
 reduce over the ranks (grains' average stress, contact normals).
 
-Not done here (issue 14): the force-balance scatter between two strain levels, grains from
-images.
+Not done here (issue 14): grains from images.
 """
 
 from __future__ import annotations
@@ -99,7 +104,8 @@ from fem_grains.scene import SceneSettings, open_run_folder, read_scene_tables, 
 __all__ = ["TriaxialScene", "read_scene", "run_scene", "OUTPUTS", "fabric_tensor", "axial_stress", "isotropic_rest"]
 
 OUTPUTS = ("summary.json", "triaxial.csv", "triaxial.png", "roses.png", "scene.json", "last_good_state.h5",
-           "checkpoint.h5.tmp", "records.json", "snapshots.json")
+           "checkpoint.h5.tmp", "records.json", "snapshots.json", "force_balance.png", "force_balance_nodes.npz",
+           "force_balance_nodes.npz.tmp")
 
 _POS = dict(lo=0.0, open_lo=True)
 #: Records of a hold chunk (``hold_end = "rest"``) at least: the rest test looks at each of them.
@@ -357,6 +363,9 @@ class _Recorder:
         self.pending = sorted(s.output.strains)
         self.iso: dict | None = None
         self.out: Path | None = None
+        #: rank 0: the active contact nodes of each snapshot (analysis.force_balance.NodalForces,
+        #: force_balance_nodes.npz); None on the other ranks
+        self.nodal: list = []
 
     def save(self, snapshots: bool = False) -> None:
         """Rank 0 keeps the records (``records.json``) and, when one was added, the snapshots
@@ -368,6 +377,7 @@ class _Recorder:
                                                            "stage": self.stage.state()}, default=float))
         if snapshots:
             (self.out / "snapshots.json").write_text(json.dumps(self.snapshots, default=float))
+            _save_nodal(self.out / NODAL_FILE, self.snapshots, self.nodal)
 
     def restore(self, out: Path, step: int) -> None:
         """The records and snapshots of the run that wrote the checkpoint at ``step``
@@ -388,6 +398,7 @@ class _Recorder:
             # the isotropic stage had ended at rest before the checkpoint: the axial stage from there
             self.stage.switch(st["t_shear0"], st["step"], st.get("criterion"))
         self.snapshots = [sn for sn in snaps if sn.get("step", math.inf) <= step]
+        self.nodal = _load_nodal(out / NODAL_FILE, self.snapshots) if comm.rank == 0 else [None] * len(self.snapshots)
         done = {sn["target_strain"] for sn in self.snapshots}
         self.pending = [e for e in sorted(self.s.output.strains) if e not in done]
 
@@ -448,6 +459,10 @@ class _Recorder:
         n_snap = len(self.snapshots)
         while self.pending and eps_a >= self.pending[0]:
             self.snapshots.append(self.snapshot(self.pending.pop(0), eps_a))
+            # the active contact nodes (force balance, ch. 7.3.4): gathered to rank 0 (collective)
+            from fem_grains.analysis.force_balance import gather_nodal_forces
+
+            self.nodal.append(gather_nodal_forces(sol.model, [self.contact], sol.u.array))
         self.save(snapshots=len(self.snapshots) > n_snap)
 
     def affine_motion(self, sol, p: float) -> dict:
@@ -733,6 +748,8 @@ def run_scene(settings: TriaxialScene, out_dir: Path, comm=None, resume: bool = 
     summary["force_chains_vs_stress_chains"] = [
         {"target_strain": snap["target_strain"], "axial_strain": snap["axial_strain"], **(snap["chains"] or {})}
         for snap in recorder.snapshots]
+    balance = _force_balance(recorder.snapshots, recorder.nodal) if comm.rank == 0 else None
+    summary["force_balance"] = comm.bcast(None if balance is None else balance[1], root=0)
     if comm.rank == 0:
         if rows:
             with open(out / "triaxial.csv", "w", newline="") as fh:
@@ -742,6 +759,10 @@ def run_scene(settings: TriaxialScene, out_dir: Path, comm=None, resume: bool = 
             _plot(rows, recorder.snapshots, out / "triaxial.png", b["rc"])
         if recorder.snapshots:
             _roses(recorder.snapshots, out / "roses.png")
+            from fem_grains.analysis.force_balance import plot_force_balance
+
+            plot_force_balance(balance[0], out / "force_balance.png",
+                               title=f"force balance between the output strains, {b['n_grains']} grains (cf. Fig. 7-7)")
         (out / "summary.json").write_text(json.dumps(summary, indent=1, default=str))
     return summary
 
@@ -797,6 +818,65 @@ def _run_stages(s: TriaxialScene, b: dict, recorder: _Recorder, max_steps: int |
         recorder.save()
     b["t_shear0"] = stage.t_shear0  # from here on the actual start of the axial stage (the summary's)
     advance(stage.t_shear0 + ld.shear_periods * T)
+
+
+#: The active contact nodes of every snapshot (rank 0; beside snapshots.json, kept by --resume).
+NODAL_FILE = "force_balance_nodes.npz"
+
+
+def _save_nodal(path: Path, snaps: list[dict], nodal: list) -> None:
+    """``force_balance_nodes.npz``: for snapshot k the arrays ``k_node``, ``k_normal_force``,
+    ``k_tangential_force``, ``k_displacement`` (:class:`~fem_grains.analysis.force_balance.NodalForces`)
+    and, per snapshot, ``target_strain``, ``axial_strain``, ``step`` (written whole, then renamed)."""
+    import os
+
+    arrays = {"target_strain": np.array([sn["target_strain"] for sn in snaps], dtype=float),
+              "axial_strain": np.array([sn["axial_strain"] for sn in snaps], dtype=float),
+              "step": np.array([sn["step"] for sn in snaps], dtype=np.int64)}
+    for k, rec in enumerate(nodal):
+        if rec is not None:
+            arrays.update({f"{k}_{name}": a for name, a in rec.arrays().items()})
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as fh:
+        np.savez(fh, **arrays)
+    os.replace(tmp, path)
+
+
+def _load_nodal(path: Path, snaps: list[dict]) -> list:
+    """The nodal records of the kept snapshots from ``force_balance_nodes.npz`` (matched by step
+    and target strain; None where the file has none: a run folder from before it existed)."""
+    from fem_grains.analysis.force_balance import NodalForces
+
+    out: list = [None] * len(snaps)
+    if not path.exists():
+        return out
+    with np.load(path) as z:
+        index = {(int(st), float(e)): k for k, (st, e) in enumerate(zip(z["step"], z["target_strain"]))}
+        for i, sn in enumerate(snaps):
+            k = index.get((int(sn["step"]), float(sn["target_strain"])))
+            if k is not None and f"{k}_node" in z:
+                out[i] = NodalForces(*(np.array(z[f"{k}_{name}"]) for name in
+                                       ("node", "normal_force", "tangential_force", "displacement")))
+    return out
+
+
+def _force_balance(snaps: list[dict], nodal: list) -> tuple[list, list[dict]]:
+    """Force balance of each interval between consecutive snapshots (ch. 7.3.4; rank 0):
+    ``(force_balance, summary)`` pairs for the picture and the summaries for ``summary.json``
+    ``force_balance`` (with the interval's target strains and measured axial strains)."""
+    from fem_grains.analysis.force_balance import force_balance, force_balance_summary
+
+    pairs = []
+    for k in range(len(snaps) - 1):
+        a, b = nodal[k], nodal[k + 1]
+        if a is None or b is None:
+            continue
+        fb = force_balance(a, b)
+        sm = force_balance_summary(fb, (snaps[k]["axial_strain"], snaps[k + 1]["axial_strain"]))
+        sm = {"interval": f"i{k + 1}", "target_strains": [snaps[k]["target_strain"], snaps[k + 1]["target_strain"]],
+              "steps": [snaps[k]["step"], snaps[k + 1]["step"]], **sm}
+        pairs.append((fb, sm))
+    return pairs, [sm for _, sm in pairs]
 
 
 def _stage_end_summary(s: TriaxialScene, b: dict) -> dict:
