@@ -284,3 +284,48 @@ def test_the_axial_stage_reaches_its_target_strain(tmp_path, monkeypatch):
     # rate, which did not count the smooth start, fell 5 % = 5e-5 H short, 6 x this)
     rate = 0.001 * built["hc"] / (0.95 * 10 * built["T"])
     assert top.advance - top._switch_advance == pytest.approx(0.001 * built["hc"], abs=1.5 * rate * dt)
+
+
+def test_force_balance_between_the_output_strains_is_kept_across_a_resume(tmp_path, monkeypatch):
+    """summary.json force_balance (ch. 7.3.4): one interval per pair of consecutive snapshots,
+    computed from the contact nodes each snapshot stored in force_balance_nodes.npz; a run stopped
+    after the first snapshot and resumed keeps that snapshot's nodes (the file as written before
+    the stop) and ends with both intervals. A seated FCC lattice (15 grains): contacts from the
+    start (a loose random packing has none in a few hundred steps)."""
+    if MPI.COMM_WORLD.size > 1:
+        pytest.skip("a serial scene test")
+    from fem_grains.analysis.force_balance import NodalForces, force_balance, force_balance_summary
+
+    monkeypatch.setattr(triaxial, "_roses", lambda *a: None)  # 12 polar plots a run, not what is checked here
+    s, problems = _read("sample.packing=fcc", "sample.n_grains=4", "sample.seat=true", "sample.grain_radius=0.25mm",
+                        "sample.aspect=2", "mesh.mr=0.3", "material.E=70GPa", "material.nu=0.3", "material.rho=2500",
+                        "numerics.n_records=10", "loading.iso_periods=1", "loading.hold_periods=1",
+                        "loading.hold_end=fixed", "loading.shear_periods=2", "loading.axial_strain=0.001",
+                        "output.strains=[0.0002,0.0005,0.0008]")
+    assert not problems
+    out = tmp_path / "run"
+    first = triaxial.run_scene(s, out, max_steps=130, progress=False)
+    assert first["stopped_early"] and len(first["snapshots"]) == 1, "the stop must fall between the snapshots"
+    with np.load(out / "force_balance_nodes.npz") as z:
+        kept = {k: np.array(z[k]) for k in z.files}
+    assert kept["0_node"].size > 0 and first["force_balance"] == []
+    done = triaxial.run_scene(s, out, resume=True, progress=False)
+    snaps, fb = done["snapshots"], done["force_balance"]
+    assert len(snaps) == 3 and [i["interval"] for i in fb] == ["i1", "i2"]
+    with np.load(out / "force_balance_nodes.npz") as z:
+        for k, a in kept.items():
+            if k.startswith("0_"):
+                assert np.array_equal(z[k], a), k
+        rec = [NodalForces(*(np.array(z[f"{k}_{n}"]) for n in ("node", "normal_force", "tangential_force",
+                                                                "displacement"))) for k in range(3)]
+        assert z["step"].tolist() == [sn["step"] for sn in snaps]
+    for k, iv in enumerate(fb):
+        assert iv["strains"] == [snaps[k]["axial_strain"], snaps[k + 1]["axial_strain"]]
+        again = force_balance_summary(force_balance(rec[k], rec[k + 1]), iv["strains"])
+        assert {key: iv[key] for key in again} == again
+        # every active node holds at least one active contact (a snapshot's normals: one per contact)
+        assert 0 < iv["common_nodes"] <= min(iv["active_nodes_first"], iv["active_nodes_second"])
+        assert iv["active_nodes_first"] <= snaps[k]["n_active_nodes"]
+        assert 0.0 <= iv["fraction_gaining_normal"] <= 1.0
+    assert (out / "force_balance.png").exists()
+    assert set(triaxial.OUTPUTS) >= {"force_balance.png", "force_balance_nodes.npz"}
