@@ -286,7 +286,7 @@ def plot_force_balance(intervals: list[tuple[ForceBalance, dict]], path: str | P
         du = 1e6 * fb.d_displacement
         for j, (d, name) in enumerate(((fb.d_normal_force, "n"), (fb.d_tangential_force, "t"))):
             a = ax[i, j]
-            a.scatter(du, d, s=3, alpha=0.5, lw=0)
+            a.scatter(du, d, s=3 if len(d) > 2000 else 8, alpha=0.5, lw=0)
             a.axhline(0.0, color="k", lw=0.6)
             a.axvline(0.0, color="k", lw=0.6)
             a.set_xlabel("Delta U (um)")
