@@ -176,6 +176,26 @@ for sn in summary["snapshots"]:
           f"{phi[2, 2] - 0.5 * (phi[0, 0] + phi[1, 1]):.3f}")
 
 # %% [markdown]
+# ## 6b. Force balance between strain levels (ch. 7.3.4, Fig. 7-7)
+#
+# For the nodes active at two consecutive snapshot strains (the thesis: 27,674 / 49,168 / 34,057
+# common nodes between 2.5, 5.5, 7.5 and 9.5 %), the change of their normal and tangential
+# contact force against the change of their displacement magnitude (`force_balance.png`). The
+# thesis reads the near-symmetry about zero (as many nodes gaining as losing force) as the
+# balance behind the almost constant stress ratio.
+
+# %%
+for iv in summary["force_balance"]:
+    if not iv["common_nodes"]:
+        print(f"{iv['interval']}: no common active nodes")
+        continue
+    e0, e1 = (100 * e for e in iv["strains"])
+    print(f"{iv['interval']} ({e0:.2f} -> {e1:.2f} %): {iv['common_nodes']} common nodes; gaining F_n "
+          f"{100 * iv['fraction_gaining']['normal']:.1f} %, losing {100 * iv['fraction_losing']['normal']:.1f} %, "
+          f"median dF_n {iv['d_normal_force']['median']:.3g} N (std {iv['d_normal_force']['std']:.3g}); gaining F_t "
+          f"{100 * iv['fraction_gaining']['tangential']:.1f} %; mean dU {1e6 * iv['d_displacement']['mean']:.2f} um")
+
+# %% [markdown]
 # ## 7. Force chains against stress chains (ch. 7.3.5, Fig. 7-8)
 #
 # Force chains: the grains in grain-pair contacts whose normal force (the sum of the pair's
@@ -194,6 +214,7 @@ for ch in summary["force_chains_vs_stress_chains"]:
 # ## 8. Files
 #
 # `summary.json` (every figure above), `triaxial.csv` (one row per record), `triaxial.png`
-# (q, q/p', volumetric strain, barrelling), `roses.png` (contact normals). The thesis's sample
+# (q, q/p', volumetric strain, barrelling), `roses.png` (contact normals), `force_balance.png`
+# (force changes between the snapshot strains). The thesis's sample
 # (`fem-grains run triaxial_3158 --check`) is checked but not run here: docs/triaxial.md
 # projects its time to solution.
