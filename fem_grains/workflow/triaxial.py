@@ -110,15 +110,16 @@ RECORDS_PER_CHUNK = 5
 class Sample:
     """``[sample]``: the synthetic packing that fills the cylinder."""
 
-    packing: str = setting("str", "random", choices=("random", "fcc"),
-                           doc="random (relaxed, loose) or fcc (lattice clipped to the cylinder: jammed)")
+    packing: str = setting("str", "random", choices=("random", "fcc", "jammed"),
+                           doc="random (relaxed, loose), fcc (lattice clipped to the cylinder: jammed) or jammed "
+                           "(random, deposited by drop and roll: meshing.deposition, every contact exact)")
     n_grains: int = setting("int", 40, lo=2, doc="number of spherical grains (fcc: at least this many)")
     grain_radius: float = setting("length", 0.25e-3, **_POS, doc="grain radius")
     solid_fraction: float = setting("float", 0.45, 0.05, 0.6, doc="solid fraction of the cylinder")
     aspect: float = setting("float", 2.0, **_POS, doc="height / diameter of the specimen (thesis 22 / 11 mm)")
     gap: float = setting("length", 1e-6, lo=0.0, doc="smallest gap between grains and to the membrane")
     seed: int = setting("int", 1, doc="packing seed")
-    seat: bool = setting("bool", True, doc="fcc: seat the meshes strain-free on their contacts, the platens and "
+    seat: bool = setting("bool", True, doc="fcc, jammed: seat the meshes strain-free on their contacts, the platens and "
                          "the membrane (meshing.seat_packing)")
 
 
@@ -516,6 +517,7 @@ class _Recorder:
 def _build(s: TriaxialScene, comm, log):
     from fem_grains.meshing import assembly
     from fem_grains.meshing.membrane import cylinder_surface
+    from fem_grains.meshing.deposition import cylinder_deposited_sites
     from fem_grains.meshing.packings import cylinder_dense_sites, cylinder_fcc_sites
     from fem_grains.meshing.primitives import SphereSpec, mesh_spheres
     from fem_grains.meshing.seat_packing import seat_sphere_packing
@@ -532,22 +534,33 @@ def _build(s: TriaxialScene, comm, log):
     R = sm.grain_radius
     x = cells = body = None
     dims = None
+    packing_report = None
     if comm.rank == 0:
         if sm.packing == "fcc":
             centres, rc, hc = cylinder_fcc_sites(sm.n_grains, R, sm.aspect, sm.gap)
+        elif sm.packing == "jammed":
+            t_dep = time.perf_counter()
+            dep = cylinder_deposited_sites(sm.n_grains, R, sm.aspect, sm.gap, sm.seed)
+            centres, rc, hc = dep.centres, dep.cylinder_radius, dep.height
+            packing_report = dict(dep.report, build_s=time.perf_counter() - t_dep)
+            log(f"deposition: {packing_report}")
         else:
             centres, rc, hc = cylinder_dense_sites(sm.n_grains, R, sm.solid_fraction, sm.aspect, sm.gap, sm.seed)
         log(f"packing ({sm.packing}): {len(centres)} grains in a cylinder of radius {rc:.4g} m, height {hc:.4g} m")
         x, cells, body = mesh_spheres([SphereSpec(R, s.mesh.mr, center=tuple(c)) for c in centres])
-        # the membrane rests on the outermost grains (their mesh nodes lie on the spheres)
-        rc = float(np.max(np.hypot(x[:, 0], x[:, 1]))) + sm.gap
-        if sm.packing == "fcc" and sm.seat:
-            # the lattice's contacts, the platens and the membrane closed at the facets (strain free)
-            hc = float(np.max(x[:, 2])) + sm.gap
+        if sm.packing != "jammed":
+            # the membrane rests on the outermost grains (their mesh nodes lie on the spheres)
+            rc = float(np.max(np.hypot(x[:, 0], x[:, 1]))) + sm.gap
+        # jammed: the deposition's cylinder and top (the wall spheres at r_c - R - gap, the
+        # highest sphere R + gap below the top platen), on which the seating puts their nodes
+        if sm.packing in ("fcc", "jammed") and sm.seat:
+            # the packing's contacts, the platens and the membrane closed at the facets (strain free)
+            if sm.packing == "fcc":
+                hc = float(np.max(x[:, 2])) + sm.gap
             x, seat_report = seat_sphere_packing(x, cells, body, centres, R, sm.gap, z_lo=0.0, z_hi=hc, r_wall=rc)
             log(f"seating: {seat_report}")
-        dims = (rc, hc, len(centres))
-    rc, hc, n_made = comm.bcast(dims, root=0)
+        dims = (rc, hc, len(centres), packing_report)
+    rc, hc, n_made, packing_report = comm.bcast(dims, root=0)
     mbm = assembly.from_arrays(comm, x, cells, body)
     mat = LinearElastic(s.material.E, s.material.nu, s.material.rho, name="grain")
     model = build_model(mbm, {int(b): mat for b in mbm.body_ids})
@@ -626,7 +639,7 @@ def _build(s: TriaxialScene, comm, log):
     solver = ExplicitSolver(model, acts, settings=settings, travel=ld.axial_strain * hc)
     return dict(solver=solver, walls=walls, membrane=mem, contact=contact, hc=hc, rc=rc, rm=rm, a_platen=a_platen,
                 t_iso=t_iso, t_shear0=t_shear0, t_end=t_end, T=T, stage=stage, n_cells=model.n_global_cells(), n_grains=n_made,
-                fit=fit)
+                fit=fit, packing=packing_report)
 
 
 def run_scene(settings: TriaxialScene, out_dir: Path, comm=None, resume: bool = False,
@@ -704,6 +717,8 @@ def run_scene(settings: TriaxialScene, out_dir: Path, comm=None, resume: bool = 
         "transit_time": b["T"], "t_isotropic_end": b["t_shear0"], "solver": solver.report(),
         "membrane_time_s": mem.time_s, "membrane_time_fraction": mem.time_s / max(wall, 1e-300),
     }
+    if b["packing"] is not None:  # sample.packing = "jammed": the deposition's report (meshing.deposition)
+        summary["packing"] = b["packing"]
     if mem.membrane.bending is not None:  # membrane.bending: the shell's hinge energy at the end, J
         summary["membrane_bending_energy"] = mem.membrane.bending.energy(mem.membrane.x)
         summary["membrane_strain_energy"] = mem.membrane.strain_energy
