@@ -147,7 +147,8 @@ class _Depositor:
         """Reactions of the active supports along a path (least squares of gravity on their
         normals; the path is tangent to all of them): (M, len(active))."""
         Ns = np.stack([self._normals(pts, s) for s in active], axis=2)  # (M, 3, A)
-        G = np.einsum("mia,mib->mab", Ns, Ns)
+        # (a sphere's normal parallel to the wall's where the groove's loop is radial: regularised)
+        G = np.einsum("mia,mib->mab", Ns, Ns) + 1e-14 * np.eye(len(active))
         rhs = Ns[:, 2, :]
         return np.linalg.solve(G, rhs[..., None])[..., 0]
 
@@ -170,8 +171,14 @@ class _Depositor:
             dpsi = math.atan2(p[1], p[0]) - psi_c
             dpsi = (dpsi + math.pi) % (2 * math.pi) - math.pi
             sigma = 1.0 if dpsi >= 0 else -1.0
-            span = rw - rc
-            zmin = cj[2] - math.sqrt(max(d * d - span * span, 0.0)) if span < d else cj[2]
+            if d > rw + rc:
+                # the shell about j holds the wall's whole section at its equator: the wall meets
+                # it in two circuits; the upper one's lowest point is opposite j (psi_c + pi)
+                zmin = cj[2] + math.sqrt(d * d - (rw + rc) ** 2)
+            else:  # one loop, lowest at psi_c (below j's equator, where j stops carrying)
+                zmin = cj[2] - math.sqrt(max(d * d - (rw - rc) ** 2, 0.0))
+            if zmin >= p[2] - 1e-9 * d:
+                return None
             z_start = p[2]
 
             def wall_path(s):
@@ -206,7 +213,9 @@ class _Depositor:
         c = self.c[: self.m]
         near = np.nonzero(np.all((c >= lo) & (c <= hi), axis=1))[0]
         near = np.array([k for k in near if k not in active], dtype=np.int64)
-        cand = [int(k) for k in near] + [b for b in (_FLOOR, _WALL) if b not in active]
+        # (a vertical fall keeps r: the wall is no event of it)
+        planes = (_FLOOR,) if not active else (_FLOOR, _WALL)
+        cand = [int(k) for k in near] + [b for b in planes if b not in active]
         tiny = 1e-13
 
         def crossing(vals):
@@ -255,7 +264,9 @@ class _Depositor:
             if b - a <= 4e-16:
                 break
         kind, sup = events[k_first]
-        return (b if kind == "touch" else a), kind, sup
+        # touch: the first point at contact (polished onto it next); lose: the first point past
+        # the loss (a reaction ~ -1e-16), from which the remaining motion leaves the support
+        return b, kind, sup
 
     def _polish(self, p, supports):
         """Gauss-Newton (min-norm) on the supports' contact equations: exact contacts."""
@@ -294,19 +305,18 @@ class _Depositor:
             active = [s for s, v in zip(cand, lam) if v > 1e-12]
             if not active:
                 t = -_EZ
-            if np.linalg.norm(t) < 1e-10:
+            path = None
+            if np.linalg.norm(t) >= 1e-10:
+                if len(active) > 2 or (len(active) == 2 and all(a < 0 for a in active)):
+                    return False
+                path = self._path(p, active, t)
+            if path is None:  # at rest (None: at the bottom of a sphere-wall groove, where the
+                # parametrisation is singular and t is ~ sqrt(round-off), or level with j on the axis)
                 p = self._polish(p, [s for s in supports if self._is_contact(p, s)])
                 if self._valid(p):
                     self.c[self.m] = p
                     self.m += 1
                     return True
-                return False
-            if len(active) > 2:
-                return False
-            if len(active) == 2 and all(a < 0 for a in active):
-                return False
-            path = self._path(p, active, t)
-            if path is None:
                 return False
             inactive = [s for s in supports if s not in active]
             s, kind, sup = self._first_event(path, active, inactive, lose=bool(active))

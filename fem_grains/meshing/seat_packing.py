@@ -14,7 +14,7 @@ image's contacts), to the contacts the packing defines instead of an image: in t
 configuration (no displacement, hence no strain or stress)
 
 * for every pair of spheres whose centres are ``2 R + gap`` apart (relative ``1e-6``), the
-  surface nodes of the lower id within ``sqrt(R tol)`` of the contact point (the patch where the
+  surface nodes of the lower id (of the higher where none of the lower's qualifies) within ``sqrt(R tol)`` of the contact point (the patch where the
   sphere is within ``tol`` of its neighbour's) whose signed distance to the neighbour's surface
   is at most ``tol`` (gap or overlap) are moved to their closest point on it; then the neighbour's nodes there
   that the seated surface now overlaps are moved onto it (a chord of the curved neighbour cuts
@@ -126,13 +126,19 @@ def seat_sphere_packing(x: npt.NDArray, cells: npt.NDArray, body: npt.NDArray, c
         tol = float(tol_pair(a, b))
         radius = math.sqrt(R * tol) + gap
         cp = 0.5 * (c[a - 1] + c[b - 1])
-        sa = surf_of[a]
-        near = sa[(np.linalg.norm(xn[sa] - cp, axis=1) <= radius) & ~moved[sa]]
-        if len(near) == 0:
-            continue
-        closest, dist = closest_on_surface(xn[near], xn, tris_of[b])
-        ok = (np.abs(dist) <= tol) & (np.linalg.norm(closest - xn[near], axis=1) <= 1.01 * tol)
-        if not ok.any():
+        # the lower id's nodes seated first; where none of them is within tol of the neighbour
+        # (its nearest node too far from the contact point: the curvature gap ~ rho^2 / R
+        # exceeds tol), the other grain's nodes are seated instead
+        for a, b in ((a, b), (b, a)):
+            sa = surf_of[a]
+            near = sa[(np.linalg.norm(xn[sa] - cp, axis=1) <= radius) & ~moved[sa]]
+            if len(near) == 0:
+                continue
+            closest, dist = closest_on_surface(xn[near], xn, tris_of[b])
+            ok = (np.abs(dist) <= tol) & (np.linalg.norm(closest - xn[near], axis=1) <= 1.01 * tol)
+            if ok.any():
+                break
+        else:
             continue
         xn[near[ok]] = closest[ok]
         moved[near[ok]] = True
