@@ -3,8 +3,13 @@ axial compression under constant confinement (thesis ch. 7).
 
 Pipeline of :func:`run_scene`:
 
-1. **grains**: a dense random packing of spheres filling a cylinder
-   (:func:`fem_grains.meshing.packings.cylinder_dense_sites`), each meshed by gmsh at the
+1. **grains**: a packing of spheres filling a cylinder (``sample.packing``: ``random``, relaxed
+   without contacts, :func:`fem_grains.meshing.packings.cylinder_dense_sites`; ``fcc``, the
+   lattice clipped to the cylinder, :func:`~fem_grains.meshing.packings.cylinder_fcc_sites`;
+   ``jammed``, random and contact-rich, deposited by drop and roll with every contact exact,
+   :func:`fem_grains.meshing.deposition.cylinder_deposited_sites`; fcc and jammed seated
+   strain-free on their contacts, platens and membrane, :mod:`fem_grains.meshing.seat_packing`;
+   ``solid_fraction`` is the random packing's only), each meshed by gmsh at the
    meshing ratio MR (:func:`fem_grains.meshing.primitives.mesh_spheres`). (Grains from an
    image, labels or meshes, as the ``grains`` scene type reads them, are not wired in yet.)
 2. **membrane** (:class:`~fem_grains.solver.boundaries.membrane.MembraneInteraction`): a

@@ -284,3 +284,29 @@ def test_the_axial_stage_reaches_its_target_strain(tmp_path, monkeypatch):
     # rate, which did not count the smooth start, fell 5 % = 5e-5 H short, 6 x this)
     rate = 0.001 * built["hc"] / (0.95 * 10 * built["T"])
     assert top.advance - top._switch_advance == pytest.approx(0.001 * built["hc"], abs=1.5 * rate * dt)
+
+
+def test_a_jammed_sample_is_deposited_and_seated(tmp_path, monkeypatch):
+    """sample.packing = "jammed": the deposited packing's report in the summary, its contacts
+    seated (the membrane's cylinder the deposition's, the top platen on the highest grain)."""
+    if MPI.COMM_WORLD.size > 1:
+        pytest.skip("the membrane contact runs on one rank")
+    from fem_grains.meshing import seat_packing
+
+    seated = {}
+    seat = seat_packing.seat_sphere_packing
+
+    def spy(*args, **kw):
+        x, rep = seat(*args, **kw)
+        seated.update(rep, kw=kw)
+        return x, rep
+
+    monkeypatch.setattr(seat_packing, "seat_sphere_packing", spy)
+    s, problems = _read("sample.packing=jammed", "sample.n_grains=12", "numerics.n_records=10", "output.strains=[0.0]")
+    assert not problems
+    summary = triaxial.run_scene(s, tmp_path, max_steps=5, progress=False)
+    pk = summary["packing"]
+    assert pk["n_grains"] == summary["n_grains"] == 12 and pk["rattlers"] == 0 and pk["contacts"] >= 12
+    assert seated["pairs"] == pk["contacts"] and seated["pairs_seated"] == seated["pairs"]
+    assert seated["kw"]["r_wall"] == summary["sample_radius"] == pk["cylinder_radius"]
+    assert seated["kw"]["z_hi"] == summary["sample_height"] == pk["height"]
