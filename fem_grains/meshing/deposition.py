@@ -31,7 +31,11 @@ The cylinder's radius is set so that the deposited column has the requested ``as
 (height / diameter): a first deposition at an estimated solid fraction, then the radius rescaled
 by ``(h / (2 aspect r_c))^(1/3)`` and deposited again (the same random sequence), up to
 ``passes`` times. The height is the top of the highest sphere plus ``gap``: a top platen at
-``z = h`` touches the highest sphere. SI units (m). The per-sphere work (paths, events, the
+``z = h`` touches the highest sphere. The top of a deposited column is rough (its highest
+sphere stood 0.28 R above the next in a 400-grain column); the last layer's spheres each take the
+lowest rest of ``top_trials`` drops (they fill the top's holes), so that a few spheres lie within
+the seating's tolerance (about two chord sags, 0.18 R at MR 0.3) of the top platen, not one: the
+platen starts on a tripod. SI units (m). The per-sphere work (paths, events, the
 balance) is vectorised numpy over the path's samples and the nearby spheres; the deposition
 itself is sequential (each sphere rests on the ones before).
 """
@@ -249,12 +253,12 @@ class _Depositor:
                                                          if kind == "lose"]])
             return np.concatenate(cols, axis=1)
 
-        # the bracket [s_(i0-1), s_i0] refined by sampling (vectorised bisection): 8 rounds of 32
-        # sub-intervals reach the parameter's round-off; the polish then makes the contact exact
+        # the bracket [s_(i0-1), s_i0] refined by sampling (vectorised bisection): 4 rounds of 64
+        # sub-intervals narrow it to 2e-10 of the path; the polish then makes the contact exact
         a, b = s[i0 - 1], s[i0]
         k_first = 0
-        for _ in range(8):
-            sub = np.linspace(a, b, 33)
+        for _ in range(4):
+            sub = np.linspace(a, b, 65)
             first = crossing(F(sub))
             j = int(first.min())
             if j > len(sub) - 1:  # round-off: the crossing sits at b
@@ -294,6 +298,15 @@ class _Depositor:
 
     def drop(self, xy) -> bool:
         """Deposit one sphere dropped at ``xy``; False if it found no rest (then not added)."""
+        p = self.rest(xy)
+        if p is None:
+            return False
+        self.c[self.m] = p
+        self.m += 1
+        return True
+
+    def rest(self, xy):
+        """Where a sphere dropped at ``xy`` comes to rest (centre, m), or None."""
         c = self.c[: self.m]
         z_top = (c[:, 2].max() if self.m else self.z0) + 2.0 * self.d
         p = np.array([xy[0], xy[1], z_top])
@@ -308,16 +321,12 @@ class _Depositor:
             path = None
             if np.linalg.norm(t) >= 1e-10:
                 if len(active) > 2 or (len(active) == 2 and all(a < 0 for a in active)):
-                    return False
+                    return None
                 path = self._path(p, active, t)
             if path is None:  # at rest (None: at the bottom of a sphere-wall groove, where the
                 # parametrisation is singular and t is ~ sqrt(round-off), or level with j on the axis)
                 p = self._polish(p, [s for s in supports if self._is_contact(p, s)])
-                if self._valid(p):
-                    self.c[self.m] = p
-                    self.m += 1
-                    return True
-                return False
+                return p if self._valid(p) else None
             inactive = [s for s in supports if s not in active]
             s, kind, sup = self._first_event(path, active, inactive, lose=bool(active))
             p = path(np.array([s]))[0]
@@ -335,7 +344,7 @@ class _Depositor:
                 lost = None
                 if not active:
                     supports = [_FLOOR]
-        return False
+        return None
 
     def _is_contact(self, p, s):
         return abs(self._values(p[None, :], [s])[0, 0]) < 1e-9
@@ -390,24 +399,36 @@ def packing_contacts(centres: npt.NDArray, R: float, gap: float, cylinder_radius
             "min_distance": float(all_d.min() / d)}
 
 
-def _deposit(n, R, gap, rc, seed):
+def _deposit(n, R, gap, rc, seed, top_trials=1):
     d = 2.0 * R + gap
     rw = rc - R - gap
     dep = _Depositor(d, rw, R + gap, n)
     rng = np.random.default_rng(seed)
     redraws = 0
+    # the last layer's worth of spheres (a random close layer: 0.8 of the hexagonal layer's
+    # pi r_c^2 / (2 sqrt 3 R^2)) each goes to the lowest rest of top_trials drops
+    n_top = min(n, int(0.8 * math.pi * rc ** 2 / (2.0 * math.sqrt(3.0) * R ** 2))) if top_trials > 1 else 0
     while dep.m < n:
-        r = rw * math.sqrt(rng.uniform())
-        th = rng.uniform(0.0, 2.0 * math.pi)
-        if not dep.drop((r * math.cos(th), r * math.sin(th))):
-            redraws += 1
-            if redraws > 10 * n + 100:
-                raise InputError(f"deposition: {redraws} spheres found no rest in a cylinder of radius {rc:.3g} m")
+        best = None
+        for _ in range(top_trials if dep.m >= n - n_top else 1):
+            r = rw * math.sqrt(rng.uniform())
+            th = rng.uniform(0.0, 2.0 * math.pi)
+            p = dep.rest((r * math.cos(th), r * math.sin(th)))
+            if p is None:
+                redraws += 1
+                if redraws > 10 * n * top_trials + 100:
+                    raise InputError(f"deposition: {redraws} spheres found no rest in a cylinder of radius {rc:.3g} m")
+            elif best is None or p[2] < best[2]:
+                best = p
+        if best is not None:
+            dep.c[dep.m] = best
+            dep.m += 1
     return dep.c, redraws
 
 
 def cylinder_deposited_sites(n_spheres: int, R: float, aspect: float = 2.0, gap: float = 0.0, seed: int = 0,
-                             passes: int = 3, solid_fraction_guess: float = 0.55) -> DepositedPacking:
+                             passes: int = 3, solid_fraction_guess: float = 0.46, top_trials: int = 8
+                             ) -> DepositedPacking:
     """A random dense packing of ``n_spheres`` uniform spheres deposited in a cylinder (axis z).
 
     Sequential "drop and roll" deposition (Visscher & Bolsterli 1972; module docstring): every
@@ -427,8 +448,15 @@ def cylinder_deposited_sites(n_spheres: int, R: float, aspect: float = 2.0, gap:
         Seed of the drop positions: the packing is a deterministic function of the arguments.
     passes
         Depositions at most (>= 1) to reach ``aspect`` (stops once within 5 %).
+    top_trials
+        Drops tried for each sphere of the last layer (about ``0.8 pi r_c^2 / (2 sqrt(3) R^2)``
+        spheres), the lowest rest kept (>= 1; 1: plain deposition): fills the top's holes, so that
+        more spheres lie near the top platen (measured, 200 grains, aspect 2, seeds 1-5, means:
+        within 0.2 R / 0.5 R of it 1.4 / 2.0 spheres with 1 trial, 1.8 / 4.6 with 8; the solid
+        fraction 0.444 -> 0.475).
     solid_fraction_guess
-        Solid fraction assumed for the first radius (0, 0.74).
+        Solid fraction assumed for the first radius (0, 0.74); the default is near the one
+        measured with the wall and the top at 200-400 grains, aspect 2 (0.44-0.49).
 
     Returns
     -------
@@ -446,13 +474,15 @@ def cylinder_deposited_sites(n_spheres: int, R: float, aspect: float = 2.0, gap:
         raise InputError(f"aspect (height / diameter) must be > 0, got {aspect}")
     if int(passes) != passes or passes < 1:
         raise InputError(f"passes must be an integer >= 1, got {passes}")
+    if int(top_trials) != top_trials or top_trials < 1:
+        raise InputError(f"top_trials must be an integer >= 1, got {top_trials}")
     if not (0 < solid_fraction_guess < 0.74):
         raise InputError(f"solid_fraction_guess must be in (0, 0.74), got {solid_fraction_guess}")
     n = int(n_spheres)
     vs = 4.0 / 3.0 * math.pi * R ** 3
     rc = max((n * vs / (solid_fraction_guess * 2.0 * math.pi * aspect)) ** (1.0 / 3.0), 1.01 * (R + gap))
     for k in range(int(passes)):
-        c, redraws = _deposit(n, R, gap, rc, seed)
+        c, redraws = _deposit(n, R, gap, rc, seed, int(top_trials))
         hc = float(c[:, 2].max()) + R + gap
         ratio = hc / (2.0 * aspect * rc)
         if abs(ratio - 1.0) <= 0.05 or k == passes - 1:
@@ -460,6 +490,7 @@ def cylinder_deposited_sites(n_spheres: int, R: float, aspect: float = 2.0, gap:
         rc = max(rc * ratio ** (1.0 / 3.0), 1.01 * (R + gap))
     con = packing_contacts(c, R, gap, rc, hc)
     report = {"n_grains": n, "cylinder_radius": rc, "height": hc, "aspect": hc / (2.0 * rc),
-              "solid_fraction": n * vs / (math.pi * rc ** 2 * hc), "redraws": redraws, "passes": k + 1}
+              "solid_fraction": n * vs / (math.pi * rc ** 2 * hc), "redraws": redraws, "passes": k + 1,
+              "near_top_0.2R": int(np.count_nonzero(c[:, 2] >= hc - R - gap - 0.2 * R))}
     report.update({k2: v for k2, v in con.items() if k2 not in ("pairs", "wall", "floor", "top")})
     return DepositedPacking(c, R, gap, rc, hc, con["pairs"], con["wall"], con["floor"], con["top"], report)

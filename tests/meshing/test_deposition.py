@@ -87,7 +87,7 @@ def test_deterministic_per_seed(pack):
 @pytest.mark.parametrize("kw, match", [
     (dict(n_spheres=1), "at least 2"), (dict(n_spheres=2.5), "at least 2"), (dict(R=0.0), "radius"),
     (dict(R=-1e-3), "radius"), (dict(aspect=0.0), "aspect"), (dict(aspect=-2.0), "aspect"),
-    (dict(gap=-1e-6), "gap"), (dict(passes=0), "passes"),
+    (dict(gap=-1e-6), "gap"), (dict(passes=0), "passes"), (dict(top_trials=0), "top_trials"),
 ])
 def test_bad_input(kw, match):
     args = dict(n_spheres=10, R=R, aspect=2.0, gap=GAP)
