@@ -11,15 +11,19 @@
 # with the grains that carry the highest stress (47.8 % overlap at 9.5 % strain, Fig. 7-8).
 #
 # This script tells the same story on the shipped scene `triaxial` (the command
-# `fem-grains run triaxial --out DIR` runs it): 41 spheres on an FCC lattice clipped to a
-# cylinder 3 grains across, seated strain-free on their contacts, inside a membrane of
-# triangles. Everything it prints is read from the run's outputs (`summary.json`,
-# `triaxial.csv`, `triaxial.png`, `roses.png`).
+# `fem-grains run triaxial --out DIR` runs it): 200 spheres of 0.5 mm deposited at random in a
+# cylinder 5 grains across (drop and roll: every contact exact, as an air-pluviated sample's
+# grains rest on the ones below), seated strain-free on their contacts, inside a thin-shell
+# membrane of triangles. The grains are 100 x softer than the thesis's (700 MPa), so that the
+# axial stage at a quasi-static rate takes 10 x fewer steps (benchmarks/triaxial_stiffness.py
+# measures what that costs in accuracy). Everything it prints is read from the run's outputs
+# (`summary.json`, `triaxial.csv`, `triaxial.png`, `roses.png`, `force_balance.png`).
 #
-# Run: `.venv/bin/python demos/ch7_triaxial.py [OUT_DIR] [--quick | --full]`. By default the
-# isotropic stage of the shipped scene and 1.5 % of axial strain at the shipped rate (about
-# 55,000 steps at about 3.6 ms of CPU each: 3-4 minutes on a free core); `--full` is the
-# shipped 10 %; `--quick` a shortened loading (10,000 steps; not quasi-static: a smoke run).
+# Run: `.venv/bin/python demos/ch7_triaxial.py [OUT_DIR] [--quick | --full]` (or under
+# `mpirun -n 2`). By default the isotropic stage of the shipped scene and 1.5 % of axial strain
+# at the shipped rate (inertial number 2e-3: about 40,000 steps, 10-15 minutes on 2 cores);
+# `--full` is the shipped 10 % (about 95,000 steps); `--quick` a 60-grain sample with short
+# stages (a smoke run of a few minutes: not quasi-static, no measured end of the hold).
 
 # %%
 import argparse
@@ -68,21 +72,21 @@ print(f"membrane validation: u_r = {sc['radial_displacement'] * 1e6:.3f} um agai
 #
 # The thesis's specimen is 11 mm across (3,158 grains, typical grain about 1 mm: 10-12 grains
 # across, above ASTM D4767's D >= 6 d_max), and a 0.3 mm latex membrane is thin against it. The
-# shipped sample is 3 grains across (0.25 mm spheres, radius 0.75 mm): to keep the thesis's hoop
-# stiffness E t / R its E is scaled to 17 MPa at the issue's 0.3 mm (neither is latex, about
+# shipped sample is 5 grains across (0.25 mm spheres, radius 1.32 mm): to keep the thesis's hoop
+# stiffness E t / R its E is scaled to 30 MPa at the issue's 0.3 mm (neither is latex, about
 # 1.4 MPa: at 0.3 mm the thesis's 125 MPa would be 68 x sigma_3 R; a latex sheet was measured to
-# fold early in the axial stage, docs/triaxial.md). It
-# carries no compression (`membrane.wrinkling`: a
-# membrane without bending stiffness wrinkles instead). Its rims are fixed to the platens.
+# fold early in the axial stage, docs/triaxial.md). It is a thin shell (hinge bending,
+# `membrane.bending`) that carries no in-plane compression (`membrane.wrinkling`). Its rims are
+# fixed to the platens.
 
 # %%
 scene = load_scene("triaxial")
-sets = ["loading.axial_strain=0.015", "loading.shear_periods=90", "output.strains=[0.005, 0.01, 0.015]"]
+sets = ["loading.axial_strain=0.015", "output.strains=[0.005, 0.01, 0.015]"]
 if args.full:
     sets = []
 elif args.quick:
-    sets = ["loading.iso_periods=40", "loading.hold_periods=40", "loading.axial_strain=0.01",
-            "loading.shear_periods=60", "output.strains=[0.005, 0.01]",
+    sets = ["sample.n_grains=60", "loading.iso_periods=40", "loading.hold_periods=20", "loading.axial_strain=0.01",
+            "loading.inertial_number=8e-3", "output.strains=[0.005, 0.01]",
             "loading.hold_end=fixed"]  # a short look, not at rest: no measured end of the hold
 settings, problems = triaxial.read_scene(apply_overrides(scene, sets))
 if problems:  # every problem of the scene before any work
@@ -90,7 +94,7 @@ if problems:  # every problem of the scene before any work
 ms, ld = settings.membrane, settings.loading
 print(f"membrane: t = {ms.thickness * 1e3:g} mm, E = {ms.E / 1e6:g} MPa, nu = {ms.nu}, wrinkling {ms.wrinkling}; "
       f"confining pressure {ld.confining_pressure / 1e3:g} kPa, target axial strain {ld.axial_strain:g}")
-surf = cylinder_surface(0.75e-3, 3.34e-3, 0.7 * 2 * settings.sample.grain_radius * settings.mesh.mr)
+surf = cylinder_surface(1.32e-3, 5.34e-3, 0.7 * 2 * settings.sample.grain_radius * settings.mesh.mr)
 mem = Membrane(surf, ms.thickness, ms.E, ms.nu, ms.rho)
 print(f"a membrane around such a sample: {len(surf.x)} nodes in {surf.n_rings} rings of {surf.n_theta}, "
       f"{len(surf.triangles)} triangles, own critical step {mem.stable_time_step():.3g} s")
@@ -98,9 +102,12 @@ print(f"a membrane around such a sample: {len(surf.x)} nodes in {surf.n_rings} r
 # %% [markdown]
 # ## 3. Isotropic then axial compression (ch. 7.3, Fig. 7-3)
 #
-# The platens are servo-controlled to the confining pressure while the membrane's pressure
-# rises (a smoothstep over `iso_periods` transit times of the sample), both are held, then the
-# top platen moves down at a constant axial strain rate with the membrane pressure kept. The
+# The top platen is servo-controlled to the confining pressure (the bottom one is the lab's
+# fixed pedestal) while the membrane's pressure rises (a smoothstep over `iso_periods` transit
+# times of the sample); the hold ends when the sample is at rest (E_K <= 1 % of E_U and the axial
+# stress within 2 % of sigma_3 over a whole chunk); then the top platen moves down at the
+# constant axial strain rate of the inertial number I = eps_dot d sqrt(rho / sigma_3)
+# (`loading.inertial_number`) with the membrane pressure kept. The
 # axial stress is the lab's sigma_3 + (F - sigma_3 A_end) / (V / H): the cell pressure on the
 # area inside the membrane's rims plus the deviator load over the sample's mean section V / H
 # (V enclosed by the membrane and the platens, by the divergence theorem), which is exactly the

@@ -637,8 +637,12 @@ def _build(s: TriaxialScene, comm, log):
     # servo gain: the sample's axial stiffness, bounded by a secant modulus of 2000 sigma_3 (a
     # dense sand's order at 100 kPa): the FCC-face Hertz estimate alone (k ~ 1e6 N/m) lets the
     # control plate creep at F* / (k tau) before the grains' facets touch the platen
+    # The secant modulus scales with the grains' stiffness as Hertzian contacts' E^(2/3)
+    # (effective-medium theory: M ~ (E* / (1 - nu^2))^(2/3) p^(1/3), Walton 1987): the 70 GPa
+    # bound on 700 MPa grains made a servo 21 x too slow (a deposited 200-grain sample: sigma_a
+    # 75 kPa against 100 at the end of the ramp, then creeping past 107 kPa in the hold)
     k_servo = min(fcc_face_stiffness(sigma3, R, s.material.E, s.material.nu, math.sqrt(a_platen)),
-                  2000.0 * sigma3 * a_platen / hc)
+                  2000.0 * sigma3 * (s.material.E / 70e9) ** (2.0 / 3.0) * a_platen / hc)
     tau = ld.servo_tau_periods * T
     v_max = 20.0 * rate * hc + hc * 1e-3 / T
     walls = []
