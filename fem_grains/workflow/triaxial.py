@@ -524,7 +524,7 @@ def _build(s: TriaxialScene, comm, log):
     from fem_grains.meshing.membrane import cylinder_surface
     from fem_grains.meshing.deposition import cylinder_deposited_sites
     from fem_grains.meshing.packings import cylinder_dense_sites, cylinder_fcc_sites
-    from fem_grains.meshing.primitives import SphereSpec, mesh_spheres
+    from fem_grains.meshing.primitives import SphereSpec, mesh_spheres, translate_copies
     from fem_grains.meshing.seat_packing import seat_sphere_packing
     from fem_grains.solver import build_model
     from fem_grains.solver.boundaries import ServoControl, ServoWall
@@ -552,7 +552,16 @@ def _build(s: TriaxialScene, comm, log):
         else:
             centres, rc, hc = cylinder_dense_sites(sm.n_grains, R, sm.solid_fraction, sm.aspect, sm.gap, sm.seed)
         log(f"packing ({sm.packing}): {len(centres)} grains in a cylinder of radius {rc:.4g} m, height {hc:.4g} m")
-        x, cells, body = mesh_spheres([SphereSpec(R, s.mesh.mr, center=tuple(c)) for c in centres])
+        t_mesh = time.perf_counter()
+        if sm.packing == "jammed":
+            # one gmsh sphere copied to every site: the same chord sag (seating tolerance) and
+            # stable step for every grain, not the worst of hundreds of meshes (measured at 400
+            # grains: one mesh's sag 44 um against the median 21 um, and the step's limiting element)
+            x1, c1, _ = mesh_spheres([SphereSpec(R, s.mesh.mr)])
+            x, cells, body = translate_copies(x1, c1, centres)
+        else:
+            x, cells, body = mesh_spheres([SphereSpec(R, s.mesh.mr, center=tuple(c)) for c in centres])
+        log(f"meshing: {len(cells)} cells in {time.perf_counter() - t_mesh:.1f} s")
         if sm.packing != "jammed":
             # the membrane rests on the outermost grains (their mesh nodes lie on the spheres)
             rc = float(np.max(np.hypot(x[:, 0], x[:, 1]))) + sm.gap
