@@ -427,7 +427,7 @@ def _deposit(n, R, gap, rc, seed, top_trials=1):
 
 
 def cylinder_deposited_sites(n_spheres: int, R: float, aspect: float = 2.0, gap: float = 0.0, seed: int = 0,
-                             passes: int = 3, solid_fraction_guess: float = 0.46, top_trials: int = 8
+                             passes: int = 3, solid_fraction_guess: float = 0.48, top_trials: int = 8
                              ) -> DepositedPacking:
     """A random dense packing of ``n_spheres`` uniform spheres deposited in a cylinder (axis z).
 
@@ -456,7 +456,7 @@ def cylinder_deposited_sites(n_spheres: int, R: float, aspect: float = 2.0, gap:
         fraction 0.444 -> 0.475).
     solid_fraction_guess
         Solid fraction assumed for the first radius (0, 0.74); the default is near the one
-        measured with the wall and the top at 200-400 grains, aspect 2 (0.44-0.49).
+        measured with the wall and the levelled top at 200-400 grains, aspect 2 (0.47-0.49).
 
     Returns
     -------
