@@ -14,7 +14,7 @@ D = 2 * R + GAP
 
 @pytest.fixture(scope="module")
 def pack():
-    return cylinder_deposited_sites(60, R, aspect=2.0, gap=GAP, seed=3)
+    return cylinder_deposited_sites(60, R, aspect=2.0, gap=GAP, seed=3, passes=1)  # (one pass: quick)
 
 
 def test_inside_and_no_overlap(pack):
@@ -78,9 +78,9 @@ def test_coordination(pack):
 
 
 def test_deterministic_per_seed(pack):
-    again = cylinder_deposited_sites(60, R, aspect=2.0, gap=GAP, seed=3)
+    again = cylinder_deposited_sites(60, R, aspect=2.0, gap=GAP, seed=3, passes=1)
     assert np.array_equal(again.centres, pack.centres) and again.cylinder_radius == pack.cylinder_radius
-    other = cylinder_deposited_sites(60, R, aspect=2.0, gap=GAP, seed=4)
+    other = cylinder_deposited_sites(60, R, aspect=2.0, gap=GAP, seed=4, passes=1)
     assert not np.allclose(other.centres, pack.centres)
 
 
@@ -132,3 +132,10 @@ def test_seating_closes_the_contacts():
             gaps.append(min(g))
         # before: apart by the facets' chord sags (> gap); after: touching up to round-off
         assert gaps[0] > GAP and abs(gaps[1]) < 1e-9 * R, (a, b, gaps)
+
+
+def test_aspect_is_fitted():
+    # the radius rescaled between depositions until the column's height / diameter is within 5 %
+    pk = cylinder_deposited_sites(40, R, aspect=1.5, gap=GAP, seed=1)
+    assert abs(pk.report["aspect"] / 1.5 - 1) <= 0.05 and pk.report["passes"] >= 2  # (40 grains: 0.43, not the guess)
+    assert np.isclose(pk.report["aspect"], pk.height / (2 * pk.cylinder_radius))
