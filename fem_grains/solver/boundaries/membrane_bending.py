@@ -50,6 +50,20 @@ Method
   block (:meth:`HingeBending.block`, in proportion to its block of triangles) and the forces
   and energy ride on the membrane's existing allreduce
   (:class:`~fem_grains.solver.boundaries.membrane.MembraneInteraction`).
+* **The angle without atan2** (the kernel's cost: atan2 was most of it, 77 ns of a 80 ns hinge).
+  With Y = (n1 x n2) . e and X = |e| n1 . n2 (so that theta = atan2(Y, X)) and the rest angle's
+  sine and cosine kept per hinge, the angle's offset from rest is
+  d = theta - theta0 = atan2(S, C), S = Y cos theta0 - X sin theta0, C = X cos theta0 + Y sin theta0
+  (the sine and cosine of the difference; d in (-pi, pi], the wrap of the old difference). While
+  |S| < C / 8 (|d| < 7.1 degrees; measured in the default scene: |d| <= 0.004 rad) d is the odd
+  Taylor series of atan(S / C) to t^17, whose truncation t^18 / 19 <= 2^-54 / 19 is below half
+  an ulp, in Estrin's form (short dependency chains); otherwise atan2(S, C) itself. The same
+  angle as before to round-off (tested against an extended-precision evaluation of the atan2
+  form), one division instead of two and the sqrt once. The gradient's three divisions
+  (|e| / |n1|^2, |e| / |n2|^2, 1 / |e|^2) share one reciprocal. Compiled with the floating-point
+  contractions and reassociation of fastmath but not its no-NaN / no-inf assumptions, so that a
+  degenerate hinge still gives NaN (which the solver's energy check stops on) rather than an
+  arbitrary value.
 * **Critical step.** The hinge stiffness, about D / h^2 per node against the membrane's E t,
   is (t / h)^2 / 12 of it: the membrane's power iteration
   (:meth:`~fem_grains.solver.boundaries.membrane.Membrane.stable_time_step`) includes it.
@@ -116,16 +130,26 @@ def hinges_of(tri: npt.NDArray) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.i
     return np.ascontiguousarray(hinges), np.ascontiguousarray(faces)
 
 
-@njit(cache=True, fastmath=True, nogil=True)
+#: fastmath without its no-NaN / no-inf assumptions (module docstring: a NaN must stay a NaN)
+_SAFE_FASTMATH = {"nsz", "arcp", "contract", "reassoc"}
+
+#: the series' range: |S| < C / 8, i.e. |d| < atan(1/8) (module docstring)
+_SERIES_RANGE = 0.125
+
+
+@njit(cache=True, fastmath=_SAFE_FASTMATH, nogil=True)
 def _angles(x, hinges, out):  # pragma: no cover - compiled
     for h in range(hinges.shape[0]):
-        out[h] = _hinge_frame(x, hinges[h, 0], hinges[h, 1], hinges[h, 2], hinges[h, 3])[16]
+        fr = _hinge_frame(x, hinges[h, 0], hinges[h, 1], hinges[h, 2], hinges[h, 3])
+        le2, cdot, ndot = fr[15], fr[16], fr[17]
+        out[h] = math.atan2(cdot / math.sqrt(le2), ndot)
 
 
-@njit(cache=True, fastmath=True, nogil=True, inline="always")
+@njit(cache=True, fastmath=_SAFE_FASTMATH, nogil=True, inline="always")
 def _hinge_frame(x, i0, i1, i2, i3):  # pragma: no cover - compiled
     """Edge e = x1 - x0, a = x2 - x0, b = x3 - x0, the normals n1 = e x a (triangle v0 v1 v2) and
-    n2 = b x e (triangle v1 v0 v3), |e|^2 and the signed bending angle."""
+    n2 = b x e (triangle v1 v0 v3), |e|^2, (n1 x n2) . e and n1 . n2: the signed bending angle is
+    atan2((n1 x n2) . e / |e|, n1 . n2)."""
     ex, ey, ez = x[i1, 0] - x[i0, 0], x[i1, 1] - x[i0, 1], x[i1, 2] - x[i0, 2]
     ax, ay, az = x[i2, 0] - x[i0, 0], x[i2, 1] - x[i0, 1], x[i2, 2] - x[i0, 2]
     bx, by, bz = x[i3, 0] - x[i0, 0], x[i3, 1] - x[i0, 1], x[i3, 2] - x[i0, 2]
@@ -133,40 +157,66 @@ def _hinge_frame(x, i0, i1, i2, i3):  # pragma: no cover - compiled
     n2x, n2y, n2z = by * ez - bz * ey, bz * ex - bx * ez, bx * ey - by * ex
     cx, cy, cz = n1y * n2z - n1z * n2y, n1z * n2x - n1x * n2z, n1x * n2y - n1y * n2x
     le2 = ex * ex + ey * ey + ez * ez
-    theta = math.atan2((cx * ex + cy * ey + cz * ez) / math.sqrt(le2), n1x * n2x + n1y * n2y + n1z * n2z)
-    return ex, ey, ez, ax, ay, az, bx, by, bz, n1x, n1y, n1z, n2x, n2y, n2z, le2, theta
+    return (ex, ey, ez, ax, ay, az, bx, by, bz, n1x, n1y, n1z, n2x, n2y, n2z, le2, cx * ex + cy * ey + cz * ez,
+            n1x * n2x + n1y * n2y + n1z * n2z)
 
 
-@njit(cache=True, fastmath=True, nogil=True)
-def _hinge_forces(x, hinges, k, theta0, lo, hi, f):  # pragma: no cover - compiled
-    """Hinge energy of the hinges lo..hi-1 (returned, J) and its forces added to ``f`` (n, 3)."""
+@njit(cache=True, fastmath=_SAFE_FASTMATH, nogil=True, inline="always")
+def _angle_of(s, c):  # pragma: no cover - compiled
+    """atan2(s, c) (rad), by the odd series of atan(s / c) to t^17 while |s| < c / 8 (module
+    docstring), and a flag: True where atan2 itself was called. NaN in, NaN out."""
+    if abs(s) < _SERIES_RANGE * c:
+        t = s / c
+        t2 = t * t
+        t4 = t2 * t2
+        t8 = t4 * t4
+        # sum_k (-1)^k t^(2k+1) / (2k+1), k = 0..8, grouped by Estrin
+        p = ((1.0 - 0.3333333333333333 * t2) + t4 * (0.2 - 0.14285714285714285 * t2)) \
+            + t8 * ((0.1111111111111111 - 0.09090909090909091 * t2)
+                    + t4 * (0.07692307692307693 - 0.06666666666666667 * t2) + 0.058823529411764705 * t8)
+        return t * p, False
+    return math.atan2(s, c), True
+
+
+@njit(cache=True, fastmath=_SAFE_FASTMATH, nogil=True)
+def _hinge_forces(x, hinges, hc, lo, hi, f):  # pragma: no cover - compiled
+    """Hinge energy of the hinges lo..hi-1 (J) and its forces added to ``f`` (n, 3); ``hinges``
+    (h, 4) uint32, ``hc`` (h, 3): k, sin theta0, cos theta0 (:attr:`HingeBending.hinge_consts`);
+    ``lo``, ``hi`` uint64 (unsigned ids: no wrap-around test of each index). Returns (energy,
+    the number of hinges whose angle took atan2 instead of the series)."""
     energy = 0.0
+    n_atan2 = 0
     for h in range(lo, hi):
-        (ex, ey, ez, ax, ay, az, bx, by, bz, n1x, n1y, n1z, n2x, n2y, n2z, le2,
-         theta) = _hinge_frame(x, hinges[h, 0], hinges[h, 1], hinges[h, 2], hinges[h, 3])
+        i0, i1, i2, i3 = hinges[h, 0], hinges[h, 1], hinges[h, 2], hinges[h, 3]
+        (ex, ey, ez, ax, ay, az, bx, by, bz, n1x, n1y, n1z, n2x, n2y, n2z, le2, cdot,
+         ndot) = _hinge_frame(x, i0, i1, i2, i3)
         le = math.sqrt(le2)
-        d = theta - theta0[h]
-        if d > math.pi:
-            d -= 2.0 * math.pi
-        elif d < -math.pi:
-            d += 2.0 * math.pi
-        energy += k[h] * d * d
-        # d theta / d x2 = -|e| n1 / |n1|^2, d theta / d x3 = -|e| n2 / |n2|^2 (g2, g3 without
-        # the sign, which c carries)
-        q1 = le / (n1x * n1x + n1y * n1y + n1z * n1z)
-        q2 = le / (n2x * n2x + n2y * n2y + n2z * n2z)
+        kh, s0, c0 = hc[h, 0], hc[h, 1], hc[h, 2]
+        # theta = atan2(Y, X), Y = (n1 x n2) . e, X = |e| n1 . n2: d = theta - theta0 from the
+        # sine and cosine of the difference (module docstring)
+        xx = le * ndot
+        d, slow = _angle_of(cdot * c0 - xx * s0, xx * c0 + cdot * s0)
+        if slow:
+            n_atan2 += 1
+        energy += kh * d * d
+        # d theta / d x2 = -|e| n1 / |n1|^2, d theta / d x3 = -|e| n2 / |n2|^2 (g2, g3 with
+        # the force's factor c = -2 k d and the sign), s_k = (x_k - x0) . e / |e|^2
+        w1 = n1x * n1x + n1y * n1y + n1z * n1z
+        w2 = n2x * n2x + n2y * n2y + n2z * n2z
+        w12 = w1 * w2
+        r = 1.0 / (w12 * le2)
+        cl = 2.0 * kh * d * le * le2 * r
+        q1, q2 = cl * w2, cl * w1
+        s2 = (ax * ex + ay * ey + az * ez) * w12 * r
+        s3 = (bx * ex + by * ey + bz * ez) * w12 * r
         g2x, g2y, g2z = q1 * n1x, q1 * n1y, q1 * n1z
         g3x, g3y, g3z = q2 * n2x, q2 * n2y, q2 * n2z
-        s2 = (ax * ex + ay * ey + az * ez) / le2
-        s3 = (bx * ex + by * ey + bz * ez) / le2
-        c = 2.0 * k[h] * d  # f = -2 k d grad(theta)
-        i0, i1, i2, i3 = hinges[h, 0], hinges[h, 1], hinges[h, 2], hinges[h, 3]
-        add_to_row(f, i2, c * g2x, c * g2y, c * g2z)
-        add_to_row(f, i3, c * g3x, c * g3y, c * g3z)
-        add_to_row(f, i0, -(c * ((1.0 - s2) * g2x + (1.0 - s3) * g3x)), -(c * ((1.0 - s2) * g2y + (1.0 - s3) * g3y)),
-                   -(c * ((1.0 - s2) * g2z + (1.0 - s3) * g3z)))
-        add_to_row(f, i1, -(c * (s2 * g2x + s3 * g3x)), -(c * (s2 * g2y + s3 * g3y)), -(c * (s2 * g2z + s3 * g3z)))
-    return energy
+        add_to_row(f, i2, g2x, g2y, g2z)
+        add_to_row(f, i3, g3x, g3y, g3z)
+        add_to_row(f, i0, -((1.0 - s2) * g2x + (1.0 - s3) * g3x), -((1.0 - s2) * g2y + (1.0 - s3) * g3y),
+                   -((1.0 - s2) * g2z + (1.0 - s3) * g3z))
+        add_to_row(f, i1, -(s2 * g2x + s3 * g3x), -(s2 * g2y + s3 * g3y), -(s2 * g2z + s3 * g3z))
+    return energy, n_atan2
 
 
 def dihedral_angles(x: npt.NDArray, hinges: npt.NDArray) -> npt.NDArray[np.float64]:
@@ -197,7 +247,12 @@ class HingeBending:
     hinges, faces
         (h, 4) hinge nodes v0 v1 v2 v3 and (h, 2) their two triangles (:func:`hinges_of`).
     theta0, k
-        (h,) rest angles (rad) and hinge stiffnesses k_e (J / rad^2).
+        (h,) rest angles (rad) and hinge stiffnesses k_e (J / rad^2); read-only arrays (replace
+        them, e.g. ``hb.theta0 = np.zeros(hb.n_hinges)``: the kernel's packed constants
+        :attr:`hinge_consts` follow a replaced array, not one written in place).
+    n_atan2
+        Hinges whose angle took atan2 rather than the series (module docstring) at the last
+        :meth:`add_forces`.
     """
 
     def __init__(self, x_ref: npt.NDArray, tri: npt.NDArray, rigidity: float):
@@ -205,11 +260,49 @@ class HingeBending:
         self.tri = np.ascontiguousarray(tri, dtype=np.int64)
         self.hinges, self.faces = hinges_of(self.tri)
         self.n_nodes = int(np.asarray(x_ref).shape[0])
+        self._hc_of = None
+        self.n_atan2 = 0
         self.set_reference(x_ref)
 
     @property
     def n_hinges(self) -> int:
         return len(self.hinges)
+
+    @property
+    def theta0(self) -> npt.NDArray[np.float64]:
+        return self._theta0
+
+    @theta0.setter
+    def theta0(self, value: npt.ArrayLike) -> None:
+        self._theta0 = self._frozen(value, "rest angles theta0")
+
+    @property
+    def k(self) -> npt.NDArray[np.float64]:
+        return self._k
+
+    @k.setter
+    def k(self, value: npt.ArrayLike) -> None:
+        self._k = self._frozen(value, "hinge stiffnesses k")
+
+    def _frozen(self, value, what: str) -> npt.NDArray[np.float64]:
+        a = np.array(value, dtype=np.float64, copy=True).reshape(-1)
+        if a.shape != (self.n_hinges,):
+            raise InputError(f"membrane bending: {what} of shape {a.shape}, the sheet has {self.n_hinges} hinges")
+        a.setflags(write=False)
+        return a
+
+    @property
+    def hinge_consts(self) -> npt.NDArray[np.float64]:
+        """(h, 3) the kernel's per-hinge constants: k, sin theta0, cos theta0 (repacked when
+        ``k``, ``theta0`` or ``hinges`` is replaced)."""
+        of = self._hc_of
+        if of is None or of[0] is not self._k or of[1] is not self._theta0 or of[2] is not self.hinges:
+            if self.n_nodes >= 2 ** 32:
+                raise InputError(f"membrane bending: {self.n_nodes} nodes do not fit the kernel's uint32 node ids")
+            self._hc = np.ascontiguousarray(np.stack([self._k, np.sin(self._theta0), np.cos(self._theta0)], axis=1))
+            self._h32 = np.ascontiguousarray(self.hinges, dtype=np.uint32)
+            self._hc_of = (self._k, self._theta0, self.hinges)
+        return self._hc
 
     def set_reference(self, x_ref: npt.NDArray) -> None:
         """Rest angles and stiffnesses k_e = D |e0|^2 / (2 (A0_1 + A0_2)) from the positions
@@ -220,7 +313,7 @@ class HingeBending:
         p = x[self.tri]
         area = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
         e2 = np.sum((x[self.hinges[:, 1]] - x[self.hinges[:, 0]]) ** 2, axis=1)
-        self.k = np.ascontiguousarray(self.rigidity * e2 / (2.0 * area[self.faces].sum(axis=1)))
+        self.k = self.rigidity * e2 / (2.0 * area[self.faces].sum(axis=1))
         self.theta0 = dihedral_angles(x, self.hinges)
 
     def block(self, triangles: slice | None, n_triangles: int) -> tuple[int, int]:
@@ -238,7 +331,9 @@ class HingeBending:
         """Add the bending forces (N) at the positions ``x`` (n, 3) to ``f`` (n, 3) for the hinges
         ``lo..hi`` (default all); returns their energy, J."""
         lo, hi = (0, self.n_hinges) if hinges is None else hinges
-        return float(_hinge_forces(x, self.hinges, self.k, self.theta0, int(lo), int(hi), f))
+        hc = self.hinge_consts
+        energy, self.n_atan2 = _hinge_forces(x, self._h32, hc, np.uint64(lo), np.uint64(hi), f)
+        return float(energy)
 
     def energy(self, x: npt.NDArray) -> float:
         """Bending energy (J) of all the hinges at the positions ``x`` (n, 3)."""

@@ -44,7 +44,7 @@ def _wrap_error(n_theta):
         s = cylinder_surface(R, n_gaps * dz, h)
         assert s.n_theta == n_theta and s.n_rings == n_gaps + 1
         hb = HingeBending(s.x, s.triangles, 1.0)
-        hb.theta0[:] = 0.0  # a flat sheet's rest angles
+        hb.theta0 = np.zeros(hb.n_hinges)  # a flat sheet's rest angles
         W.append(hb.energy(s.x))
         p = s.x[s.triangles]
         A.append(0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1).sum())
@@ -116,10 +116,10 @@ def test_curved_reference_is_stress_free_and_the_shell_keeps_its_ledger():
     assert abs(mem.strain_energy) < 1e-24 and np.abs(mem.f).max() < 1e-10 * f_scale
     # a flat rest state would not be: the cylinder's own bend, D A / (2 R^2) to O((h/R)^2)
     theta0 = hb.theta0.copy()
-    hb.theta0[:] = 0.0
+    hb.theta0 = np.zeros(hb.n_hinges)
     D = bending_rigidity(mem.E, mem.thickness, mem.nu)
     assert hb.energy(mem.x0) > 0.5 * D * mem.a0.sum() / R ** 2 * 0.9
-    hb.theta0[:] = theta0
+    hb.theta0 = theta0
     # free vibration of the shell alone (no damping, rims held): the leapfrog's energy
     # U^n + (K^(n-1/2) + K^(n+1/2)) / 2 (close_step's kinetic is that of the half-step velocity)
     # with U the strain energy, bending included, is constant to O((omega dt)^2), 0.5 % at a
@@ -213,3 +213,118 @@ def test_bad_bending_input(kw, word):
         _shell(**kw)
     with pytest.raises(InputError, match="rigidity"):
         HingeBending(np.zeros((3, 3)) + np.eye(3), np.array([[0, 1, 2]]), 0.0)
+
+
+def _reference_forces(x, hb):
+    """The hinge energy and forces in extended precision (numpy longdouble) by the atan2 form of
+    the module docstring (theta = atan2((n1 x n2) . e / |e|, n1 . n2), d = theta - theta0
+    wrapped): the oracle of the compiled kernel. Also returns, per hinge, the force scale
+    2 k |grad theta| (the largest of its four nodal gradients) and d."""
+    ld = np.longdouble
+    X = x.astype(ld)
+    i0, i1, i2, i3 = hb.hinges.T
+    e, a, b = X[i1] - X[i0], X[i2] - X[i0], X[i3] - X[i0]
+    n1, n2 = np.cross(e, a), np.cross(b, e)
+    le2 = np.sum(e * e, axis=1)
+    le = np.sqrt(le2)
+    theta = np.arctan2(np.sum(np.cross(n1, n2) * e, axis=1) / le, np.sum(n1 * n2, axis=1))
+    d = theta - hb.theta0.astype(ld)
+    d = np.where(d > np.pi, d - 2 * np.pi, np.where(d < -np.pi, d + 2 * np.pi, d))
+    k = hb.k.astype(ld)
+    g2 = (le / np.sum(n1 * n1, axis=1))[:, None] * n1
+    g3 = (le / np.sum(n2 * n2, axis=1))[:, None] * n2
+    s2 = (np.sum(a * e, axis=1) / le2)[:, None]
+    s3 = (np.sum(b * e, axis=1) / le2)[:, None]
+    c = (2 * k * d)[:, None]
+    parts = (c * g2, c * g3, -c * ((1 - s2) * g2 + (1 - s3) * g3), -c * (s2 * g2 + s3 * g3))
+    f = np.zeros(x.shape, dtype=ld)
+    for idx, p in zip((i2, i3, i0, i1), parts):
+        np.add.at(f, idx, p)
+    grads = (g2, g3, (1 - s2) * g2 + (1 - s3) * g3, s2 * g2 + s3 * g3)
+    scale = 2 * k * np.max([np.linalg.norm(g.astype(float), axis=1) for g in grads], axis=0)
+    return float(np.sum(k * d * d)), f, scale.astype(float), d.astype(float)
+
+
+def _roundoff_bound(hb, scale, d, n):
+    """Per-node bound of the kernel's round-off against the oracle. The positions are exact
+    doubles, so the edges are exact to eps, the normals and their dot and triple products to a
+    few eps of their magnitudes on well-shaped triangles, and the angle's offset d (from the
+    sine and cosine of theta and theta0, or theta - theta0) to c eps absolute, independent of d;
+    a hinge's force 2 k d grad(theta) is then off by 2 k |grad theta| c eps (1 + |d|). c = 16
+    covers ~15 rounded operations of eps / 2 on magnitudes up to twice the results (the
+    triangles' angles >= 30 degrees here; measured: 0.2-7 % of the bound); each node sums the bounds of its hinges."""
+    per_hinge = 16 * np.finfo(float).eps * scale * (1 + np.abs(d))
+    bound = np.zeros(n)
+    for col in range(4):
+        np.add.at(bound, hb.hinges[:, col], per_hinge)
+    return bound
+
+
+@pytest.mark.parametrize("noise, series", [(0.004, True), (0.6, False)])
+def test_the_kernel_without_atan2_gives_the_atan2_forces_to_round_off(noise, series):
+    # small offsets from rest (0.004 h of noise; the scene's |d| <= 0.004 rad): every hinge on the series; a
+    # crumpled sheet (0.6 h of noise): many hinges beyond 7.1 degrees take atan2
+    mem = _shell(n_theta=16, n_gaps=8)
+    hb = mem.bending
+    rng = np.random.default_rng(11)
+    x = mem.x0 + noise * mem.surface.element_size * rng.standard_normal(mem.x0.shape)
+    f = np.zeros_like(x)
+    e = hb.add_forces(x, f)
+    e_ref, f_ref, scale, d = _reference_forces(x, hb)
+    if series:
+        assert hb.n_atan2 == 0 and np.abs(d).max() < math.atan(0.125)
+    else:
+        # the hinges beyond the series' range (one either way: the range's edge in round-off)
+        assert 0 < hb.n_atan2 < hb.n_hinges
+        assert abs(hb.n_atan2 - np.count_nonzero(np.abs(d) >= math.atan(0.125))) <= 1
+    bound = _roundoff_bound(hb, scale, d, mem.n)
+    err = np.abs(f - f_ref.astype(float)).max(axis=1)
+    assert np.all(err <= bound), float(np.max(err / bound))
+    # the energy: dW = 2 k d dd summed, the same c eps
+    tol_e = 16 * np.finfo(float).eps * float(np.sum(2 * hb.k * np.abs(d) * (1 + np.abs(d)))) + 4 * np.finfo(float).eps * e_ref
+    assert abs(e - e_ref) <= tol_e
+    # and the bound is round-off, not slack: an error of 1e-12 rad in every angle breaks it
+    hb2 = HingeBending(mem.x0, mem.tri, hb.rigidity)
+    hb2.theta0 = hb.theta0 + 1e-12
+    f2 = np.zeros_like(x)
+    hb2.add_forces(x, f2)
+    assert np.any(np.abs(f2 - f_ref.astype(float)).max(axis=1) > bound)
+
+
+def test_the_series_angle_is_atan2_to_two_ulps_and_nan_stays_nan():
+    from fem_grains.solver.boundaries.membrane_bending import _angle_of
+
+    # across the series' range |s| < c / 8 and just beyond it (atan2 there), both signs,
+    # several magnitudes of c (the kernel's S and C carry |e|^3 |n|^2 scales)
+    ts = np.concatenate([np.linspace(-0.1249999, 0.1249999, 2001), [1e-300, -1e-20, 0.0, 0.125, -0.13, 0.5]])
+    for c in (1.0, 3.7e-17, 2.2e5):
+        for t in ts:
+            got, slow = _angle_of(t * c, c)
+            want = math.atan2(t * c, c)
+            assert slow == (abs(t * c) >= 0.125 * c)
+            assert abs(got - want) <= 2 * math.ulp(want) + 1e-300, (t, c)
+    # the other half-plane and the origin: atan2 itself
+    assert _angle_of(0.3, -1.0) == (math.atan2(0.3, -1.0), True)
+    assert _angle_of(0.0, 0.0) == (0.0, True)
+    got, _ = _angle_of(float("nan"), 1.0)
+    assert math.isnan(got)
+    # a hinge with a NaN position gives a NaN energy and NaN forces (no-NaN fastmath is off)
+    mem = _shell()
+    x = mem.x0.copy()
+    x[mem.bending.hinges[3, 2], 0] = np.nan
+    f = np.zeros_like(x)
+    assert math.isnan(mem.bending.add_forces(x, f)) and np.isnan(f).any()
+
+
+def test_rest_angles_are_read_only_and_replacing_them_repacks():
+    mem = _shell()
+    hb = mem.bending
+    with pytest.raises(ValueError):
+        hb.theta0[0] = 0.0
+    with pytest.raises(InputError, match="hinges"):
+        hb.theta0 = np.zeros(3)
+    x = mem.x0.copy()
+    f = np.zeros_like(x)
+    assert hb.add_forces(x, f) < 1e-24
+    hb.theta0 = np.zeros(hb.n_hinges)  # a flat rest state: the cylinder is bent now
+    assert hb.add_forces(x, f) == pytest.approx(hb.energy(x), rel=1e-12) and hb.energy(x) > 0
