@@ -100,7 +100,7 @@ from numba import njit
 
 from fem_grains.errors import InputError, InstabilityError, check_positive
 from fem_grains.meshing.membrane import CylinderSurface
-from fem_grains.solver.boundaries.membrane_bending import HingeBending, bending_rigidity
+from fem_grains.solver.boundaries.membrane_bending import HingeBending, _hinge_forces, bending_rigidity
 from fem_grains.solver.contact.broad_phase import _max_move_sq, prune_pairs
 from fem_grains.solver.contact.narrow_phase import nearest_triangles_kernel
 from fem_grains.solver.contact.node_to_surface import ContactStep, SurfaceContact, _deformable_kernel
@@ -261,6 +261,23 @@ def _membrane_forces_kernel(x0, u, x, tri, tc, lo, hi, k_plane, nu, pressure, f,
         f[i, 1] += fp[i, 1]
         f[i, 2] += fp[i, 2]
     return energy, vol, worst, worst_e
+
+
+@njit(cache=True, nogil=True)
+def _shell_forces_kernel(x0, u, x, tri, tc, lo, hi, k_plane, nu, pressure, f, fp, tension_only, hinges, hc, h_lo,
+                         h_hi):  # pragma: no cover - compiled
+    """:func:`_membrane_forces_kernel` (``f`` zeroed first) then the hinges ``h_lo:h_hi`` of
+    :func:`~fem_grains.solver.boundaries.membrane_bending._hinge_forces` at the same x, in one
+    call (``hinges`` (h, 4) uint32, ``hc`` (h, 3); none: h_lo = h_hi). Returns the membrane
+    kernel's (energy with the hinges', volume, worst turn, its triangle) and the hinges'
+    count of atan2 calls."""
+    e, vol, worst, we = _membrane_forces_kernel(x0, u, x, tri, tc, lo, hi, k_plane, nu, pressure, f, fp,
+                                                tension_only, True)
+    n_atan2 = 0
+    if h_hi > h_lo:
+        e_b, n_atan2 = _hinge_forces(x, hinges, hc, h_lo, h_hi, f)
+        e += e_b
+    return e, vol, worst, we, n_atan2
 
 
 @njit(cache=True, fastmath=True, nogil=True)
@@ -749,6 +766,8 @@ class Membrane:
         #: the thin shell's hinge bending (None: a membrane alone); rest angles from x0
         self.bending = HingeBending(self.x0, self.tri, bending_rigidity(self.E, self.thickness, self.nu)) \
             if bending else None
+        # the fused force kernel's empty hinge arguments of a membrane alone
+        self._no_hinges = (np.zeros((0, 4), np.uint32), np.zeros((0, 3)), 0, 0)
 
     # ------------------------------------------------------------------ geometry
     @property
@@ -833,13 +852,22 @@ class Membrane:
             lo, hi = 0, len(self.tri)
         else:
             lo, hi = triangles.indices(len(self.tri))[:2]
-        # one compiled pass: x = x0 + u, f zeroed, the triangles' forces (packed constants)
+        # one compiled call: x = x0 + u, f zeroed, the triangles' forces (packed constants), then
+        # the shell's hinges in proportion to this block of triangles (the same order of sums as
+        # the triangles' kernel followed by HingeBending.add_forces: bitwise the same)
         tc = self.tri_consts
-        e, vol, worst, we = _membrane_forces_kernel(self.x0, self.u, self._x, self._tri32, tc, np.uint64(lo),
-                                                    np.uint64(hi), self.k_plane, self.nu, self.pressure, self.f,
-                                                    self.fp, self.wrinkling, True)
-        if self.bending is not None:  # the hinges in proportion to this block of triangles
-            e += self.bending.add_forces(self._x, self.f, self.bending.block(triangles, len(self.tri)))
+        hb = self.bending
+        if hb is None:
+            hinges, hc, h_lo, h_hi = self._no_hinges
+        else:
+            hc = hb.hinge_consts
+            hinges = hb._h32
+            h_lo, h_hi = hb.block(triangles, len(self.tri))
+        e, vol, worst, we, n_atan2 = _shell_forces_kernel(
+            self.x0, self.u, self._x, self._tri32, tc, np.uint64(lo), np.uint64(hi), self.k_plane, self.nu,
+            self.pressure, self.f, self.fp, self.wrinkling, hinges, hc, np.uint64(h_lo), np.uint64(h_hi))
+        if hb is not None:
+            hb.n_atan2 = n_atan2
         self.strain_energy, self.volume, self.worst_turn, self.worst_element = e, vol, worst, we
 
     def advance(self, dt: float, rim_bottom: npt.NDArray, rim_top: npt.NDArray) -> None:

@@ -328,3 +328,31 @@ def test_rest_angles_are_read_only_and_replacing_them_repacks():
     assert hb.add_forces(x, f) < 1e-24
     hb.theta0 = np.zeros(hb.n_hinges)  # a flat rest state: the cylinder is bent now
     assert hb.add_forces(x, f) == pytest.approx(hb.energy(x), rel=1e-12) and hb.energy(x) > 0
+
+
+@pytest.mark.parametrize("share", [None, slice(0, 97), slice(97, None)])
+def test_the_fused_force_call_is_the_triangles_then_the_hinges_bitwise(share):
+    # Membrane.compute_forces runs the triangles' kernel and the hinges in one compiled call:
+    # the same sums in the same order as the two calls (a rank's block too, MPI)
+    from fem_grains.solver.boundaries.membrane import _membrane_forces_kernel
+
+    mem = _shell()
+    rng = np.random.default_rng(3)
+    mem.u[:] = 0.03 * mem.surface.element_size * rng.standard_normal(mem.u.shape)
+    mem.compute_forces(1e5, share)
+    n_atan2 = mem.bending.n_atan2
+    f, fp = np.zeros_like(mem.f), np.zeros_like(mem.f)
+    x = np.empty_like(mem.x0)
+    lo, hi = (0, len(mem.tri)) if share is None else share.indices(len(mem.tri))[:2]
+    e, vol, worst, we = _membrane_forces_kernel(mem.x0, mem.u, x, mem.tri.astype(np.uint32), mem.tri_consts,
+                                                np.uint64(lo), np.uint64(hi), mem.k_plane, mem.nu, 1e5, f, fp,
+                                                mem.wrinkling, True)
+    e += mem.bending.add_forces(x, f, mem.bending.block(share, len(mem.tri)))
+    assert np.array_equal(f, mem.f) and np.array_equal(fp, mem.fp) and np.array_equal(x, mem._x)
+    assert (e, vol, worst, we) == (mem.strain_energy, mem.volume, mem.worst_turn, mem.worst_element)
+    assert mem.bending.n_atan2 == n_atan2 > 0  # both branches of the angle met
+    # the membrane alone: no hinges in the call
+    plain = _shell(bending=False)
+    plain.u[:] = mem.u
+    plain.compute_forces(1e5, share)
+    assert np.array_equal(plain.fp, mem.fp) and not np.array_equal(plain.f, mem.f)
