@@ -18,7 +18,13 @@ Writes ``benchmarks/results/membrane_cost.json`` and ``.png``.
 ``speedup_membrane_vs_rest`` is the robust figure on a shared machine: the membrane's CPU time over
 that of the rest of the same step (unchanged code) in each child, before over after.
 
-Usage: ``python benchmarks/membrane_cost.py [--before COMMIT] [--warm 4000] [--steps 300] [--repeats 2]``
+Each child also reports what the membrane's step works on (``counts``: hinges, triangles,
+contact rows, candidate and live pairs, list builds and refreshes over the run, hinges whose
+angle took atan2) and ``alone_cpu_us``: one force evaluation (triangles and hinges) and the
+hinges alone, on the end state with warm caches (``--alone-calls`` calls, best of 5).
+
+Usage: ``python benchmarks/membrane_cost.py [--before COMMIT] [--warm 4000] [--steps 300] [--repeats 2]
+[--set KEY=VALUE] [--out FILE]``
 """
 
 from __future__ import annotations
@@ -32,6 +38,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "benchmarks" / "results"
@@ -101,22 +109,65 @@ def child(args) -> None:
     state = {"u_grains": sol.u.array[: 3 * sol.model.n_owned].tolist(), "u_membrane": mem.u.ravel().tolist(),
              "forces": [w.record(MPI.COMM_WORLD)[f"{w.name}_force"] for w in b["walls"]],
              "energies": [en.kinetic, en.internal, en.penalty, en.friction, en.damping, en.external]}
+    counts = _counts(mem, mi)
+    alone = _alone(mem, args.alone_calls) if args.alone_calls else {}
     print(json.dumps({"step_cpu_us": step, "step_wall_us": 1e6 * wall / n, "membrane_cpu_us": membrane,
                       "membrane_fraction": membrane / step, "parts_cpu_us": parts,
                       "end_areas_calls_per_step": timers["membrane_end_areas"].calls / n,
                       "membrane_nodes": mem.n, "membrane_triangles": int(len(mem.tri)),
                       "membrane_contact_slaves": int(len(mi._slaves)), "membrane_active_contacts": mi.n_active(),
                       "membrane_candidates": int(mi.contact._pp.shape[0]), "grain_contact_active": bc.n_active(),
-                      "n_cells": b["n_cells"], "steps_total": sol.step_count, "load_average": os.getloadavg(),
-                      "state": state}))
+                      "n_cells": b["n_cells"], "n_grains": b.get("n_grains"), "steps_total": sol.step_count,
+                      "load_average": os.getloadavg(), "counts": counts, "alone_cpu_us": alone, "state": state}))
+
+
+def _counts(mem, mi) -> dict:
+    """What the membrane's step works on (the code of either side: attributes it may lack are None)."""
+    c = mi.contact
+    bend = mem.bending
+    live = getattr(c, "_live", None)
+    return {"hinges": None if bend is None else int(bend.n_hinges), "triangles": int(len(mem.tri)),
+            "membrane_nodes": int(mem.n), "contact_rows": int(mi._xc.shape[0]), "slaves": int(len(mi._slaves)),
+            "candidate_pairs": int(c._pp.shape[0]), "live_pairs": None if live is None else int(live[0].shape[0]),
+            "active_contacts": int(mi.n_active()), "list_builds": int(c.tracker.n_builds),
+            "live_refreshes": getattr(c, "n_refresh", None), "exact_checks": getattr(c, "n_exact_checks", None),
+            "full_steps": getattr(c, "n_full_steps", None), "contact_steps": int(c.n_steps),
+            "hinges_on_atan2_last_step": getattr(bend, "n_atan2", None)}
+
+
+def _alone(mem, calls: int) -> dict:
+    """CPU us of one call of the membrane's force evaluation (triangles and hinges) and of the
+    hinges alone, each repeated ``calls`` times on the end state (warm caches: the kernels' own
+    cost, against their share inside the step)."""
+    out = {}
+    p = mem.pressure
+    f = np.zeros_like(mem.f)
+    x = mem.x0 + mem.u
+    for name, fn in (("forces", lambda: mem.compute_forces(p)),
+                     ("hinges", (lambda: mem.bending.add_forces(x, f)) if mem.bending is not None else None)):
+        if fn is None:
+            continue
+        fn()
+        best = np.inf
+        for _ in range(5):
+            c = time.process_time()
+            for _ in range(calls):
+                fn()
+            best = min(best, (time.process_time() - c) / calls)
+        out[name] = 1e6 * best
+    return out
 
 
 def _measure(path: Path, args) -> dict:
     env = dict(os.environ, PYTHONPATH=str(path), OMP_NUM_THREADS="1", NUMBA_CACHE_DIR=str(path / ".numba_cache"))
     cmd = [sys.executable, str(Path(__file__).resolve()), "--child", "--warm", str(args.warm), "--steps",
-           str(args.steps)] + [f"--set={x}" for x in args.sets]
+           str(args.steps), "--alone-calls", str(args.alone_calls)] + [f"--set={x}" for x in args.sets]
     out = subprocess.run(cmd, env=env, cwd=path, check=True, capture_output=True, text=True).stdout
     return json.loads(out.strip().splitlines()[-1])
+
+
+def _uptime() -> str:
+    return subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
 
 
 def _rel(a, b) -> float:
@@ -170,6 +221,8 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--set", action="append", default=[], dest="sets")
     ap.add_argument("--child", action="store_true")
+    ap.add_argument("--alone-calls", type=int, default=200, dest="alone_calls",
+                    help="calls of the force kernels alone on the end state (0: not timed)")
     ap.add_argument("--out", default=str(OUT / "membrane_cost.json"))
     args = ap.parse_args()
     if args.child:
@@ -181,6 +234,7 @@ def main() -> None:
     dirty = bool(subprocess.run(["git", "status", "--porcelain", "fem_grains"], cwd=ROOT, capture_output=True,
                                 text=True).stdout.strip())
     load0 = os.getloadavg()
+    uptime0 = _uptime()
     runs = {"before": [], "after": []}
     with tempfile.TemporaryDirectory(prefix="membrane_cost_") as tmp:
         old = Path(tmp)
@@ -192,6 +246,7 @@ def main() -> None:
            "steps": args.steps, "repeats": args.repeats, "before_commit": args.before,
            "after_commit": head + (" + uncommitted changes" if dirty else ""),
            "load_average_start": load0, "load_average_end": os.getloadavg(),
+           "uptime_start": uptime0, "uptime_end": _uptime(),
            "machine": platform.processor() or platform.machine(), "cpu_count": os.cpu_count()}
     for side, rs in runs.items():
         med = {k: float(np.median([r[k] for r in rs])) for k in ("step_cpu_us", "step_wall_us", "membrane_cpu_us")}
@@ -206,6 +261,9 @@ def main() -> None:
         med.update({k: rs[0][k] for k in ("end_areas_calls_per_step", "membrane_nodes", "membrane_triangles",
                                           "membrane_contact_slaves", "membrane_active_contacts",
                                           "membrane_candidates", "grain_contact_active", "n_cells", "steps_total")})
+        med.update({k: rs[0].get(k) for k in ("n_grains", "counts")})
+        med["alone_cpu_us"] = {k: float(np.median([r["alone_cpu_us"][k] for r in rs]))
+                               for k in rs[0].get("alone_cpu_us", {})}
         rec[side] = med
     a, b = runs["before"][0]["state"], runs["after"][0]["state"]
     rec["agreement"] = {"max_rel_u_grains": _rel(a["u_grains"], b["u_grains"]),
@@ -231,7 +289,8 @@ def main() -> None:
     for side in ("before", "after"):
         r = rec[side]
         print(f"{side}: step {r['step_cpu_us']:.0f} us, membrane {r['membrane_cpu_us']:.0f} us "
-              f"({100 * r['membrane_fraction']:.1f} %)", {k: round(v) for k, v in r["parts_cpu_us"].items()})
+              f"({100 * r['membrane_fraction']:.1f} %)", {k: round(v) for k, v in r["parts_cpu_us"].items()},
+              "alone:", {k: round(v) for k, v in r["alone_cpu_us"].items()}, r["counts"])
 
 
 if __name__ == "__main__":
