@@ -740,8 +740,9 @@ class Membrane:
             self.free[3 * ends_nodes + c] = 0
         self.driven = np.flatnonzero(self.free == 0)
         # which rim drives each dof (-1: free) and along which component
-        self._drive_ring = np.full(3 * n, -1, np.int64)
-        self._drive_comp = np.tile(np.arange(3, dtype=np.int64), n)
+        # (int8: the update streams them every step; 14 bytes a dof fewer than int64)
+        self._drive_ring = np.full(3 * n, -1, np.int8)
+        self._drive_comp = np.tile(np.arange(3, dtype=np.int8), n)
         for ring, nodes in ((0, self.bottom), (1, self.top)):
             for c in comps:
                 self._drive_ring[3 * np.asarray(nodes, dtype=np.int64) + c] = ring
