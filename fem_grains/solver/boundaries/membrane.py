@@ -100,7 +100,7 @@ from numba import njit
 
 from fem_grains.errors import InputError, InstabilityError, check_positive
 from fem_grains.meshing.membrane import CylinderSurface
-from fem_grains.solver.boundaries.membrane_bending import HingeBending, _hinge_forces, bending_rigidity
+from fem_grains.solver.boundaries.membrane_bending import _SAFE_FASTMATH, HingeBending, _hinge_forces, bending_rigidity
 from fem_grains.solver.contact.broad_phase import _max_move_sq, prune_pairs
 from fem_grains.solver.contact.narrow_phase import nearest_triangles_kernel
 from fem_grains.solver.contact.node_to_surface import ContactStep, SurfaceContact, _deformable_kernel
@@ -157,7 +157,7 @@ def _membrane_forces(x, tri, grad, a0t, k_plane, nu, pressure, n_ref, a0, f, fp,
                                    bool(tension_only), False)
 
 
-@njit(cache=True, fastmath=True, nogil=True)
+@njit(cache=True, fastmath=_SAFE_FASTMATH, nogil=True)
 def _membrane_forces_kernel(x0, u, x, tri, tc, lo, hi, k_plane, nu, pressure, f, fp, tension_only,
                             zero_f):  # pragma: no cover - compiled
     """The membrane's forces at x = x0 + u (written to ``x``) from the triangles ``lo:hi``:
@@ -165,8 +165,11 @@ def _membrane_forces_kernel(x0, u, x, tri, tc, lo, hi, k_plane, nu, pressure, f,
     energy) added to ``f`` (zeroed first when ``zero_f``), the follower pressure written to
     ``fp`` and added to ``f``. ``tc``: :func:`_pack_triangle_constants`.
 
-    Returns (strain energy, enclosed volume, smallest N . n_ref / A_0, its triangle, -1 when
-    the range is empty). Unsigned node ids (``tri`` uint32) and range (``lo``, ``hi`` uint64)
+    Returns (strain energy, enclosed volume, smallest N . n_ref / A_0 (NaN where a triangle's
+    is: a state gone non-finite), its triangle, -1 when the range is empty). Compiled with
+    fastmath's contractions but not its no-NaN / no-inf assumptions (measured: bitwise the same
+    forces and time as full fastmath on the default scene's state), so that the NaN test holds.
+    Unsigned node ids (``tri`` uint32) and range (``lo``, ``hi`` uint64)
     spare the compiled code the wrap-around test of every negative index (17 % of its time,
     measured)."""
     n = x0.shape[0]
@@ -253,7 +256,7 @@ def _membrane_forces_kernel(x0, u, x, tri, tc, lo, hi, k_plane, nu, pressure, f,
         add_to_row(fp, b, px, py, pz)
         add_to_row(fp, c, px, py, pz)
         turn = (nx * tc[e, 5] + ny * tc[e, 6] + nz * tc[e, 7]) / tc[e, 8]
-        if turn < worst:
+        if worst == worst and not turn >= worst:  # turn < worst, or the first NaN (kept: the check stops on it)
             worst = turn
             worst_e = np.int64(e)
     for i in range(n):
@@ -1269,10 +1272,11 @@ class MembraneInteraction(Interaction):
         if self._tri_share is not None:  # each rank measured its own triangles
             worst, element = self._comm.allreduce((worst, element), op=MPI.MIN)
             mem.worst_turn, mem.worst_element = worst, element
-        if worst <= 0.0:
-            raise InstabilityError(f"membrane element {element} inverted at t = {t:.4e} s (step "
-                                   f"{self._calls}): its normal turned by more than 90 degrees (a fold); "
-                                   "reduce the load rate or refine the membrane")
+        if not worst > 0.0:  # <= 0: a fold; NaN: a state gone non-finite
+            why = "inverted" if worst <= 0.0 else "not finite (NaN)"
+            how = "its normal turned by more than 90 degrees (a fold)" if worst <= 0.0 else "the state diverged"
+            raise InstabilityError(f"membrane element {element} {why} at t = {t:.4e} s (step "
+                                   f"{self._calls}): {how}; reduce the load rate or refine the membrane")
         n_g = self._xc.shape[0] - mem.n if getattr(self, "_xc", None) is not None else 0
         if n_g == 0:
             return

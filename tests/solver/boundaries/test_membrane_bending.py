@@ -356,3 +356,14 @@ def test_the_fused_force_call_is_the_triangles_then_the_hinges_bitwise(share):
     plain.u[:] = mem.u
     plain.compute_forces(1e5, share)
     assert np.array_equal(plain.fp, mem.fp) and not np.array_equal(plain.f, mem.f)
+
+
+def test_a_nan_state_reaches_the_inversion_measure():
+    # the triangles' kernel keeps a NaN turn (fastmath without no-NaN): the check stops on
+    # "not worst > 0", which a NaN state fails (with no-NaN fastmath the NaN could be skipped)
+    mem = _shell()
+    mem.compute_forces(1e5)
+    assert mem.worst_turn > 0.5
+    mem.u[7, 1] = np.nan
+    mem.compute_forces(1e5)
+    assert math.isnan(mem.worst_turn) and mem.worst_element >= 0 and math.isnan(mem.strain_energy)
