@@ -100,7 +100,7 @@ from numba import njit
 
 from fem_grains.errors import InputError, InstabilityError, check_positive
 from fem_grains.meshing.membrane import CylinderSurface
-from fem_grains.solver.boundaries.membrane_bending import HingeBending, bending_rigidity
+from fem_grains.solver.boundaries.membrane_bending import _SAFE_FASTMATH, HingeBending, _hinge_forces, bending_rigidity
 from fem_grains.solver.contact.broad_phase import _max_move_sq, prune_pairs
 from fem_grains.solver.contact.narrow_phase import nearest_triangles_kernel
 from fem_grains.solver.contact.node_to_surface import ContactStep, SurfaceContact, _deformable_kernel
@@ -157,7 +157,7 @@ def _membrane_forces(x, tri, grad, a0t, k_plane, nu, pressure, n_ref, a0, f, fp,
                                    bool(tension_only), False)
 
 
-@njit(cache=True, fastmath=True, nogil=True)
+@njit(cache=True, fastmath=_SAFE_FASTMATH, nogil=True)
 def _membrane_forces_kernel(x0, u, x, tri, tc, lo, hi, k_plane, nu, pressure, f, fp, tension_only,
                             zero_f):  # pragma: no cover - compiled
     """The membrane's forces at x = x0 + u (written to ``x``) from the triangles ``lo:hi``:
@@ -165,8 +165,11 @@ def _membrane_forces_kernel(x0, u, x, tri, tc, lo, hi, k_plane, nu, pressure, f,
     energy) added to ``f`` (zeroed first when ``zero_f``), the follower pressure written to
     ``fp`` and added to ``f``. ``tc``: :func:`_pack_triangle_constants`.
 
-    Returns (strain energy, enclosed volume, smallest N . n_ref / A_0, its triangle, -1 when
-    the range is empty). Unsigned node ids (``tri`` uint32) and range (``lo``, ``hi`` uint64)
+    Returns (strain energy, enclosed volume, smallest N . n_ref / A_0 (NaN where a triangle's
+    is: a state gone non-finite), its triangle, -1 when the range is empty). Compiled with
+    fastmath's contractions but not its no-NaN / no-inf assumptions (measured: bitwise the same
+    forces and time as full fastmath on the default scene's state), so that the NaN test holds.
+    Unsigned node ids (``tri`` uint32) and range (``lo``, ``hi`` uint64)
     spare the compiled code the wrap-around test of every negative index (17 % of its time,
     measured)."""
     n = x0.shape[0]
@@ -253,7 +256,7 @@ def _membrane_forces_kernel(x0, u, x, tri, tc, lo, hi, k_plane, nu, pressure, f,
         add_to_row(fp, b, px, py, pz)
         add_to_row(fp, c, px, py, pz)
         turn = (nx * tc[e, 5] + ny * tc[e, 6] + nz * tc[e, 7]) / tc[e, 8]
-        if turn < worst:
+        if worst == worst and not turn >= worst:  # turn < worst, or the first NaN (kept: the check stops on it)
             worst = turn
             worst_e = np.int64(e)
     for i in range(n):
@@ -261,6 +264,23 @@ def _membrane_forces_kernel(x0, u, x, tri, tc, lo, hi, k_plane, nu, pressure, f,
         f[i, 1] += fp[i, 1]
         f[i, 2] += fp[i, 2]
     return energy, vol, worst, worst_e
+
+
+@njit(cache=True, nogil=True)
+def _shell_forces_kernel(x0, u, x, tri, tc, lo, hi, k_plane, nu, pressure, f, fp, tension_only, hinges, hc, h_lo,
+                         h_hi):  # pragma: no cover - compiled
+    """:func:`_membrane_forces_kernel` (``f`` zeroed first) then the hinges ``h_lo:h_hi`` of
+    :func:`~fem_grains.solver.boundaries.membrane_bending._hinge_forces` at the same x, in one
+    call (``hinges`` (h, 4) uint32, ``hc`` (h, 3); none: h_lo = h_hi). Returns the membrane
+    kernel's (energy with the hinges', volume, worst turn, its triangle) and the hinges'
+    count of atan2 calls."""
+    e, vol, worst, we = _membrane_forces_kernel(x0, u, x, tri, tc, lo, hi, k_plane, nu, pressure, f, fp,
+                                                tension_only, True)
+    n_atan2 = 0
+    if h_hi > h_lo:
+        e_b, n_atan2 = _hinge_forces(x, hinges, hc, h_lo, h_hi, f)
+        e += e_b
+    return e, vol, worst, we, n_atan2
 
 
 @njit(cache=True, fastmath=True, nogil=True)
@@ -723,8 +743,9 @@ class Membrane:
             self.free[3 * ends_nodes + c] = 0
         self.driven = np.flatnonzero(self.free == 0)
         # which rim drives each dof (-1: free) and along which component
-        self._drive_ring = np.full(3 * n, -1, np.int64)
-        self._drive_comp = np.tile(np.arange(3, dtype=np.int64), n)
+        # (int8: the update streams them every step; 14 bytes a dof fewer than int64)
+        self._drive_ring = np.full(3 * n, -1, np.int8)
+        self._drive_comp = np.tile(np.arange(3, dtype=np.int8), n)
         for ring, nodes in ((0, self.bottom), (1, self.top)):
             for c in comps:
                 self._drive_ring[3 * np.asarray(nodes, dtype=np.int64) + c] = ring
@@ -749,6 +770,8 @@ class Membrane:
         #: the thin shell's hinge bending (None: a membrane alone); rest angles from x0
         self.bending = HingeBending(self.x0, self.tri, bending_rigidity(self.E, self.thickness, self.nu)) \
             if bending else None
+        # the fused force kernel's empty hinge arguments of a membrane alone
+        self._no_hinges = (np.zeros((0, 4), np.uint32), np.zeros((0, 3)), 0, 0)
 
     # ------------------------------------------------------------------ geometry
     @property
@@ -833,13 +856,22 @@ class Membrane:
             lo, hi = 0, len(self.tri)
         else:
             lo, hi = triangles.indices(len(self.tri))[:2]
-        # one compiled pass: x = x0 + u, f zeroed, the triangles' forces (packed constants)
+        # one compiled call: x = x0 + u, f zeroed, the triangles' forces (packed constants), then
+        # the shell's hinges in proportion to this block of triangles (the same order of sums as
+        # the triangles' kernel followed by HingeBending.add_forces: bitwise the same)
         tc = self.tri_consts
-        e, vol, worst, we = _membrane_forces_kernel(self.x0, self.u, self._x, self._tri32, tc, np.uint64(lo),
-                                                    np.uint64(hi), self.k_plane, self.nu, self.pressure, self.f,
-                                                    self.fp, self.wrinkling, True)
-        if self.bending is not None:  # the hinges in proportion to this block of triangles
-            e += self.bending.add_forces(self._x, self.f, self.bending.block(triangles, len(self.tri)))
+        hb = self.bending
+        if hb is None:
+            hinges, hc, h_lo, h_hi = self._no_hinges
+        else:
+            hc = hb.hinge_consts
+            hinges = hb._h32
+            h_lo, h_hi = hb.block(triangles, len(self.tri))
+        e, vol, worst, we, n_atan2 = _shell_forces_kernel(
+            self.x0, self.u, self._x, self._tri32, tc, np.uint64(lo), np.uint64(hi), self.k_plane, self.nu,
+            self.pressure, self.f, self.fp, self.wrinkling, hinges, hc, np.uint64(h_lo), np.uint64(h_hi))
+        if hb is not None:
+            hb.n_atan2 = n_atan2
         self.strain_energy, self.volume, self.worst_turn, self.worst_element = e, vol, worst, we
 
     def advance(self, dt: float, rim_bottom: npt.NDArray, rim_top: npt.NDArray) -> None:
@@ -1240,10 +1272,11 @@ class MembraneInteraction(Interaction):
         if self._tri_share is not None:  # each rank measured its own triangles
             worst, element = self._comm.allreduce((worst, element), op=MPI.MIN)
             mem.worst_turn, mem.worst_element = worst, element
-        if worst <= 0.0:
-            raise InstabilityError(f"membrane element {element} inverted at t = {t:.4e} s (step "
-                                   f"{self._calls}): its normal turned by more than 90 degrees (a fold); "
-                                   "reduce the load rate or refine the membrane")
+        if not worst > 0.0:  # <= 0: a fold; NaN: a state gone non-finite
+            why = "inverted" if worst <= 0.0 else "not finite (NaN)"
+            how = "its normal turned by more than 90 degrees (a fold)" if worst <= 0.0 else "the state diverged"
+            raise InstabilityError(f"membrane element {element} {why} at t = {t:.4e} s (step "
+                                   f"{self._calls}): {how}; reduce the load rate or refine the membrane")
         n_g = self._xc.shape[0] - mem.n if getattr(self, "_xc", None) is not None else 0
         if n_g == 0:
             return
