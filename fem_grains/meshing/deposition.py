@@ -208,7 +208,7 @@ class _Depositor:
         return lambda s: m + rho * (np.outer(np.cos(np.asarray(s) * phi_low), e1)
                                     + np.outer(np.sin(np.asarray(s) * phi_low), e2))
 
-    def _first_event(self, path, active, inactive, lose):
+    def _first_event(self, path, active, lose):
         """The first parameter in (0, 1] at which the path touches a new support (sphere, floor,
         wall) or an active support's reaction reaches zero; returns (s, kind, support)."""
         s = np.linspace(0.0, 1.0, _SAMPLES + 1)
@@ -223,21 +223,21 @@ class _Depositor:
         tiny = 1e-13
 
         def crossing(vals):
+            """Per column, the first sample (>= 1) below zero; len(vals) where none is."""
             neg = vals[1:] < -tiny
-            first = np.where(neg.any(axis=0), neg.argmax(axis=0) + 1, len(s) + 1)
-            return first
+            return np.where(neg.any(axis=0), neg.argmax(axis=0) + 1, len(vals))
 
         events = []  # (sample index, kind, support)
         if cand:
             vals = np.concatenate([self._sphere_values(pts, near) if len(near) else np.zeros((len(s), 0)),
                                    self._values(pts, cand[len(near):])], axis=1)
             first = crossing(vals)
-            for k in np.nonzero(first <= len(s))[0]:
+            for k in np.nonzero(first < len(s))[0]:
                 events.append((int(first[k]), "touch", cand[k]))
         if lose and active:
             lam = self._lambdas(pts, active)
             first = crossing(lam)
-            for k in np.nonzero(first <= len(s))[0]:
+            for k in np.nonzero(first < len(s))[0]:
                 events.append((int(first[k]), "lose", active[k]))
         if not events:
             return 1.0, "end", None
@@ -261,7 +261,7 @@ class _Depositor:
             sub = np.linspace(a, b, 65)
             first = crossing(F(sub))
             j = int(first.min())
-            if j > len(sub) - 1:  # round-off: the crossing sits at b
+            if j >= len(sub):  # round-off: the crossing sits at b
                 break
             k_first = int(first.argmin())
             a, b = sub[j - 1], sub[j]
@@ -327,8 +327,7 @@ class _Depositor:
                 # parametrisation is singular and t is ~ sqrt(round-off), or level with j on the axis)
                 p = self._polish(p, [s for s in supports if self._is_contact(p, s)])
                 return p if self._valid(p) else None
-            inactive = [s for s in supports if s not in active]
-            s, kind, sup = self._first_event(path, active, inactive, lose=bool(active))
+            s, kind, sup = self._first_event(path, active, lose=bool(active))
             p = path(np.array([s]))[0]
             keep = active + ([sup] if kind == "touch" else [])
             if keep:
