@@ -196,7 +196,8 @@ def _plot(rec: dict, path: Path) -> None:
     ax[0].bar(labels, rest, bottom=bottom, color="lightgrey", label="rest of the step")
     ax[0].set_ylabel("CPU us per step (median of the repeats)")
     ax[0].legend(fontsize=7)
-    ax[0].set_title(f"default triaxial scene, {rec['steps']} steps after {rec['warm_steps']}", fontsize=9)
+    sets = ", ".join(rec.get("scene_sets") or []) or "default"
+    ax[0].set_title(f"triaxial scene ({sets}), {rec['steps']} steps after {rec['warm_steps']}", fontsize=9)
     share = [100 * rec[s]["membrane_fraction"] for s in labels]
     ax[1].bar(labels, share, color=["tab:red", "tab:green"])
     ax[1].axhline(15, color="k", ls="--", lw=1, label="target 15 %")

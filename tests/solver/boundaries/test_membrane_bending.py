@@ -281,7 +281,8 @@ def test_the_kernel_without_atan2_gives_the_atan2_forces_to_round_off(noise, ser
     err = np.abs(f - f_ref.astype(float)).max(axis=1)
     assert np.all(err <= bound), float(np.max(err / bound))
     # the energy: dW = 2 k d dd summed, the same c eps
-    tol_e = 16 * np.finfo(float).eps * float(np.sum(2 * hb.k * np.abs(d) * (1 + np.abs(d)))) + 4 * np.finfo(float).eps * e_ref
+    eps = np.finfo(float).eps
+    tol_e = 16 * eps * float(np.sum(2 * hb.k * np.abs(d) * (1 + np.abs(d)))) + 4 * eps * e_ref
     assert abs(e - e_ref) <= tol_e
     # and the bound is round-off, not slack: an error of 1e-12 rad in every angle breaks it
     hb2 = HingeBending(mem.x0, mem.tri, hb.rigidity)
