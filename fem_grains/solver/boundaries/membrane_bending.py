@@ -50,7 +50,8 @@ Method
   block (:meth:`HingeBending.block`, in proportion to its block of triangles) and the forces
   and energy ride on the membrane's existing allreduce
   (:class:`~fem_grains.solver.boundaries.membrane.MembraneInteraction`).
-* **The angle without atan2** (the kernel's cost: atan2 was most of it, 77 ns of a 80 ns hinge).
+* **The angle without atan2** (the kernel's cost: atan2 was more than half of it; measured in one
+  run on the default scene, 294 us without it against 646 us with it for 4,950 hinges).
   With Y = (n1 x n2) . e and X = |e| n1 . n2 (so that theta = atan2(Y, X)) and the rest angle's
   sine and cosine kept per hinge, the angle's offset from rest is
   d = theta - theta0 = atan2(S, C), S = Y cos theta0 - X sin theta0, C = X cos theta0 + Y sin theta0
