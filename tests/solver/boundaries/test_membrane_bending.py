@@ -305,7 +305,8 @@ def test_the_series_angle_is_atan2_to_two_ulps_and_nan_stays_nan():
             assert slow == (abs(t * c) >= 0.125 * c)
             assert abs(got - want) <= 2 * math.ulp(want) + 1e-300, (t, c)
     # the other half-plane and the origin: atan2 itself
-    assert _angle_of(0.3, -1.0) == (math.atan2(0.3, -1.0), True)
+    got, slow = _angle_of(0.3, -1.0)  # numba's libm atan2 against Python's: within an ulp
+    assert slow and abs(got - math.atan2(0.3, -1.0)) <= math.ulp(got)
     assert _angle_of(0.0, 0.0) == (0.0, True)
     got, _ = _angle_of(float("nan"), 1.0)
     assert math.isnan(got)
