@@ -192,10 +192,10 @@ class Loading:
     iso_periods: float = setting("float", 150.0, **_POS, doc="isotropic ramp / T (T = H / c)")
     hold_periods: float = setting("float", 50.0, lo=0.0, doc="hold at the confining pressure / T")
     shear_periods: float = setting("float", 600.0, **_POS, doc="axial stage / T (when inertial_number is not set)")
-    inertial_number: float | None = setting(
-        "float", None, **_POS, doc="axial stage at this inertial number I = eps_dot d sqrt(rho / sigma_3) (GDR MiDi "
+    inertial_number: float = setting(
+        "float", 0.0, lo=0.0, doc="axial stage at this inertial number I = eps_dot d sqrt(rho / sigma_3) (GDR MiDi "
         "2004): its length from the rate, independent of the grains' stiffness and the sample's size; "
-        "None: shear_periods")
+        "0: the length is shear_periods")
     servo_tau_periods: float = setting("float", 20.0, **_POS, doc="servo time constant / T")
     servo_platens: str = setting("str", "top", choices=("top", "both"),
                                  doc="servo-controlled in the isotropic stage: the top platen, the bottom one fixed "
@@ -540,13 +540,13 @@ class _Recorder:
 
 def axial_stage_periods(loading: Loading, diameter: float, density: float, transit_time: float) -> float:
     """Length of the axial stage in transit times T = H / c: ``loading.shear_periods``, or, when
-    ``loading.inertial_number`` I is set, the length at which the constant axial strain rate
+    ``loading.inertial_number`` I is set (> 0), the length at which the constant axial strain rate
     (after the smooth start, which costs 5 % of the stage) is eps_dot = I / (d sqrt(rho /
     sigma_3)) (GDR MiDi 2004, :func:`fem_grains.analysis.affine_motion.inertial_number` with p' =
     sigma_3): axial_strain / (0.95 eps_dot T). The inertial number fixes the rate in physical
     time, so that it does not change with the grains' stiffness (T ~ sqrt(rho / E)) or with the
     sample's height, as a length in T does."""
-    if loading.inertial_number is None:
+    if not loading.inertial_number:
         return float(loading.shear_periods)
     rate = loading.inertial_number / (diameter * math.sqrt(density / loading.confining_pressure))
     return loading.axial_strain / (0.95 * rate * transit_time)

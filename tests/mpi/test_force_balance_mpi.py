@@ -15,7 +15,7 @@ from fem_grains.workflow import triaxial
 # a seated FCC lattice of 15 grains (contacts from the start), pinned against scene changes
 SETS = ["sample.packing=fcc", "sample.n_grains=4", "sample.seat=true", "sample.grain_radius=0.25mm", "sample.aspect=2",
         "mesh.mr=0.3", "material.E=70GPa", "material.nu=0.3", "material.rho=2500", "numerics.n_records=10",
-        "loading.iso_periods=1", "loading.hold_periods=1", "loading.hold_end=fixed", "loading.shear_periods=2",
+        "loading.iso_periods=1", "loading.hold_periods=1", "loading.hold_end=fixed", "loading.shear_periods=2", "loading.inertial_number=0",
         "loading.axial_strain=0.001", "output.strains=[0.0002,0.0008]"]
 
 

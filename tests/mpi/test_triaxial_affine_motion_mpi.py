@@ -13,7 +13,8 @@ from fem_grains.workflow import triaxial
 
 SETS = ["sample.packing=random", "sample.n_grains=6", "sample.solid_fraction=0.25", "mesh.mr=0.5",
         "numerics.n_records=10", "output.strains=[0.5]", "loading.iso_periods=1", "loading.hold_periods=1",
-        "loading.hold_end=fixed", "loading.shear_periods=2", "loading.axial_strain=0.001"]
+        "loading.hold_end=fixed", "loading.shear_periods=2", "loading.axial_strain=0.001",
+        "loading.inertial_number=0"]
 
 
 def test_fluctuating_kinetic_energy_two_ranks_match_serial(tmp_path_factory):

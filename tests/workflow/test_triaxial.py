@@ -211,6 +211,7 @@ def _tiny(*sets):
     return _read("sample.packing=random", "sample.n_grains=6", "sample.solid_fraction=0.25", "mesh.mr=0.5",
                  "numerics.n_records=10", "output.strains=[0.5]", "loading.iso_periods=1", "loading.hold_periods=1",
                  "loading.hold_chunk_periods=1", "loading.hold_max_periods=3", "loading.shear_periods=1",
+                 "loading.inertial_number=0",
                  "loading.axial_strain=0.001", *sets)
 
 
@@ -300,7 +301,7 @@ def test_force_balance_between_the_output_strains_is_kept_across_a_resume(tmp_pa
     s, problems = _read("sample.packing=fcc", "sample.n_grains=4", "sample.seat=true", "sample.grain_radius=0.25mm",
                         "sample.aspect=2", "mesh.mr=0.3", "material.E=70GPa", "material.nu=0.3", "material.rho=2500",
                         "numerics.n_records=10", "loading.iso_periods=1", "loading.hold_periods=1",
-                        "loading.hold_end=fixed", "loading.shear_periods=2", "loading.axial_strain=0.001",
+                        "loading.hold_end=fixed", "loading.shear_periods=2", "loading.inertial_number=0", "loading.axial_strain=0.001",
                         "output.strains=[0.0002,0.0005,0.0008]")
     assert not problems
     out = tmp_path / "run"

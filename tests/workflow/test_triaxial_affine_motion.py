@@ -18,7 +18,8 @@ def test_the_records_carry_the_fluctuating_energy_and_the_inertial_number(tmp_pa
     monkeypatch.setattr(triaxial, "_build", lambda *a, **kw: built.update(build(*a, **kw)) or built)  # keep its parts
     sets = ["sample.packing=random", "sample.n_grains=6", "sample.solid_fraction=0.25", "mesh.mr=0.5",
             "numerics.n_records=20", "output.strains=[0.5]", "loading.iso_periods=1", "loading.hold_periods=1",
-            "loading.hold_end=fixed", "loading.shear_periods=4", "loading.axial_strain=0.001"]
+            "loading.hold_end=fixed", "loading.shear_periods=4", "loading.axial_strain=0.001",
+            "loading.inertial_number=0"]
     s, _ = triaxial.read_scene(apply_overrides(load_scene("triaxial"), sets))
     summary = triaxial.run_scene(s, tmp_path, progress=False)
     rows = [r for r in summary_rows(tmp_path) if r["t"] > built["stage"].t_shear0 + 0.1 * 4 * built["T"]]
@@ -76,5 +77,5 @@ def test_the_axial_stage_runs_at_the_inertial_number_asked_for(tmp_path, monkeyp
     assert rows, "no record after the smooth start"
     for r in rows:  # the rate per current height (the bottom platen fixed); round-off of the step's difference
         assert r["axial_strain_rate"] * (1.0 - r["axial_strain"]) == pytest.approx(rate, rel=1e-9)
-    _, problems = triaxial.read_scene(apply_overrides(load_scene("triaxial"), ["loading.inertial_number=0"]))
+    _, problems = triaxial.read_scene(apply_overrides(load_scene("triaxial"), ["loading.inertial_number=-1e-3"]))
     assert any("inertial_number" in p for p in problems), problems
