@@ -32,7 +32,12 @@ Pipeline of :func:`run_scene`:
    top platen moves down at a constant axial strain rate (smooth start) to
    ``loading.axial_strain`` over ``shear_periods``, the bottom one held, the membrane pressure
    kept.
-4. **outputs** (``summary.json``, ``triaxial.csv``, ``triaxial.png``, ``roses.png``):
+4. **outputs** (``summary.json``, ``triaxial.csv``, ``triaxial.png``, ``roses.png``, ``chains.png``:
+   the force and stress chains at the latest snapshot, Fig. 7-8; ``force_balance.png``). Two axial
+   strains: ``axial_strain``, the platens' travel since the start over the initial height (the
+   isotropic stage's compaction included: 1.1 % on the deposited default), and
+   ``axial_strain_shear``, the lab's, since the start of the axial loading over the height then;
+   the snapshots' ``output.strains`` are the latter.
    deviatoric stress q = sigma_a - sigma_r and q / p' (p' = (sigma_a + 2 sigma_r) / 3) against
    the axial strain; the volumetric strain from the volume enclosed by the membrane and the
    platens (divergence theorem); the barrelling profile (membrane radius against height) at the
@@ -108,7 +113,7 @@ from fem_grains.scene import SceneSettings, open_run_folder, read_scene_tables, 
 
 __all__ = ["TriaxialScene", "read_scene", "run_scene", "OUTPUTS", "fabric_tensor", "axial_stress", "isotropic_rest"]
 
-OUTPUTS = ("summary.json", "triaxial.csv", "triaxial.png", "roses.png", "scene.json", "last_good_state.h5",
+OUTPUTS = ("summary.json", "triaxial.csv", "triaxial.png", "roses.png", "chains.png", "scene.json", "last_good_state.h5",
            "checkpoint.h5.tmp", "records.json", "snapshots.json", "force_balance.png", "force_balance_nodes.npz",
            "force_balance_nodes.npz.tmp")
 
@@ -440,7 +445,7 @@ class _Recorder:
         split = {k: _voigt(0.5 * (m_ + m_.T) / vol) for k, m_ in self.mem.force_moments().items()}
         p = (sig_a + 2.0 * sig_r) / 3.0
         q = sig_a - sig_r
-        row = {"t": sol.t, "step": sol.step_count, "axial_strain": eps_a,
+        row = {"t": sol.t, "step": sol.step_count, "axial_strain": eps_a, "axial_strain_shear": self.shear_strain(sol),
                "volumetric_strain": (self.v0 - vol) / self.v0, "sigma_a": sig_a, "sigma_r": sig_r, "q": q,
                "p": p, "q_over_p": q / p if p > 0 else math.nan, "volume": vol,
                "sigma_a_mean_section": f_top / a_c, "end_area": a_end, "mean_section": a_c,
@@ -467,8 +472,8 @@ class _Recorder:
                         "membrane_profile": dict(zip(("z", "r"), (a.tolist() for a in m.radius_profile()))),
                         "membrane_share": {f"{k}_stress": split[k].tolist() for k in ("pressure", "internal", "rim")}}
         n_snap = len(self.snapshots)
-        while self.pending and eps_a >= self.pending[0]:
-            self.snapshots.append(self.snapshot(self.pending.pop(0), eps_a))
+        while self.pending and row["axial_strain_shear"] >= self.pending[0]:
+            self.snapshots.append(self.snapshot(self.pending.pop(0), eps_a, row["axial_strain_shear"]))
             # the active contact nodes (force balance, ch. 7.3.4): gathered to rank 0 (collective)
             from fem_grains.analysis.force_balance import gather_nodal_forces
 
@@ -491,7 +496,16 @@ class _Recorder:
         return {"fluctuating_kinetic": sol.model.comm.allreduce(e), "axial_strain_rate": rate,
                 "inertial_number": inertial_number(rate, 2.0 * self.s.sample.grain_radius, self.s.material.rho, p)}
 
-    def snapshot(self, target: float, eps_a: float) -> dict:
+    def shear_strain(self, sol) -> float:
+        """The axial strain of the axial stage (the lab's: from the start of the axial loading,
+        over the height then): 0 before it; the snapshots' ``output.strains`` are these."""
+        if not self.stage.switched or sol.t < self.stage.t_shear0:
+            return 0.0
+        adv = sum(w.advance for w in self.walls)
+        adv0 = sum(w.switch_advance if math.isfinite(w.switch_advance) else w.advance for w in self.walls)
+        return (adv - adv0) / (self.h0 - adv0)
+
+    def snapshot(self, target: float, eps_a: float, eps_shear: float) -> dict:
         z, r = self.mem.membrane.radius_profile()
         st = self.contact.last
         normals = np.zeros((0, 3))
@@ -501,13 +515,14 @@ class _Recorder:
         comm = self.solver.model.comm
         if comm.size > 1:  # every rank's contacts (collective)
             normals = np.concatenate(comm.allgather(normals)).reshape(-1, 3)
-        return {"target_strain": target, "axial_strain": eps_a, "step": self.solver.step_count,
-                "profile_z": z.tolist(), "profile_r": r.tolist(),
+        return {"target_strain": target, "axial_strain": eps_a, "axial_strain_shear": eps_shear,
+                "step": self.solver.step_count, "profile_z": z.tolist(), "profile_r": r.tolist(),
                 "n_active_nodes": int(len(normals)), "normals": normals.tolist(),
-                "fabric_tensor": fabric_tensor(normals).tolist(), "chains": self.chains()}
+                "fabric_tensor": fabric_tensor(normals).tolist(), "chains": self.chains(eps_shear)}
 
-    def chains(self) -> dict | None:
-        """Force chains against stress chains at this strain (ch. 7.3.5, Fig. 7-8; collective).
+    def chains(self, eps_shear: float = math.nan) -> dict | None:
+        """Force chains against stress chains at this strain (ch. 7.3.5, Fig. 7-8; collective;
+        ``chains.png``: the picture of both sets at the latest snapshot, :func:`plot_chains`).
 
         :func:`fem_grains.analysis.chains.chain_summary` of the grain-grain contacts (a pair's
         force is the sum of its nodal contact forces, both ways; membrane and platen contacts
@@ -515,7 +530,8 @@ class _Recorder:
         the grains of the highest volume-mean major principal stress (the most compressive
         principal value, compression counted positive). None on ranks other than 0.
         """
-        from fem_grains.analysis.chains import chain_summary, gather_nodal_contacts, pair_contact_forces
+        from fem_grains.analysis.chains import (chain_summary, gather_nodal_contacts, grain_centroids,
+                                                pair_contact_forces, plot_chains)
         from fem_grains.solver.materials import von_mises
 
         model = self.solver.model
@@ -531,11 +547,17 @@ class _Recorder:
         glob = np.empty_like(local)
         model.comm.Allreduce(np.ascontiguousarray(local), glob, op=MPI.SUM)
         contacts = gather_nodal_contacts(model, [self.contact])
+        centroids = grain_centroids(model, self.solver.u.array, labels)  # collective
         if model.comm.rank != 0:
             return None
         vol = np.maximum(glob[:, 0], 1e-300)
-        return chain_summary(pair_contact_forces(*contacts), labels, glob[:, 1] / vol,
-                             extra_measures={"major_principal_stress": glob[:, 2] / vol})
+        pf = pair_contact_forces(*contacts)
+        summary = chain_summary(pf, labels, glob[:, 1] / vol, extra_measures={"major_principal_stress": glob[:, 2] / vol})
+        if self.out is not None:  # chains.png: both sets at the latest output strain (Fig. 7-8)
+            plot_chains(centroids, labels, pf, glob[:, 1] / vol, summary, self.out / "chains.png",
+                        title=f"force chains against stress chains, {len(labels)} grains, axial strain "
+                              f"{100 * eps_shear:.2f} % of the axial stage (cf. Fig. 7-8)")
+        return summary
 
 
 def axial_stage_periods(loading: Loading, diameter: float, density: float, transit_time: float) -> float:
@@ -781,7 +803,8 @@ def run_scene(settings: TriaxialScene, out_dir: Path, comm=None, resume: bool = 
     if rows:
         last = rows[-1]
         summary.update(
-            axial_strain=last["axial_strain"], volumetric_strain=last["volumetric_strain"], q=last["q"],
+            axial_strain=last["axial_strain"], axial_strain_shear=last["axial_strain_shear"],
+            volumetric_strain=last["volumetric_strain"], q=last["q"],
             q_over_p=last["q_over_p"],
             average_grain_stress=[last[f"average_grain_stress_{c}"] for c in ("xx", "yy", "zz", "yz", "xz", "xy")],
             boundary_stress=[last[f"boundary_stress_{c}"] for c in ("xx", "yy", "zz", "yz", "xz", "xy")],
@@ -799,7 +822,8 @@ def run_scene(settings: TriaxialScene, out_dir: Path, comm=None, resume: bool = 
     summary["isotropic_stage_end"] = _stage_end_summary(s, b)
     summary["snapshots"] = [{k: v for k, v in snap.items() if k != "normals"} for snap in recorder.snapshots]
     summary["force_chains_vs_stress_chains"] = [
-        {"target_strain": snap["target_strain"], "axial_strain": snap["axial_strain"], **(snap["chains"] or {})}
+        {"target_strain": snap["target_strain"], "axial_strain": snap["axial_strain"],
+         "axial_strain_shear": snap.get("axial_strain_shear"), **(snap["chains"] or {})}
         for snap in recorder.snapshots]
     balance = _force_balance(recorder.snapshots, recorder.nodal) if comm.rank == 0 else None
     summary["force_balance"] = comm.bcast(None if balance is None else balance[1], root=0)

@@ -57,7 +57,7 @@ def test_bad_input_is_listed_before_stepping(key, word):
 
 
 def test_unreachable_axial_strain():
-    _, problems = _read("sample.aspect=0.1", "loading.axial_strain=0.25")
+    _, problems = _read("sample.n_grains=40", "sample.aspect=0.1", "loading.axial_strain=0.25")
     assert any("cannot travel" in p for p in problems), problems
 
 

@@ -372,6 +372,11 @@ class ServoWall(_ServoState, RigidPlane):
     def _motion(self, t: float) -> np.ndarray:
         return self.advance * self.normal
 
+    @property
+    def switch_advance(self) -> float:
+        """The advance (m) at which the prescribed displacement took over (NaN before)."""
+        return self._switch_advance
+
     def _servo_on(self, t: float) -> bool:
         s = self.servo
         return s is not None and (s.switch_time is None or t < s.switch_time)

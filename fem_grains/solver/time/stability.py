@@ -344,7 +344,11 @@ def _power_iteration(model, free, mass, contact_stiffness, iterations, tol, seed
     x = vec.array
     # A start vector that depends on the node positions only, so the estimate (and the time
     # step) is the same on any number of ranks.
-    xyz = model.x0.reshape(-1, 3) / max(float(np.abs(model.x0).max(initial=1e-30)), 1e-30)
+    # (its scale the largest coordinate over all ranks: a rank's own largest made the start, and
+    # so the 40-iteration estimate and dt, depend on the partition: 9.41e-8 s on 1 rank against
+    # 9.40e-8 s on 2 for the 200-grain triaxial default, and its records 1 % apart at step 33)
+    scale = comm.allreduce(float(np.abs(model.x0).max(initial=1e-30)), op=MPI.MAX)
+    xyz = model.x0.reshape(-1, 3) / max(scale, 1e-30)
     start = np.sin(seed * 12.9898 * xyz + 78.233 * xyz[:, [1, 2, 0]] + np.array([0.0, 1.0, 2.0]))
     x[:] = np.sin(43758.5453 * start).ravel() * free_f
     vec.scatter_forward()
