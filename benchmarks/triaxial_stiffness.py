@@ -26,6 +26,7 @@ Usage: ``python benchmarks/triaxial_stiffness.py [--load=LABEL:TEXT ...] LABEL=R
 
 from __future__ import annotations
 
+import csv
 import json
 import sys
 from pathlib import Path
@@ -42,9 +43,19 @@ STRAINS = (0.0025, 0.005, 0.0075, 0.01, 0.015, 0.019)
 
 
 def with_stiffness(run: dict) -> dict:
-    scene = json.loads((Path(run["folder"]) / "scene.json").read_text())
+    """E, kappa, and the series on the axial stage's own strain: softer grains compact more in
+    the isotropic stage (0.08 % axially at 700 MPa, 0.58 % at 70 MPa), so the curves are
+    compared from the start of the axial loading, (eps - eps_0) / (1 - eps_0)."""
+    folder = Path(run["folder"])
+    scene = json.loads((folder / "scene.json").read_text())
     run["E"] = float(scene["material"]["E"])
     run["kappa"] = run["E"] / float(scene["loading"]["confining_pressure"])
+    with open(folder / "triaxial.csv") as fh:
+        before = [float(r["axial_strain"]) for r in csv.DictReader(fh) if float(r["t"]) <= run["t_isotropic_end"]]
+    eps0 = before[-1] if before else 0.0
+    run["axial_strain_at_isotropic_end"] = eps0
+    run["series"]["axial_strain_run"] = run["series"]["axial_strain"]
+    run["series"]["axial_strain"] = ((np.array(run["series"]["axial_strain"]) - eps0) / (1.0 - eps0)).tolist()
     eps = np.array(run["series"]["axial_strain"])
     run["at_axial_strain"] = {f"{e:g}": {k: float(np.interp(e, eps, run["series"][k]))
                                          for k in ("q", "q_over_p", "volumetric_strain")}
@@ -71,11 +82,12 @@ def compare(runs: list[dict]) -> dict:
 def plot(runs: list[dict], comparison: dict, path: Path) -> Path:
     plt = pyplot()
     fig, ax = plt.subplots(2, 2, figsize=(11, 8))
+    colour = {}
     for r in runs:
         s = r["series"]
         e = 100 * np.array(s["axial_strain"])
         lab = f"{r['label']} (kappa {r['kappa']:.0e}, {r['steps']:,} steps)"
-        c = ax[0, 0].plot(e, np.array(s["q"]) / 1e3, label=lab)[0].get_color()
+        c = colour[r["label"]] = ax[0, 0].plot(e, np.array(s["q"]) / 1e3, label=lab)[0].get_color()
         ax[0, 1].plot(e, 100 * np.array(s["volumetric_strain"]), color=c, label=lab)
         ax[1, 0].semilogy(e, r["series_kinetic_to_internal"], color=c, label=f"{r['label']} E_K")
         ax[1, 0].semilogy(e, r["series_fluctuating_kinetic_to_internal"], "--", color=c)
@@ -83,7 +95,7 @@ def plot(runs: list[dict], comparison: dict, path: Path) -> Path:
         r = next(x for x in runs if x["label"] == lab)
         errs = [abs(v["q_rel_diff"]) * 100 for k, v in d.items() if float(k) >= 0.005]
         if errs:
-            ax[1, 1].loglog([r["steps"]], [max(errs)], "o")
+            ax[1, 1].loglog([r["steps"]], [max(errs)], "o", color=colour[lab])
             ax[1, 1].annotate(f" {lab}: max {max(errs):.1f} %, median {np.median(errs):.1f} %",
                               (r["steps"], max(errs)), fontsize=8)
     ax[1, 1].axvline(runs[0]["steps"], color="k", ls=":", lw=0.8)
@@ -92,11 +104,11 @@ def plot(runs: list[dict], comparison: dict, path: Path) -> Path:
     ax[1, 0].axhline(1e-2, color="k", lw=0.8, ls=":")
     for a, (yl, ti) in zip(ax.flat, (("q (kPa)", "deviatoric stress"), ("eps_v (%, compr. +)", "volumetric strain"),
                                      ("E_K / E_U (solid), E_K' / E_U (dashed)", "kinetic / strain energy"),
-                                     ("|q - q_ref| / q_ref, eps_a >= 0.5 % (%)", "speed against accuracy"))):
+                                     ("max |q - q_ref| / q_ref, eps_a >= 0.5 % (%)", "speed against accuracy"))):
         a.set_ylabel(yl)
         a.set_title(ti)
         a.grid(alpha=0.3, which="both")
-        a.set_xlabel("axial strain (%)")
+        a.set_xlabel("axial strain of the axial stage (%)")
     ax[1, 1].set_xlabel("steps of the run")
     ax[0, 0].legend(fontsize=8)
     fig.suptitle("triaxial scene: grains' stiffness E at a fixed inertial number (same rate, same damping)")

@@ -17,7 +17,7 @@
 # membrane of triangles. The grains are 100 x softer than the thesis's (700 MPa), so that the
 # axial stage at a quasi-static rate takes 10 x fewer steps (benchmarks/triaxial_stiffness.py
 # measures what that costs in accuracy). Everything it prints is read from the run's outputs
-# (`summary.json`, `triaxial.csv`, `triaxial.png`, `roses.png`, `force_balance.png`).
+# (`summary.json`, `triaxial.csv`, `triaxial.png`, `roses.png`, `force_balance.png`, `chains.png`).
 #
 # Run: `.venv/bin/python demos/ch7_triaxial.py [OUT_DIR] [--quick | --full]` (or under
 # `mpirun -n 2`). By default the isotropic stage of the shipped scene and 1.5 % of axial strain
@@ -152,19 +152,21 @@ print(f"  E_K / E_U = {iso['kinetic_to_internal']:.2%} (quasi-static: below 1 %)
 #
 # q = sigma_a - sigma_r, p' = (sigma_a + 2 sigma_r) / 3, volumetric strain from the enclosed
 # volume (compression positive), the membrane's mean radius of each ring against its height.
+# Axial strains here are the axial stage's (`axial_strain_shear`: from the start of the axial
+# loading, as the lab counts them; the deposited sample compacts about 1 % axially before it).
 
 # %%
 rows = list(json.loads((out / "records.json").read_text())["rows"]) if rank0 else []
 for frac in (0.25, 0.5, 0.75, 1.0):
     if not rows:
         break
-    target = frac * rows[-1]["axial_strain"]
-    r = min(rows, key=lambda row: abs(row["axial_strain"] - target))
-    print(f"axial strain {100 * r['axial_strain']:5.2f} %: q = {r['q'] / 1e3:7.1f} kPa, q/p' = {r['q_over_p']:5.2f}, "
-          f"volumetric strain {100 * r['volumetric_strain']:6.2f} %")
+    target = frac * rows[-1]["axial_strain_shear"]  # the axial stage's strain (the lab's)
+    r = min(rows, key=lambda row: abs(row["axial_strain_shear"] - target))
+    print(f"axial strain {100 * r['axial_strain_shear']:5.2f} %: q = {r['q'] / 1e3:7.1f} kPa, q/p' = {r['q_over_p']:5.2f}, "
+          f"volumetric strain since the start {100 * r['volumetric_strain']:6.2f} %")
 for sn in summary["snapshots"]:
     r = np.asarray(sn["profile_r"])
-    print(f"barrelling at {100 * sn['axial_strain']:.2f} %: membrane radius {r.min() * 1e3:.3f} to "
+    print(f"barrelling at {100 * sn['axial_strain_shear']:.2f} %: membrane radius {r.min() * 1e3:.3f} to "
           f"{r.max() * 1e3:.3f} mm (mid-height {r[len(r) // 2] * 1e3:.3f} mm)")
 
 # %% [markdown]
@@ -178,7 +180,7 @@ for sn in summary["snapshots"]:
 # %%
 for sn in summary["snapshots"]:
     phi = np.asarray(sn["fabric_tensor"])
-    print(f"{100 * sn['axial_strain']:.2f} %: {sn['n_active_nodes']} active contact nodes, fabric diagonal "
+    print(f"{100 * sn['axial_strain_shear']:.2f} %: {sn['n_active_nodes']} active contact nodes, fabric diagonal "
           f"{np.diag(phi).round(3).tolist()}, anisotropy phi_zz - (phi_xx + phi_yy) / 2 = "
           f"{phi[2, 2] - 0.5 * (phi[0, 0] + phi[1, 1]):.3f}")
 
@@ -197,7 +199,7 @@ for iv in summary["force_balance"]:
         print(f"{iv['interval']}: no common active nodes")
         continue
     e0, e1 = (100 * e for e in iv["strains"])
-    print(f"{iv['interval']} ({e0:.2f} -> {e1:.2f} %): {iv['common_nodes']} common nodes; gaining F_n "
+    print(f"{iv['interval']} ({e0:.2f} -> {e1:.2f} % of the run's axial strain): {iv['common_nodes']} common nodes; gaining F_n "
           f"{100 * iv['fraction_gaining']['normal']:.1f} %, losing {100 * iv['fraction_losing']['normal']:.1f} %, "
           f"median dF_n {iv['d_normal_force']['median']:.3g} N (std {iv['d_normal_force']['std']:.3g}); gaining F_t "
           f"{100 * iv['fraction_gaining']['tangential']:.1f} %; mean dU {1e6 * iv['d_displacement']['mean']:.2f} um")
@@ -214,7 +216,7 @@ for iv in summary["force_balance"]:
 for ch in summary["force_chains_vs_stress_chains"]:
     ov, ovp = ch.get("overlap_percent"), ch.get("overlap_percent_major_principal_stress")
     fmt = lambda v: "n/a" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.1f} %"  # noqa: E731
-    print(f"{100 * ch['axial_strain']:.2f} %: {ch.get('n_force_chain_grains', 0)} force-chain grains, overlap "
+    print(f"{100 * ch['axial_strain_shear']:.2f} %: {ch.get('n_force_chain_grains', 0)} force-chain grains, overlap "
           f"with the von Mises stress chains {fmt(ov)}, with the major-principal-stress chains {fmt(ovp)}")
 
 # %% [markdown]
@@ -222,6 +224,7 @@ for ch in summary["force_chains_vs_stress_chains"]:
 #
 # `summary.json` (every figure above), `triaxial.csv` (one row per record), `triaxial.png`
 # (q, q/p', volumetric strain, barrelling), `roses.png` (contact normals), `force_balance.png`
-# (force changes between the snapshot strains). The thesis's sample
+# (force changes between the snapshot strains), `chains.png` (the force and stress chains at the
+# last snapshot, Fig. 7-8). The thesis's sample
 # (`fem-grains run triaxial_3158 --check`) is checked but not run here: docs/triaxial.md
 # projects its time to solution.
