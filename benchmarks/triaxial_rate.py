@@ -23,7 +23,9 @@ interpolated at common axial strains; the differences of each run from the slowe
 picture ``triaxial_rate.png``: q, q/p', eps_v, E_K/E_U and E_K'/E_U (log) and I (log) against
 the axial strain.
 
-Usage: ``python benchmarks/triaxial_rate.py [--load=LABEL:TEXT ...] LABEL=RUN_DIR [...]``
+Usage: ``python benchmarks/triaxial_rate.py [--name=STEM] [--load=LABEL:TEXT ...] LABEL=RUN_DIR [...]``
+(``--name``: the results' file stem, default ``triaxial_rate``; ``--strains=0.01,0.05``: the
+axial strains compared, of the run: from its start)
 (slowest last or first: the runs are ordered by their strain rate).
 """
 
@@ -145,6 +147,10 @@ def plot(runs: list[dict], path: Path) -> Path:
 
 def main(argv: list[str]) -> None:
     loads = dict(a[len("--load="):].split(":", 1) for a in argv if a.startswith("--load="))
+    name = next((a[len("--name="):] for a in argv if a.startswith("--name=")), "triaxial_rate")
+    global STRAINS
+    STRAINS = next((tuple(float(v) for v in a[len("--strains="):].split(",")) for a in argv
+                    if a.startswith("--strains=")), STRAINS)
     pairs = [a.split("=", 1) for a in argv if not a.startswith("--")]
     if not pairs:
         raise SystemExit(__doc__)
@@ -152,10 +158,10 @@ def main(argv: list[str]) -> None:
     for r in runs:
         r["load"] = loads.get(r["label"])
     OUT.mkdir(exist_ok=True)
-    rec = {"benchmark": "triaxial_rate", "strains_compared": STRAINS, "comparison": compare(runs),
+    rec = {"benchmark": name, "strains_compared": STRAINS, "comparison": compare(runs),
            "runs": runs}
-    (OUT / "triaxial_rate.json").write_text(json.dumps(rec, indent=1))
-    plot(runs, OUT / "triaxial_rate.png")
+    (OUT / f"{name}.json").write_text(json.dumps(rec, indent=1))
+    plot(runs, OUT / f"{name}.png")
     for r in runs:
         print(r["label"], {k: r[k] for k in ("axial_strain_rate", "steps", "wall_s", "cpu_s",
                                              "max_kinetic_to_internal_after_isotropic",

@@ -21,8 +21,8 @@
 #
 # Run: `.venv/bin/python demos/ch7_triaxial.py [OUT_DIR] [--quick | --full]` (or under
 # `mpirun -n 2`). By default the isotropic stage of the shipped scene and 1.5 % of axial strain
-# at the shipped rate (inertial number 2e-3: about 40,000 steps, 10-15 minutes on 2 cores);
-# `--full` is the shipped 10 % (about 95,000 steps); `--quick` a 60-grain sample with short
+# at the shipped rate (inertial number 1e-3: about 38,000 steps, 7-12 minutes on 2 cores);
+# `--full` is the shipped 10 % (about 111,000 steps: 19 minutes on 2 idle cores); `--quick` a 60-grain sample with short
 # stages (a smoke run of a few minutes: not quasi-static, no measured end of the hold).
 
 # %%
