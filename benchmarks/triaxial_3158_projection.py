@@ -46,10 +46,10 @@ def steps_of(E: float, inertial_number: float, ts: dict, iso_periods: float = 15
 def main() -> None:
     ws = json.loads((OUT / "weak_scaling.json").read_text())
     ts = ws["projection"]["time_step_and_loading"]
-    cases = {"thesis 70 GPa, I = 1e-3": steps_of(70e9, 1e-3, ts),
-             "thesis 70 GPa, I = 2e-3 (the default's rate)": steps_of(70e9, 2e-3, ts),
-             "700 MPa (the default's scaling), I = 2e-3": steps_of(700e6, 2e-3, ts),
-             "700 MPa, I = 1e-3": steps_of(700e6, 1e-3, ts)}
+    cases = {"thesis 70 GPa, I = 1e-3 (triaxial_3158 as shipped)": steps_of(70e9, 1e-3, ts),
+             "thesis 70 GPa, I = 2e-3": steps_of(70e9, 2e-3, ts),
+             "700 MPa, I = 2e-3": steps_of(700e6, 2e-3, ts),
+             "700 MPa, I = 1e-3 (the triaxial default's grains and rate)": steps_of(700e6, 1e-3, ts)}
     lab = steps_of(70e9, 1.7e-5 * 1.2e-3 * math.sqrt(2500 / 100e3), ts)
     old = ts["steps"]
     for c in cases.values():
